@@ -1,0 +1,84 @@
+cmake_minimum_required(VERSION 3.18)
+# C is enabled because PCL's CMake config (via VTK) looks for MPI's C target.
+project(shelfpick VERSION 0.1.0 LANGUAGES C CXX)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+
+option(SHELFPICK_BUILD_TESTS "Build the GoogleTest suite" ON)
+option(SHELFPICK_BUILD_BENCH "Build the benchmarks" ON)
+
+find_package(Threads REQUIRED)
+find_package(mujoco REQUIRED)
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
+find_package(nlohmann_json 3 REQUIRED)
+find_package(CLI11 REQUIRED)
+find_package(spdlog REQUIRED)
+
+add_compile_options(-Wall -Wextra)
+
+add_library(shelfpick_core STATIC
+  src/common/atomic_file.cpp
+  src/common/json_util.cpp
+  src/scene/object_set.cpp
+  src/scene/scene.cpp
+  src/scene/spawn.cpp
+  src/scene/mjcf.cpp
+  src/sim/model.cpp
+  src/sim/world.cpp
+  src/sim/pile.cpp
+  src/camera/camera.cpp
+  src/camera/noise.cpp
+  src/dataset/config.cpp
+  src/dataset/labels.cpp
+  src/dataset/records.cpp
+  src/dataset/generator.cpp
+  src/dataset/reader.cpp
+  src/dataset/merge.cpp
+  src/dataset/export.cpp
+)
+target_include_directories(shelfpick_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src)
+target_link_libraries(shelfpick_core PUBLIC
+  mujoco::mujoco ${OpenCV_LIBS} nlohmann_json::nlohmann_json spdlog::spdlog Threads::Threads)
+target_include_directories(shelfpick_core SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
+target_compile_definitions(shelfpick_core PUBLIC
+  SHELFPICK_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}")
+
+add_executable(shelfpick
+  src/cli/main.cpp
+  src/cli/cmd_scene.cpp
+  src/cli/cmd_simulate.cpp
+  src/cli/cmd_render.cpp
+  src/cli/cmd_generate.cpp
+  src/cli/cmd_merge.cpp
+  src/cli/cmd_export.cpp
+)
+target_link_libraries(shelfpick PRIVATE shelfpick_core CLI11::CLI11)
+
+if(SHELFPICK_BUILD_BENCH)
+  add_executable(shelfpick_bench_generate bench/bench_generate.cpp)
+  target_link_libraries(shelfpick_bench_generate PRIVATE shelfpick_core)
+endif()
+
+if(SHELFPICK_BUILD_TESTS)
+  enable_testing()
+  find_package(GTest REQUIRED)
+  include(GoogleTest)
+  add_executable(shelfpick_tests
+    tests/test_physics.cpp
+    tests/test_scene.cpp
+    tests/test_camera.cpp
+    tests/test_dataset.cpp
+    tests/test_bad_input.cpp
+  )
+  target_link_libraries(shelfpick_tests PRIVATE shelfpick_core GTest::gtest_main)
+  target_compile_definitions(shelfpick_tests PRIVATE
+    SHELFPICK_BINARY="$<TARGET_FILE:shelfpick>")
+  add_dependencies(shelfpick_tests shelfpick)
+  gtest_discover_tests(shelfpick_tests DISCOVERY_TIMEOUT 60)
+endif()

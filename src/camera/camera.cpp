@@ -1,0 +1,164 @@
+#include "camera/camera.hpp"
+
+#include <cmath>
+#include <limits>
+
+#include "common/error.hpp"
+
+namespace shelfpick {
+
+Vec3 CameraPose::to_camera(const Vec3& p) const {
+  const Vec3 d = p - position;
+  return {d.dot(x_axis), d.dot(y_axis), d.dot(z_axis)};
+}
+
+Vec3 CameraPose::to_shelf(const Vec3& p) const {
+  return position + x_axis * p.x + y_axis * p.y + z_axis * p.z;
+}
+
+CameraPose camera_pose(const CameraConfig& c) {
+  CameraPose pose;
+  pose.position = c.position;
+  pose.z_axis = (c.look_at - c.position).normalized();
+  pose.x_axis = pose.z_axis.cross({0, 0, 1}).normalized();
+  pose.y_axis = pose.z_axis.cross(pose.x_axis);
+  return pose;
+}
+
+namespace {
+
+/// Oriented box in a form ready for ray tests.
+struct RayBox {
+  Vec3 centre, half;
+  Quat inverse;  ///< shelf -> box frame
+  int value;     ///< instance value
+};
+
+/// Smallest t >= 0 where origin + t*dir enters the box, or +inf (slab method, exact).
+double intersect(const RayBox& b, const Vec3& origin, const Vec3& dir) {
+  const Vec3 o = b.inverse.rotate(origin - b.centre);
+  const Vec3 d = b.inverse.rotate(dir);
+  double t0 = 0, t1 = std::numeric_limits<double>::infinity();
+  const double oo[3] = {o.x, o.y, o.z}, dd[3] = {d.x, d.y, d.z}, hh[3] = {b.half.x, b.half.y, b.half.z};
+  for (int k = 0; k < 3; ++k) {
+    if (std::abs(dd[k]) < 1e-15) {
+      if (std::abs(oo[k]) > hh[k]) return std::numeric_limits<double>::infinity();
+      continue;
+    }
+    double ta = (-hh[k] - oo[k]) / dd[k], tb = (hh[k] - oo[k]) / dd[k];
+    if (ta > tb) std::swap(ta, tb);
+    t0 = std::max(t0, ta);
+    t1 = std::min(t1, tb);
+    if (t0 > t1) return std::numeric_limits<double>::infinity();
+  }
+  return t0;
+}
+
+}  // namespace
+
+void validate(const CameraConfig& c, const std::string& context) {
+  const Intrinsics& k = c.intrinsics;
+  if (k.width < 32 || k.height < 32 || k.width > 4096 || k.height > 4096)
+    throw Error(context + ": image size must be between 32 and 4096 pixels, got " +
+                std::to_string(k.width) + " x " + std::to_string(k.height));
+  if (!(k.fx > 0 && k.fy > 0)) throw Error(context + ": fx and fy must be > 0");
+  if ((c.look_at - c.position).norm() < 1e-6)
+    throw Error(context + ": look_at must differ from the camera position");
+  const Vec3 f = (c.look_at - c.position).normalized();
+  if (std::abs(f.z) > 0.99) throw Error(context + ": the camera must not look straight up or down");
+  if (!(c.max_range > 0)) throw Error(context + ": max_range must be > 0");
+}
+
+Observation render(const Scene& scene, const CameraConfig& config) {
+  validate(config, "camera");
+  if (scene.objects.size() > 254) throw Error("render: at most 254 objects per scene");
+  std::vector<RayBox> boxes;
+  for (const ShelfPanel& p : shelf_panels(scene.shelf))
+    boxes.push_back({p.centre, p.half_size, Quat{}, kInstanceShelf});
+  for (std::size_t i = 0; i < scene.objects.size(); ++i) {
+    const SceneObject& o = scene.objects[i];
+    boxes.push_back({o.pose.position, o.size * 0.5, o.pose.orientation.normalized().conjugate(),
+                     instance_value(static_cast<int>(i))});
+  }
+  const CameraPose pose = camera_pose(config);
+  const Intrinsics& k = config.intrinsics;
+  Observation obs;
+  obs.intrinsics = k;
+  obs.depth = cv::Mat::zeros(k.height, k.width, CV_16UC1);
+  obs.instance = cv::Mat::zeros(k.height, k.width, CV_8UC1);
+  for (int v = 0; v < k.height; ++v) {
+    auto* drow = obs.depth.ptr<std::uint16_t>(v);
+    auto* irow = obs.instance.ptr<std::uint8_t>(v);
+    for (int u = 0; u < k.width; ++u) {
+      // Ray through the pixel centre; with camera-frame z = 1, t equals the depth.
+      const Vec3 dir_cam{(u - k.cx) / k.fx, (v - k.cy) / k.fy, 1.0};
+      const Vec3 dir = pose.x_axis * dir_cam.x + pose.y_axis * dir_cam.y + pose.z_axis;
+      double best = std::numeric_limits<double>::infinity();
+      int value = 0;
+      for (const RayBox& b : boxes) {
+        const double t = intersect(b, pose.position, dir);
+        if (t < best) best = t, value = b.value;
+      }
+      if (best <= config.max_range && best > 0) {
+        drow[u] = static_cast<std::uint16_t>(std::lround(best * 1000));
+        irow[u] = static_cast<std::uint8_t>(value);
+      }
+    }
+  }
+  return obs;
+}
+
+std::vector<int> visible_pixels(const cv::Mat& instance, int num_objects) {
+  std::vector<int> count(num_objects, 0);
+  for (int v = 0; v < instance.rows; ++v) {
+    const auto* row = instance.ptr<std::uint8_t>(v);
+    for (int u = 0; u < instance.cols; ++u)
+      if (row[u] >= 1 && row[u] <= num_objects) ++count[row[u] - 1];
+  }
+  return count;
+}
+
+namespace {
+Json vec_json(const Vec3& v) { return {v.x, v.y, v.z}; }
+Vec3 vec_from(const JsonReader& r, const std::string& key, const Vec3& fallback) {
+  if (!r.has(key)) {
+    r.number(key, 0);  // mark as seen
+    return fallback;
+  }
+  const Json& a = r.array(key);
+  if (a.size() != 3 || !a[0].is_number() || !a[1].is_number() || !a[2].is_number())
+    throw Error(r.where(key) + " must be an array of 3 numbers (m)");
+  return {a[0].get<double>(), a[1].get<double>(), a[2].get<double>()};
+}
+}  // namespace
+
+Json to_json(const CameraConfig& c) {
+  const Intrinsics& k = c.intrinsics;
+  return {{"width", k.width}, {"height", k.height}, {"fx", k.fx}, {"fy", k.fy}, {"cx", k.cx},
+          {"cy", k.cy}, {"position_m", vec_json(c.position)}, {"look_at_m", vec_json(c.look_at)},
+          {"max_range_m", c.max_range}};
+}
+
+CameraConfig camera_from_json(const Json& j, const std::string& context,
+                              const CameraConfig& defaults) {
+  JsonReader r(j, context);
+  CameraConfig c = defaults;
+  Intrinsics& k = c.intrinsics;
+  k.width = static_cast<int>(r.integer("width", k.width));
+  k.height = static_cast<int>(r.integer("height", k.height));
+  // Without explicit intrinsics for a new size, keep the field of view and centre the image.
+  const double sx = double(k.width) / defaults.intrinsics.width;
+  const double sy = double(k.height) / defaults.intrinsics.height;
+  k.fx = r.number("fx", defaults.intrinsics.fx * sx);
+  k.fy = r.number("fy", defaults.intrinsics.fy * sy);
+  k.cx = r.number("cx", (k.width - 1) / 2.0);
+  k.cy = r.number("cy", (k.height - 1) / 2.0);
+  c.position = vec_from(r, "position_m", c.position);
+  c.look_at = vec_from(r, "look_at_m", c.look_at);
+  c.max_range = r.number("max_range_m", c.max_range);
+  r.finish();
+  validate(c, context);
+  return c;
+}
+
+}  // namespace shelfpick

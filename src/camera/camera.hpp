@@ -1,0 +1,63 @@
+// Front depth camera: pinhole model, exact ray casting against the scene's boxes.
+//
+// Camera frame: OpenCV/ROS optical frame (x right, y down, z forward). Depth is the z
+// coordinate of the seen point in that frame, in millimetres, 0 = no return.
+#pragma once
+
+#include <opencv2/core.hpp>
+#include <string>
+
+#include "common/geometry.hpp"
+#include "common/json_util.hpp"
+#include "scene/scene.hpp"
+
+namespace shelfpick {
+
+struct Intrinsics {
+  int width = 256, height = 256;
+  double fx = 340, fy = 340;      ///< focal lengths, pixels
+  double cx = 127.5, cy = 127.5;  ///< principal point, pixels (pixel centres at integers)
+};
+
+struct CameraConfig {
+  Intrinsics intrinsics;
+  Vec3 position{0, -0.45, 0.15};  ///< shelf frame, m
+  Vec3 look_at{0, 0.15, 0.08};    ///< a point on the optical axis, shelf frame, m
+  double max_range = 2.0;         ///< m; farther surfaces give no return (0)
+};
+
+/// Rigid transform of the camera: camera frame -> shelf frame.
+struct CameraPose {
+  Vec3 position;
+  Vec3 x_axis, y_axis, z_axis;  ///< camera axes expressed in the shelf frame
+  Vec3 to_camera(const Vec3& p_shelf) const;
+  Vec3 to_shelf(const Vec3& p_camera) const;
+};
+CameraPose camera_pose(const CameraConfig& config);
+
+/// Value in the instance map for pixels that see the shelf.
+constexpr int kInstanceShelf = 255;
+/// Value in the instance map for object `id` (ids 0..253).
+inline int instance_value(int id) { return id + 1; }
+
+/// What the camera sees of a scene.
+struct Observation {
+  cv::Mat depth;     ///< CV_16UC1, mm, 0 = no return
+  cv::Mat instance;  ///< CV_8UC1: 0 nothing, id+1 object id, 255 shelf
+  Intrinsics intrinsics;
+};
+
+/// Render a scene exactly (ray-box intersection for every pixel centre).
+Observation render(const Scene& scene, const CameraConfig& config);
+
+/// Pixel count of each object in an instance map (index = object id).
+std::vector<int> visible_pixels(const cv::Mat& instance, int num_objects);
+
+void validate(const CameraConfig& config, const std::string& context);
+Json to_json(const CameraConfig& config);
+/// Read a camera config; missing fields keep `defaults`. Intrinsics fields are those of a ROS
+/// CameraInfo (width, height, fx, fy, cx, cy).
+CameraConfig camera_from_json(const Json& j, const std::string& context,
+                              const CameraConfig& defaults = {});
+
+}  // namespace shelfpick

@@ -1,0 +1,87 @@
+#include "camera/noise.hpp"
+
+#include <cmath>
+#include <opencv2/imgproc.hpp>
+#include <sstream>
+
+#include "common/error.hpp"
+
+namespace shelfpick {
+
+NoiseModel parse_noise(const std::string& spec, const std::string& context) {
+  NoiseModel m;
+  if (spec.empty() || spec == "none") return m;
+  if (spec == "default") return parse_noise("gaussian=1.5,dropout=0.01,scale=0.003,edge=1", context);
+  std::stringstream ss(spec);
+  std::string term;
+  while (std::getline(ss, term, ',')) {
+    const auto eq = term.find('=');
+    const std::string key = term.substr(0, eq);
+    double value = 0;
+    try {
+      if (eq == std::string::npos) throw std::invalid_argument("no value");
+      std::size_t used = 0;
+      value = std::stod(term.substr(eq + 1), &used);
+      if (used != term.size() - eq - 1) throw std::invalid_argument("trailing characters");
+    } catch (const std::exception&) {
+      throw Error(context + ": noise term '" + term + "' must look like NAME=NUMBER");
+    }
+    if (value < 0) throw Error(context + ": noise term '" + term + "' must not be negative");
+    if (key == "gaussian") m.gaussian_mm = value;
+    else if (key == "dropout" && value <= 1) m.dropout = value;
+    else if (key == "scale") m.scale = value;
+    else if (key == "edge") m.edge_px = static_cast<int>(value);
+    else if (key == "edge_jump") m.edge_jump_mm = value;
+    else
+      throw Error(context + ": unknown noise term '" + term +
+                  "' (known: gaussian=MM, dropout=P<=1, scale=S, edge=PX, edge_jump=MM)");
+  }
+  return m;
+}
+
+std::string to_string(const NoiseModel& m) {
+  if (!m.enabled()) return "none";
+  std::ostringstream s;
+  s << "gaussian=" << m.gaussian_mm << ",dropout=" << m.dropout << ",scale=" << m.scale
+    << ",edge=" << m.edge_px << ",edge_jump=" << m.edge_jump_mm;
+  return s.str();
+}
+
+cv::Mat apply_noise(const cv::Mat& depth_mm, const NoiseModel& m, Rng& rng) {
+  CV_Assert(depth_mm.type() == CV_16UC1);
+  cv::Mat out = depth_mm.clone();
+  if (!m.enabled()) return out;
+  const double factor = 1.0 + m.scale * rng.normal();
+  cv::Mat edges = cv::Mat::zeros(depth_mm.size(), CV_8UC1);
+  if (m.edge_px > 0) {
+    for (int v = 0; v < depth_mm.rows; ++v)
+      for (int u = 0; u < depth_mm.cols; ++u) {
+        const int d = depth_mm.at<std::uint16_t>(v, u);
+        const int r = u + 1 < depth_mm.cols ? depth_mm.at<std::uint16_t>(v, u + 1) : d;
+        const int b = v + 1 < depth_mm.rows ? depth_mm.at<std::uint16_t>(v + 1, u) : d;
+        if (std::abs(d - r) > m.edge_jump_mm || std::abs(d - b) > m.edge_jump_mm)
+          edges.at<std::uint8_t>(v, u) = 255;
+      }
+    const int k = 2 * m.edge_px + 1;
+    cv::dilate(edges, edges, cv::getStructuringElement(cv::MORPH_RECT, {k, k}));
+  }
+  for (int v = 0; v < out.rows; ++v) {
+    auto* row = out.ptr<std::uint16_t>(v);
+    for (int u = 0; u < out.cols; ++u) {
+      // Draw every random number for every pixel so the stream does not depend on the image.
+      const double g = rng.normal();
+      const double drop = rng.uniform();
+      if (row[u] == 0) continue;
+      if (drop < m.dropout || edges.at<std::uint8_t>(v, u)) {
+        row[u] = 0;
+        continue;
+      }
+      const double z = row[u] / 1000.0;
+      const double mm = row[u] * factor + g * m.gaussian_mm * z * z;
+      row[u] = static_cast<std::uint16_t>(std::clamp(std::lround(mm), 1L, 65535L));
+    }
+  }
+  return out;
+}
+
+}  // namespace shelfpick

@@ -1,0 +1,110 @@
+#include <unistd.h>
+
+#include <atomic>
+#include <csignal>
+#include <cstdio>
+#include <memory>
+
+#include "cli/commands.hpp"
+#include "common/error.hpp"
+#include "dataset/generator.hpp"
+
+namespace shelfpick::cli {
+
+namespace {
+
+// Set by SIGINT/SIGTERM: finish the scenes in progress, commit them, and stop cleanly.
+// (A signal handler can only reach state with static storage; this flag is the only such.)
+std::atomic<bool> g_stop_requested{false};
+extern "C" void on_stop_signal(int) { g_stop_requested = true; }
+
+std::string duration(double s) {
+  char buf[32];
+  if (s >= 3600) std::snprintf(buf, sizeof buf, "%dh%02dm", int(s / 3600), int(s / 60) % 60);
+  else if (s >= 60) std::snprintf(buf, sizeof buf, "%dm%02ds", int(s / 60), int(s) % 60);
+  else std::snprintf(buf, sizeof buf, "%.1fs", s);
+  return buf;
+}
+
+struct GenerateArgs {
+  SettingsOptions settings;
+  std::string objects, out, noise;
+  int scenes = 10, workers = 0, shard = 0, num_shards = 1, num_objects = 0;
+  std::uint64_t seed = 1;
+  bool quiet = false;
+};
+
+int run_generate(const GenerateArgs& a) {
+  GeneratorConfig c = a.settings.load();
+  c.objects = load_object_set(a.objects);
+  c.scenes = a.scenes;
+  c.seed = a.seed;
+  c.shard = a.shard;
+  c.num_shards = a.num_shards;
+  if (a.num_objects > 0) c.pile.num_objects = a.num_objects;
+  if (!a.noise.empty()) c.noise = parse_noise(a.noise, "--noise");
+
+  GenerateOptions opt;
+  opt.workers = a.workers;
+  opt.stop = &g_stop_requested;
+  const bool tty = isatty(STDERR_FILENO) && !a.quiet;
+  if (tty) {
+    opt.progress = [](const GenerateProgress& p) {
+      const double rate = p.elapsed_s > 0 ? p.samples / p.elapsed_s : 0;
+      const double per_scene = p.samples > 0 ? p.elapsed_s / p.done : 0;
+      std::fprintf(stderr, "\r  scenes %d/%d  samples %d  %.1f samples/s  ETA %s   ", p.done,
+                   p.total, p.samples, rate, duration(per_scene * (p.total - p.done)).c_str());
+      std::fflush(stderr);
+    };
+  }
+  std::signal(SIGINT, on_stop_signal);
+  std::signal(SIGTERM, on_stop_signal);
+  const GenerateSummary s = generate_dataset(c, a.out, opt);
+  if (tty) std::fprintf(stderr, "\n");
+
+  const double free_frac = s.samples > 0 ? double(s.collapse_free) / s.samples : 0;
+  std::printf("dataset      %s\n", s.folder.string().c_str());
+  std::printf("object set   %s, %d objects per pile, seed %llu, shard %d/%d\n",
+              c.objects.name.c_str(), c.pile.num_objects, (unsigned long long)c.seed, c.shard,
+              c.num_shards);
+  std::printf("scenes       %d of %d (%d new, %d from an earlier run)\n", s.scenes,
+              s.scenes_total, s.scenes_new, s.scenes_before);
+  std::printf("samples      %lld (collapse-free %.1f%%)\n", s.samples, 100 * free_frac);
+  std::printf("rejected     %lld piles (%lld left the shelf, %lld never at rest)\n",
+              s.rejected_left + s.rejected_unsettled, s.rejected_left, s.rejected_unsettled);
+  std::printf("unstable     %lld extractions dropped\n", s.unstable);
+  std::printf("wall time    %s, %.1f samples/s\n", duration(s.wall_s).c_str(),
+              s.wall_s > 0 ? s.samples_new / s.wall_s : 0.0);
+  std::printf("files        %s/manifest.jsonl, %s/scenes.jsonl, %s/scenes/\n",
+              s.folder.string().c_str(), s.folder.string().c_str(), s.folder.string().c_str());
+  if (!s.complete) {
+    std::printf("stopped before the end: run the same command again to continue\n");
+    return 3;
+  }
+  return 0;
+}
+
+}  // namespace
+
+Command add_generate(CLI::App& root) {
+  auto a = std::make_shared<GenerateArgs>();
+  CLI::App* app = root.add_subcommand("generate", "generate a labelled dataset of extractions");
+  app->add_option("--objects", a->objects, "object-set JSON (configs/objects/*.json)")->required();
+  app->add_option("--out", a->out, "output folder (created; an existing one is resumed)")->required();
+  app->add_option("--scenes", a->scenes, "number of scenes (piles)")->check(CLI::PositiveNumber);
+  app->add_option("--seed", a->seed, "random seed");
+  app->add_option("--workers", a->workers, "worker threads (default: all cores)")
+      ->check(CLI::NonNegativeNumber);
+  app->add_option("--shard", a->shard, "this job's shard index K (0-based)")
+      ->check(CLI::NonNegativeNumber);
+  app->add_option("--num-shards", a->num_shards, "number of shards N")->check(CLI::PositiveNumber);
+  app->add_option("--num-objects", a->num_objects, "objects per pile (default 6)")
+      ->check(CLI::PositiveNumber);
+  app->add_option("--noise", a->noise,
+                  "also write depth_noisy.png: none, default or gaussian=MM,dropout=P,scale=S,edge=PX");
+  app->add_flag("--quiet", a->quiet, "no progress line");
+  a->settings.add(*app);
+  return {app, [a] { return run_generate(*a); }};
+}
+
+}  // namespace shelfpick::cli

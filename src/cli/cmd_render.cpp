@@ -1,0 +1,45 @@
+#include <cstdio>
+#include <memory>
+
+#include "camera/camera.hpp"
+#include "camera/noise.hpp"
+#include "cli/commands.hpp"
+#include "common/atomic_file.hpp"
+#include "dataset/labels.hpp"
+
+namespace shelfpick::cli {
+
+Command add_render(CLI::App& root) {
+  struct Args {
+    SettingsOptions settings;
+    std::string scene, depth, instance, preview, noise;
+    std::uint64_t seed = 1;
+  };
+  auto a = std::make_shared<Args>();
+  CLI::App* app = root.add_subcommand("render", "render a scene's depth image and instance map");
+  app->add_option("--scene", a->scene, "scene JSON")->required();
+  app->add_option("--depth", a->depth, "16-bit depth PNG to write (mm)")->required();
+  app->add_option("--instance", a->instance, "8-bit instance map PNG to write");
+  app->add_option("--preview", a->preview, "colour picture of the instance map");
+  app->add_option("--noise", a->noise, "depth noise model (see generate --noise)");
+  app->add_option("--seed", a->seed, "seed of the noise");
+  a->settings.add(*app);
+  return {app, [a] {
+            const GeneratorConfig c = a->settings.load();
+            const Scene scene = load_scene(a->scene);
+            const Observation obs = render(scene, c.camera);
+            cv::Mat depth = obs.depth;
+            if (!a->noise.empty()) {
+              Rng rng(a->seed);
+              depth = apply_noise(depth, parse_noise(a->noise, "--noise"), rng);
+            }
+            write_png_atomic(a->depth, depth);
+            if (!a->instance.empty()) write_png_atomic(a->instance, obs.instance);
+            if (!a->preview.empty()) write_png_atomic(a->preview, instance_preview(obs.instance));
+            std::printf("rendered %d x %d to %s\n", obs.intrinsics.width, obs.intrinsics.height,
+                        a->depth.c_str());
+            return 0;
+          }};
+}
+
+}  // namespace shelfpick::cli

@@ -1,0 +1,48 @@
+#include <cstdio>
+#include <memory>
+
+#include "cli/commands.hpp"
+#include "common/atomic_file.hpp"
+#include "common/rng.hpp"
+#include "scene/mjcf.hpp"
+#include "sim/pile.hpp"
+
+namespace shelfpick::cli {
+
+Command add_scene(CLI::App& root) {
+  struct Args {
+    SettingsOptions settings;
+    std::string objects, out, mjcf;
+    std::uint64_t seed = 1;
+    int num_objects = 0;
+  };
+  auto a = std::make_shared<Args>();
+  CLI::App* app = root.add_subcommand("scene", "generate one settled random pile as a scene file");
+  app->add_option("--objects", a->objects, "object-set JSON")->required();
+  app->add_option("--out", a->out, "scene JSON to write")->required();
+  app->add_option("--seed", a->seed, "random seed of the pile");
+  app->add_option("--num-objects", a->num_objects, "objects in the pile (default 6)")
+      ->check(CLI::PositiveNumber);
+  app->add_option("--mjcf", a->mjcf, "also write the scene as MJCF XML for MuJoCo's viewer");
+  a->settings.add(*app);
+  return {app, [a] {
+            GeneratorConfig c = a->settings.load();
+            c.objects = load_object_set(a->objects);
+            if (a->num_objects > 0) c.pile.num_objects = a->num_objects;
+            c.scenes = 1;
+            validate(c);
+            const sim::PileResult pile = sim::make_pile(c.objects, c.shelf, c.material, c.pile,
+                                                        c.physics, c.settle, a->seed);
+            save_scene(pile.scene, a->out);
+            std::printf("scene with %zu objects written to %s (%d piles rejected)\n",
+                        pile.scene.objects.size(), a->out.c_str(),
+                        pile.rejected_left + pile.rejected_unsettled);
+            if (!a->mjcf.empty()) {
+              write_file_atomic(a->mjcf, to_mjcf(pile.scene, c.physics));
+              std::printf("MJCF written to %s\n", a->mjcf.c_str());
+            }
+            return 0;
+          }};
+}
+
+}  // namespace shelfpick::cli

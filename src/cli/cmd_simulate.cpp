@@ -1,0 +1,80 @@
+#include <cmath>
+#include <cstdio>
+#include <iostream>
+#include <memory>
+
+#include "cli/commands.hpp"
+#include "common/atomic_file.hpp"
+#include "common/error.hpp"
+#include "scene/mjcf.hpp"
+#include "sim/world.hpp"
+
+namespace shelfpick::cli {
+
+Command add_simulate(CLI::App& root) {
+  struct Args {
+    SettingsOptions settings;
+    std::string scene, mjcf;
+    int extract = -1, support = -1;
+    bool json = false;
+    CLI::Option* support_given = nullptr;
+  };
+  auto a = std::make_shared<Args>();
+  CLI::App* app = root.add_subcommand("simulate", "extract one object (optionally supporting another) and report what moved");
+  app->add_option("--scene", a->scene, "scene JSON")->required();
+  app->add_option("--extract", a->extract, "id of the object to pull out")->required();
+  a->support_given =
+      app->add_option("--support", a->support, "id of the object to hold still (default: none)");
+  app->add_option("--mjcf", a->mjcf, "also write the scene as MJCF XML");
+  app->add_flag("--json", a->json, "print the result as JSON");
+  a->settings.add(*app);
+  return {app, [a] {
+            const GeneratorConfig c = a->settings.load();
+            const Scene scene = load_scene(a->scene);
+            check_object_id(scene, a->extract, "--extract");
+            std::optional<int> support;
+            if (a->support_given->count() > 0) {
+              check_object_id(scene, a->support, "--support");
+              if (a->support == a->extract)
+                throw Error("--support: must differ from --extract (" + std::to_string(a->extract) + ")");
+              support = a->support;
+            }
+            if (!a->mjcf.empty()) write_file_atomic(a->mjcf, to_mjcf(scene, c.physics));
+            sim::World world(scene, c.physics);
+            const sim::ExtractionResult r = world.extract(a->extract, support, c.extraction);
+            if (a->json) {
+              Json motions = Json::array();
+              for (const auto& m : r.motions)
+                motions.push_back({{"id", m.id}, {"translation_mm", m.translation * 1000},
+                                   {"rotation_deg", m.rotation * 180 / M_PI},
+                                   {"left_shelf", m.left_shelf}, {"collapsed", m.collapsed}});
+              std::cout << Json{{"extract", r.target},
+                                {"support", support ? Json(*support) : Json(nullptr)},
+                                {"target_removed", r.target_removed},
+                                {"collapsed", r.collapsed},
+                                {"collapse_free", r.collapse_free()},
+                                {"motions", motions}}
+                               .dump(2)
+                        << "\n";
+              return 0;
+            }
+            std::printf("extract %d, support %s, target removed: %s\n", r.target,
+                        support ? std::to_string(*support).c_str() : "none",
+                        r.target_removed ? "yes" : "no");
+            std::printf("  id  translation_mm  rotation_deg  left_shelf  collapsed\n");
+            for (const auto& m : r.motions)
+              std::printf("  %2d  %14.2f  %12.2f  %10s  %9s\n", m.id, m.translation * 1000,
+                          m.rotation * 180 / M_PI, m.left_shelf ? "yes" : "no",
+                          m.collapsed ? "YES" : "no");
+            if (r.collapse_free()) {
+              std::printf("verdict: collapse-free\n");
+            } else {
+              std::printf("verdict: collapse of");
+              for (int id : r.collapsed) std::printf(" %d", id);
+              std::printf("\n");
+            }
+            return 0;
+          }};
+}
+
+}  // namespace shelfpick::cli

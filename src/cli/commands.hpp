@@ -1,0 +1,33 @@
+// The subcommands of the `shelfpick` executable. Each adds itself to the root app and
+// returns what to run when it was chosen.
+#pragma once
+
+#include <CLI/CLI.hpp>
+#include <functional>
+#include <string>
+
+#include "dataset/config.hpp"
+
+namespace shelfpick::cli {
+
+struct Command {
+  CLI::App* app;
+  std::function<int()> run;
+};
+
+Command add_scene(CLI::App& root);
+Command add_simulate(CLI::App& root);
+Command add_render(CLI::App& root);
+Command add_generate(CLI::App& root);
+Command add_merge(CLI::App& root);
+Command add_export(CLI::App& root);
+
+/// Options shared by commands that need generator settings.
+struct SettingsOptions {
+  std::string config_file;  ///< --config: settings JSON (sections of dataset.json)
+  void add(CLI::App& app);
+  /// Defaults, then the --config file.
+  GeneratorConfig load() const;
+};
+
+}  // namespace shelfpick::cli

@@ -1,0 +1,50 @@
+// shelfpick: one executable, one subcommand per pipeline job.
+#include <iostream>
+#include <vector>
+
+#include "cli/commands.hpp"
+#include "common/atomic_file.hpp"
+#include "common/error.hpp"
+
+namespace shelfpick::cli {
+
+void SettingsOptions::add(CLI::App& app) {
+  app.add_option("--config", config_file,
+                 "settings JSON: any of the sections shelf, material, pile, physics, settle, "
+                 "extraction, camera, labels (see README)");
+}
+
+GeneratorConfig SettingsOptions::load() const {
+  GeneratorConfig c;
+  if (!config_file.empty()) apply_settings(c, read_json_file(config_file), config_file);
+  return c;
+}
+
+}  // namespace shelfpick::cli
+
+int main(int argc, char** argv) {
+  using namespace shelfpick;
+  CLI::App app{"shelfpick: plan bimanual shelf picking from collapse prediction"};
+  app.require_subcommand(1);
+  app.set_version_flag("--version", "shelfpick 0.1.0");
+  std::vector<cli::Command> commands = {cli::add_generate(app), cli::add_scene(app),
+                                        cli::add_simulate(app), cli::add_render(app),
+                                        cli::add_export(app),   cli::add_merge(app)};
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    const int code = app.exit(e);
+    return code == 0 ? 0 : 2;
+  }
+  try {
+    for (auto& c : commands)
+      if (c.app->parsed()) return c.run();
+  } catch (const Error& e) {
+    std::cerr << "shelfpick: error: " << e.what() << "\n";
+    return 1;
+  } catch (const std::exception& e) {
+    std::cerr << "shelfpick: internal error: " << e.what() << "\n";
+    return 1;
+  }
+  return 2;
+}

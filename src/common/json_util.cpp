@@ -1,0 +1,123 @@
+#include "common/json_util.hpp"
+
+#include <algorithm>
+
+#include "common/atomic_file.hpp"
+#include "common/error.hpp"
+
+namespace shelfpick {
+
+Json read_json_file(const std::filesystem::path& path) {
+  return parse_json(read_file(path), path.string());
+}
+
+Json parse_json(const std::string& text, const std::string& what) {
+  try {
+    return Json::parse(text);
+  } catch (const Json::parse_error& e) {
+    std::string msg = e.what();
+    // nlohmann's message: "[json.exception.parse_error.101] parse error at line 1, ..."
+    const auto pos = msg.find("] ");
+    if (pos != std::string::npos) msg = msg.substr(pos + 2);
+    throw Error(what + ": malformed JSON (" + msg + ")");
+  }
+}
+
+namespace {
+const Json& empty_object() {
+  static const Json empty = Json::object();
+  return empty;
+}
+}  // namespace
+
+JsonReader::JsonReader(const Json& object, std::string context)
+    : object_(object), context_(std::move(context)) {
+  if (!object_.is_object()) throw Error(context_ + ": expected a JSON object");
+}
+
+std::string JsonReader::where(const std::string& key) const { return context_ + ": '" + key + "'"; }
+
+bool JsonReader::has(const std::string& key) const { return object_.contains(key); }
+
+const Json& JsonReader::get(const std::string& key) const {
+  seen_.push_back(key);
+  if (!object_.contains(key)) throw Error(where(key) + " is missing");
+  return object_.at(key);
+}
+
+double JsonReader::number(const std::string& key) const {
+  const Json& v = get(key);
+  if (!v.is_number()) throw Error(where(key) + " must be a number");
+  return v.get<double>();
+}
+
+double JsonReader::number(const std::string& key, double fallback) const {
+  return has(key) ? number(key) : (seen_.push_back(key), fallback);
+}
+
+double JsonReader::positive(const std::string& key, double fallback, bool allow_zero) const {
+  const double v = number(key, fallback);
+  if (!(allow_zero ? v >= 0 : v > 0))
+    throw Error(where(key) + " must be " + (allow_zero ? ">= 0" : "> 0") + ", got " +
+                std::to_string(v));
+  return v;
+}
+
+long long JsonReader::integer(const std::string& key) const {
+  const Json& v = get(key);
+  if (!v.is_number_integer()) throw Error(where(key) + " must be an integer");
+  return v.get<long long>();
+}
+
+long long JsonReader::integer(const std::string& key, long long fallback) const {
+  return has(key) ? integer(key) : (seen_.push_back(key), fallback);
+}
+
+std::uint64_t JsonReader::unsigned_integer(const std::string& key) const {
+  const Json& v = get(key);
+  if (!v.is_number_unsigned()) throw Error(where(key) + " must be a non-negative integer");
+  return v.get<std::uint64_t>();
+}
+
+std::string JsonReader::string(const std::string& key) const {
+  const Json& v = get(key);
+  if (!v.is_string()) throw Error(where(key) + " must be a string");
+  return v.get<std::string>();
+}
+
+std::string JsonReader::string(const std::string& key, const std::string& fallback) const {
+  return has(key) ? string(key) : (seen_.push_back(key), fallback);
+}
+
+bool JsonReader::boolean(const std::string& key, bool fallback) const {
+  if (!has(key)) return seen_.push_back(key), fallback;
+  const Json& v = get(key);
+  if (!v.is_boolean()) throw Error(where(key) + " must be true or false");
+  return v.get<bool>();
+}
+
+const Json& JsonReader::array(const std::string& key) const {
+  const Json& v = get(key);
+  if (!v.is_array()) throw Error(where(key) + " must be an array");
+  return v;
+}
+
+const Json& JsonReader::object(const std::string& key) const {
+  const Json& v = get(key);
+  if (!v.is_object()) throw Error(where(key) + " must be an object");
+  return v;
+}
+
+JsonReader JsonReader::child(const std::string& key) const {
+  if (!has(key)) return seen_.push_back(key), JsonReader(empty_object(), context_ + "." + key);
+  return JsonReader(object(key), context_ + "." + key);
+}
+
+void JsonReader::finish() const {
+  for (const auto& item : object_.items()) {
+    if (std::find(seen_.begin(), seen_.end(), item.key()) == seen_.end())
+      throw Error(context_ + ": unknown field '" + item.key() + "'");
+  }
+}
+
+}  // namespace shelfpick

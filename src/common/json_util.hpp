@@ -1,0 +1,55 @@
+// Helpers to read JSON config files with messages that name the file and field.
+#pragma once
+
+#include <filesystem>
+#include <nlohmann/json.hpp>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace shelfpick {
+
+using Json = nlohmann::json;
+
+/// Parse a JSON file; throws Error("<path>: ...") when missing or malformed.
+Json read_json_file(const std::filesystem::path& path);
+
+/// Parse JSON text; `what` names the source in error messages.
+Json parse_json(const std::string& text, const std::string& what);
+
+/// Reads fields of a JSON object, remembering the context ("file: field") for errors.
+/// Unknown keys are reported by `finish()` so that typos in configs are not silently ignored.
+class JsonReader {
+ public:
+  JsonReader(const Json& object, std::string context);
+
+  bool has(const std::string& key) const;
+  double number(const std::string& key) const;
+  double number(const std::string& key, double fallback) const;
+  /// Number that must be > 0 (or >= 0 when `allow_zero`).
+  double positive(const std::string& key, double fallback, bool allow_zero = false) const;
+  long long integer(const std::string& key) const;
+  long long integer(const std::string& key, long long fallback) const;
+  std::string string(const std::string& key) const;
+  std::string string(const std::string& key, const std::string& fallback) const;
+  bool boolean(const std::string& key, bool fallback) const;
+  const Json& array(const std::string& key) const;
+  const Json& object(const std::string& key) const;
+  /// Sub-reader for a nested object (empty object when absent).
+  JsonReader child(const std::string& key) const;
+  /// The raw value (throws if missing).
+  const Json& raw(const std::string& key) const { return get(key); }
+  /// Unsigned 64-bit integer (seeds).
+  std::uint64_t unsigned_integer(const std::string& key) const;
+  std::string where(const std::string& key) const;
+  /// Throw if the object has keys that were never asked for.
+  void finish() const;
+
+ private:
+  const Json& get(const std::string& key) const;
+  const Json& object_;
+  std::string context_;
+  mutable std::vector<std::string> seen_;
+};
+
+}  // namespace shelfpick

@@ -1,0 +1,178 @@
+#include "dataset/config.hpp"
+
+#include "common/error.hpp"
+
+namespace shelfpick {
+
+namespace {
+
+// Each settings struct lists its fields once; the same list writes and reads JSON.
+template <class V>
+void fields(Shelf& s, V&& v) {
+  v("width_m", s.width), v("depth_m", s.depth), v("height_m", s.height), v("wall_m", s.wall);
+}
+template <class V>
+void fields(Material& m, V&& v) {
+  v("static_friction", m.static_friction), v("dynamic_friction", m.dynamic_friction),
+      v("restitution", m.restitution), v("density_kg_m3", m.density);
+}
+template <class V>
+void fields(PileConfig& p, V&& v) {
+  v("num_objects", p.num_objects), v("yaw_range_deg", p.yaw_range_deg),
+      v("tilt_range_deg", p.tilt_range_deg), v("wall_margin_m", p.wall_margin),
+      v("drop_gap_m", p.drop_gap), v("max_overlap", p.max_overlap),
+      v("placement_tries", p.placement_tries);
+}
+template <class V>
+void fields(PhysicsSettings& p, V&& v) {
+  v("timestep_s", p.timestep), v("solver", p.solver), v("cone", p.cone),
+      v("iterations", p.iterations), v("tolerance", p.tolerance),
+      v("noslip_iterations", p.noslip_iterations), v("contact_timeconst_s", p.contact_timeconst),
+      v("contact_dampratio", p.contact_dampratio), v("solimp_dmin", p.solimp_dmin),
+      v("solimp_dmax", p.solimp_dmax), v("solimp_width_m", p.solimp_width),
+      v("gravity_m_s2", p.gravity);
+}
+template <class V>
+void fields(sim::RestCriteria& r, V&& v) {
+  v("linear_speed_m_s", r.linear_speed), v("angular_speed_rad_s", r.angular_speed),
+      v("hold_time_s", r.hold_time);
+}
+template <class V>
+void fields(sim::PileSettleConfig& s, V&& v) {
+  fields(s.rest, v), v("max_time_s", s.max_time), v("max_attempts", s.max_attempts);
+}
+template <class V>
+void fields(sim::ExtractionConfig& e, V&& v) {
+  v("pull_speed_m_s", e.pull_speed), v("ramp_time_s", e.ramp_time),
+      v("clearance_m", e.clearance), v("settle_time_s", e.settle_time),
+      v("rest_linear_speed_m_s", e.rest.linear_speed),
+      v("rest_angular_speed_rad_s", e.rest.angular_speed),
+      v("rest_hold_time_s", e.rest.hold_time), v("collapse_translation_m", e.collapse_translation),
+      v("collapse_rotation_deg", e.collapse_rotation_deg),
+      v("kinematic_mass_factor", e.kinematic_mass_factor);
+}
+
+struct Writer {
+  Json& j;
+  template <class T>
+  void operator()(const char* key, const T& value) const {
+    j[key] = value;
+  }
+};
+
+struct Reader {
+  const JsonReader& r;
+  void operator()(const char* key, double& value) const { value = r.number(key, value); }
+  void operator()(const char* key, int& value) const {
+    value = static_cast<int>(r.integer(key, value));
+  }
+  void operator()(const char* key, std::string& value) const { value = r.string(key, value); }
+};
+
+template <class T>
+Json section_json(T& t) {
+  Json j = Json::object();
+  fields(t, Writer{j});
+  return j;
+}
+
+template <class T>
+void read_section(T& t, const JsonReader& parent, const char* key) {
+  const JsonReader r = parent.child(key);
+  fields(t, Reader{r});
+  r.finish();
+}
+
+void require(bool ok, const std::string& what) {
+  if (!ok) throw Error("config: " + what);
+}
+
+}  // namespace
+
+Json settings_to_json(const GeneratorConfig& c0) {
+  GeneratorConfig c = c0;  // the field lists take non-const references
+  return {{"shelf", section_json(c.shelf)},
+          {"material", section_json(c.material)},
+          {"pile", section_json(c.pile)},
+          {"physics", section_json(c.physics)},
+          {"settle", section_json(c.settle)},
+          {"extraction", section_json(c.extraction)},
+          {"camera", to_json(c.camera)},
+          {"labels", {{"min_visible_fraction", c.min_visible_fraction}}},
+          {"noise", to_string(c.noise)}};
+}
+
+Json to_json(const GeneratorConfig& c) {
+  Json j = settings_to_json(c);
+  j["format"] = "shelfpick-dataset";
+  j["version"] = 1;
+  j["objects"] = to_json(c.objects);
+  j["seed"] = c.seed;
+  j["scenes"] = c.scenes;
+  j["shard"] = c.shard;
+  j["num_shards"] = c.num_shards;
+  return j;
+}
+
+void apply_settings(GeneratorConfig& c, const Json& settings, const std::string& context) {
+  const JsonReader r(settings, context);
+  read_section(c.shelf, r, "shelf");
+  read_section(c.material, r, "material");
+  read_section(c.pile, r, "pile");
+  read_section(c.physics, r, "physics");
+  read_section(c.settle, r, "settle");
+  read_section(c.extraction, r, "extraction");
+  if (r.has("camera")) c.camera = camera_from_json(r.object("camera"), context + ".camera", c.camera);
+  const JsonReader labels = r.child("labels");
+  c.min_visible_fraction = labels.number("min_visible_fraction", c.min_visible_fraction);
+  labels.finish();
+  if (r.has("noise")) c.noise = parse_noise(r.string("noise"), context + ".noise");
+  r.finish();
+}
+
+void validate(const GeneratorConfig& c) {
+  const auto& s = c.shelf;
+  require(s.width > 0 && s.depth > 0 && s.height > 0 && s.wall > 0,
+          "shelf sizes must be > 0 m");
+  const auto& m = c.material;
+  require(m.static_friction > 0 && m.dynamic_friction > 0,
+          "material friction coefficients must be > 0");
+  require(m.restitution >= 0 && m.restitution < 1, "material.restitution must be in [0, 1)");
+  require(m.density > 0, "material.density_kg_m3 must be > 0");
+  const auto& p = c.physics;
+  require(p.timestep > 0 && p.timestep <= 0.01, "physics.timestep_s must be in (0, 0.01]");
+  require(p.solver == "PGS" || p.solver == "CG" || p.solver == "Newton",
+          "physics.solver must be PGS, CG or Newton");
+  require(p.cone == "pyramidal" || p.cone == "elliptic",
+          "physics.cone must be pyramidal or elliptic");
+  require(p.iterations > 0 && p.noslip_iterations >= 0, "physics iteration counts must be >= 0");
+  require(p.contact_timeconst >= 2 * p.timestep,
+          "physics.contact_timeconst_s must be at least 2 timesteps");
+  require(p.solimp_dmin > 0 && p.solimp_dmin <= p.solimp_dmax && p.solimp_dmax < 1,
+          "physics.solimp_dmin/dmax must satisfy 0 < dmin <= dmax < 1");
+  require(p.gravity > 0, "physics.gravity_m_s2 must be > 0");
+  require(c.settle.max_time > 0 && c.settle.max_attempts > 0,
+          "settle.max_time_s and settle.max_attempts must be > 0");
+  const auto& e = c.extraction;
+  require(e.pull_speed > 0, "extraction.pull_speed_m_s must be > 0");
+  require(e.ramp_time >= 0 && e.clearance >= 0 && e.settle_time >= 0,
+          "extraction times and clearance must be >= 0");
+  require(e.collapse_translation > 0 && e.collapse_rotation_deg > 0,
+          "extraction collapse thresholds must be > 0");
+  require(e.kinematic_mass_factor >= 1, "extraction.kinematic_mass_factor must be >= 1");
+  require(c.min_visible_fraction > 0 && c.min_visible_fraction < 1,
+          "labels.min_visible_fraction must be in (0, 1)");
+  require(c.scenes >= 1, "the number of scenes must be >= 1");
+  require(c.num_shards >= 1 && c.shard >= 0 && c.shard < c.num_shards,
+          "--shard must be in [0, --num-shards)");
+  require(c.num_shards <= c.scenes, "--num-shards must not exceed the number of scenes");
+  validate(c.camera, "config: camera");
+  check_pile_fits(c.objects, c.shelf, c.pile, "object set '" + c.objects.name + "'");
+}
+
+std::pair<int, int> shard_range(const GeneratorConfig& c) {
+  const long long n = c.scenes, k = c.shard, s = c.num_shards;
+  return {static_cast<int>(n * k / s), static_cast<int>(n * (k + 1) / s)};
+}
+
+}  // namespace shelfpick

@@ -1,0 +1,49 @@
+// Everything that determines a generated dataset; stored as dataset.json in its folder.
+#pragma once
+
+#include <cstdint>
+#include <string>
+
+#include "camera/camera.hpp"
+#include "camera/noise.hpp"
+#include "common/json_util.hpp"
+#include "scene/object_set.hpp"
+#include "scene/physics_settings.hpp"
+#include "scene/spawn.hpp"
+#include "sim/pile.hpp"
+#include "sim/world.hpp"
+
+namespace shelfpick {
+
+struct GeneratorConfig {
+  ObjectSet objects;
+  Shelf shelf;
+  Material material;
+  PileConfig pile;
+  PhysicsSettings physics;
+  sim::PileSettleConfig settle;
+  sim::ExtractionConfig extraction;
+  CameraConfig camera;
+  double min_visible_fraction = 0.005;  ///< of the image's pixels, for E and S candidates
+  NoiseModel noise;                     ///< extra noisy depth for inspection (off by default)
+  std::uint64_t seed = 1;
+  int scenes = 10;
+  int shard = 0, num_shards = 1;
+};
+
+/// The settings sections of a config (shelf, material, pile, physics, settle, extraction,
+/// camera, labels) as JSON; `to_json` adds objects, seed, scenes and shard.
+Json settings_to_json(const GeneratorConfig& config);
+Json to_json(const GeneratorConfig& config);
+
+/// Apply a settings file (any subset of the sections of settings_to_json) onto `config`.
+/// Unknown sections or fields and invalid values are errors naming `context`.
+void apply_settings(GeneratorConfig& config, const Json& settings, const std::string& context);
+
+/// Check every value; throws Error naming the field.
+void validate(const GeneratorConfig& config);
+
+/// Range [begin, end) of scene indices of this shard.
+std::pair<int, int> shard_range(const GeneratorConfig& config);
+
+}  // namespace shelfpick

@@ -1,0 +1,304 @@
+#include "dataset/generator.hpp"
+
+#include <chrono>
+#include <condition_variable>
+#include <exception>
+#include <fstream>
+#include <map>
+#include <mutex>
+#include <set>
+#include <thread>
+
+#include "common/atomic_file.hpp"
+#include "common/error.hpp"
+#include "common/rng.hpp"
+#include "dataset/reader.hpp"
+#include "sim/pile.hpp"
+
+namespace shelfpick {
+namespace fs = std::filesystem;
+
+std::vector<std::pair<int, std::optional<int>>> candidate_pairs(const std::vector<int>& visible) {
+  std::vector<std::pair<int, std::optional<int>>> pairs;
+  for (int e : visible) {
+    pairs.emplace_back(e, std::nullopt);
+    for (int s : visible)
+      if (s != e) pairs.emplace_back(e, s);
+  }
+  return pairs;
+}
+
+std::vector<int> visible_objects(const Observation& view, int num_objects, double min_fraction) {
+  const std::vector<int> pixels = visible_pixels(view.instance, num_objects);
+  const double need = min_fraction * view.instance.total();
+  std::vector<int> ids;
+  for (int i = 0; i < num_objects; ++i)
+    if (pixels[i] >= need) ids.push_back(i);
+  return ids;
+}
+
+SceneResult simulate_scene(const GeneratorConfig& c, int index) {
+  SceneResult out;
+  const std::uint64_t seed = derive_seed(c.seed, static_cast<std::uint64_t>(index));
+  sim::PileResult pile =
+      sim::make_pile(c.objects, c.shelf, c.material, c.pile, c.physics, c.settle, seed);
+  out.scene = pile.scene;
+  out.steps = pile.steps;
+  out.view = render(out.scene, c.camera);
+  if (c.noise.enabled()) {
+    Rng rng(derive_seed(seed, 0x6E6F697365ull));  // "noise"
+    out.noisy_depth = apply_noise(out.view.depth, c.noise, rng);
+  }
+  const int n = static_cast<int>(out.scene.objects.size());
+  SceneRecord& rec = out.record;
+  rec.scene = index;
+  rec.seed = seed;
+  rec.objects = n;
+  rec.visible = visible_objects(out.view, n, c.min_visible_fraction);
+  rec.rejected_left = pile.rejected_left;
+  rec.rejected_unsettled = pile.rejected_unsettled;
+  rec.folder = scene_folder(index);
+
+  sim::World world(out.scene, c.physics);
+  for (const auto& [e, s] : candidate_pairs(rec.visible)) {
+    sim::ExtractionResult r;
+    try {
+      r = world.extract(e, s, c.extraction);
+    } catch (const sim::UnstableSimulation&) {
+      ++rec.unstable;
+      continue;
+    }
+    SampleRecord sr;
+    sr.scene = index;
+    sr.extract = e;
+    sr.support = s;
+    sr.collapsed = r.collapsed;
+    sr.target_removed = r.target_removed;
+    sr.motions = r.motions;
+    sr.object_set = c.objects.name;
+    sr.seed = seed;
+    sr.depth = rec.folder + "/depth.png";
+    sr.instance = rec.folder + "/instance.png";
+    sr.scene_file = rec.folder + "/scene.json";
+    out.samples.push_back(std::move(sr));
+  }
+  rec.samples = static_cast<int>(out.samples.size());
+  out.steps += world.steps();
+  return out;
+}
+
+void write_scene_files(const SceneResult& r, const fs::path& folder) {
+  std::error_code ec;
+  fs::create_directories(folder, ec);
+  if (ec) throw Error(folder.string() + ": cannot create folder (" + ec.message() + ")");
+  save_scene(r.scene, folder / "scene.json");
+  write_png_atomic(folder / "depth.png", r.view.depth);
+  write_png_atomic(folder / "instance.png", r.view.instance);
+  if (!r.noisy_depth.empty()) write_png_atomic(folder / "depth_noisy.png", r.noisy_depth);
+}
+
+namespace {
+
+/// Read complete lines of a JSON Lines file (a trailing partial line is dropped).
+std::vector<std::string> complete_lines(const fs::path& path, bool* had_partial) {
+  std::vector<std::string> lines;
+  *had_partial = false;
+  if (!fs::exists(path)) return lines;
+  const std::string text = read_file(path);
+  std::size_t start = 0;
+  while (start < text.size()) {
+    const std::size_t end = text.find('\n', start);
+    if (end == std::string::npos) {
+      *had_partial = true;
+      break;
+    }
+    lines.push_back(text.substr(start, end - start));
+    start = end + 1;
+  }
+  return lines;
+}
+
+std::string join_lines(const std::vector<std::string>& lines) {
+  std::string s;
+  for (const auto& l : lines) s += l + "\n";
+  return s;
+}
+
+/// Name the first top-level section in which two configs differ.
+std::string first_difference(const Json& a, const Json& b) {
+  for (const auto& item : a.items())
+    if (!b.contains(item.key()) || b.at(item.key()) != item.value()) return item.key();
+  for (const auto& item : b.items())
+    if (!a.contains(item.key())) return item.key();
+  return "?";
+}
+
+class Appender {
+ public:
+  explicit Appender(const fs::path& path) : path_(path), out_(path, std::ios::app | std::ios::binary) {
+    if (!out_) throw Error(path.string() + ": cannot open for appending");
+  }
+  void append(const std::string& text) {
+    out_ << text;
+    out_.flush();
+    if (!out_) throw Error(path_.string() + ": write failed (disk full?)");
+  }
+
+ private:
+  fs::path path_;
+  std::ofstream out_;
+};
+
+}  // namespace
+
+GenerateSummary generate_dataset(const GeneratorConfig& c, const fs::path& folder,
+                                 const GenerateOptions& opt) {
+  validate(c);
+  const auto t0 = std::chrono::steady_clock::now();
+  const Json config_json = to_json(c);
+  const fs::path config_path = folder / "dataset.json";
+  const fs::path manifest_path = folder / "manifest.jsonl";
+  const fs::path scenes_path = folder / "scenes.jsonl";
+
+  std::error_code ec;
+  if (fs::exists(folder) && !fs::is_directory(folder))
+    throw Error(folder.string() + ": exists and is not a folder");
+  if (fs::exists(config_path)) {
+    const Json existing = read_json_file(config_path);
+    if (existing != config_json)
+      throw Error(folder.string() + ": holds a dataset made with a different config (section '" +
+                  first_difference(existing, config_json) +
+                  "' differs); use another --out folder or the same settings");
+  } else {
+    if (fs::exists(folder) && !fs::is_empty(folder))
+      throw Error(folder.string() +
+                  ": folder is not empty and holds no dataset.json; refusing to write into it");
+    fs::create_directories(folder, ec);
+    if (ec) throw Error(folder.string() + ": cannot create output folder (" + ec.message() + ")");
+    write_file_atomic(config_path, config_json.dump(2) + "\n");
+  }
+
+  // Resume: the scenes in scenes.jsonl are complete; drop anything after them.
+  bool partial_scenes = false, partial_manifest = false;
+  std::vector<std::string> scene_lines = complete_lines(scenes_path, &partial_scenes);
+  std::set<int> done;
+  GenerateSummary sum;
+  for (std::size_t i = 0; i < scene_lines.size(); ++i) {
+    const SceneRecord r = scene_record_from_json(
+        parse_json(scene_lines[i], scenes_path.string() + ":" + std::to_string(i + 1)),
+        scenes_path.string());
+    done.insert(r.scene);
+    sum.rejected_left += r.rejected_left;
+    sum.rejected_unsettled += r.rejected_unsettled;
+    sum.unstable += r.unstable;
+  }
+  std::vector<std::string> kept;
+  const std::vector<std::string> manifest_lines = complete_lines(manifest_path, &partial_manifest);
+  for (std::size_t i = 0; i < manifest_lines.size(); ++i) {
+    const SampleRecord r = sample_from_json(
+        parse_json(manifest_lines[i], manifest_path.string() + ":" + std::to_string(i + 1)),
+        manifest_path.string());
+    if (!done.count(r.scene)) continue;
+    kept.push_back(manifest_lines[i]);
+    sum.collapse_free += r.collapse_free();
+  }
+  if (partial_manifest || kept.size() != manifest_lines.size() || !fs::exists(manifest_path))
+    write_file_atomic(manifest_path, join_lines(kept));
+  if (partial_scenes || !fs::exists(scenes_path)) write_file_atomic(scenes_path, join_lines(scene_lines));
+  sum.samples = static_cast<long long>(kept.size());
+
+  const auto [begin, end] = shard_range(c);
+  std::vector<int> todo;
+  for (int i = begin; i < end; ++i)
+    if (!done.count(i)) todo.push_back(i);
+  if (opt.max_new_scenes >= 0 && static_cast<int>(todo.size()) > opt.max_new_scenes)
+    todo.resize(opt.max_new_scenes);
+  sum.scenes_total = end - begin;
+  sum.scenes_before = static_cast<int>(done.size());
+  sum.folder = folder;
+
+  Appender manifest(manifest_path), scenes(scenes_path);
+  int workers = opt.workers > 0 ? opt.workers : static_cast<int>(std::thread::hardware_concurrency());
+  workers = std::max(1, std::min<int>(workers, static_cast<int>(todo.size())));
+
+  std::mutex mu;
+  std::condition_variable cv;
+  std::map<std::size_t, SceneResult> ready;  // by position in todo
+  std::size_t next_claim = 0;
+  int running = workers;
+  std::exception_ptr failure;
+  bool abort = false;
+  auto stopping = [&] { return abort || (opt.stop && opt.stop->load()); };
+
+  auto work = [&] {
+    for (;;) {
+      std::size_t k;
+      {
+        std::lock_guard<std::mutex> lock(mu);
+        if (stopping() || next_claim >= todo.size()) break;
+        k = next_claim++;
+      }
+      try {
+        SceneResult r = simulate_scene(c, todo[k]);
+        write_scene_files(r, folder / r.record.folder);
+        r.view = {};
+        r.noisy_depth = cv::Mat();
+        std::lock_guard<std::mutex> lock(mu);
+        ready.emplace(k, std::move(r));
+      } catch (...) {
+        std::lock_guard<std::mutex> lock(mu);
+        if (!failure) failure = std::current_exception();
+        abort = true;
+      }
+      cv.notify_all();
+    }
+    std::lock_guard<std::mutex> lock(mu);
+    --running;
+    cv.notify_all();
+  };
+  std::vector<std::thread> pool;
+  for (int i = 0; i < workers && !todo.empty(); ++i) pool.emplace_back(work);
+
+  // Commit scenes strictly in order, so the manifest does not depend on the worker count.
+  std::size_t next_commit = 0;
+  for (;;) {
+    SceneResult r;
+    {
+      std::unique_lock<std::mutex> lock(mu);
+      cv.wait(lock, [&] { return ready.count(next_commit) || running == 0 || abort; });
+      if (abort || !ready.count(next_commit)) break;
+      r = std::move(ready.at(next_commit));
+      ready.erase(next_commit);
+    }
+    std::string lines;
+    for (const auto& s : r.samples) {
+      lines += to_json(s).dump() + "\n";
+      sum.collapse_free += s.collapse_free();
+    }
+    manifest.append(lines);
+    scenes.append(to_json(r.record).dump() + "\n");
+    sum.samples += r.record.samples;
+    sum.samples_new += r.record.samples;
+    sum.rejected_left += r.record.rejected_left;
+    sum.rejected_unsettled += r.record.rejected_unsettled;
+    sum.unstable += r.record.unstable;
+    ++sum.scenes_new;
+    ++next_commit;
+    if (opt.progress) {
+      GenerateProgress p;
+      p.done = sum.scenes_before + sum.scenes_new;
+      p.total = sum.scenes_total;
+      p.samples = static_cast<int>(sum.samples_new);
+      p.elapsed_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      opt.progress(p);
+    }
+  }
+  for (auto& t : pool) t.join();
+  if (failure) std::rethrow_exception(failure);
+  sum.scenes = sum.scenes_before + sum.scenes_new;
+  sum.complete = sum.scenes == sum.scenes_total;
+  sum.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return sum;
+}
+
+}  // namespace shelfpick

@@ -1,0 +1,30 @@
+// Masks and the 4-class label image of a sample, and coloured previews.
+#pragma once
+
+#include <opencv2/core.hpp>
+#include <optional>
+#include <vector>
+
+namespace shelfpick {
+
+/// Label classes (the paper's ground truth).
+enum LabelClass : std::uint8_t { kBackground = 0, kExtract = 1, kSupport = 2, kCollapse = 3 };
+
+/// Binary mask (0/255, CV_8UC1) of the pixels that see object `id`.
+cv::Mat object_mask(const cv::Mat& instance, std::optional<int> id);
+
+/// Label image (CV_8UC1 of class ids) in the pixel space of the view before the extraction:
+/// E = target's pixels, S = support's pixels, C = pixels of every collapsed object, B = rest.
+cv::Mat make_label(const cv::Mat& instance, int extract, std::optional<int> support,
+                   const std::vector<int>& collapsed);
+
+/// Depth (16-bit mm) as an 8-bit grey image, near = bright, no return = black.
+cv::Mat depth_to_grey(const cv::Mat& depth_mm);
+
+/// The paper's colours over the depth: E green, S blue, C red (BGR image).
+cv::Mat label_preview(const cv::Mat& depth_mm, const cv::Mat& label);
+
+/// Instance map as a colour image (each object its own colour, shelf grey).
+cv::Mat instance_preview(const cv::Mat& instance);
+
+}  // namespace shelfpick

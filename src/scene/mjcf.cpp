@@ -1,0 +1,81 @@
+#include "scene/mjcf.hpp"
+
+#include <cmath>
+#include <cstdio>
+#include <sstream>
+
+namespace shelfpick {
+
+double dampratio_for_restitution(double restitution) {
+  if (restitution <= 0) return 1.0;
+  const double l = std::log(restitution);
+  return -l / std::sqrt(M_PI * M_PI + l * l);
+}
+
+std::string object_name(int id) { return "obj" + std::to_string(id); }
+
+namespace {
+
+/// Exact decimal form of a double (17 significant digits round-trip).
+std::string num(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.17g", v);
+  return buf;
+}
+std::string vec(double a, double b, double c) { return num(a) + " " + num(b) + " " + num(c); }
+
+const char* kColours[] = {"0.90 0.60 0.20 1", "0.30 0.60 0.90 1", "0.60 0.80 0.30 1",
+                          "0.85 0.40 0.60 1", "0.95 0.85 0.30 1", "0.50 0.45 0.85 1",
+                          "0.30 0.80 0.75 1", "0.80 0.30 0.30 1"};
+
+}  // namespace
+
+std::string to_mjcf(const Scene& scene, const PhysicsSettings& p) {
+  const Shelf& s = scene.shelf;
+  const Material& m = scene.material;
+  const double dampratio =
+      p.contact_dampratio > 0 ? p.contact_dampratio : dampratio_for_restitution(m.restitution);
+  std::ostringstream x;
+  x << "<mujoco model=\"shelfpick\">\n"
+    << "  <!-- shelf frame: origin front-centre of the floor, x across, y into the shelf, z up -->\n"
+    << "  <compiler angle=\"radian\" autolimits=\"true\"/>\n"
+    << "  <option timestep=\"" << num(p.timestep) << "\" gravity=\"0 0 " << num(-p.gravity)
+    << "\" solver=\"" << p.solver << "\" cone=\"" << p.cone << "\" iterations=\"" << p.iterations
+    << "\" tolerance=\"" << num(p.tolerance) << "\" noslip_iterations=\"" << p.noslip_iterations
+    << "\"/>\n"
+    << "  <visual><global offwidth=\"1024\" offheight=\"1024\"/></visual>\n"
+    << "  <default>\n"
+    << "    <geom type=\"box\" condim=\"3\" friction=\"" << num(m.static_friction)
+    << " 0.005 0.0001\" solref=\"" << num(p.contact_timeconst) << " " << num(dampratio)
+    << "\" solimp=\"" << vec(p.solimp_dmin, p.solimp_dmax, p.solimp_width) << "\"/>\n"
+    << "  </default>\n"
+    << "  <worldbody>\n"
+    << "    <light pos=\"0 -1 1\" dir=\"0 1 -1\" directional=\"true\"/>\n"
+    << "    <camera name=\"front\" pos=\"0 -0.6 0.2\" xyaxes=\"1 0 0 0 0 1\"/>\n";
+  const std::string shelf_attr = " contype=\"" + std::to_string(kShelfBits) +
+                                 "\" conaffinity=\"" + std::to_string(kShelfBits) +
+                                 "\" rgba=\"0.75 0.7 0.6 1\"";
+  for (const ShelfPanel& panel : shelf_panels(s))
+    x << "    <geom name=\"" << panel.name << "\" pos=\""
+      << vec(panel.centre.x, panel.centre.y, panel.centre.z) << "\" size=\""
+      << vec(panel.half_size.x, panel.half_size.y, panel.half_size.z) << "\"" << shelf_attr
+      << "/>\n";
+  for (std::size_t i = 0; i < scene.objects.size(); ++i) {
+    const auto& o = scene.objects[i];
+    const auto& q = o.pose.orientation;
+    const std::string name = object_name(static_cast<int>(i));
+    x << "    <body name=\"" << name << "\" pos=\""
+      << vec(o.pose.position.x, o.pose.position.y, o.pose.position.z) << "\" quat=\""
+      << num(q.w) << " " << vec(q.x, q.y, q.z) << "\">\n"
+      << "      <freejoint name=\"" << name << "\"/>\n"
+      << "      <geom name=\"" << name << "\" size=\""
+      << vec(o.size.x / 2, o.size.y / 2, o.size.z / 2) << "\" density=\"" << num(m.density)
+      << "\" contype=\"" << kObjectBits << "\" conaffinity=\"" << kObjectBits << "\" rgba=\""
+      << kColours[i % (sizeof kColours / sizeof *kColours)] << "\"/>\n"
+      << "    </body>\n";
+  }
+  x << "  </worldbody>\n</mujoco>\n";
+  return x.str();
+}
+
+}  // namespace shelfpick

@@ -1,0 +1,122 @@
+#include "scene/scene.hpp"
+
+#include "common/atomic_file.hpp"
+#include "common/error.hpp"
+
+namespace shelfpick {
+
+namespace {
+
+Json vec_json(const Vec3& v) { return {v.x, v.y, v.z}; }
+
+Vec3 vec_from(const Json& j, const std::string& what) {
+  if (!j.is_array() || j.size() != 3 || !j[0].is_number() || !j[1].is_number() ||
+      !j[2].is_number())
+    throw Error(what + " must be an array of 3 numbers");
+  return {j[0].get<double>(), j[1].get<double>(), j[2].get<double>()};
+}
+
+}  // namespace
+
+Json to_json(const Scene& scene) {
+  Json objects = Json::array();
+  for (std::size_t i = 0; i < scene.objects.size(); ++i) {
+    const auto& o = scene.objects[i];
+    const Quat& q = o.pose.orientation;
+    objects.push_back({{"id", i},
+                       {"type", o.type},
+                       {"size_m", vec_json(o.size)},
+                       {"position_m", vec_json(o.pose.position)},
+                       {"quaternion_wxyz", {q.w, q.x, q.y, q.z}}});
+  }
+  const auto& s = scene.shelf;
+  const auto& m = scene.material;
+  return {{"format", "shelfpick-scene"},
+          {"version", 1},
+          {"shelf", {{"width_m", s.width}, {"depth_m", s.depth}, {"height_m", s.height},
+                     {"wall_m", s.wall}}},
+          {"material", {{"static_friction", m.static_friction},
+                        {"dynamic_friction", m.dynamic_friction},
+                        {"restitution", m.restitution},
+                        {"density_kg_m3", m.density}}},
+          {"object_set", scene.object_set},
+          {"seed", scene.seed},
+          {"objects", objects}};
+}
+
+Scene scene_from_json(const Json& j, const std::string& context) {
+  JsonReader r(j, context);
+  if (r.string("format") != "shelfpick-scene")
+    throw Error(context + ": not a shelfpick scene file ('format' is not \"shelfpick-scene\")");
+  if (r.integer("version") != 1) throw Error(r.where("version") + " must be 1");
+  Scene scene;
+  JsonReader s = r.child("shelf");
+  scene.shelf.width = s.positive("width_m", scene.shelf.width);
+  scene.shelf.depth = s.positive("depth_m", scene.shelf.depth);
+  scene.shelf.height = s.positive("height_m", scene.shelf.height);
+  scene.shelf.wall = s.positive("wall_m", scene.shelf.wall);
+  s.finish();
+  JsonReader m = r.child("material");
+  scene.material.static_friction = m.positive("static_friction", scene.material.static_friction);
+  scene.material.dynamic_friction =
+      m.positive("dynamic_friction", scene.material.dynamic_friction);
+  scene.material.restitution = m.positive("restitution", scene.material.restitution, true);
+  scene.material.density = m.positive("density_kg_m3", scene.material.density);
+  m.finish();
+  if (scene.material.restitution >= 1) throw Error(m.where("restitution") + " must be < 1");
+  scene.object_set = r.string("object_set", "");
+  if (r.has("seed")) scene.seed = r.unsigned_integer("seed");
+  const Json& objects = r.array("objects");
+  for (std::size_t i = 0; i < objects.size(); ++i) {
+    const std::string ctx = context + ": objects[" + std::to_string(i) + "]";
+    JsonReader o(objects[i], ctx);
+    if (o.has("id") && o.integer("id") != static_cast<long long>(i))
+      throw Error(ctx + ": 'id' must equal its index " + std::to_string(i));
+    SceneObject obj;
+    obj.type = o.string("type", "");
+    obj.size = vec_from(o.array("size_m"), ctx + ": 'size_m'");
+    if (!(obj.size.x > 0 && obj.size.y > 0 && obj.size.z > 0))
+      throw Error(ctx + ": 'size_m' must be > 0 in every dimension");
+    obj.pose.position = vec_from(o.array("position_m"), ctx + ": 'position_m'");
+    const Json& q = o.array("quaternion_wxyz");
+    if (q.size() != 4 || !q[0].is_number() || !q[1].is_number() || !q[2].is_number() ||
+        !q[3].is_number())
+      throw Error(ctx + ": 'quaternion_wxyz' must be an array of 4 numbers");
+    obj.pose.orientation = {q[0].get<double>(), q[1].get<double>(), q[2].get<double>(),
+                            q[3].get<double>()};
+    const Quat& qq = obj.pose.orientation;
+    const double n2 = qq.w * qq.w + qq.x * qq.x + qq.y * qq.y + qq.z * qq.z;
+    if (!(n2 > 0.98 && n2 < 1.02)) throw Error(ctx + ": 'quaternion_wxyz' must be a unit quaternion");
+    o.finish();
+    scene.objects.push_back(obj);
+  }
+  r.finish();
+  return scene;
+}
+
+Scene load_scene(const std::filesystem::path& path) {
+  return scene_from_json(read_json_file(path), path.string());
+}
+
+void save_scene(const Scene& scene, const std::filesystem::path& path) {
+  write_file_atomic(path, to_json(scene).dump(2) + "\n");
+}
+
+void check_object_id(const Scene& scene, long long id, const std::string& context) {
+  if (id < 0 || id >= static_cast<long long>(scene.objects.size()))
+    throw Error(context + ": object id " + std::to_string(id) + " is out of range (the scene has " +
+                std::to_string(scene.objects.size()) + " objects, ids 0.." +
+                std::to_string(static_cast<long long>(scene.objects.size()) - 1) + ")");
+}
+
+std::vector<Vec3> box_corners(const SceneObject& object) {
+  std::vector<Vec3> corners;
+  for (int i = 0; i < 8; ++i) {
+    const Vec3 local{(i & 1 ? 0.5 : -0.5) * object.size.x, (i & 2 ? 0.5 : -0.5) * object.size.y,
+                     (i & 4 ? 0.5 : -0.5) * object.size.z};
+    corners.push_back(object.pose.position + object.pose.orientation.rotate(local));
+  }
+  return corners;
+}
+
+}  // namespace shelfpick

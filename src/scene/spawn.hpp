@@ -1,0 +1,38 @@
+// Random initial placement of a pile (before the physics settles it).
+#pragma once
+
+#include "common/rng.hpp"
+#include "scene/object_set.hpp"
+#include "scene/scene.hpp"
+
+namespace shelfpick {
+
+struct PileConfig {
+  int num_objects = 6;
+  double yaw_range_deg = 180;   ///< yaw drawn uniformly in [-range, range]
+  double tilt_range_deg = 5;    ///< roll and pitch drawn uniformly in [-range, range]
+  double wall_margin = 0.005;   ///< min. gap between a spawned box and the walls, m
+  /// Vertical gap between consecutive spawned boxes (and below the first), m. The drop
+  /// interval is the set's largest vertical extent (at the worst tilt) plus this gap.
+  double drop_gap = 0.010;
+  /// Largest fraction of a box's footprint that may lie over the footprints of the boxes
+  /// spawned before it (1 = positions fully uniform). Positions are redrawn up to
+  /// `placement_tries` times; the least-overlapping draw is kept when none meets the limit.
+  double max_overlap = 1.0;
+  int placement_tries = 30;
+};
+
+/// Check that the object set and pile config can be spawned in this shelf (every box fits,
+/// N boxes fit one above another). Throws Error naming `context` otherwise.
+void check_pile_fits(const ObjectSet& set, const Shelf& shelf, const PileConfig& config,
+                     const std::string& context);
+
+/// Height between consecutive spawned boxes (even intervals), m.
+double drop_interval(const ObjectSet& set, const PileConfig& config);
+
+/// Boxes drawn from the set, one above another at even height intervals (drop_interval),
+/// with random x, y inside the shelf and random orientation.
+Scene spawn_pile(const ObjectSet& set, const Shelf& shelf, const Material& material,
+                 const PileConfig& config, Rng& rng);
+
+}  // namespace shelfpick

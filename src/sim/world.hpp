@@ -1,0 +1,105 @@
+// A scene loaded into MuJoCo: settling, stepping and the extraction of one object.
+#pragma once
+
+#include <optional>
+#include <stdexcept>
+#include <vector>
+
+#include "scene/physics_settings.hpp"
+#include "scene/scene.hpp"
+#include "sim/model.hpp"
+
+namespace shelfpick::sim {
+
+/// The physics blew up (MuJoCo's bad-acceleration warning); the state is no longer valid.
+class UnstableSimulation : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+/// When objects count as "at rest".
+struct RestCriteria {
+  double linear_speed = 0.005;   ///< m/s
+  double angular_speed = 0.05;   ///< rad/s
+  double hold_time = 0.2;        ///< s the speeds must stay below the thresholds
+};
+
+struct SettleReport {
+  bool at_rest = false;     ///< every object in the shelf came to rest within the limit
+  bool left_shelf = false;  ///< some object's centre left the shelf interior
+  double time = 0;          ///< simulated s
+};
+
+struct ExtractionConfig {
+  double pull_speed = 0.2;       ///< m/s, target's speed toward the camera (-y)
+  double ramp_time = 0.05;       ///< s to accelerate to pull_speed (constant acceleration)
+  double clearance = 0.01;       ///< m the target's rearmost point ends in front of the shelf
+  double settle_time = 1.0;      ///< max s the others may settle after the target has left
+  RestCriteria rest{0.002, 0.02, 0.2};  ///< settling ends early once everything is at rest
+  double collapse_translation = 0.010;  ///< m
+  double collapse_rotation_deg = 10;    ///< degrees
+  double kinematic_mass_factor = 1e4;   ///< E and S get this much mass during the pull
+};
+
+/// Motion of one object between the pose before the extraction and after settling.
+struct ObjectMotion {
+  int id = -1;
+  double translation = 0;  ///< m
+  double rotation = 0;     ///< rad
+  bool left_shelf = false;
+  bool collapsed = false;
+};
+
+struct ExtractionResult {
+  int target = -1;
+  std::optional<int> support;
+  bool target_removed = false;       ///< target ended entirely in front of the shelf
+  std::vector<ObjectMotion> motions; ///< every object except the target, by id
+  std::vector<int> collapsed;        ///< ids of collapsed objects (sorted)
+  Pose target_final;                 ///< target's pose at the end of the pull
+  Pose support_final;                ///< support's pose at the end (if any)
+  double sim_time = 0;               ///< simulated s
+  bool collapse_free() const { return collapsed.empty(); }
+};
+
+class World {
+ public:
+  World(const Scene& scene, const PhysicsSettings& physics);
+
+  const Scene& scene() const { return scene_; }
+  /// The scene with the objects at their current poses.
+  Scene snapshot() const;
+  Pose pose(int id) const;
+  double time() const;
+  /// Total MuJoCo steps taken by this world (for benchmarks).
+  long long steps() const { return steps_; }
+
+  /// Restart from the scene's poses with zero velocity.
+  void reset();
+  void step(int n = 1);
+  /// Simulate until every object is at rest or `max_time` (s) has passed.
+  SettleReport settle(const RestCriteria& rest, double max_time);
+
+  /// Extract `target` (pulled horizontally out of the front as if by a suction cup) while
+  /// `support` is held still, then let the others settle; starts from the scene's poses.
+  ExtractionResult extract(int target, std::optional<int> support, const ExtractionConfig& config);
+
+ private:
+  struct Body {
+    int body = -1, geom = -1, qpos = -1, dof = -1;
+  };
+  bool inside_shelf(int id) const;
+  double linear_speed(int id) const;
+  double angular_speed(int id) const;
+  void hold(int id, const Pose& pose, const Vec3& velocity);
+  void set_kinematic(int id, bool on, double mass_factor);
+
+  Scene scene_;
+  ModelPtr model_;
+  DataPtr data_;
+  std::vector<Body> bodies_;
+  std::vector<double> mass0_, inertia0_;
+  long long steps_ = 0;
+};
+
+}  // namespace shelfpick::sim
