@@ -75,6 +75,7 @@ if(SHELFPICK_BUILD_TESTS)
     tests/test_camera.cpp
     tests/test_dataset.cpp
     tests/test_bad_input.cpp
+    tests/test_util.cpp
   )
   target_link_libraries(shelfpick_tests PRIVATE shelfpick_core GTest::gtest_main)
   target_compile_definitions(shelfpick_tests PRIVATE

@@ -1,1 +1,160 @@
 #include <gtest/gtest.h>
+
+#include <fstream>
+
+#include "common/atomic_file.hpp"
+#include "common/error.hpp"
+#include "dataset/export.hpp"
+#include "dataset/generator.hpp"
+#include "dataset/labels.hpp"
+#include "dataset/merge.hpp"
+#include "dataset/reader.hpp"
+#include "test_util.hpp"
+
+namespace shelfpick {
+namespace {
+namespace fs = std::filesystem;
+
+/// A small, quick config: 3 boxes per pile, 96 x 96 images.
+GeneratorConfig small_config(int scenes) {
+  GeneratorConfig c;
+  c.objects = load_object_set(fs::path(SHELFPICK_SOURCE_DIR) / "configs/objects/various.json");
+  c.pile.num_objects = 3;
+  c.camera = camera_from_json({{"width", 96}, {"height", 96}}, "camera");
+  c.scenes = scenes;
+  c.seed = 42;
+  return c;
+}
+
+GenerateOptions workers(int n) {
+  GenerateOptions o;
+  o.workers = n;
+  return o;
+}
+
+TEST(Dataset, SameSeedGivesIdenticalFilesWithOneAndTwoWorkers) {
+  const auto a = test::fresh_dir("det1"), b = test::fresh_dir("det2");
+  const GeneratorConfig c = small_config(4);
+  const GenerateSummary sa = generate_dataset(c, a, workers(1));
+  const GenerateSummary sb = generate_dataset(c, b, workers(2));
+  EXPECT_TRUE(sa.complete && sb.complete);
+  EXPECT_GT(sa.samples, 4);
+  EXPECT_EQ(sa.samples, sb.samples);
+  EXPECT_EQ(test::tree_digest(a), test::tree_digest(b));
+}
+
+TEST(Dataset, ResumeAfterAStopEqualsAnUninterruptedRun) {
+  const GeneratorConfig c = small_config(4);
+  const auto full = test::fresh_dir("resume_full"), part = test::fresh_dir("resume_part");
+  generate_dataset(c, full, workers(2));
+
+  GenerateOptions first = workers(2);
+  first.max_new_scenes = 2;
+  const GenerateSummary s1 = generate_dataset(c, part, first);
+  EXPECT_FALSE(s1.complete);
+  EXPECT_EQ(s1.scenes, 2);
+  // Simulate a kill in the middle of the next scene: a partial manifest line and a half-made
+  // scene folder that never reached scenes.jsonl.
+  {
+    std::ofstream m(part / "manifest.jsonl", std::ios::app);
+    m << "{\"scene\":2,\"extract\":0,\"supp";
+  }
+  fs::create_directories(part / "scenes/000002");
+  write_file_atomic(part / "scenes/000002/depth.png", "garbage");
+  const GenerateSummary s2 = generate_dataset(c, part, workers(1));
+  EXPECT_TRUE(s2.complete);
+  EXPECT_EQ(s2.scenes_before, 2);
+  EXPECT_EQ(test::tree_digest(full), test::tree_digest(part));
+}
+
+TEST(Dataset, ShardsMergeIntoTheUnshardedDataset) {
+  const GeneratorConfig c = small_config(3);
+  const auto whole = test::fresh_dir("shard_whole");
+  generate_dataset(c, whole, workers(2));
+  std::vector<fs::path> shards;
+  for (int k = 0; k < 2; ++k) {
+    GeneratorConfig ck = c;
+    ck.shard = k;
+    ck.num_shards = 2;
+    shards.push_back(test::fresh_dir("shard_" + std::to_string(k)));
+    generate_dataset(ck, shards.back(), workers(1));
+  }
+  const auto merged = test::fresh_dir("shard_merged");
+  EXPECT_THROW(merge_datasets({shards[0]}, merged), Error);  // one shard missing
+  merge_datasets(shards, merged);
+  EXPECT_EQ(test::tree_digest(whole), test::tree_digest(merged));
+}
+
+TEST(Dataset, LabelsPartitionTheImageAndMatchTheMasks) {
+  const auto dir = test::fresh_dir("labels");
+  generate_dataset(small_config(2), dir, workers(2));
+  const Dataset data(dir);
+  ASSERT_GT(data.size(), 0u);
+  int with_support = 0, with_collapse = 0;
+  for (std::size_t i = 0; i < data.size(); ++i) {
+    const Sample s = data.sample(i);
+    ASSERT_EQ(s.label.size(), s.depth.size());
+    ASSERT_EQ(s.label.type(), CV_8UC1);
+    const cv::Mat instance = read_png(dir / s.record.instance);
+    int counts[4] = {0, 0, 0, 0};
+    for (int v = 0; v < s.label.rows; ++v)
+      for (int u = 0; u < s.label.cols; ++u) {
+        const int l = s.label.at<std::uint8_t>(v, u);
+        ASSERT_LE(l, 3);
+        ++counts[l];
+        EXPECT_EQ(l == kExtract, s.extract_mask.at<std::uint8_t>(v, u) == 255);
+        EXPECT_EQ(l == kSupport, s.support_mask.at<std::uint8_t>(v, u) == 255);
+        // C is exactly the pixels of collapsed objects (that are neither E nor S).
+        const int id = instance.at<std::uint8_t>(v, u) - 1;
+        const bool in_c = std::count(s.record.collapsed.begin(), s.record.collapsed.end(), id) > 0;
+        if (l != kExtract && l != kSupport) {
+          EXPECT_EQ(l == kCollapse, in_c);
+        }
+      }
+    EXPECT_EQ(counts[0] + counts[1] + counts[2] + counts[3], int(s.label.total()));
+    EXPECT_GT(counts[kExtract], 0);  // E is a visible object
+    with_support += s.record.support.has_value();
+    with_collapse += counts[kCollapse] > 0;
+    EXPECT_EQ(s.record.support.has_value(), counts[kSupport] > 0);
+  }
+  EXPECT_GT(with_support, 0);
+  EXPECT_GT(with_collapse, 0);
+}
+
+TEST(Dataset, EverySceneHasEachVisibleCandidateOnce) {
+  const auto dir = test::fresh_dir("candidates");
+  generate_dataset(small_config(2), dir, workers(2));
+  const Dataset data(dir);
+  std::size_t total = 0;
+  for (const SceneRecord& s : data.scenes()) {
+    const std::size_t k = s.visible.size();
+    EXPECT_EQ(static_cast<std::size_t>(s.samples + s.unstable), k * k);  // k E's x (k-1 S + none)
+    total += s.samples;
+  }
+  EXPECT_EQ(total, data.size());
+}
+
+TEST(Dataset, ExportWritesEveryFile) {
+  const auto dir = test::fresh_dir("export_src"), out = test::fresh_dir("export_out");
+  generate_dataset(small_config(1), dir, workers(1));
+  const Dataset data(dir);
+  const std::size_t n = export_samples(data, out, 0, 3);
+  EXPECT_EQ(n, std::min<std::size_t>(3, data.size()));
+  for (const char* part : {"depth", "extract", "support", "label", "preview"})
+    EXPECT_TRUE(fs::exists(out / ("sample_000000_" + std::string(part) + ".png"))) << part;
+  EXPECT_EQ(read_png(out / "sample_000000_depth.png").type(), CV_16UC1);
+  EXPECT_EQ(read_png(out / "sample_000000_preview.png").type(), CV_8UC3);
+}
+
+TEST(Dataset, CandidatePairsCountsAndOrder) {
+  const auto p = candidate_pairs({2, 5, 7});
+  ASSERT_EQ(p.size(), 9u);
+  EXPECT_EQ(p[0].first, 2);
+  EXPECT_FALSE(p[0].second.has_value());
+  EXPECT_EQ(*p[1].second, 5);
+  EXPECT_TRUE(candidate_pairs({}).empty());
+  EXPECT_EQ(candidate_pairs({4}).size(), 1u);
+}
+
+}  // namespace
+}  // namespace shelfpick

@@ -1,0 +1,42 @@
+#include "test_util.hpp"
+
+#include <sys/wait.h>
+
+#include <algorithm>
+#include <cstdio>
+#include <vector>
+
+#include "common/atomic_file.hpp"
+
+namespace shelfpick::test {
+namespace fs = std::filesystem;
+
+fs::path fresh_dir(const std::string& name) {
+  const fs::path p = fs::temp_directory_path() / ("shelfpick_test_" + name);
+  fs::remove_all(p);
+  return p;
+}
+
+std::string tree_digest(const fs::path& root) {
+  std::vector<fs::path> files;
+  for (const auto& e : fs::recursive_directory_iterator(root))
+    if (e.is_regular_file()) files.push_back(fs::relative(e.path(), root));
+  std::sort(files.begin(), files.end());
+  std::string out;
+  for (const auto& f : files) out += f.string() + "\n" + read_file(root / f) + "\n";
+  return out;
+}
+
+int run_cli(const std::string& args, std::string* output) {
+  const std::string cmd = std::string(SHELFPICK_BINARY) + " " + args + " 2>&1";
+  FILE* p = popen(cmd.c_str(), "r");
+  if (!p) return -1;
+  char buf[4096];
+  output->clear();
+  std::size_t n;
+  while ((n = fread(buf, 1, sizeof buf, p)) > 0) output->append(buf, n);
+  const int status = pclose(p);
+  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+}
+
+}  // namespace shelfpick::test

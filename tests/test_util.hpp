@@ -1,0 +1,18 @@
+// Helpers shared by the dataset and CLI tests.
+#pragma once
+
+#include <filesystem>
+#include <string>
+
+namespace shelfpick::test {
+
+/// A fresh, empty temporary folder (removed first if it exists).
+std::filesystem::path fresh_dir(const std::string& name);
+
+/// Every regular file under `root`, relative path -> contents.
+std::string tree_digest(const std::filesystem::path& root);
+
+/// Run the shelfpick CLI with `args`; returns the exit code and puts stdout+stderr in `output`.
+int run_cli(const std::string& args, std::string* output);
+
+}  // namespace shelfpick::test
