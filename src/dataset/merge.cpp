@@ -64,9 +64,10 @@ long long merge_datasets(const std::vector<fs::path>& shards, const fs::path& ou
       if (ec) throw Error((out / s.folder).string() + ": cannot create folder");
       for (const auto& entry : fs::directory_iterator(d->folder() / s.folder))
         link_or_copy(entry.path(), out / s.folder / entry.path().filename());
-      scenes += to_json(s).dump() + "\n";
     }
-    for (const SampleRecord& r : d->records()) manifest += to_json(r).dump() + "\n";
+    // The lines are copied as they are (re-serialising could change the last digit of a number).
+    scenes += read_file(d->folder() / "scenes.jsonl");
+    manifest += read_file(d->folder() / "manifest.jsonl");
     samples += static_cast<long long>(d->size());
   }
   Json config = common;

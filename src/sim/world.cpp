@@ -28,7 +28,10 @@ World::World(const Scene& scene, const PhysicsSettings& physics)
 }
 
 void World::reset() {
+  // mj_resetData clears applied forces; keep those of kinematic bodies (gravity compensation).
+  std::vector<double> applied(data_->xfrc_applied, data_->xfrc_applied + 6 * model_->nbody);
   mj_resetData(model_.get(), data_.get());
+  std::copy(applied.begin(), applied.end(), data_->xfrc_applied);
   mj_forward(model_.get(), data_.get());
 }
 
@@ -115,6 +118,10 @@ void World::set_kinematic(int id, bool on, double mass_factor) {
   m->body_mass[b.body] = mass0_[b.body] * f;
   for (int k = 0; k < 3; ++k) m->body_inertia[3 * b.body + k] = inertia0_[3 * b.body + k] * f;
   m->geom_contype[b.geom] = m->geom_conaffinity[b.geom] = on ? kKinematicBits : kObjectBits;
+  // Cancel gravity on a kinematic body: its (large) weight must not press on what is below.
+  double* force = data_->xfrc_applied + 6 * b.body;
+  for (int k = 0; k < 6; ++k) force[k] = 0;
+  if (on) force[2] = m->body_mass[b.body] * -m->opt.gravity[2];
 }
 
 ExtractionResult World::extract(int target, std::optional<int> support,
