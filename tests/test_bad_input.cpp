@@ -1,1 +1,155 @@
+// Every bad input gets a clear one-line message naming it, a non-zero exit, no damage.
 #include <gtest/gtest.h>
+
+#include <fstream>
+
+#include "common/atomic_file.hpp"
+#include "test_util.hpp"
+
+namespace shelfpick {
+namespace {
+namespace fs = std::filesystem;
+
+const std::string kVarious = std::string(SHELFPICK_SOURCE_DIR) + "/configs/objects/various.json";
+
+struct Result {
+  int code;
+  std::string out;
+};
+Result cli(const std::string& args) {
+  Result r;
+  r.code = test::run_cli(args, &r.out);
+  return r;
+}
+
+fs::path write(const fs::path& dir, const std::string& name, const std::string& text) {
+  fs::create_directories(dir);
+  write_file_atomic(dir / name, text);
+  return dir / name;
+}
+
+void expect_error(const Result& r, const std::string& mentions) {
+  EXPECT_NE(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("error"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find(mentions), std::string::npos) << "expected '" << mentions << "' in: " << r.out;
+  EXPECT_EQ(r.out.find("terminate called"), std::string::npos) << r.out;
+}
+
+TEST(BadInput, MissingObjectSet) {
+  const auto out = test::fresh_dir("bad_missing");
+  expect_error(cli("generate --objects /nope/set.json --out " + out.string()), "/nope/set.json");
+  EXPECT_FALSE(fs::exists(out));
+}
+
+TEST(BadInput, MalformedObjectSet) {
+  const auto dir = test::fresh_dir("bad_malformed");
+  const auto f = write(dir, "set.json", "{\"name\": \"x\", \"boxes\": [");
+  expect_error(cli("generate --objects " + f.string() + " --out " + (dir / "o").string()),
+               "malformed JSON");
+}
+
+TEST(BadInput, BoxLargerThanShelf) {
+  const auto dir = test::fresh_dir("bad_large");
+  const auto f = write(dir, "set.json", R"({"name":"big","boxes":[{"name":"wide","size":[400,100,20]}]})");
+  expect_error(cli("generate --objects " + f.string() + " --out " + (dir / "o").string()),
+               "larger than the shelf");
+  EXPECT_FALSE(fs::exists(dir / "o"));
+}
+
+TEST(BadInput, ZeroOrNegativeSize) {
+  const auto dir = test::fresh_dir("bad_zero");
+  const auto f = write(dir, "set.json", R"({"name":"z","boxes":[{"size":[100,-5,20]}]})");
+  expect_error(cli("generate --objects " + f.string() + " --out " + (dir / "o").string()),
+               "must be > 0");
+  const auto g = write(dir, "set2.json", R"({"name":"z","boxes":[{"size":[100,0,20]}]})");
+  expect_error(cli("scene --objects " + g.string() + " --out " + (dir / "s.json").string()),
+               "must be > 0");
+}
+
+TEST(BadInput, MoreObjectsThanFit) {
+  const auto dir = test::fresh_dir("bad_many");
+  expect_error(cli("generate --objects " + kVarious + " --num-objects 30 --out " +
+                   (dir / "o").string()),
+               "do not fit");
+}
+
+TEST(BadInput, UnwritableOutputFolder) {
+  const auto dir = test::fresh_dir("bad_unwritable");
+  const auto file = write(dir, "a_file", "x");
+  expect_error(cli("generate --objects " + kVarious + " --scenes 1 --out " + (file / "sub").string()),
+               (file / "sub").string());
+}
+
+TEST(BadInput, ExistingFolderWithDifferentConfigIsLeftAlone) {
+  const auto dir = test::fresh_dir("bad_config");
+  const std::string out = (dir / "data").string();
+  const std::string small = write(dir, "small.json",
+                                  R"({"camera":{"width":64,"height":64},"pile":{"num_objects":2}})")
+                                .string();
+  ASSERT_EQ(cli("generate --quiet --objects " + kVarious + " --scenes 1 --seed 1 --config " + small +
+                " --out " + out)
+                .code,
+            0);
+  const std::string before = test::tree_digest(out);
+  expect_error(cli("generate --quiet --objects " + kVarious + " --scenes 1 --seed 2 --config " +
+                   small + " --out " + out),
+               "different config");
+  EXPECT_EQ(before, test::tree_digest(out));
+  // A non-empty folder that is not a dataset is refused too.
+  write(dir / "other", "notes.txt", "mine");
+  expect_error(cli("generate --objects " + kVarious + " --out " + (dir / "other").string()),
+               "not empty");
+  EXPECT_EQ(read_file(dir / "other" / "notes.txt"), "mine");
+}
+
+TEST(BadInput, InvalidConfigValue) {
+  const auto dir = test::fresh_dir("bad_value");
+  const auto f = write(dir, "c.json", R"({"physics":{"timestep_s":-0.001}})");
+  expect_error(cli("generate --objects " + kVarious + " --config " + f.string() + " --out " +
+                   (dir / "o").string()),
+               "timestep");
+  const auto g = write(dir, "d.json", R"({"physics":{"timestpe_s":0.001}})");
+  expect_error(cli("generate --objects " + kVarious + " --config " + g.string() + " --out " +
+                   (dir / "o").string()),
+               "timestpe_s");
+}
+
+class SimulateBadInput : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = test::fresh_dir("bad_sim");
+    fs::create_directories(dir_);
+    ASSERT_EQ(cli("scene --objects " + kVarious + " --seed 3 --num-objects 3 --out " +
+                  (dir_ / "scene.json").string())
+                  .code,
+              0);
+  }
+  static fs::path dir_;
+};
+fs::path SimulateBadInput::dir_;
+
+TEST_F(SimulateBadInput, IdsOutOfRange) {
+  const std::string scene = (dir_ / "scene.json").string();
+  expect_error(cli("simulate --scene " + scene + " --extract 3"), "--extract");
+  expect_error(cli("simulate --scene " + scene + " --extract -1"), "--extract");
+  expect_error(cli("simulate --scene " + scene + " --extract 0 --support 7"), "--support");
+  expect_error(cli("simulate --scene " + scene + " --extract 1 --support 1"), "--support");
+  const Result ok = cli("simulate --scene " + scene + " --extract 0 --support 1");
+  EXPECT_EQ(ok.code, 0) << ok.out;
+  EXPECT_NE(ok.out.find("verdict:"), std::string::npos);
+}
+
+TEST_F(SimulateBadInput, MissingOrMalformedScene) {
+  expect_error(cli("simulate --scene /nope/scene.json --extract 0"), "/nope/scene.json");
+  const auto bad = write(dir_, "bad.json", R"({"format":"shelfpick-scene","version":1,"objects":[{"size_m":[0.1,0.1]}]})");
+  expect_error(cli("simulate --scene " + bad.string() + " --extract 0"), "size_m");
+  const auto other = write(dir_, "other.json", R"({"hello":1})");
+  expect_error(cli("simulate --scene " + other.string() + " --extract 0"), "not a shelfpick scene");
+}
+
+TEST(BadInput, ExportOfMissingDataset) {
+  expect_error(cli("export --data /nope/data --out /tmp/x"), "/nope/data");
+}
+
+}  // namespace
+}  // namespace shelfpick

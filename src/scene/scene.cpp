@@ -46,7 +46,7 @@ Json to_json(const Scene& scene) {
 
 Scene scene_from_json(const Json& j, const std::string& context) {
   JsonReader r(j, context);
-  if (r.string("format") != "shelfpick-scene")
+  if (!r.has("format") || !r.raw("format").is_string() || r.string("format") != "shelfpick-scene")
     throw Error(context + ": not a shelfpick scene file ('format' is not \"shelfpick-scene\")");
   if (r.integer("version") != 1) throw Error(r.where("version") + " must be 1");
   Scene scene;
