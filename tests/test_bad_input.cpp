@@ -114,19 +114,20 @@ TEST(BadInput, InvalidConfigValue) {
                "timestpe_s");
 }
 
+// Each test makes its own scene folder, so tests can run in parallel processes (ctest -j).
 class SimulateBadInput : public ::testing::Test {
  protected:
-  static void SetUpTestSuite() {
-    dir_ = test::fresh_dir("bad_sim");
+  void SetUp() override {
+    dir_ = test::fresh_dir(std::string("bad_sim_") +
+                           ::testing::UnitTest::GetInstance()->current_test_info()->name());
     fs::create_directories(dir_);
     ASSERT_EQ(cli("scene --objects " + kVarious + " --seed 3 --num-objects 3 --out " +
                   (dir_ / "scene.json").string())
                   .code,
               0);
   }
-  static fs::path dir_;
+  fs::path dir_;
 };
-fs::path SimulateBadInput::dir_;
 
 TEST_F(SimulateBadInput, IdsOutOfRange) {
   const std::string scene = (dir_ / "scene.json").string();

@@ -15,14 +15,14 @@ namespace shelfpick {
 
 struct Intrinsics {
   int width = 256, height = 256;
-  double fx = 340, fy = 340;      ///< focal lengths, pixels
+  double fx = 380, fy = 380;      ///< focal lengths, pixels (37 degree field of view)
   double cx = 127.5, cy = 127.5;  ///< principal point, pixels (pixel centres at integers)
 };
 
 struct CameraConfig {
   Intrinsics intrinsics;
-  Vec3 position{0, -0.45, 0.15};  ///< shelf frame, m
-  Vec3 look_at{0, 0.15, 0.08};    ///< a point on the optical axis, shelf frame, m
+  Vec3 position{0, -0.45, 0.17};  ///< shelf frame, m (0.45-0.75 m from the objects)
+  Vec3 look_at{0, 0.15, 0.05};    ///< a point on the optical axis, shelf frame, m
   double max_range = 2.0;         ///< m; farther surfaces give no return (0)
 };
 

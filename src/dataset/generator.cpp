@@ -279,6 +279,7 @@ GenerateSummary generate_dataset(const GeneratorConfig& c, const fs::path& folde
     scenes.append(to_json(r.record).dump() + "\n");
     sum.samples += r.record.samples;
     sum.samples_new += r.record.samples;
+    sum.steps_new += r.steps;
     sum.rejected_left += r.record.rejected_left;
     sum.rejected_unsettled += r.record.rejected_unsettled;
     sum.unstable += r.record.unstable;

@@ -47,6 +47,7 @@ struct GenerateSummary {
   long long samples = 0, collapse_free = 0, samples_new = 0;
   long long rejected_left = 0, rejected_unsettled = 0, unstable = 0;
   double wall_s = 0;
+  long long steps_new = 0;  ///< MuJoCo steps of the scenes made in this run
   bool complete = false;
   std::filesystem::path folder;
 };
