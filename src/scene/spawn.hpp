@@ -9,8 +9,10 @@ namespace shelfpick {
 
 struct PileConfig {
   int num_objects = 6;
-  double yaw_range_deg = 180;   ///< yaw drawn uniformly in [-range, range]
-  double tilt_range_deg = 5;    ///< roll and pitch drawn uniformly in [-range, range]
+  /// Yaw drawn uniformly in [-range, range]. Small by default: boxes on a shelf face the
+  /// front, where the suction cup and the camera are (README "Physics" has the measurements).
+  double yaw_range_deg = 5;
+  double tilt_range_deg = 2;    ///< roll and pitch drawn uniformly in [-range, range]
   double wall_margin = 0.005;   ///< min. gap between a spawned box and the walls, m
   /// Vertical gap between consecutive spawned boxes (and below the first), m. The drop
   /// interval is the set's largest vertical extent (at the worst tilt) plus this gap.
@@ -18,7 +20,7 @@ struct PileConfig {
   /// Largest fraction of a box's footprint that may lie over the footprints of the boxes
   /// spawned before it (1 = positions fully uniform). Positions are redrawn up to
   /// `placement_tries` times; the least-overlapping draw is kept when none meets the limit.
-  double max_overlap = 1.0;
+  double max_overlap = 0.5;
   int placement_tries = 30;
 };
 
