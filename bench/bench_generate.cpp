@@ -36,7 +36,10 @@ int main(int argc, char** argv) {
     std::printf("  workers %d: %lld samples in %.2f s = %.1f samples/s (collapse-free %.1f%%)\n",
                 workers, s.samples_new, s.wall_s, s.samples_new / s.wall_s,
                 100.0 * s.collapse_free / s.samples);
-    if (last.empty()) last = dir; else fs::remove_all(dir);
+    if (last.empty())
+      last = dir;
+    else
+      fs::remove_all(dir);
   }
   // Raw stepping of the same settled scenes, one thread, no extraction logic.
   const Dataset data(last);
@@ -49,8 +52,10 @@ int main(int argc, char** argv) {
   }
   const double t = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   std::printf("  MuJoCo stepping (1 thread, settled scenes): %.0f steps/s\n", steps / t);
-  std::printf("  steps per sample (pile settling + extraction): %.0f -> stepping alone allows "
-              "%.1f samples/s per thread\n", steps_per_sample, (steps / t) / steps_per_sample);
+  std::printf(
+      "  steps per sample (pile settling + extraction): %.0f -> stepping alone allows "
+      "%.1f samples/s per thread\n",
+      steps_per_sample, (steps / t) / steps_per_sample);
   fs::remove_all(last);
   return 0;
 }

@@ -31,7 +31,8 @@ fs::path write(const fs::path& dir, const std::string& name, const std::string& 
 void expect_error(const Result& r, const std::string& mentions) {
   EXPECT_NE(r.code, 0) << r.out;
   EXPECT_NE(r.out.find("error"), std::string::npos) << r.out;
-  EXPECT_NE(r.out.find(mentions), std::string::npos) << "expected '" << mentions << "' in: " << r.out;
+  EXPECT_NE(r.out.find(mentions), std::string::npos)
+      << "expected '" << mentions << "' in: " << r.out;
   EXPECT_EQ(r.out.find("terminate called"), std::string::npos) << r.out;
 }
 
@@ -50,7 +51,8 @@ TEST(BadInput, MalformedObjectSet) {
 
 TEST(BadInput, BoxLargerThanShelf) {
   const auto dir = test::fresh_dir("bad_large");
-  const auto f = write(dir, "set.json", R"({"name":"big","boxes":[{"name":"wide","size":[400,100,20]}]})");
+  const auto f =
+      write(dir, "set.json", R"({"name":"big","boxes":[{"name":"wide","size":[400,100,20]}]})");
   expect_error(cli("generate --objects " + f.string() + " --out " + (dir / "o").string()),
                "larger than the shelf");
   EXPECT_FALSE(fs::exists(dir / "o"));
@@ -68,26 +70,27 @@ TEST(BadInput, ZeroOrNegativeSize) {
 
 TEST(BadInput, MoreObjectsThanFit) {
   const auto dir = test::fresh_dir("bad_many");
-  expect_error(cli("generate --objects " + kVarious + " --num-objects 30 --out " +
-                   (dir / "o").string()),
-               "do not fit");
+  expect_error(
+      cli("generate --objects " + kVarious + " --num-objects 30 --out " + (dir / "o").string()),
+      "do not fit");
 }
 
 TEST(BadInput, UnwritableOutputFolder) {
   const auto dir = test::fresh_dir("bad_unwritable");
   const auto file = write(dir, "a_file", "x");
-  expect_error(cli("generate --objects " + kVarious + " --scenes 1 --out " + (file / "sub").string()),
-               (file / "sub").string());
+  expect_error(
+      cli("generate --objects " + kVarious + " --scenes 1 --out " + (file / "sub").string()),
+      (file / "sub").string());
 }
 
 TEST(BadInput, ExistingFolderWithDifferentConfigIsLeftAlone) {
   const auto dir = test::fresh_dir("bad_config");
   const std::string out = (dir / "data").string();
-  const std::string small = write(dir, "small.json",
-                                  R"({"camera":{"width":64,"height":64},"pile":{"num_objects":2}})")
-                                .string();
-  ASSERT_EQ(cli("generate --quiet --objects " + kVarious + " --scenes 1 --seed 1 --config " + small +
-                " --out " + out)
+  const std::string small =
+      write(dir, "small.json", R"({"camera":{"width":64,"height":64},"pile":{"num_objects":2}})")
+          .string();
+  ASSERT_EQ(cli("generate --quiet --objects " + kVarious + " --scenes 1 --seed 1 --config " +
+                small + " --out " + out)
                 .code,
             0);
   const std::string before = test::tree_digest(out);
@@ -142,7 +145,9 @@ TEST_F(SimulateBadInput, IdsOutOfRange) {
 
 TEST_F(SimulateBadInput, MissingOrMalformedScene) {
   expect_error(cli("simulate --scene /nope/scene.json --extract 0"), "/nope/scene.json");
-  const auto bad = write(dir_, "bad.json", R"({"format":"shelfpick-scene","version":1,"objects":[{"size_m":[0.1,0.1]}]})");
+  const auto bad =
+      write(dir_, "bad.json",
+            R"({"format":"shelfpick-scene","version":1,"objects":[{"size_m":[0.1,0.1]}]})");
   expect_error(cli("simulate --scene " + bad.string() + " --extract 0"), "size_m");
   const auto other = write(dir_, "other.json", R"({"hello":1})");
   expect_error(cli("simulate --scene " + other.string() + " --extract 0"), "not a shelfpick scene");

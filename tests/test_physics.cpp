@@ -32,14 +32,14 @@ bool collapsed(const sim::ExtractionResult& r, int id) {
 
 // Bridge: A lies across B and C standing side by side with a gap between them.
 Scene bridge() {
-  return settled(make_scene({box(0, 0.15, 0.08 + 0.01, 0.20, 0.08, 0.02),     // A (0)
-                             box(-0.05, 0.15, 0.04, 0.08, 0.10, 0.08),        // B (1)
-                             box(0.05, 0.15, 0.04, 0.08, 0.10, 0.08)}));      // C (2)
+  return settled(make_scene({box(0, 0.15, 0.08 + 0.01, 0.20, 0.08, 0.02),  // A (0)
+                             box(-0.05, 0.15, 0.04, 0.08, 0.10, 0.08),     // B (1)
+                             box(0.05, 0.15, 0.04, 0.08, 0.10, 0.08)}));   // C (2)
 }
 
 // Stack: a box on top of a single box.
 Scene stack() {
-  return settled(make_scene({box(0, 0.12, 0.015, 0.10, 0.10, 0.03),          // lower (0)
+  return settled(make_scene({box(0, 0.12, 0.015, 0.10, 0.10, 0.03),           // lower (0)
                              box(0, 0.12, 0.03 + 0.01, 0.10, 0.10, 0.02)}));  // upper (1)
 }
 
@@ -53,8 +53,11 @@ TEST(Physics, BoxOnFloorDriftsLessThanHalfMillimetreIn2s) {
 }
 
 TEST(Physics, SettledPileOfSixStaysAtRest) {
-  const ObjectSet set{"t", {{"A", {0.13, 0.08, 0.04}}, {"B", {0.085, 0.16, 0.027}},
-                            {"C", {0.1, 0.1, 0.02}}, {"D", {0.095, 0.12, 0.03}}}};
+  const ObjectSet set{"t",
+                      {{"A", {0.13, 0.08, 0.04}},
+                       {"B", {0.085, 0.16, 0.027}},
+                       {"C", {0.1, 0.1, 0.02}},
+                       {"D", {0.095, 0.12, 0.03}}}};
   for (std::uint64_t seed : {11u, 12u, 13u}) {
     const sim::PileResult pile = sim::make_pile(set, Shelf{}, Material{}, PileConfig{},
                                                 PhysicsSettings{}, sim::PileSettleConfig{}, seed);
@@ -63,7 +66,8 @@ TEST(Physics, SettledPileOfSixStaysAtRest) {
     w.step(1000);  // 2 s, no action
     for (int i = 0; i < 6; ++i) {
       const Pose before = pile.scene.objects[i].pose, after = w.pose(i);
-      EXPECT_LT((after.position - before.position).norm(), 0.002) << "seed " << seed << " obj " << i;
+      EXPECT_LT((after.position - before.position).norm(), 0.002)
+          << "seed " << seed << " obj " << i;
       EXPECT_LT(rotation_between(before.orientation, after.orientation), 2 * M_PI / 180);
     }
   }
@@ -136,8 +140,8 @@ TEST(Physics, ExtractionIsRepeatableAndLeavesTheWorldUnchanged) {
 
 TEST(Physics, ObjectPushedOffTheFrontCountsAsLeftShelf) {
   // A box standing at the very front edge on top of the target is dragged off the shelf.
-  const Scene s = settled(make_scene({box(0, 0.06, 0.015, 0.10, 0.10, 0.03),
-                                      box(0, 0.06, 0.03 + 0.01, 0.10, 0.10, 0.02)}));
+  const Scene s = settled(make_scene(
+      {box(0, 0.06, 0.015, 0.10, 0.10, 0.03), box(0, 0.06, 0.03 + 0.01, 0.10, 0.10, 0.02)}));
   sim::World w(s, PhysicsSettings{});
   const auto r = w.extract(0, std::nullopt, sim::ExtractionConfig{});
   ASSERT_EQ(r.motions.size(), 1u);

@@ -10,13 +10,14 @@
 namespace shelfpick {
 namespace {
 
-const std::filesystem::path kConfigs = std::filesystem::path(SHELFPICK_SOURCE_DIR) / "configs/objects";
+const std::filesystem::path kConfigs =
+    std::filesystem::path(SHELFPICK_SOURCE_DIR) / "configs/objects";
 
 std::vector<std::array<long, 3>> sizes_mm(const ObjectSet& s) {
   std::vector<std::array<long, 3>> out;
   for (const auto& b : s.boxes)
-    out.push_back({std::lround(b.size.x * 1000), std::lround(b.size.y * 1000),
-                   std::lround(b.size.z * 1000)});
+    out.push_back(
+        {std::lround(b.size.x * 1000), std::lround(b.size.y * 1000), std::lround(b.size.z * 1000)});
   return out;
 }
 

@@ -39,7 +39,8 @@ double intersect(const RayBox& b, const Vec3& origin, const Vec3& dir) {
   const Vec3 o = b.inverse.rotate(origin - b.centre);
   const Vec3 d = b.inverse.rotate(dir);
   double t0 = 0, t1 = std::numeric_limits<double>::infinity();
-  const double oo[3] = {o.x, o.y, o.z}, dd[3] = {d.x, d.y, d.z}, hh[3] = {b.half.x, b.half.y, b.half.z};
+  const double oo[3] = {o.x, o.y, o.z}, dd[3] = {d.x, d.y, d.z},
+               hh[3] = {b.half.x, b.half.y, b.half.z};
   for (int k = 0; k < 3; ++k) {
     if (std::abs(dd[k]) < 1e-15) {
       if (std::abs(oo[k]) > hh[k]) return std::numeric_limits<double>::infinity();
@@ -134,8 +135,14 @@ Vec3 vec_from(const JsonReader& r, const std::string& key, const Vec3& fallback)
 
 Json to_json(const CameraConfig& c) {
   const Intrinsics& k = c.intrinsics;
-  return {{"width", k.width}, {"height", k.height}, {"fx", k.fx}, {"fy", k.fy}, {"cx", k.cx},
-          {"cy", k.cy}, {"position_m", vec_json(c.position)}, {"look_at_m", vec_json(c.look_at)},
+  return {{"width", k.width},
+          {"height", k.height},
+          {"fx", k.fx},
+          {"fy", k.fy},
+          {"cx", k.cx},
+          {"cy", k.cy},
+          {"position_m", vec_json(c.position)},
+          {"look_at_m", vec_json(c.look_at)},
           {"max_range_m", c.max_range}};
 }
 

@@ -11,7 +11,8 @@ namespace shelfpick {
 NoiseModel parse_noise(const std::string& spec, const std::string& context) {
   NoiseModel m;
   if (spec.empty() || spec == "none") return m;
-  if (spec == "default") return parse_noise("gaussian=1.5,dropout=0.01,scale=0.003,edge=1", context);
+  if (spec == "default")
+    return parse_noise("gaussian=1.5,dropout=0.01,scale=0.003,edge=1", context);
   std::stringstream ss(spec);
   std::string term;
   while (std::getline(ss, term, ',')) {
@@ -27,11 +28,16 @@ NoiseModel parse_noise(const std::string& spec, const std::string& context) {
       throw Error(context + ": noise term '" + term + "' must look like NAME=NUMBER");
     }
     if (value < 0) throw Error(context + ": noise term '" + term + "' must not be negative");
-    if (key == "gaussian") m.gaussian_mm = value;
-    else if (key == "dropout" && value <= 1) m.dropout = value;
-    else if (key == "scale") m.scale = value;
-    else if (key == "edge") m.edge_px = static_cast<int>(value);
-    else if (key == "edge_jump") m.edge_jump_mm = value;
+    if (key == "gaussian")
+      m.gaussian_mm = value;
+    else if (key == "dropout" && value <= 1)
+      m.dropout = value;
+    else if (key == "scale")
+      m.scale = value;
+    else if (key == "edge")
+      m.edge_px = static_cast<int>(value);
+    else if (key == "edge_jump")
+      m.edge_jump_mm = value;
     else
       throw Error(context + ": unknown noise term '" + term +
                   "' (known: gaussian=MM, dropout=P<=1, scale=S, edge=PX, edge_jump=MM)");

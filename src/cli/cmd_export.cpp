@@ -12,7 +12,8 @@ Command add_export(CLI::App& root) {
     std::size_t first = 0, count = 20;
   };
   auto a = std::make_shared<Args>();
-  CLI::App* app = root.add_subcommand("export", "write per-sample images (depth, masks, label, preview)");
+  CLI::App* app =
+      root.add_subcommand("export", "write per-sample images (depth, masks, label, preview)");
   app->add_option("--data", a->data, "dataset folder")->required();
   app->add_option("--out", a->out, "output folder")->required();
   app->add_option("--first", a->first, "first sample index");

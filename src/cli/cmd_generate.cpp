@@ -20,9 +20,12 @@ extern "C" void on_stop_signal(int) { g_stop_requested = true; }
 
 std::string duration(double s) {
   char buf[32];
-  if (s >= 3600) std::snprintf(buf, sizeof buf, "%dh%02dm", int(s / 3600), int(s / 60) % 60);
-  else if (s >= 60) std::snprintf(buf, sizeof buf, "%dm%02ds", int(s / 60), int(s) % 60);
-  else std::snprintf(buf, sizeof buf, "%.1fs", s);
+  if (s >= 3600)
+    std::snprintf(buf, sizeof buf, "%dh%02dm", int(s / 3600), int(s / 60) % 60);
+  else if (s >= 60)
+    std::snprintf(buf, sizeof buf, "%dm%02ds", int(s / 60), int(s) % 60);
+  else
+    std::snprintf(buf, sizeof buf, "%.1fs", s);
   return buf;
 }
 
@@ -67,8 +70,8 @@ int run_generate(const GenerateArgs& a) {
   std::printf("object set   %s, %d objects per pile, seed %llu, shard %d/%d\n",
               c.objects.name.c_str(), c.pile.num_objects, (unsigned long long)c.seed, c.shard,
               c.num_shards);
-  std::printf("scenes       %d of %d (%d new, %d from an earlier run)\n", s.scenes,
-              s.scenes_total, s.scenes_new, s.scenes_before);
+  std::printf("scenes       %d of %d (%d new, %d from an earlier run)\n", s.scenes, s.scenes_total,
+              s.scenes_new, s.scenes_before);
   std::printf("samples      %lld (collapse-free %.1f%%)\n", s.samples, 100 * free_frac);
   std::printf("rejected     %lld piles (%lld left the shelf, %lld never at rest)\n",
               s.rejected_left + s.rejected_unsettled, s.rejected_left, s.rejected_unsettled);
@@ -90,7 +93,8 @@ Command add_generate(CLI::App& root) {
   auto a = std::make_shared<GenerateArgs>();
   CLI::App* app = root.add_subcommand("generate", "generate a labelled dataset of extractions");
   app->add_option("--objects", a->objects, "object-set JSON (configs/objects/*.json)")->required();
-  app->add_option("--out", a->out, "output folder (created; an existing one is resumed)")->required();
+  app->add_option("--out", a->out, "output folder (created; an existing one is resumed)")
+      ->required();
   app->add_option("--scenes", a->scenes, "number of scenes (piles)")->check(CLI::PositiveNumber);
   app->add_option("--seed", a->seed, "random seed");
   app->add_option("--workers", a->workers, "worker threads (default: all cores)")
@@ -100,8 +104,9 @@ Command add_generate(CLI::App& root) {
   app->add_option("--num-shards", a->num_shards, "number of shards N")->check(CLI::PositiveNumber);
   app->add_option("--num-objects", a->num_objects, "objects per pile (default 6)")
       ->check(CLI::PositiveNumber);
-  app->add_option("--noise", a->noise,
-                  "also write depth_noisy.png: none, default or gaussian=MM,dropout=P,scale=S,edge=PX");
+  app->add_option(
+      "--noise", a->noise,
+      "also write depth_noisy.png: none, default or gaussian=MM,dropout=P,scale=S,edge=PX");
   app->add_flag("--quiet", a->quiet, "no progress line");
   a->settings.add(*app);
   return {app, [a] { return run_generate(*a); }};

@@ -20,7 +20,8 @@ Command add_simulate(CLI::App& root) {
     CLI::Option* support_given = nullptr;
   };
   auto a = std::make_shared<Args>();
-  CLI::App* app = root.add_subcommand("simulate", "extract one object (optionally supporting another) and report what moved");
+  CLI::App* app = root.add_subcommand(
+      "simulate", "extract one object (optionally supporting another) and report what moved");
   app->add_option("--scene", a->scene, "scene JSON")->required();
   app->add_option("--extract", a->extract, "id of the object to pull out")->required();
   a->support_given =
@@ -36,7 +37,8 @@ Command add_simulate(CLI::App& root) {
             if (a->support_given->count() > 0) {
               check_object_id(scene, a->support, "--support");
               if (a->support == a->extract)
-                throw Error("--support: must differ from --extract (" + std::to_string(a->extract) + ")");
+                throw Error("--support: must differ from --extract (" + std::to_string(a->extract) +
+                            ")");
               support = a->support;
             }
             if (!a->mjcf.empty()) write_file_atomic(a->mjcf, to_mjcf(scene, c.physics));
@@ -45,9 +47,11 @@ Command add_simulate(CLI::App& root) {
             if (a->json) {
               Json motions = Json::array();
               for (const auto& m : r.motions)
-                motions.push_back({{"id", m.id}, {"translation_mm", m.translation * 1000},
+                motions.push_back({{"id", m.id},
+                                   {"translation_mm", m.translation * 1000},
                                    {"rotation_deg", m.rotation * 180 / M_PI},
-                                   {"left_shelf", m.left_shelf}, {"collapsed", m.collapsed}});
+                                   {"left_shelf", m.left_shelf},
+                                   {"collapsed", m.collapsed}});
               std::cout << Json{{"extract", r.target},
                                 {"support", support ? Json(*support) : Json(nullptr)},
                                 {"target_removed", r.target_removed},

@@ -1,9 +1,9 @@
 // Helpers to read JSON config files with messages that name the file and field.
 #pragma once
 
+#include <cstdint>
 #include <filesystem>
 #include <nlohmann/json.hpp>
-#include <cstdint>
 #include <string>
 #include <vector>
 

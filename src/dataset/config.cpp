@@ -43,11 +43,10 @@ void fields(sim::PileSettleConfig& s, V&& v) {
 }
 template <class V>
 void fields(sim::ExtractionConfig& e, V&& v) {
-  v("pull_speed_m_s", e.pull_speed), v("ramp_time_s", e.ramp_time),
-      v("clearance_m", e.clearance), v("settle_time_s", e.settle_time),
-      v("rest_linear_speed_m_s", e.rest.linear_speed),
-      v("rest_angular_speed_rad_s", e.rest.angular_speed),
-      v("rest_hold_time_s", e.rest.hold_time), v("collapse_translation_m", e.collapse_translation),
+  v("pull_speed_m_s", e.pull_speed), v("ramp_time_s", e.ramp_time), v("clearance_m", e.clearance),
+      v("settle_time_s", e.settle_time), v("rest_linear_speed_m_s", e.rest.linear_speed),
+      v("rest_angular_speed_rad_s", e.rest.angular_speed), v("rest_hold_time_s", e.rest.hold_time),
+      v("collapse_translation_m", e.collapse_translation),
       v("collapse_rotation_deg", e.collapse_rotation_deg),
       v("kinematic_mass_factor", e.kinematic_mass_factor);
 }
@@ -122,7 +121,8 @@ void apply_settings(GeneratorConfig& c, const Json& settings, const std::string&
   read_section(c.physics, r, "physics");
   read_section(c.settle, r, "settle");
   read_section(c.extraction, r, "extraction");
-  if (r.has("camera")) c.camera = camera_from_json(r.object("camera"), context + ".camera", c.camera);
+  if (r.has("camera"))
+    c.camera = camera_from_json(r.object("camera"), context + ".camera", c.camera);
   const JsonReader labels = r.child("labels");
   c.min_visible_fraction = labels.number("min_visible_fraction", c.min_visible_fraction);
   labels.finish();
@@ -132,8 +132,7 @@ void apply_settings(GeneratorConfig& c, const Json& settings, const std::string&
 
 void validate(const GeneratorConfig& c) {
   const auto& s = c.shelf;
-  require(s.width > 0 && s.depth > 0 && s.height > 0 && s.wall > 0,
-          "shelf sizes must be > 0 m");
+  require(s.width > 0 && s.depth > 0 && s.height > 0 && s.wall > 0, "shelf sizes must be > 0 m");
   const auto& m = c.material;
   require(m.static_friction > 0 && m.dynamic_friction > 0,
           "material friction coefficients must be > 0");

@@ -17,8 +17,7 @@ std::size_t export_samples(const Dataset& data, const fs::path& out, std::size_t
                 std::to_string(data.size() - 1) + ")");
   std::error_code ec;
   fs::create_directories(out, ec);
-  if (ec || !fs::is_directory(out))
-    throw Error(out.string() + ": cannot create output folder");
+  if (ec || !fs::is_directory(out)) throw Error(out.string() + ": cannot create output folder");
   const std::size_t last = std::min(data.size(), first + count);
   std::string index;
   for (std::size_t i = first; i < last; ++i) {

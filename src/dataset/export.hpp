@@ -11,7 +11,7 @@ namespace shelfpick {
 /// _extract.png, _support.png (0/255 masks), _label.png (class ids 0..3),
 /// _preview.png (E green, S blue, C red over the depth) and export.jsonl (the records).
 /// Returns the number of samples written.
-std::size_t export_samples(const Dataset& data, const std::filesystem::path& out,
-                           std::size_t first, std::size_t count);
+std::size_t export_samples(const Dataset& data, const std::filesystem::path& out, std::size_t first,
+                           std::size_t count);
 
 }  // namespace shelfpick

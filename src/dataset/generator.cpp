@@ -135,7 +135,8 @@ std::string first_difference(const Json& a, const Json& b) {
 
 class Appender {
  public:
-  explicit Appender(const fs::path& path) : path_(path), out_(path, std::ios::app | std::ios::binary) {
+  explicit Appender(const fs::path& path)
+      : path_(path), out_(path, std::ios::app | std::ios::binary) {
     if (!out_) throw Error(path.string() + ": cannot open for appending");
   }
   void append(const std::string& text) {
@@ -204,7 +205,8 @@ GenerateSummary generate_dataset(const GeneratorConfig& c, const fs::path& folde
   }
   if (partial_manifest || kept.size() != manifest_lines.size() || !fs::exists(manifest_path))
     write_file_atomic(manifest_path, join_lines(kept));
-  if (partial_scenes || !fs::exists(scenes_path)) write_file_atomic(scenes_path, join_lines(scene_lines));
+  if (partial_scenes || !fs::exists(scenes_path))
+    write_file_atomic(scenes_path, join_lines(scene_lines));
   sum.samples = static_cast<long long>(kept.size());
 
   const auto [begin, end] = shard_range(c);
@@ -218,7 +220,8 @@ GenerateSummary generate_dataset(const GeneratorConfig& c, const fs::path& folde
   sum.folder = folder;
 
   Appender manifest(manifest_path), scenes(scenes_path);
-  int workers = opt.workers > 0 ? opt.workers : static_cast<int>(std::thread::hardware_concurrency());
+  int workers =
+      opt.workers > 0 ? opt.workers : static_cast<int>(std::thread::hardware_concurrency());
   workers = std::max(1, std::min<int>(workers, static_cast<int>(todo.size())));
 
   std::mutex mu;

@@ -15,10 +15,10 @@ namespace shelfpick {
 struct SceneResult {
   SceneRecord record;
   std::vector<SampleRecord> samples;
-  Scene scene;         ///< the settled pile
-  Observation view;    ///< the camera's view before any extraction
-  cv::Mat noisy_depth; ///< only when the config's noise model is on
-  long long steps = 0; ///< MuJoCo steps spent (pile and extractions)
+  Scene scene;          ///< the settled pile
+  Observation view;     ///< the camera's view before any extraction
+  cv::Mat noisy_depth;  ///< only when the config's noise model is on
+  long long steps = 0;  ///< MuJoCo steps spent (pile and extractions)
 };
 
 /// Candidates of a view: every visible E with no support, then with each other visible S.
@@ -30,8 +30,8 @@ std::vector<int> visible_objects(const Observation& view, int num_objects, doubl
 SceneResult simulate_scene(const GeneratorConfig& config, int index);
 
 struct GenerateProgress {
-  int done = 0, total = 0;      ///< scenes of this shard
-  int samples = 0;              ///< samples written in this run
+  int done = 0, total = 0;  ///< scenes of this shard
+  int samples = 0;          ///< samples written in this run
   double elapsed_s = 0;
 };
 

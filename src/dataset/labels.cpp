@@ -50,7 +50,8 @@ cv::Mat label_preview(const cv::Mat& depth_mm, const cv::Mat& label) {
       const auto c = label.at<std::uint8_t>(v, u);
       if (c == kBackground || c > kCollapse) continue;
       cv::Vec3b& p = out.at<cv::Vec3b>(v, u);
-      for (int k = 0; k < 3; ++k) p[k] = static_cast<std::uint8_t>(0.35 * p[k] + 0.65 * colour[c][k]);
+      for (int k = 0; k < 3; ++k)
+        p[k] = static_cast<std::uint8_t>(0.35 * p[k] + 0.65 * colour[c][k]);
     }
   return out;
 }

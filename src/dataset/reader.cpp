@@ -12,7 +12,8 @@ namespace fs = std::filesystem;
 namespace {
 template <class F>
 void for_lines(const fs::path& path, F f) {
-  if (!fs::exists(path)) throw Error(path.string() + ": missing (not a complete shelfpick dataset)");
+  if (!fs::exists(path))
+    throw Error(path.string() + ": missing (not a complete shelfpick dataset)");
   std::istringstream in(read_file(path));
   std::string line;
   int n = 0;

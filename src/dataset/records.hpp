@@ -19,7 +19,7 @@ struct SampleRecord {
   bool target_removed = true;
   std::vector<sim::ObjectMotion> motions;  ///< every object but the target
   std::string object_set;
-  std::uint64_t seed = 0;  ///< the scene's seed
+  std::uint64_t seed = 0;                   ///< the scene's seed
   std::string depth, instance, scene_file;  ///< paths relative to the dataset folder
   bool collapse_free() const { return collapsed.empty(); }
 };
@@ -28,12 +28,12 @@ struct SceneRecord {
   int scene = 0;
   std::uint64_t seed = 0;
   int objects = 0;
-  std::vector<int> visible;   ///< ids that were E/S candidates
-  int samples = 0;            ///< lines of this scene in manifest.jsonl
-  int unstable = 0;           ///< candidate extractions dropped: the physics blew up
-  int rejected_left = 0;      ///< piles rejected: an object left the shelf
-  int rejected_unsettled = 0; ///< piles rejected: never came to rest
-  std::string folder;         ///< relative to the dataset folder
+  std::vector<int> visible;    ///< ids that were E/S candidates
+  int samples = 0;             ///< lines of this scene in manifest.jsonl
+  int unstable = 0;            ///< candidate extractions dropped: the physics blew up
+  int rejected_left = 0;       ///< piles rejected: an object left the shelf
+  int rejected_unsettled = 0;  ///< piles rejected: never came to rest
+  std::string folder;          ///< relative to the dataset folder
 };
 
 Json to_json(const SampleRecord& r);

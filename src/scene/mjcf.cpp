@@ -37,7 +37,8 @@ std::string to_mjcf(const Scene& scene, const PhysicsSettings& p) {
       p.contact_dampratio > 0 ? p.contact_dampratio : dampratio_for_restitution(m.restitution);
   std::ostringstream x;
   x << "<mujoco model=\"shelfpick\">\n"
-    << "  <!-- shelf frame: origin front-centre of the floor, x across, y into the shelf, z up -->\n"
+    << "  <!-- shelf frame: origin front-centre of the floor, x across, y into the shelf, z up "
+       "-->\n"
     << "  <compiler angle=\"radian\" autolimits=\"true\"/>\n"
     << "  <option timestep=\"" << num(p.timestep) << "\" gravity=\"0 0 " << num(-p.gravity)
     << "\" solver=\"" << p.solver << "\" cone=\"" << p.cone << "\" iterations=\"" << p.iterations
@@ -52,9 +53,8 @@ std::string to_mjcf(const Scene& scene, const PhysicsSettings& p) {
     << "  <worldbody>\n"
     << "    <light pos=\"0 -1 1\" dir=\"0 1 -1\" directional=\"true\"/>\n"
     << "    <camera name=\"front\" pos=\"0 -0.6 0.2\" xyaxes=\"1 0 0 0 0 1\"/>\n";
-  const std::string shelf_attr = " contype=\"" + std::to_string(kShelfBits) +
-                                 "\" conaffinity=\"" + std::to_string(kShelfBits) +
-                                 "\" rgba=\"0.75 0.7 0.6 1\"";
+  const std::string shelf_attr = " contype=\"" + std::to_string(kShelfBits) + "\" conaffinity=\"" +
+                                 std::to_string(kShelfBits) + "\" rgba=\"0.75 0.7 0.6 1\"";
   for (const ShelfPanel& panel : shelf_panels(s))
     x << "    <geom name=\"" << panel.name << "\" pos=\""
       << vec(panel.centre.x, panel.centre.y, panel.centre.z) << "\" size=\""
@@ -65,8 +65,8 @@ std::string to_mjcf(const Scene& scene, const PhysicsSettings& p) {
     const auto& q = o.pose.orientation;
     const std::string name = object_name(static_cast<int>(i));
     x << "    <body name=\"" << name << "\" pos=\""
-      << vec(o.pose.position.x, o.pose.position.y, o.pose.position.z) << "\" quat=\""
-      << num(q.w) << " " << vec(q.x, q.y, q.z) << "\">\n"
+      << vec(o.pose.position.x, o.pose.position.y, o.pose.position.z) << "\" quat=\"" << num(q.w)
+      << " " << vec(q.x, q.y, q.z) << "\">\n"
       << "      <freejoint name=\"" << name << "\"/>\n"
       << "      <geom name=\"" << name << "\" size=\""
       << vec(o.size.x / 2, o.size.y / 2, o.size.z / 2) << "\" density=\"" << num(m.density)

@@ -40,8 +40,8 @@ ObjectSet load_object_set(const std::filesystem::path& path) {
 Json to_json(const ObjectSet& set) {
   Json boxes = Json::array();
   for (const auto& b : set.boxes)
-    boxes.push_back({{"name", b.name},
-                     {"size", {b.size.x * 1000, b.size.y * 1000, b.size.z * 1000}}});
+    boxes.push_back(
+        {{"name", b.name}, {"size", {b.size.x * 1000, b.size.y * 1000, b.size.z * 1000}}});
   return {{"name", set.name}, {"units", "mm"}, {"boxes", boxes}};
 }
 

@@ -6,12 +6,12 @@
 namespace shelfpick {
 
 struct PhysicsSettings {
-  double timestep = 0.002;         ///< s
-  std::string solver = "Newton";   ///< MuJoCo solver: PGS, CG or Newton
-  std::string cone = "elliptic";   ///< friction cone: pyramidal or elliptic
+  double timestep = 0.002;        ///< s
+  std::string solver = "Newton";  ///< MuJoCo solver: PGS, CG or Newton
+  std::string cone = "elliptic";  ///< friction cone: pyramidal or elliptic
   int iterations = 50;
   double tolerance = 1e-10;
-  int noslip_iterations = 5;  ///< MuJoCo's post-solver that removes friction creep
+  int noslip_iterations = 5;        ///< MuJoCo's post-solver that removes friction creep
   double contact_timeconst = 0.01;  ///< solref[0], s (>= 2 timesteps)
   /// solref[1]. Empty value (< 0) means: derived from the restitution (README "Physics").
   double contact_dampratio = -1;

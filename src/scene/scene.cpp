@@ -10,8 +10,7 @@ namespace {
 Json vec_json(const Vec3& v) { return {v.x, v.y, v.z}; }
 
 Vec3 vec_from(const Json& j, const std::string& what) {
-  if (!j.is_array() || j.size() != 3 || !j[0].is_number() || !j[1].is_number() ||
-      !j[2].is_number())
+  if (!j.is_array() || j.size() != 3 || !j[0].is_number() || !j[1].is_number() || !j[2].is_number())
     throw Error(what + " must be an array of 3 numbers");
   return {j[0].get<double>(), j[1].get<double>(), j[2].get<double>()};
 }
@@ -31,17 +30,19 @@ Json to_json(const Scene& scene) {
   }
   const auto& s = scene.shelf;
   const auto& m = scene.material;
-  return {{"format", "shelfpick-scene"},
-          {"version", 1},
-          {"shelf", {{"width_m", s.width}, {"depth_m", s.depth}, {"height_m", s.height},
-                     {"wall_m", s.wall}}},
-          {"material", {{"static_friction", m.static_friction},
-                        {"dynamic_friction", m.dynamic_friction},
-                        {"restitution", m.restitution},
-                        {"density_kg_m3", m.density}}},
-          {"object_set", scene.object_set},
-          {"seed", scene.seed},
-          {"objects", objects}};
+  return {
+      {"format", "shelfpick-scene"},
+      {"version", 1},
+      {"shelf",
+       {{"width_m", s.width}, {"depth_m", s.depth}, {"height_m", s.height}, {"wall_m", s.wall}}},
+      {"material",
+       {{"static_friction", m.static_friction},
+        {"dynamic_friction", m.dynamic_friction},
+        {"restitution", m.restitution},
+        {"density_kg_m3", m.density}}},
+      {"object_set", scene.object_set},
+      {"seed", scene.seed},
+      {"objects", objects}};
 }
 
 Scene scene_from_json(const Json& j, const std::string& context) {
@@ -58,8 +59,7 @@ Scene scene_from_json(const Json& j, const std::string& context) {
   s.finish();
   JsonReader m = r.child("material");
   scene.material.static_friction = m.positive("static_friction", scene.material.static_friction);
-  scene.material.dynamic_friction =
-      m.positive("dynamic_friction", scene.material.dynamic_friction);
+  scene.material.dynamic_friction = m.positive("dynamic_friction", scene.material.dynamic_friction);
   scene.material.restitution = m.positive("restitution", scene.material.restitution, true);
   scene.material.density = m.positive("density_kg_m3", scene.material.density);
   m.finish();
@@ -86,7 +86,8 @@ Scene scene_from_json(const Json& j, const std::string& context) {
                             q[3].get<double>()};
     const Quat& qq = obj.pose.orientation;
     const double n2 = qq.w * qq.w + qq.x * qq.x + qq.y * qq.y + qq.z * qq.z;
-    if (!(n2 > 0.98 && n2 < 1.02)) throw Error(ctx + ": 'quaternion_wxyz' must be a unit quaternion");
+    if (!(n2 > 0.98 && n2 < 1.02))
+      throw Error(ctx + ": 'quaternion_wxyz' must be a unit quaternion");
     o.finish();
     scene.objects.push_back(obj);
   }

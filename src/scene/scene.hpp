@@ -21,8 +21,8 @@ struct SceneObject {
 struct Scene {
   Shelf shelf;
   Material material;
-  std::string object_set;  ///< name of the object set the boxes came from
-  std::uint64_t seed = 0;  ///< seed of the pile (informational)
+  std::string object_set;            ///< name of the object set the boxes came from
+  std::uint64_t seed = 0;            ///< seed of the pile (informational)
   std::vector<SceneObject> objects;  ///< object id = index in this vector
 };
 

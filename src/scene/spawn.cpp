@@ -52,7 +52,8 @@ double overlap_area(const cv::RotatedRect& a, const cv::RotatedRect& b) {
 
 double drop_interval(const ObjectSet& set, const PileConfig& config) {
   double extent = 0;
-  for (const auto& b : set.boxes) extent = std::max(extent, 2 * aabb_half(b.size, worst_tilt(config)).z);
+  for (const auto& b : set.boxes)
+    extent = std::max(extent, 2 * aabb_half(b.size, worst_tilt(config)).z);
   return extent + config.drop_gap;
 }
 
@@ -102,7 +103,8 @@ Scene spawn_pile(const ObjectSet& set, const Shelf& shelf, const Material& mater
     const double yaw = rng.uniform(-1, 1) * config.yaw_range_deg * kDegToRad;
     const double roll = rng.uniform(-1, 1) * config.tilt_range_deg * kDegToRad;
     const double pitch = rng.uniform(-1, 1) * config.tilt_range_deg * kDegToRad;
-    const Quat tilt = Quat::from_axis_angle({1, 0, 0}, roll) * Quat::from_axis_angle({0, 1, 0}, pitch);
+    const Quat tilt =
+        Quat::from_axis_angle({1, 0, 0}, roll) * Quat::from_axis_angle({0, 1, 0}, pitch);
     Quat q = (Quat::from_axis_angle({0, 0, 1}, yaw) * tilt).normalized();
     Vec3 h = aabb_half(box.size, q);
     if (2 * h.x + 2 * m > shelf.width || 2 * h.y + 2 * m > shelf.depth) {
@@ -117,8 +119,8 @@ Scene spawn_pile(const ObjectSet& set, const Shelf& shelf, const Material& mater
       if (config.max_overlap < 1) {
         const cv::RotatedRect mine = footprint(x, y, box.size, q);
         for (const auto& o : scene.objects)
-          overlap += overlap_area(mine, footprint(o.pose.position.x, o.pose.position.y, o.size,
-                                                  o.pose.orientation));
+          overlap += overlap_area(
+              mine, footprint(o.pose.position.x, o.pose.position.y, o.size, o.pose.orientation));
         overlap /= box.size.x * box.size.y;
       }
       if (overlap < best_overlap) best_x = x, best_y = y, best_overlap = overlap;

@@ -12,8 +12,8 @@ struct PileConfig {
   /// Yaw drawn uniformly in [-range, range]. Small by default: boxes on a shelf face the
   /// front, where the suction cup and the camera are (README "Physics" has the measurements).
   double yaw_range_deg = 5;
-  double tilt_range_deg = 2;    ///< roll and pitch drawn uniformly in [-range, range]
-  double wall_margin = 0.005;   ///< min. gap between a spawned box and the walls, m
+  double tilt_range_deg = 2;   ///< roll and pitch drawn uniformly in [-range, range]
+  double wall_margin = 0.005;  ///< min. gap between a spawned box and the walls, m
   /// Vertical gap between consecutive spawned boxes (and below the first), m. The drop
   /// interval is the set's largest vertical extent (at the worst tilt) plus this gap.
   double drop_gap = 0.010;

@@ -124,8 +124,7 @@ void World::set_kinematic(int id, bool on, double mass_factor) {
   if (on) force[2] = m->body_mass[b.body] * -m->opt.gravity[2];
 }
 
-ExtractionResult World::extract(int target, std::optional<int> support,
-                                const ExtractionConfig& c) {
+ExtractionResult World::extract(int target, std::optional<int> support, const ExtractionConfig& c) {
   const int n = static_cast<int>(bodies_.size());
   if (target < 0 || target >= n) throw Error("extraction: target id out of range");
   if (support && (*support < 0 || *support >= n || *support == target))
@@ -221,7 +220,8 @@ ExtractionResult World::extract(int target, std::optional<int> support,
     mo.translation = (after.position - before.position).norm();
     mo.rotation = rotation_between(before.orientation, after.orientation);
     mo.left_shelf = !inside_shelf(i);
-    mo.collapsed = mo.left_shelf || mo.translation > c.collapse_translation || mo.rotation > max_rot;
+    mo.collapsed =
+        mo.left_shelf || mo.translation > c.collapse_translation || mo.rotation > max_rot;
     if (mo.collapsed) r.collapsed.push_back(i);
     r.motions.push_back(mo);
   }

@@ -19,9 +19,9 @@ class UnstableSimulation : public std::runtime_error {
 
 /// When objects count as "at rest".
 struct RestCriteria {
-  double linear_speed = 0.005;   ///< m/s
-  double angular_speed = 0.05;   ///< rad/s
-  double hold_time = 0.2;        ///< s the speeds must stay below the thresholds
+  double linear_speed = 0.005;  ///< m/s
+  double angular_speed = 0.05;  ///< rad/s
+  double hold_time = 0.2;       ///< s the speeds must stay below the thresholds
 };
 
 struct SettleReport {
@@ -31,10 +31,10 @@ struct SettleReport {
 };
 
 struct ExtractionConfig {
-  double pull_speed = 0.2;       ///< m/s, target's speed toward the camera (-y)
-  double ramp_time = 0.05;       ///< s to accelerate to pull_speed (constant acceleration)
-  double clearance = 0.01;       ///< m the target's rearmost point ends in front of the shelf
-  double settle_time = 1.0;      ///< max s the others may settle after the target has left
+  double pull_speed = 0.2;   ///< m/s, target's speed toward the camera (-y)
+  double ramp_time = 0.05;   ///< s to accelerate to pull_speed (constant acceleration)
+  double clearance = 0.01;   ///< m the target's rearmost point ends in front of the shelf
+  double settle_time = 1.0;  ///< max s the others may settle after the target has left
   RestCriteria rest{0.002, 0.02, 0.2};  ///< settling ends early once everything is at rest
   double collapse_translation = 0.010;  ///< m
   double collapse_rotation_deg = 10;    ///< degrees
@@ -53,12 +53,12 @@ struct ObjectMotion {
 struct ExtractionResult {
   int target = -1;
   std::optional<int> support;
-  bool target_removed = false;       ///< target ended entirely in front of the shelf
-  std::vector<ObjectMotion> motions; ///< every object except the target, by id
-  std::vector<int> collapsed;        ///< ids of collapsed objects (sorted)
-  Pose target_final;                 ///< target's pose at the end of the pull
-  Pose support_final;                ///< support's pose at the end (if any)
-  double sim_time = 0;               ///< simulated s
+  bool target_removed = false;        ///< target ended entirely in front of the shelf
+  std::vector<ObjectMotion> motions;  ///< every object except the target, by id
+  std::vector<int> collapsed;         ///< ids of collapsed objects (sorted)
+  Pose target_final;                  ///< target's pose at the end of the pull
+  Pose support_final;                 ///< support's pose at the end (if any)
+  double sim_time = 0;                ///< simulated s
   bool collapse_free() const { return collapsed.empty(); }
 };
 
