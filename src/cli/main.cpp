@@ -1,4 +1,6 @@
 // shelfpick: one executable, one subcommand per pipeline job.
+#include <mujoco/mujoco.h>
+
 #include <iostream>
 #include <vector>
 
@@ -24,6 +26,9 @@ GeneratorConfig SettingsOptions::load() const {
 
 int main(int argc, char** argv) {
   using namespace shelfpick;
+  // MuJoCo prints its warnings to stdout; blow-ups are detected and counted ("unstable"), so
+  // keep its messages out of the command's output.
+  mju_user_warning = [](const char*) {};
   CLI::App app{"shelfpick: plan bimanual shelf picking from collapse prediction"};
   app.require_subcommand(1);
   app.set_version_flag("--version", "shelfpick 0.1.0");
