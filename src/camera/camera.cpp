@@ -120,16 +120,12 @@ std::vector<int> visible_pixels(const cv::Mat& instance, int num_objects) {
 }
 
 namespace {
-Json vec_json(const Vec3& v) { return {v.x, v.y, v.z}; }
 Vec3 vec_from(const JsonReader& r, const std::string& key, const Vec3& fallback) {
   if (!r.has(key)) {
     r.number(key, 0);  // mark as seen
     return fallback;
   }
-  const Json& a = r.array(key);
-  if (a.size() != 3 || !a[0].is_number() || !a[1].is_number() || !a[2].is_number())
-    throw Error(r.where(key) + " must be an array of 3 numbers (m)");
-  return {a[0].get<double>(), a[1].get<double>(), a[2].get<double>()};
+  return vec3_from_json(r.raw(key), r.where(key) + " (m)");
 }
 }  // namespace
 
@@ -141,8 +137,8 @@ Json to_json(const CameraConfig& c) {
           {"fy", k.fy},
           {"cx", k.cx},
           {"cy", k.cy},
-          {"position_m", vec_json(c.position)},
-          {"look_at_m", vec_json(c.look_at)},
+          {"position_m", vec3_json(c.position)},
+          {"look_at_m", vec3_json(c.look_at)},
           {"max_range_m", c.max_range}};
 }
 

@@ -23,6 +23,14 @@ Json parse_json(const std::string& text, const std::string& what) {
   }
 }
 
+Json vec3_json(const Vec3& v) { return {v.x, v.y, v.z}; }
+
+Vec3 vec3_from_json(const Json& j, const std::string& what) {
+  if (!j.is_array() || j.size() != 3 || !j[0].is_number() || !j[1].is_number() || !j[2].is_number())
+    throw Error(what + " must be an array of 3 numbers");
+  return {j[0].get<double>(), j[1].get<double>(), j[2].get<double>()};
+}
+
 namespace {
 const Json& empty_object() {
   static const Json empty = Json::object();

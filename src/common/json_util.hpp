@@ -7,6 +7,8 @@
 #include <string>
 #include <vector>
 
+#include "common/geometry.hpp"
+
 namespace shelfpick {
 
 using Json = nlohmann::json;
@@ -16,6 +18,10 @@ Json read_json_file(const std::filesystem::path& path);
 
 /// Parse JSON text; `what` names the source in error messages.
 Json parse_json(const std::string& text, const std::string& what);
+
+/// A vector as a JSON array [x, y, z], and back; `what` names the value in errors.
+Json vec3_json(const Vec3& v);
+Vec3 vec3_from_json(const Json& j, const std::string& what);
 
 /// Reads fields of a JSON object, remembering the context ("file: field") for errors.
 /// Unknown keys are reported by `finish()` so that typos in configs are not silently ignored.

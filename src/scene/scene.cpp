@@ -5,18 +5,6 @@
 
 namespace shelfpick {
 
-namespace {
-
-Json vec_json(const Vec3& v) { return {v.x, v.y, v.z}; }
-
-Vec3 vec_from(const Json& j, const std::string& what) {
-  if (!j.is_array() || j.size() != 3 || !j[0].is_number() || !j[1].is_number() || !j[2].is_number())
-    throw Error(what + " must be an array of 3 numbers");
-  return {j[0].get<double>(), j[1].get<double>(), j[2].get<double>()};
-}
-
-}  // namespace
-
 Json to_json(const Scene& scene) {
   Json objects = Json::array();
   for (std::size_t i = 0; i < scene.objects.size(); ++i) {
@@ -24,8 +12,8 @@ Json to_json(const Scene& scene) {
     const Quat& q = o.pose.orientation;
     objects.push_back({{"id", i},
                        {"type", o.type},
-                       {"size_m", vec_json(o.size)},
-                       {"position_m", vec_json(o.pose.position)},
+                       {"size_m", vec3_json(o.size)},
+                       {"position_m", vec3_json(o.pose.position)},
                        {"quaternion_wxyz", {q.w, q.x, q.y, q.z}}});
   }
   const auto& s = scene.shelf;
@@ -74,10 +62,10 @@ Scene scene_from_json(const Json& j, const std::string& context) {
       throw Error(ctx + ": 'id' must equal its index " + std::to_string(i));
     SceneObject obj;
     obj.type = o.string("type", "");
-    obj.size = vec_from(o.array("size_m"), ctx + ": 'size_m'");
+    obj.size = vec3_from_json(o.array("size_m"), ctx + ": 'size_m'");
     if (!(obj.size.x > 0 && obj.size.y > 0 && obj.size.z > 0))
       throw Error(ctx + ": 'size_m' must be > 0 in every dimension");
-    obj.pose.position = vec_from(o.array("position_m"), ctx + ": 'position_m'");
+    obj.pose.position = vec3_from_json(o.array("position_m"), ctx + ": 'position_m'");
     const Json& q = o.array("quaternion_wxyz");
     if (q.size() != 4 || !q[0].is_number() || !q[1].is_number() || !q[2].is_number() ||
         !q[3].is_number())
