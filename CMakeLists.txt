@@ -19,6 +19,7 @@ find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(spdlog REQUIRED)
+find_package(Torch REQUIRED)
 
 add_compile_options(-Wall -Wextra)
 
@@ -49,6 +50,20 @@ target_include_directories(shelfpick_core SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
 target_compile_definitions(shelfpick_core PUBLIC
   SHELFPICK_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}")
 
+# The network and its training: the only code that includes LibTorch (slow to compile).
+add_library(shelfpick_ml STATIC
+  src/model/net.cpp
+  src/model/model_file.cpp
+  src/model/input.cpp
+  src/train/metrics.cpp
+  src/train/data.cpp
+  src/train/plot.cpp
+  src/train/trainer.cpp
+  src/train/evaluate.cpp
+)
+target_link_libraries(shelfpick_ml PUBLIC shelfpick_core ${TORCH_LIBRARIES})
+target_include_directories(shelfpick_ml SYSTEM PUBLIC ${TORCH_INCLUDE_DIRS})
+
 add_executable(shelfpick
   src/cli/main.cpp
   src/cli/cmd_scene.cpp
@@ -57,8 +72,10 @@ add_executable(shelfpick
   src/cli/cmd_generate.cpp
   src/cli/cmd_merge.cpp
   src/cli/cmd_export.cpp
+  src/cli/cmd_train.cpp
+  src/cli/cmd_evaluate.cpp
 )
-target_link_libraries(shelfpick PRIVATE shelfpick_core CLI11::CLI11)
+target_link_libraries(shelfpick PRIVATE shelfpick_ml CLI11::CLI11)
 
 if(SHELFPICK_BUILD_BENCH)
   add_executable(shelfpick_bench_generate bench/bench_generate.cpp)
@@ -75,9 +92,10 @@ if(SHELFPICK_BUILD_TESTS)
     tests/test_camera.cpp
     tests/test_dataset.cpp
     tests/test_bad_input.cpp
+    tests/test_model.cpp
     tests/test_util.cpp
   )
-  target_link_libraries(shelfpick_tests PRIVATE shelfpick_core GTest::gtest_main)
+  target_link_libraries(shelfpick_tests PRIVATE shelfpick_ml GTest::gtest_main)
   target_compile_definitions(shelfpick_tests PRIVATE
     SHELFPICK_BINARY="$<TARGET_FILE:shelfpick>")
   add_dependencies(shelfpick_tests shelfpick)

@@ -21,6 +21,8 @@ Command add_render(CLI::App& root);
 Command add_generate(CLI::App& root);
 Command add_merge(CLI::App& root);
 Command add_export(CLI::App& root);
+Command add_train(CLI::App& root);
+Command add_evaluate(CLI::App& root);
 
 /// Options shared by commands that need generator settings.
 struct SettingsOptions {

@@ -21,7 +21,7 @@ void fields(PileConfig& p, V&& v) {
   v("num_objects", p.num_objects), v("yaw_range_deg", p.yaw_range_deg),
       v("tilt_range_deg", p.tilt_range_deg), v("wall_margin_m", p.wall_margin),
       v("drop_gap_m", p.drop_gap), v("max_overlap", p.max_overlap),
-      v("placement_tries", p.placement_tries);
+      v("placement_tries", p.placement_tries), v("depth_spread_m", p.depth_spread);
 }
 template <class V>
 void fields(PhysicsSettings& p, V&& v) {

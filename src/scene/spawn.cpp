@@ -64,8 +64,8 @@ void check_pile_fits(const ObjectSet& set, const Shelf& shelf, const PileConfig&
                 std::to_string(config.num_objects));
   if (!(config.max_overlap >= 0 && config.max_overlap <= 1) || config.placement_tries < 1)
     throw Error(context + ": max_overlap must be in [0, 1] and placement_tries >= 1");
-  if (config.wall_margin < 0 || config.drop_gap < 0)
-    throw Error(context + ": wall_margin and drop_gap must be >= 0");
+  if (config.wall_margin < 0 || config.drop_gap < 0 || config.depth_spread < 0)
+    throw Error(context + ": wall_margin, drop_gap and depth_spread must be >= 0");
   if (config.yaw_range_deg < 0 || config.tilt_range_deg < 0 || config.tilt_range_deg > 45)
     throw Error(context + ": yaw_range_deg must be >= 0 and tilt_range_deg in [0, 45]");
   for (const auto& b : set.boxes) {
@@ -114,7 +114,8 @@ Scene spawn_pile(const ObjectSet& set, const Shelf& shelf, const Material& mater
     double best_x = 0, best_y = 0, best_overlap = 2;
     for (int t = 0; t < config.placement_tries && best_overlap > config.max_overlap; ++t) {
       const double x = rng.uniform(-shelf.width / 2 + h.x + m, shelf.width / 2 - h.x - m);
-      const double y = rng.uniform(h.y + m, shelf.depth - h.y - m);
+      const double y_max = shelf.depth - h.y - m;
+      const double y = rng.uniform(std::max(h.y + m, y_max - config.depth_spread), y_max);
       double overlap = 0;
       if (config.max_overlap < 1) {
         const cv::RotatedRect mine = footprint(x, y, box.size, q);

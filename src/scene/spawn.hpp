@@ -12,7 +12,7 @@ struct PileConfig {
   /// Yaw drawn uniformly in [-range, range]. Small by default: boxes on a shelf face the
   /// front, where the suction cup and the camera are (README "Physics" has the measurements).
   double yaw_range_deg = 5;
-  double tilt_range_deg = 2;   ///< roll and pitch drawn uniformly in [-range, range]
+  double tilt_range_deg = 0;   ///< roll and pitch drawn uniformly in [-range, range]
   double wall_margin = 0.005;  ///< min. gap between a spawned box and the walls, m
   /// Vertical gap between consecutive spawned boxes (and below the first), m. The drop
   /// interval is the set's largest vertical extent (at the worst tilt) plus this gap.
@@ -20,8 +20,12 @@ struct PileConfig {
   /// Largest fraction of a box's footprint that may lie over the footprints of the boxes
   /// spawned before it (1 = positions fully uniform). Positions are redrawn up to
   /// `placement_tries` times; the least-overlapping draw is kept when none meets the limit.
-  double max_overlap = 0.5;
+  double max_overlap = 0.25;
   int placement_tries = 30;
+  /// Boxes' back faces lie at most this far in front of the back wall (plus wall_margin), m;
+  /// a value >= the shelf depth places them anywhere in depth. 0 (default): goods pushed to
+  /// the back, so no box hides behind another and none is pushed out by a target behind it.
+  double depth_spread = 0.0;
 };
 
 /// Check that the object set and pile config can be spawned in this shelf (every box fits,

@@ -1,0 +1,30 @@
+// Images (OpenCV) to network tensors in the model's input convention, and back.
+#pragma once
+
+#include <torch/torch.h>
+
+#include <opencv2/core.hpp>
+#include <string>
+
+#include "model/net.hpp"
+
+namespace shelfpick::model {
+
+/// 16-bit depth (mm, 0 = no return) of any size -> [1, 3, H, W] float, resized (nearest, so
+/// missing depth is never blended) and normalised as `config` says.
+torch::Tensor depth_input(const cv::Mat& depth_mm, const ModelConfig& config,
+                          const std::string& what);
+
+/// 8-bit mask (non-zero = in) of any size -> [1, 1, H, W] float in {0, 1} (nearest).
+torch::Tensor mask_input(const cv::Mat& mask, const ModelConfig& config, const std::string& what);
+
+/// 8-bit image resized (nearest) to the model's input size.
+cv::Mat resize_nearest(const cv::Mat& image, const ModelConfig& config);
+
+/// [H, W] float tensor (on any device) -> CV_32FC1 image of `size` (bilinear).
+cv::Mat probability_image(const torch::Tensor& p, const cv::Size& size);
+
+/// Parse "cpu", "cuda", "cuda:1"; throws Error if LibTorch has no such device.
+torch::Device parse_device(const std::string& name);
+
+}  // namespace shelfpick::model

@@ -1,0 +1,155 @@
+#include "model/model_file.hpp"
+
+#include <torch/script.h>
+
+#include <sstream>
+
+#include "common/atomic_file.hpp"
+#include "common/error.hpp"
+
+namespace shelfpick::model {
+
+namespace {
+
+constexpr const char* kFormat = "shelfpick-model";
+constexpr std::int64_t kVersion = 1;
+
+/// Parameters and buffers in a fixed order, by their module path names.
+std::vector<std::pair<std::string, torch::Tensor>> named_state(CollapseNet& net) {
+  std::vector<std::pair<std::string, torch::Tensor>> out;
+  for (const auto& p : net->named_parameters()) out.emplace_back(p.key(), p.value());
+  for (const auto& b : net->named_buffers()) out.emplace_back(b.key(), b.value());
+  return out;
+}
+
+std::string shape_string(const torch::Tensor& t) {
+  std::string s = "[";
+  for (std::int64_t i = 0; i < t.dim(); ++i) s += (i ? ", " : "") + std::to_string(t.size(i));
+  return s + "]";
+}
+
+}  // namespace
+
+void write_model(CollapseNet& net, torch::serialize::OutputArchive& archive) {
+  archive.write("format", c10::IValue(std::string(kFormat)));
+  archive.write("version", c10::IValue(kVersion));
+  archive.write("config", c10::IValue(to_json(net->config()).dump()));
+  const auto state = named_state(net);
+  c10::List<std::string> names;
+  for (const auto& [name, t] : state) names.push_back(name);
+  archive.write("tensor_names", c10::IValue(names));
+  torch::NoGradGuard no_grad;
+  for (std::size_t i = 0; i < state.size(); ++i)
+    archive.write("t" + std::to_string(i), state[i].second.detach().to(torch::kCPU), true);
+}
+
+void save_model(CollapseNet& net, const std::filesystem::path& path) {
+  torch::serialize::OutputArchive archive;
+  write_model(net, archive);
+  std::ostringstream bytes;
+  archive.save_to(bytes);
+  write_file_atomic(path, bytes.str());
+}
+
+CollapseNet load_model(const std::filesystem::path& path) {
+  const std::string where = "model file " + path.string();
+  if (!std::filesystem::is_regular_file(path)) throw Error(where + ": no such file");
+  const std::string bytes = read_file(path);
+  torch::serialize::InputArchive archive;
+  try {
+    std::istringstream in(bytes);
+    archive.load_from(in);
+  } catch (const c10::Error&) {
+    throw Error(where + ": not a LibTorch archive (not a shelfpick model, or corrupt)");
+  }
+  return read_model(archive, where);
+}
+
+CollapseNet read_model(torch::serialize::InputArchive& archive, const std::string& where) {
+  c10::IValue format, version, config_text, names;
+  if (!archive.try_read("format", format) || !format.isString() ||
+      format.toStringRef() != kFormat)
+    throw Error(where + ": not a shelfpick model (no \"format\": \"shelfpick-model\")");
+  if (!archive.try_read("version", version) || !version.isInt() || version.toInt() != kVersion)
+    throw Error(where + ": unsupported model file version");
+  if (!archive.try_read("config", config_text) || !config_text.isString())
+    throw Error(where + ": no architecture config");
+  const ModelConfig config =
+      model_config_from_json(parse_json(config_text.toStringRef(), where), where + ": config");
+  CollapseNet net(config);
+  if (!archive.try_read("tensor_names", names) || !names.isList())
+    throw Error(where + ": no tensor list");
+  const auto stored = names.toList();
+  auto state = named_state(net);
+  if (stored.size() != state.size())
+    throw Error(where + ": holds " + std::to_string(stored.size()) + " tensors, its architecture has " +
+                std::to_string(state.size()));
+  torch::NoGradGuard no_grad;
+  for (std::size_t i = 0; i < state.size(); ++i) {
+    const c10::IValue name = stored.get(i);
+    if (!name.isString() || name.toStringRef() != state[i].first)
+      throw Error(where + ": tensor " + std::to_string(i) + " is not '" + state[i].first + "'");
+    torch::Tensor t;
+    if (!archive.try_read("t" + std::to_string(i), t, true))
+      throw Error(where + ": tensor '" + state[i].first + "' is missing");
+    if (!t.sizes().equals(state[i].second.sizes()))
+      throw Error(where + ": tensor '" + state[i].first + "' has shape " + shape_string(t) +
+                  ", its architecture needs " + shape_string(state[i].second));
+    state[i].second.copy_(t);
+  }
+  return net;
+}
+
+void copy_weights(CollapseNet& from, CollapseNet& to, const std::string& context) {
+  const auto a = named_state(from);
+  auto b = named_state(to);
+  if (a.size() != b.size())
+    throw Error(context + ": the architectures differ (" + std::to_string(a.size()) + " vs " +
+                std::to_string(b.size()) + " tensors)");
+  torch::NoGradGuard no_grad;
+  for (std::size_t i = 0; i < a.size(); ++i) {
+    if (a[i].first != b[i].first || !a[i].second.sizes().equals(b[i].second.sizes()))
+      throw Error(context + ": tensor '" + a[i].first + "' has shape " +
+                  shape_string(a[i].second) + ", expected '" + b[i].first + "' " +
+                  shape_string(b[i].second));
+    b[i].second.copy_(a[i].second.to(b[i].second.device()));
+  }
+}
+
+int load_vgg_weights(CollapseNet& net, const std::filesystem::path& path) {
+  const std::string where = "VGG weights " + path.string();
+  if (!std::filesystem::is_regular_file(path)) throw Error(where + ": no such file");
+  torch::jit::Module m;
+  try {
+    m = torch::jit::load(path.string(), torch::kCPU);
+  } catch (const c10::Error&) {
+    throw Error(where + ": not a TorchScript archive of vgg16().features");
+  }
+  std::map<std::string, torch::Tensor> stored;
+  for (const auto& p : m.named_parameters(true)) stored[p.name] = p.value;
+  int loaded = 0;
+  torch::NoGradGuard no_grad;
+  for (const auto& p : net->vgg()->named_parameters(true)) {
+    const auto it = stored.find(p.key());
+    if (it == stored.end()) throw Error(where + ": has no tensor '" + p.key() + "'");
+    if (!it->second.sizes().equals(p.value().sizes()))
+      throw Error(where + ": tensor '" + p.key() + "' has shape " + shape_string(it->second) +
+                  ", the depth encoder needs " + shape_string(p.value()) +
+                  " (VGG weights need a width-1 model)");
+    p.value().copy_(it->second);
+    ++loaded;
+  }
+  if (static_cast<std::size_t>(loaded) != stored.size())
+    throw Error(where + ": has " + std::to_string(stored.size()) + " tensors, VGG-16 has " +
+                std::to_string(loaded));
+  return loaded;
+}
+
+void freeze_vgg_layers(CollapseNet& net, int layers) {
+  if (layers < 0 || layers > static_cast<int>(net->vgg()->size()))
+    throw Error("--freeze-vgg: must be in [0, " + std::to_string(net->vgg()->size()) + "]");
+  for (int i = 0; i < layers; ++i)
+    for (auto& p : net->vgg()[i]->parameters()) p.set_requires_grad(false);
+}
+
+}  // namespace shelfpick::model

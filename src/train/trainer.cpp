@@ -1,0 +1,329 @@
+#include "train/trainer.hpp"
+
+#include <chrono>
+#include <cmath>
+#include <fstream>
+#include <opencv2/imgcodecs.hpp>
+#include <sstream>
+
+#include "common/atomic_file.hpp"
+#include "common/error.hpp"
+#include "common/rng.hpp"
+#include "dataset/reader.hpp"
+#include "model/input.hpp"
+#include "model/model_file.hpp"
+#include "train/data.hpp"
+#include "train/plot.hpp"
+
+namespace shelfpick::train {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+constexpr const char* kCheckpointFormat = "shelfpick-checkpoint";
+constexpr std::size_t kEvalBatch = 8;
+
+Json history_json(const std::vector<EpochResult>& h) {
+  Json a = Json::array();
+  for (const auto& e : h)
+    a.push_back({{"epoch", e.epoch},
+                 {"lr", e.lr},
+                 {"train_loss", e.train_loss},
+                 {"val_loss", e.val_loss},
+                 {"precision", e.precision},
+                 {"recall", e.recall},
+                 {"iou", e.iou},
+                 {"seconds", e.seconds}});
+  return a;
+}
+
+double num(const Json& j, const char* k) {
+  return j.at(k).is_null() ? std::nan("") : j.at(k).get<double>();
+}
+
+std::vector<EpochResult> history_from_json(const Json& a) {
+  std::vector<EpochResult> h;
+  for (const auto& j : a)
+    h.push_back({j.at("epoch").get<int>(), num(j, "lr"), num(j, "train_loss"), num(j, "val_loss"),
+                 num(j, "precision"), num(j, "recall"), num(j, "iou"), num(j, "seconds")});
+  return h;
+}
+
+/// The settings that must be equal for `--resume` to continue the same run.
+Json resume_key(const TrainConfig& c) {
+  Json j = to_json(c);
+  j.erase("run");
+  j.erase("epochs");  // a finished run may be extended
+  j.erase("threads");
+  return j;
+}
+
+struct Checkpoint {
+  int epochs_done = 0;
+  int best_epoch = 0;
+  double best_score = -1;
+  std::vector<EpochResult> history;
+  Json config;
+};
+
+void save_checkpoint(const fs::path& path, const Checkpoint& c, model::CollapseNet& net,
+                     torch::optim::Adam& opt) {
+  torch::serialize::OutputArchive archive, model_archive, opt_archive;
+  archive.write("format", c10::IValue(std::string(kCheckpointFormat)));
+  const Json state = {{"epochs_done", c.epochs_done},
+                      {"best_epoch", c.best_epoch},
+                      {"best_score", c.best_score},
+                      {"history", history_json(c.history)},
+                      {"config", c.config}};
+  archive.write("state", c10::IValue(state.dump()));
+  model::write_model(net, model_archive);
+  archive.write("model", model_archive);
+  opt.save(opt_archive);
+  archive.write("optimizer", opt_archive);
+  std::ostringstream bytes;
+  archive.save_to(bytes);
+  write_file_atomic(path, bytes.str());
+}
+
+}  // namespace
+
+void TrainConfig::validate() const {
+  model.validate("model");
+  if (epochs < 1) throw Error("--epochs: must be >= 1, got " + std::to_string(epochs));
+  if (!(lr > 0) || !(lr_late > 0)) throw Error("--lr/--lr-late: learning rates must be > 0");
+  if (lr_drop_epoch < 0) throw Error("--lr-drop-epoch: must be >= 0");
+  if (batch < 1) throw Error("--batch: must be >= 1, got " + std::to_string(batch));
+  if (!(val_fraction >= 0 && val_fraction < 1)) throw Error("--val-fraction: must be in [0, 1)");
+  if (threads < 0) throw Error("--threads: must be >= 0");
+  if (!(collapse_weight > 0)) throw Error("--collapse-weight: must be > 0");
+  if (!(threshold > 0 && threshold < 1)) throw Error("--threshold: must be in (0, 1)");
+  if (freeze_vgg < 0 || freeze_vgg > 31) throw Error("--freeze-vgg: must be in [0, 31]");
+  if (freeze_vgg > 0 && vgg_weights.empty())
+    throw Error("--freeze-vgg: needs --vgg-weights (frozen random layers would not learn)");
+}
+
+Json to_json(const TrainConfig& c) {
+  return {{"data", c.data.string()},
+          {"run", c.run.string()},
+          {"model", model::to_json(c.model)},
+          {"epochs", c.epochs},
+          {"lr", c.lr},
+          {"lr_late", c.lr_late},
+          {"lr_drop_epoch", c.lr_drop_epoch},
+          {"batch", c.batch},
+          {"flip", c.flip},
+          {"val_fraction", c.val_fraction},
+          {"seed", c.seed},
+          {"threads", c.threads},
+          {"device", c.device},
+          {"noise", to_string(c.noise)},
+          {"collapse_weight", c.collapse_weight},
+          {"threshold", c.threshold},
+          {"samples_per_epoch", c.samples_per_epoch},
+          {"vgg_weights", c.vgg_weights},
+          {"freeze_vgg", c.freeze_vgg}};
+}
+
+torch::Tensor predict_classes(const torch::Tensor& logits, double threshold) {
+  const torch::Tensor p = torch::softmax(logits.detach().to(torch::kFloat32), 1);
+  const torch::Tensor rest = p.narrow(1, 0, 3).argmax(1);
+  const torch::Tensor is_c = p.select(1, 3) > threshold;
+  return torch::where(is_c, torch::full_like(rest, 3), rest).to(torch::kCPU, torch::kUInt8);
+}
+
+void write_history(const std::vector<EpochResult>& history, const fs::path& run) {
+  std::ostringstream csv;
+  csv << "epoch,lr,train_loss,val_loss,c_precision,c_recall,c_iou,seconds\n";
+  for (const auto& e : history)
+    csv << e.epoch << ',' << e.lr << ',' << e.train_loss << ',' << e.val_loss << ','
+        << e.precision << ',' << e.recall << ',' << e.iou << ',' << e.seconds << '\n';
+  write_file_atomic(run / "metrics.csv", csv.str());
+  Series train_loss{"train loss", {}, {200, 120, 0}}, val_loss{"val loss", {}, {0, 120, 230}};
+  Series p{"C precision", {}, {200, 120, 0}}, r{"C recall", {}, {0, 160, 0}},
+      iou{"C IoU", {}, {0, 0, 220}};
+  for (const auto& e : history) {
+    train_loss.values.push_back(e.train_loss), val_loss.values.push_back(e.val_loss);
+    p.values.push_back(e.precision), r.values.push_back(e.recall), iou.values.push_back(e.iou);
+  }
+  cv::Mat top = line_plot("loss (cross-entropy)", {train_loss, val_loss}, "epoch");
+  cv::Mat bottom = line_plot("validation, class C (p_C > threshold)", {p, r, iou}, "epoch");
+  cv::Mat both;
+  cv::vconcat(top, bottom, both);
+  write_png_atomic(run / "curves.png", both);
+}
+
+TrainResult train(const TrainConfig& config, bool resume,
+                  const std::function<void(const TrainProgress&)>& progress,
+                  int stop_after_epochs) {
+  config.validate();
+  const fs::path ckpt_path = config.run / "checkpoint.pt";
+  if (!resume && fs::exists(ckpt_path))
+    throw Error(config.run.string() +
+                ": already holds a training run (checkpoint.pt); pass --resume or use another "
+                "folder");
+  if (resume && !fs::exists(ckpt_path))
+    throw Error(config.run.string() + ": --resume, but there is no checkpoint.pt to resume");
+  std::error_code ec;
+  fs::create_directories(config.run, ec);
+  if (ec || !fs::is_directory(config.run))
+    throw Error(config.run.string() + ": cannot create the run folder (" + ec.message() + ")");
+  {  // fail early on an unwritable folder, before the long data loading
+    const fs::path probe = config.run / ".write-test";
+    std::ofstream f(probe);
+    if (!f) throw Error(config.run.string() + ": run folder is not writable");
+    f.close();
+    fs::remove(probe, ec);
+  }
+
+  const torch::Device device = model::parse_device(config.device);
+  if (config.threads > 0) torch::set_num_threads(config.threads);
+  torch::manual_seed(config.seed);
+
+  const Dataset dataset(config.data);
+  const SampleCache cache(dataset, config.model);
+  const Split split = split_by_scene(dataset.records(), config.val_fraction, config.seed);
+  if (split.train.empty()) throw Error(config.data.string() + ": no training samples after the split");
+
+  model::CollapseNet net(config.model);
+  if (!config.vgg_weights.empty()) model::load_vgg_weights(net, config.vgg_weights);
+  model::freeze_vgg_layers(net, config.freeze_vgg);
+  net->to(device);
+  std::vector<torch::Tensor> trainable;
+  for (auto& p : net->parameters())
+    if (p.requires_grad()) trainable.push_back(p);
+  torch::optim::Adam opt(trainable, torch::optim::AdamOptions(config.lr));
+
+  Checkpoint ck;
+  ck.config = resume_key(config);
+  if (resume) {
+    const std::string where = "checkpoint " + ckpt_path.string();
+    torch::serialize::InputArchive archive, model_archive, opt_archive;
+    c10::IValue format, state_text;
+    try {
+      std::istringstream in(read_file(ckpt_path));
+      archive.load_from(in);
+    } catch (const c10::Error&) {
+      throw Error(where + ": corrupt (not a LibTorch archive)");
+    }
+    if (!archive.try_read("format", format) || !format.isString() ||
+        format.toStringRef() != kCheckpointFormat || !archive.try_read("state", state_text) ||
+        !state_text.isString() || !archive.try_read("model", model_archive) ||
+        !archive.try_read("optimizer", opt_archive))
+      throw Error(where + ": not a shelfpick training checkpoint");
+    const Json state = parse_json(state_text.toStringRef(), where);
+    if (state.at("config") != ck.config)
+      throw Error(where + ": was made with different settings; resume with the same flags (" +
+                  state.at("config").dump() + ")");
+    model::CollapseNet stored = model::read_model(model_archive, where);
+    model::copy_weights(stored, net, where);
+    try {
+      opt.load(opt_archive);
+    } catch (const c10::Error&) {
+      throw Error(where + ": optimizer state does not match the model");
+    }
+    ck.epochs_done = state.at("epochs_done").get<int>();
+    ck.best_epoch = state.at("best_epoch").get<int>();
+    ck.best_score = state.at("best_score").get<double>();
+    ck.history = history_from_json(state.at("history"));
+  }
+  write_file_atomic(config.run / "train.json", to_json(config).dump(2) + "\n");
+
+  std::vector<double> class_weights = {1, 1, 1, config.collapse_weight};
+  const torch::Tensor weight = torch::tensor(class_weights, torch::kFloat32).to(device);
+  const Augmentation aug{config.flip, config.noise};
+  const Augmentation none{};
+  int epochs_run = 0;
+  for (int epoch = ck.epochs_done; epoch < config.epochs; ++epoch) {
+    const auto t0 = std::chrono::steady_clock::now();
+    const double lr = epoch < config.lr_drop_epoch ? config.lr : config.lr_late;
+    for (auto& group : opt.param_groups())
+      static_cast<torch::optim::AdamOptions&>(group.options()).lr(lr);
+
+    std::vector<std::size_t> order = split.train;
+    Rng rng(derive_seed(config.seed, 0x0ade, static_cast<std::uint64_t>(epoch)));
+    for (std::size_t i = order.size(); i > 1; --i) std::swap(order[i - 1], order[rng.below(i)]);
+    if (config.samples_per_epoch > 0 && config.samples_per_epoch < order.size())
+      order.resize(config.samples_per_epoch);
+
+    net->train();
+    const std::size_t steps = (order.size() + config.batch - 1) / config.batch;
+    double loss_sum = 0;
+    for (std::size_t step = 0; step < steps; ++step) {
+      const std::vector<std::size_t> idx(
+          order.begin() + static_cast<long>(step * config.batch),
+          order.begin() + static_cast<long>(std::min(order.size(), (step + 1) * config.batch)));
+      const Batch b = cache.batch(idx, aug, derive_seed(config.seed, epoch, step));
+      const torch::Tensor logits =
+          net->forward(b.depth.to(device), b.extract.to(device), b.support.to(device));
+      const torch::Tensor loss = torch::nn::functional::cross_entropy(
+          logits, b.label.to(device), torch::nn::functional::CrossEntropyFuncOptions().weight(weight));
+      opt.zero_grad();
+      loss.backward();
+      opt.step();
+      const double l = loss.item<double>();
+      if (!std::isfinite(l))
+        throw Error("training diverged (loss " + std::to_string(l) + ") at epoch " +
+                    std::to_string(epoch + 1) + "; lower --lr");
+      loss_sum += l;
+      if (progress) {
+        const double secs =
+            std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+        const double ips = (step + 1) / std::max(secs, 1e-9);
+        const double remaining = (steps - step - 1) + double(steps) * (config.epochs - epoch - 1);
+        progress({epoch + 1, config.epochs, step + 1, steps, ips, remaining / ips, loss_sum / (step + 1)});
+      }
+    }
+
+    EpochResult r;
+    r.epoch = epoch + 1;
+    r.lr = lr;
+    r.train_loss = loss_sum / static_cast<double>(steps);
+    r.val_loss = r.precision = r.recall = r.iou = std::nan("");
+    if (!split.val.empty()) {
+      net->eval();
+      torch::NoGradGuard no_grad;
+      CollapseMetrics m;
+      double val_sum = 0;
+      for (std::size_t s = 0; s < split.val.size(); s += kEvalBatch) {
+        const std::vector<std::size_t> idx(
+            split.val.begin() + static_cast<long>(s),
+            split.val.begin() + static_cast<long>(std::min(split.val.size(), s + kEvalBatch)));
+        const Batch b = cache.batch(idx, none, 0);
+        const torch::Tensor logits =
+            net->forward(b.depth.to(device), b.extract.to(device), b.support.to(device));
+        const torch::Tensor label = b.label.to(device);
+        val_sum += torch::nn::functional::cross_entropy(
+                       logits, label,
+                       torch::nn::functional::CrossEntropyFuncOptions().weight(weight).reduction(
+                           torch::kSum))
+                       .item<double>() /
+                   double(label[0].numel());
+        const torch::Tensor pred = predict_classes(logits, config.threshold).contiguous();
+        const torch::Tensor truth = b.label.to(torch::kUInt8).contiguous();
+        const std::int64_t n = truth[0].numel();
+        for (std::int64_t k = 0; k < truth.size(0); ++k)
+          m.add(truth[k].data_ptr<std::uint8_t>(), pred[k].data_ptr<std::uint8_t>(), n);
+      }
+      r.val_loss = val_sum / double(split.val.size());
+      r.precision = m.mean_precision(), r.recall = m.mean_recall(), r.iou = m.mean_iou();
+    }
+    r.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    ck.history.push_back(r);
+    ck.epochs_done = epoch + 1;
+    // Best by validation C IoU (the paper's headline metric); without validation, the latest.
+    const double score = split.val.empty() ? double(epoch) : r.iou;
+    if (ck.best_epoch == 0 || score > ck.best_score) {
+      ck.best_epoch = r.epoch, ck.best_score = score;
+      model::save_model(net, config.run / "best.model");
+    }
+    model::save_model(net, config.run / "last.model");
+    save_checkpoint(ckpt_path, ck, net, opt);
+    write_history(ck.history, config.run);
+    ++epochs_run;
+    if (stop_after_epochs > 0 && epochs_run >= stop_after_epochs) break;
+  }
+  return {ck.history, ck.best_epoch};
+}
+
+}  // namespace shelfpick::train

@@ -1,0 +1,75 @@
+// Training the collapse-prediction network (`shelfpick train`), with exact resume.
+#pragma once
+
+#include <filesystem>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "camera/noise.hpp"
+#include "model/net.hpp"
+#include "train/metrics.hpp"
+
+namespace shelfpick::train {
+
+/// Defaults are the paper's recipe.
+struct TrainConfig {
+  std::filesystem::path data;     ///< generated dataset folder
+  std::filesystem::path run;      ///< run folder (checkpoint, best model, CSV, plot)
+  model::ModelConfig model;       ///< architecture (preset lite by default)
+  int epochs = 50;
+  double lr = 1e-4;
+  double lr_late = 1e-5;          ///< learning rate from `lr_drop_epoch` on
+  int lr_drop_epoch = 30;         ///< 0-based epoch index where lr_late starts
+  int batch = 1;
+  bool flip = true;
+  double val_fraction = 0.1;
+  std::uint64_t seed = 1;
+  int threads = 0;                ///< 0 = LibTorch's default (all cores)
+  std::string device = "cpu";
+  NoiseModel noise;               ///< depth augmentation (off by default)
+  double collapse_weight = 1.0;   ///< cross-entropy weight of class C (1 = unweighted)
+  double threshold = 0.4;         ///< p_C threshold for the validation metrics
+  std::size_t samples_per_epoch = 0;  ///< 0 = every training sample each epoch
+  std::string vgg_weights;        ///< optional TorchScript vgg16().features file
+  int freeze_vgg = 0;             ///< freeze this many VGG layers (torchvision indices)
+
+  /// Throws Error naming the flag if a value is impossible.
+  void validate() const;
+};
+
+Json to_json(const TrainConfig& c);
+
+struct EpochResult {
+  int epoch = 0;  ///< 1-based
+  double lr = 0, train_loss = 0, val_loss = 0;
+  double precision = 0, recall = 0, iou = 0;  ///< class C on validation, means over samples
+  double seconds = 0;
+};
+
+struct TrainProgress {
+  int epoch = 0, epochs = 0;
+  std::size_t step = 0, steps = 0;  ///< within the epoch
+  double iterations_per_s = 0, eta_s = 0, loss = 0;
+};
+
+struct TrainResult {
+  std::vector<EpochResult> history;
+  int best_epoch = 0;
+};
+
+/// Trains into `config.run`. A run folder that already holds a run is refused unless
+/// `resume`; then training continues from its checkpoint (the config must match) and ends in
+/// the same weights as an uninterrupted run. `stop_after_epochs` > 0 stops early (tests).
+TrainResult train(const TrainConfig& config, bool resume,
+                  const std::function<void(const TrainProgress&)>& progress = {},
+                  int stop_after_epochs = 0);
+
+/// Class ids from logits [B, 4, H, W]: C where p_C > threshold, else the most likely of
+/// B, E, S. Returns [B, H, W] uint8 on the CPU.
+torch::Tensor predict_classes(const torch::Tensor& logits, double threshold);
+
+/// Writes metrics.csv's rows and the curves plot (PNG) for a history.
+void write_history(const std::vector<EpochResult>& history, const std::filesystem::path& run);
+
+}  // namespace shelfpick::train

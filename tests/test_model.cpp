@@ -1,0 +1,356 @@
+// The network, its files, scoring, metrics and training.
+#include <gtest/gtest.h>
+#include <torch/script.h>
+#include <torch/torch.h>
+
+#include <fstream>
+#include <sstream>
+
+#include "common/atomic_file.hpp"
+#include "common/error.hpp"
+#include "dataset/generator.hpp"
+#include "model/input.hpp"
+#include "model/model_file.hpp"
+#include "model/net.hpp"
+#include "test_util.hpp"
+#include "train/metrics.hpp"
+#include "train/trainer.hpp"
+
+namespace shelfpick {
+namespace {
+namespace fs = std::filesystem;
+using model::CollapseNet;
+using model::ModelConfig;
+
+ModelConfig tiny_config(int h = 64, int w = 64) {
+  ModelConfig c = model::preset_config("lite");
+  c.preset = "custom";
+  c.input_height = h, c.input_width = w;
+  return c;
+}
+
+std::int64_t vgg_params(CollapseNet& net) {
+  std::int64_t n = 0;
+  for (const auto& p : net->vgg()->parameters()) n += p.numel();
+  return n;
+}
+
+TEST(Model, OutputShapeForBothPresetsAndNonSquareInput) {
+  torch::manual_seed(0);
+  for (const char* preset : {"lite", "paper"}) {
+    const ModelConfig c = model::preset_config(preset);
+    CollapseNet net(c);
+    net->eval();
+    torch::NoGradGuard ng;
+    const auto out = net->forward(torch::randn({1, 3, c.input_height, c.input_width}),
+                                  torch::zeros({1, 1, c.input_height, c.input_width}),
+                                  torch::zeros({1, 1, c.input_height, c.input_width}));
+    EXPECT_EQ(out.sizes(), (std::vector<std::int64_t>{1, 4, c.input_height, c.input_width}))
+        << preset;
+  }
+  CollapseNet net(tiny_config(96, 160));
+  net->eval();
+  torch::NoGradGuard ng;
+  const auto out = net->forward(torch::randn({2, 3, 96, 160}), torch::zeros({2, 1, 96, 160}),
+                                torch::zeros({2, 1, 96, 160}));
+  EXPECT_EQ(out.sizes(), (std::vector<std::int64_t>{2, 4, 96, 160}));
+}
+
+TEST(Model, ParameterCounts) {
+  CollapseNet paper(model::preset_config("paper"));
+  // torchvision's vgg16().features: 13 convs, 14,714,688 parameters.
+  EXPECT_EQ(vgg_params(paper), 14714688);
+  const auto total = model::parameter_count(*paper);
+  EXPECT_GT(total, 19'000'000);
+  EXPECT_LT(total, 23'000'000);
+  CollapseNet lite(model::preset_config("lite"));
+  EXPECT_GT(model::parameter_count(*lite), 1'000'000);
+  EXPECT_LT(model::parameter_count(*lite), 1'600'000);
+}
+
+TEST(Model, InvalidConfigIsRejected) {
+  ModelConfig c = tiny_config();
+  c.input_width = 100;
+  EXPECT_THROW(c.validate("x"), Error);
+  c = tiny_config();
+  c.width = 0;
+  EXPECT_THROW(c.validate("x"), Error);
+  EXPECT_THROW(model::preset_config("huge"), Error);
+}
+
+/// Four fixed synthetic samples: E and S are rectangles, C is a band above E.
+struct Toy {
+  torch::Tensor depth, e, s, label;
+};
+Toy toy_samples(int n, int size) {
+  Toy t;
+  t.depth = torch::zeros({n, 3, size, size});
+  t.e = torch::zeros({n, 1, size, size});
+  t.s = torch::zeros({n, 1, size, size});
+  t.label = torch::zeros({n, size, size}, torch::kLong);
+  for (int i = 0; i < n; ++i) {
+    const int x0 = 4 + 8 * i, y0 = 30;
+    t.depth[i].narrow(1, 10, 40).narrow(2, 2, 60).fill_(1.0 + 0.2 * i);
+    t.e[i][0].narrow(0, y0, 12).narrow(1, x0, 20).fill_(1);
+    t.label[i].narrow(0, y0, 12).narrow(1, x0, 20).fill_(1);
+    t.label[i].narrow(0, y0 - 12, 12).narrow(1, x0, 20).fill_(3);
+    if (i % 2 == 0) {
+      t.s[i][0].narrow(0, 50, 8).narrow(1, 40, 16).fill_(1);
+      t.label[i].narrow(0, 50, 8).narrow(1, 40, 16).fill_(2);
+    }
+  }
+  return t;
+}
+
+TEST(Model, LossFallsByNinetyPercentOnFourSamples) {
+  torch::manual_seed(3);
+  torch::set_num_threads(1);
+  CollapseNet net(tiny_config());
+  net->train();
+  const Toy t = toy_samples(4, 64);
+  torch::optim::Adam opt(net->parameters(), torch::optim::AdamOptions(3e-3));
+  double first = 0, last = 0;
+  for (int step = 0; step < 300; ++step) {
+    const auto loss = torch::nn::functional::cross_entropy(net->forward(t.depth, t.e, t.s), t.label);
+    if (step == 0) first = loss.item<double>();
+    last = loss.item<double>();
+    opt.zero_grad();
+    loss.backward();
+    opt.step();
+    if (last < 0.1 * first) break;
+  }
+  EXPECT_LT(last, 0.1 * first) << "first " << first << " last " << last;
+}
+
+TEST(Model, SaveLoadRoundTripGivesIdenticalOutputs) {
+  torch::manual_seed(5);
+  CollapseNet net(tiny_config(64, 96));
+  {  // move the batch-norm statistics away from their initial values
+    net->train();
+    torch::NoGradGuard ng;
+    net->forward(torch::randn({2, 3, 64, 96}), torch::rand({2, 1, 64, 96}).round(),
+                 torch::rand({2, 1, 64, 96}).round());
+  }
+  const auto dir = test::fresh_dir("model_roundtrip");
+  fs::create_directories(dir);
+  model::save_model(net, dir / "m.model");
+  CollapseNet back = model::load_model(dir / "m.model");
+  EXPECT_EQ(back->config().input_width, 96);
+  net->eval(), back->eval();
+  torch::NoGradGuard ng;
+  const auto x = torch::randn({1, 3, 64, 96});
+  const auto e = torch::rand({1, 1, 64, 96}).round(), s = torch::zeros({1, 1, 64, 96});
+  EXPECT_TRUE(torch::equal(net->forward(x, e, s), back->forward(x, e, s)));
+}
+
+TEST(Model, LoadingAMismatchedArchitectureFails) {
+  CollapseNet net(tiny_config());
+  const auto dir = test::fresh_dir("model_mismatch");
+  fs::create_directories(dir);
+  // A file whose config says width 0.5 but whose tensors are those of width 0.25.
+  torch::serialize::OutputArchive ar;
+  ModelConfig other = tiny_config();
+  other.width = 0.5;
+  ar.write("format", c10::IValue(std::string("shelfpick-model")));
+  ar.write("version", c10::IValue(std::int64_t{1}));
+  ar.write("config", c10::IValue(model::to_json(other).dump()));
+  c10::List<std::string> names;
+  std::vector<torch::Tensor> tensors;
+  for (const auto& p : net->named_parameters()) names.push_back(p.key()), tensors.push_back(p.value());
+  for (const auto& b : net->named_buffers()) names.push_back(b.key()), tensors.push_back(b.value());
+  ar.write("tensor_names", c10::IValue(names));
+  for (std::size_t i = 0; i < tensors.size(); ++i)
+    ar.write("t" + std::to_string(i), tensors[i].detach(), true);
+  ar.save_to((dir / "bad.model").string());
+  try {
+    model::load_model(dir / "bad.model");
+    FAIL() << "no error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("has shape"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("bad.model"), std::string::npos) << e.what();
+  }
+  // Copying between two different architectures fails the same way.
+  CollapseNet wide(other);
+  EXPECT_THROW(model::copy_weights(net, wide, "copy"), Error);
+  // Something that is not a model at all.
+  write_file_atomic(dir / "junk.model", "definitely not a model");
+  EXPECT_THROW(model::load_model(dir / "junk.model"), Error);
+  EXPECT_THROW(model::load_model(dir / "missing.model"), Error);
+}
+
+TEST(Model, SharedEncoderScoringEqualsPlainForward) {
+  torch::manual_seed(11);
+  torch::set_num_threads(1);
+  CollapseNet net(tiny_config());
+  {
+    net->train();
+    torch::NoGradGuard ng;
+    net->forward(torch::randn({2, 3, 64, 64}), torch::rand({2, 1, 64, 64}).round(),
+                 torch::rand({2, 1, 64, 64}).round());
+  }
+  const auto depth = torch::randn({1, 3, 64, 64});
+  const int n = 7;
+  const auto e = (torch::rand({n, 1, 64, 64}) > 0.7).to(torch::kFloat32);
+  auto s = (torch::rand({n, 1, 64, 64}) > 0.8).to(torch::kFloat32);
+  s[3].zero_();  // "no support"
+  const auto shared = model::score_candidates(net, depth, e, s, 3);
+  net->eval();
+  torch::NoGradGuard ng;
+  for (int i = 0; i < n; ++i) {
+    const auto plain = torch::softmax(net->forward(depth, e[i].unsqueeze(0), s[i].unsqueeze(0)), 1);
+    EXPECT_LE((plain[0] - shared[i]).abs().max().item<double>(), 1e-4) << "candidate " << i;
+  }
+}
+
+TEST(Metrics, HandMadeMasks) {
+  // 10 x 10 image. Truth C: rows 0-3, cols 0-3 (16 px). Predicted C: rows 2-4, cols 0-3
+  // (12 px): 8 true positives, 4 false positives, 8 false negatives.
+  std::vector<std::uint8_t> truth(100, 0), pred(100, 0);
+  for (int r = 0; r < 4; ++r)
+    for (int c = 0; c < 4; ++c) truth[r * 10 + c] = 3;
+  for (int r = 2; r < 5; ++r)
+    for (int c = 0; c < 4; ++c) pred[r * 10 + c] = 3;
+  truth[99] = 1, pred[99] = 1;  // an E pixel, predicted right
+  train::CollapseMetrics m;
+  m.add(truth.data(), pred.data(), 100);
+  EXPECT_NEAR(m.mean_precision(), 8.0 / 12, 1e-12);
+  EXPECT_NEAR(m.mean_recall(), 8.0 / 16, 1e-12);
+  EXPECT_NEAR(m.mean_iou(), 8.0 / 20, 1e-12);
+  EXPECT_EQ(m.confusion()[3][0], 8);  // missed C predicted as B
+  EXPECT_EQ(m.confusion()[0][3], 4);
+  EXPECT_EQ(m.confusion()[1][1], 1);
+  EXPECT_EQ(m.empty_truth(), 0);
+
+  // Empty ground truth, nothing predicted: every metric undefined, not counted in the means.
+  std::vector<std::uint8_t> none(100, 0);
+  m.add(none.data(), none.data(), 100);
+  EXPECT_EQ(m.iou_samples(), 1);
+  EXPECT_EQ(m.empty_truth(), 1);
+  EXPECT_EQ(m.empty_truth_false_alarms(), 0);
+  EXPECT_NEAR(m.mean_iou(), 0.4, 1e-12);
+
+  // Empty ground truth with a false alarm: precision 0 and IoU 0 count, recall undefined.
+  m.add(none.data(), pred.data(), 100);
+  EXPECT_EQ(m.empty_truth_false_alarms(), 1);
+  EXPECT_EQ(m.recall_samples(), 1);
+  EXPECT_EQ(m.precision_samples(), 2);
+  EXPECT_NEAR(m.mean_precision(), (8.0 / 12 + 0) / 2, 1e-12);
+  EXPECT_NEAR(m.mean_iou(), (0.4 + 0) / 2, 1e-12);
+  // Pooled: tp 8, fp 4 + 12, fn 8.
+  EXPECT_NEAR(*m.pooled().iou(), 8.0 / (8 + 16 + 8), 1e-12);
+}
+
+TEST(Metrics, PredictClassesAppliesTheThreshold) {
+  // One pixel with p = (0.3, 0.25, 0, 0.45) -> C at threshold 0.4, B at 0.5.
+  auto p = torch::tensor({0.3, 0.25, 1e-9, 0.45}, torch::kFloat64).view({1, 4, 1, 1});
+  const auto logits = p.log();
+  EXPECT_EQ(train::predict_classes(logits, 0.4).item<int>(), 3);
+  EXPECT_EQ(train::predict_classes(logits, 0.5).item<int>(), 0);
+}
+
+/// A tiny generated dataset (2 scenes of 3 boxes, 64 x 64 images), made once per process.
+fs::path tiny_dataset() {
+  static const fs::path dir = [] {
+    const auto d = test::fresh_dir("model_tiny_data");
+    GeneratorConfig c;
+    c.objects = load_object_set(fs::path(SHELFPICK_SOURCE_DIR) / "configs/objects/various.json");
+    c.pile.num_objects = 3;
+    c.camera = camera_from_json({{"width", 64}, {"height", 64}}, "camera");
+    c.scenes = 3;
+    c.seed = 9;
+    GenerateOptions o;
+    o.workers = 2;
+    generate_dataset(c, d, o);
+    return d;
+  }();
+  return dir;
+}
+
+train::TrainConfig tiny_train(const fs::path& run) {
+  train::TrainConfig t;
+  t.data = tiny_dataset();
+  t.run = run;
+  t.model = tiny_config(32, 32);
+  t.epochs = 2;
+  t.batch = 2;
+  t.lr = 1e-3;
+  t.val_fraction = 0.34;
+  t.threads = 1;
+  t.noise.dropout = 0.01;
+  return t;
+}
+
+TEST(Training, TwoEpochsWriteCheckpointCsvAndPlotAndResumeIsExact) {
+  const auto full = test::fresh_dir("train_full"), part = test::fresh_dir("train_part");
+  const auto r = train::train(tiny_train(full), false);
+  ASSERT_EQ(r.history.size(), 2u);
+  for (const char* f : {"checkpoint.pt", "best.model", "last.model", "metrics.csv", "curves.png"})
+    EXPECT_TRUE(fs::is_regular_file(full / f)) << f;
+  std::istringstream csv(read_file(full / "metrics.csv"));
+  std::string line;
+  int lines = 0;
+  while (std::getline(csv, line)) ++lines;
+  EXPECT_EQ(lines, 3);  // header + 2 epochs
+
+  train::train(tiny_train(part), false, {}, 1);  // "killed" after epoch 1
+  const auto resumed = train::train(tiny_train(part), true);
+  ASSERT_EQ(resumed.history.size(), 2u);
+  CollapseNet a = model::load_model(full / "last.model"), b = model::load_model(part / "last.model");
+  const auto pa = a->named_parameters(), pb = b->named_parameters();
+  ASSERT_EQ(pa.size(), pb.size());
+  for (std::size_t i = 0; i < pa.size(); ++i)
+    EXPECT_TRUE(torch::equal(pa[i].value(), pb[i].value())) << pa[i].key();
+  EXPECT_DOUBLE_EQ(r.history[1].train_loss, resumed.history[1].train_loss);
+}
+
+TEST(Training, RefusesToOverwriteARunAndChecksResumeSettings) {
+  const auto run = test::fresh_dir("train_refuse");
+  train::TrainConfig t = tiny_train(run);
+  t.epochs = 1;
+  train::train(t, false);
+  const std::string before = read_file(run / "checkpoint.pt");
+  EXPECT_THROW(train::train(t, false), Error);
+  train::TrainConfig other = t;
+  other.lr = 5e-4;
+  EXPECT_THROW(train::train(other, true), Error);
+  EXPECT_EQ(read_file(run / "checkpoint.pt"), before);
+}
+
+TEST(Model, VggWeightImportLandsEveryTensorInItsLayer) {
+  // A synthetic file in the documented format: a TorchScript module with children "0", "2",
+  // ... "28" (torchvision's conv indices), each holding weight and bias.
+  CollapseNet net(model::preset_config("paper"));
+  torch::jit::Module features("features");
+  std::map<std::string, torch::Tensor> expected;
+  int k = 0;
+  for (const auto& p : net->vgg()->named_parameters(true)) {
+    const std::string child = p.key().substr(0, p.key().find('.'));
+    const std::string leaf = p.key().substr(p.key().find('.') + 1);
+    (void)leaf;
+    expected[p.key()] = torch::full(p.value().sizes(), 0.001 * (++k));
+  }
+  std::map<std::string, torch::jit::Module> children;
+  for (const auto& [key, t] : expected) {
+    const std::string child = key.substr(0, key.find('.'));
+    if (!children.count(child)) children.emplace(child, torch::jit::Module("conv" + child));
+    children.at(child).register_parameter(key.substr(key.find('.') + 1), t, false);
+  }
+  for (auto& [name, m] : children) features.register_module(name, m);
+  const auto dir = test::fresh_dir("vgg_import");
+  fs::create_directories(dir);
+  features.save((dir / "vgg16_features.pt").string());
+  EXPECT_EQ(model::load_vgg_weights(net, dir / "vgg16_features.pt"), 26);
+  for (const auto& p : net->vgg()->named_parameters(true))
+    EXPECT_TRUE(torch::equal(p.value(), expected.at(p.key()))) << p.key();
+  // A lite (width 1/4) model cannot take them.
+  CollapseNet lite(model::preset_config("lite"));
+  EXPECT_THROW(model::load_vgg_weights(lite, dir / "vgg16_features.pt"), Error);
+  // Freezing the first 15 layers stops their gradients only.
+  model::freeze_vgg_layers(net, 15);
+  EXPECT_FALSE(net->vgg()[0]->parameters()[0].requires_grad());
+  EXPECT_FALSE(net->vgg()[12]->parameters()[0].requires_grad());
+  EXPECT_TRUE(net->vgg()[17]->parameters()[0].requires_grad());
+}
+
+}  // namespace
+}  // namespace shelfpick
