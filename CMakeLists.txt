@@ -80,6 +80,8 @@ target_link_libraries(shelfpick PRIVATE shelfpick_ml CLI11::CLI11)
 if(SHELFPICK_BUILD_BENCH)
   add_executable(shelfpick_bench_generate bench/bench_generate.cpp)
   target_link_libraries(shelfpick_bench_generate PRIVATE shelfpick_core)
+  add_executable(shelfpick_bench_model bench/bench_model.cpp)
+  target_link_libraries(shelfpick_bench_model PRIVATE shelfpick_ml)
 endif()
 
 if(SHELFPICK_BUILD_TESTS)
@@ -93,6 +95,7 @@ if(SHELFPICK_BUILD_TESTS)
     tests/test_dataset.cpp
     tests/test_bad_input.cpp
     tests/test_model.cpp
+    tests/test_bad_input_model.cpp
     tests/test_util.cpp
   )
   target_link_libraries(shelfpick_tests PRIVATE shelfpick_ml GTest::gtest_main)

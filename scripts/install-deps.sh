@@ -5,6 +5,7 @@ packages=(
   cmake g++ make pkg-config
   libmujoco-dev libqhull-dev      # physics (MuJoCo's CMake config names qhull's include dir)
   libopencv-dev                   # images (PNG I/O, drawing)
+  libtorch-dev                    # the network (LibTorch 1.13, CPU, oneDNN)
   nlohmann-json3-dev libcli11-dev libspdlog-dev
   libgtest-dev                    # tests
 )

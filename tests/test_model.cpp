@@ -111,7 +111,8 @@ TEST(Model, LossFallsByNinetyPercentOnFourSamples) {
   torch::optim::Adam opt(net->parameters(), torch::optim::AdamOptions(3e-3));
   double first = 0, last = 0;
   for (int step = 0; step < 300; ++step) {
-    const auto loss = torch::nn::functional::cross_entropy(net->forward(t.depth, t.e, t.s), t.label);
+    const auto loss =
+        torch::nn::functional::cross_entropy(net->forward(t.depth, t.e, t.s), t.label);
     if (step == 0) first = loss.item<double>();
     last = loss.item<double>();
     opt.zero_grad();
@@ -156,7 +157,8 @@ TEST(Model, LoadingAMismatchedArchitectureFails) {
   ar.write("config", c10::IValue(model::to_json(other).dump()));
   c10::List<std::string> names;
   std::vector<torch::Tensor> tensors;
-  for (const auto& p : net->named_parameters()) names.push_back(p.key()), tensors.push_back(p.value());
+  for (const auto& p : net->named_parameters())
+    names.push_back(p.key()), tensors.push_back(p.value());
   for (const auto& b : net->named_buffers()) names.push_back(b.key()), tensors.push_back(b.value());
   ar.write("tensor_names", c10::IValue(names));
   for (std::size_t i = 0; i < tensors.size(); ++i)
@@ -295,7 +297,8 @@ TEST(Training, TwoEpochsWriteCheckpointCsvAndPlotAndResumeIsExact) {
   train::train(tiny_train(part), false, {}, 1);  // "killed" after epoch 1
   const auto resumed = train::train(tiny_train(part), true);
   ASSERT_EQ(resumed.history.size(), 2u);
-  CollapseNet a = model::load_model(full / "last.model"), b = model::load_model(part / "last.model");
+  CollapseNet a = model::load_model(full / "last.model"),
+              b = model::load_model(part / "last.model");
   const auto pa = a->named_parameters(), pb = b->named_parameters();
   ASSERT_EQ(pa.size(), pb.size());
   for (std::size_t i = 0; i < pa.size(); ++i)

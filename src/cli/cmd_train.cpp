@@ -24,11 +24,13 @@ Command add_train(CLI::App& root) {
       ->required();
   app->add_option("--preset", a->preset, "architecture: lite (128 x 128, width 1/4) or paper");
   app->add_option("--width", a->width, "channel width multiplier (overrides the preset)");
-  app->add_option("--input-size", a->input, "square input size, a multiple of 32 (overrides the preset)");
+  app->add_option("--input-size", a->input,
+                  "square input size, a multiple of 32 (overrides the preset)");
   app->add_option("--epochs", a->c.epochs, "epochs (paper: 50)");
   app->add_option("--lr", a->c.lr, "learning rate (paper: 1e-4)");
   app->add_option("--lr-late", a->c.lr_late, "learning rate from --lr-drop-epoch on (paper: 1e-5)");
-  app->add_option("--lr-drop-epoch", a->c.lr_drop_epoch, "epoch (0-based) where --lr-late starts (paper: 30)");
+  app->add_option("--lr-drop-epoch", a->c.lr_drop_epoch,
+                  "epoch (0-based) where --lr-late starts (paper: 30)");
   app->add_option("--batch", a->c.batch, "batch size (paper: 1)");
   app->add_flag("--no-flip", a->no_flip, "no random left-right flips");
   app->add_option("--val-fraction", a->c.val_fraction, "fraction of scenes for validation (0.1)");
@@ -52,24 +54,25 @@ Command add_train(CLI::App& root) {
             c.run = a->run;
             c.model = model::preset_config(a->preset);
             if (a->width > 0) c.model.width = a->width, c.model.preset = "custom";
-            if (a->input > 0) c.model.input_height = c.model.input_width = a->input, c.model.preset = "custom";
+            if (a->input > 0)
+              c.model.input_height = c.model.input_width = a->input, c.model.preset = "custom";
             c.model.validate("--preset/--width/--input-size");
             c.flip = !a->no_flip;
             c.noise = parse_noise(a->noise, "--noise");
             const bool tty = !a->quiet && isatty(fileno(stderr));
             auto progress = [tty](const train::TrainProgress& p) {
               if (!tty || (p.step % 10 != 0 && p.step != p.steps)) return;
-              std::fprintf(stderr, "\repoch %d/%d  step %zu/%zu  loss %.4f  %.1f it/s  ETA %.0f min   ",
-                           p.epoch, p.epochs, p.step, p.steps, p.loss, p.iterations_per_s,
-                           p.eta_s / 60);
+              std::fprintf(
+                  stderr, "\repoch %d/%d  step %zu/%zu  loss %.4f  %.1f it/s  ETA %.0f min   ",
+                  p.epoch, p.epochs, p.step, p.steps, p.loss, p.iterations_per_s, p.eta_s / 60);
             };
             const train::TrainResult r = train::train(c, a->resume, progress);
             if (tty) std::fprintf(stderr, "\n");
             for (const auto& e : r.history)
-              std::printf("epoch %3d  lr %.0e  train loss %.4f  val loss %.4f  C precision %.3f  "
-                          "recall %.3f  IoU %.3f  %.0f s\n",
-                          e.epoch, e.lr, e.train_loss, e.val_loss, e.precision, e.recall, e.iou,
-                          e.seconds);
+              std::printf(
+                  "epoch %3d  lr %.0e  train loss %.4f  val loss %.4f  C precision %.3f  "
+                  "recall %.3f  IoU %.3f  %.0f s\n",
+                  e.epoch, e.lr, e.train_loss, e.val_loss, e.precision, e.recall, e.iou, e.seconds);
             std::printf("best epoch %d -> %s/best.model\n", r.best_epoch, c.run.string().c_str());
             return 0;
           }};

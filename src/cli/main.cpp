@@ -32,10 +32,9 @@ int main(int argc, char** argv) {
   CLI::App app{"shelfpick: plan bimanual shelf picking from collapse prediction"};
   app.require_subcommand(1);
   app.set_version_flag("--version", "shelfpick 0.1.0");
-  std::vector<cli::Command> commands = {cli::add_generate(app), cli::add_scene(app),
-                                        cli::add_simulate(app), cli::add_render(app),
-                                        cli::add_export(app),   cli::add_merge(app),
-                                        cli::add_train(app),    cli::add_evaluate(app)};
+  std::vector<cli::Command> commands = {
+      cli::add_generate(app), cli::add_scene(app), cli::add_simulate(app), cli::add_render(app),
+      cli::add_export(app),   cli::add_merge(app), cli::add_train(app),    cli::add_evaluate(app)};
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

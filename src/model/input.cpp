@@ -1,6 +1,7 @@
 #include "model/input.hpp"
 
 #include <opencv2/imgproc.hpp>
+#include <thread>
 
 #include "common/error.hpp"
 
@@ -28,8 +29,7 @@ torch::Tensor depth_input(const cv::Mat& depth_mm, const ModelConfig& config,
     for (int c = 0; c < d.cols; ++c)
       out[c] = in[c] == 0 ? 0.f : std::clamp(1.f - (in[c] - near) / span, 0.f, 1.f);
   }
-  const torch::Tensor t =
-      torch::from_blob(x.data, {1, 1, x.rows, x.cols}, torch::kFloat32).clone();
+  const torch::Tensor t = torch::from_blob(x.data, {1, 1, x.rows, x.cols}, torch::kFloat32).clone();
   const torch::Tensor mean = torch::tensor({0.485f, 0.456f, 0.406f}).view({1, 3, 1, 1});
   const torch::Tensor std = torch::tensor({0.229f, 0.224f, 0.225f}).view({1, 3, 1, 1});
   return (t.expand({1, 3, x.rows, x.cols}) - mean) / std;
@@ -56,6 +56,12 @@ cv::Mat probability_image(const torch::Tensor& p, const cv::Size& size) {
   else
     cv::resize(small, out, size, 0, 0, cv::INTER_LINEAR);
   return out;
+}
+
+void set_threads(int threads) {
+  if (threads < 0) throw Error("--threads: must be >= 0, got " + std::to_string(threads));
+  const int n = threads > 0 ? threads : static_cast<int>(std::thread::hardware_concurrency());
+  torch::set_num_threads(std::max(1, n));
 }
 
 torch::Device parse_device(const std::string& name) {

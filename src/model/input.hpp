@@ -24,6 +24,10 @@ cv::Mat resize_nearest(const cv::Mat& image, const ModelConfig& config);
 /// [H, W] float tensor (on any device) -> CV_32FC1 image of `size` (bilinear).
 cv::Mat probability_image(const torch::Tensor& p, const cv::Size& size);
 
+/// Sets LibTorch's intra-op threads: `threads` > 0, or all cores for 0 (Debian's LibTorch
+/// otherwise starts with OpenMP's default, which can be 1). Throws Error for < 0.
+void set_threads(int threads);
+
 /// Parse "cpu", "cuda", "cuda:1"; throws Error if LibTorch has no such device.
 torch::Device parse_device(const std::string& name);
 

@@ -67,8 +67,7 @@ CollapseNet load_model(const std::filesystem::path& path) {
 
 CollapseNet read_model(torch::serialize::InputArchive& archive, const std::string& where) {
   c10::IValue format, version, config_text, names;
-  if (!archive.try_read("format", format) || !format.isString() ||
-      format.toStringRef() != kFormat)
+  if (!archive.try_read("format", format) || !format.isString() || format.toStringRef() != kFormat)
     throw Error(where + ": not a shelfpick model (no \"format\": \"shelfpick-model\")");
   if (!archive.try_read("version", version) || !version.isInt() || version.toInt() != kVersion)
     throw Error(where + ": unsupported model file version");
@@ -82,8 +81,8 @@ CollapseNet read_model(torch::serialize::InputArchive& archive, const std::strin
   const auto stored = names.toList();
   auto state = named_state(net);
   if (stored.size() != state.size())
-    throw Error(where + ": holds " + std::to_string(stored.size()) + " tensors, its architecture has " +
-                std::to_string(state.size()));
+    throw Error(where + ": holds " + std::to_string(stored.size()) +
+                " tensors, its architecture has " + std::to_string(state.size()));
   torch::NoGradGuard no_grad;
   for (std::size_t i = 0; i < state.size(); ++i) {
     const c10::IValue name = stored.get(i);
@@ -109,9 +108,8 @@ void copy_weights(CollapseNet& from, CollapseNet& to, const std::string& context
   torch::NoGradGuard no_grad;
   for (std::size_t i = 0; i < a.size(); ++i) {
     if (a[i].first != b[i].first || !a[i].second.sizes().equals(b[i].second.sizes()))
-      throw Error(context + ": tensor '" + a[i].first + "' has shape " +
-                  shape_string(a[i].second) + ", expected '" + b[i].first + "' " +
-                  shape_string(b[i].second));
+      throw Error(context + ": tensor '" + a[i].first + "' has shape " + shape_string(a[i].second) +
+                  ", expected '" + b[i].first + "' " + shape_string(b[i].second));
     b[i].second.copy_(a[i].second.to(b[i].second.device()));
   }
 }

@@ -15,9 +15,7 @@ std::array<int, 5> scaled(std::array<int, 5> base, double width) {
   return base;
 }
 
-nn::Conv2d conv3x3(int in, int out) {
-  return nn::Conv2d(nn::Conv2dOptions(in, out, 3).padding(1));
-}
+nn::Conv2d conv3x3(int in, int out) { return nn::Conv2d(nn::Conv2dOptions(in, out, 3).padding(1)); }
 
 }  // namespace
 

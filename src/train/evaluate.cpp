@@ -38,9 +38,8 @@ void caption(cv::Mat& img, const std::string& text) {
 
 EvalResult evaluate(const EvalConfig& c) {
   if (!(c.threshold > 0 && c.threshold < 1)) throw Error("--threshold: must be in (0, 1)");
-  if (c.threads < 0) throw Error("--threads: must be >= 0");
   const torch::Device device = model::parse_device(c.device);
-  if (c.threads > 0) torch::set_num_threads(c.threads);
+  model::set_threads(c.threads);
   model::CollapseNet net = model::load_model(c.model);
   net->to(device);
   net->eval();
@@ -87,7 +86,8 @@ EvalResult evaluate(const EvalConfig& c) {
       shown.setTo(kBackground, shown != kCollapse);
       shown.setTo(kSupport, s.support_mask > 0);
       shown.setTo(kExtract, s.extract_mask > 0);
-      cv::Mat a = label_preview(s.depth, shown), b = heatmap(p_c), g = label_preview(s.depth, s.label);
+      cv::Mat a = label_preview(s.depth, shown), b = heatmap(p_c),
+              g = label_preview(s.depth, s.label);
       caption(a, "predicted C (p_C > " + std::to_string(c.threshold).substr(0, 4) + ")");
       caption(b, "p_C");
       caption(g, "ground truth");
@@ -112,15 +112,17 @@ std::string format_table(const EvalResult& r) {
                 static_cast<long long>(m.samples()), static_cast<long long>(m.empty_truth()));
   o << line;
   o << "class C           precision  recall     IoU\n";
-  std::snprintf(line, sizeof line, "mean over samples %-10.3f %-10.3f %-10.3f (over %lld / %lld / %lld samples)\n",
+  std::snprintf(line, sizeof line,
+                "mean over samples %-10.3f %-10.3f %-10.3f (over %lld / %lld / %lld samples)\n",
                 m.mean_precision(), m.mean_recall(), m.mean_iou(),
                 static_cast<long long>(m.precision_samples()),
-                static_cast<long long>(m.recall_samples()), static_cast<long long>(m.iou_samples()));
+                static_cast<long long>(m.recall_samples()),
+                static_cast<long long>(m.iou_samples()));
   o << line;
   const auto pooled = m.pooled();
   auto v = [](std::optional<double> x) { return x ? *x : 0.0; };
-  std::snprintf(line, sizeof line, "pooled pixels     %-10.3f %-10.3f %-10.3f\n", v(pooled.precision()),
-                v(pooled.recall()), v(pooled.iou()));
+  std::snprintf(line, sizeof line, "pooled pixels     %-10.3f %-10.3f %-10.3f\n",
+                v(pooled.precision()), v(pooled.recall()), v(pooled.iou()));
   o << line;
   std::snprintf(line, sizeof line, "false alarms on collapse-free samples: %lld of %lld\n",
                 static_cast<long long>(m.empty_truth_false_alarms()),
@@ -129,9 +131,10 @@ std::string format_table(const EvalResult& r) {
   const char* names = "BESC";
   o << "        B           E           S           C\n";
   for (int t = 0; t < 4; ++t) {
-    std::snprintf(line, sizeof line, "%c  %11lld %11lld %11lld %11lld\n", names[t],
-                  static_cast<long long>(m.confusion()[t][0]), static_cast<long long>(m.confusion()[t][1]),
-                  static_cast<long long>(m.confusion()[t][2]), static_cast<long long>(m.confusion()[t][3]));
+    std::snprintf(
+        line, sizeof line, "%c  %11lld %11lld %11lld %11lld\n", names[t],
+        static_cast<long long>(m.confusion()[t][0]), static_cast<long long>(m.confusion()[t][1]),
+        static_cast<long long>(m.confusion()[t][2]), static_cast<long long>(m.confusion()[t][3]));
     o << line;
   }
   std::snprintf(line, sizeof line, "%.1f images/s\n", r.images_per_s);
@@ -140,8 +143,8 @@ std::string format_table(const EvalResult& r) {
 }
 
 Json to_json(const EvalResult& r, const EvalConfig& c) {
-  return {{"model", c.model.string()}, {"data", c.data.string()},
-          {"threshold", c.threshold},  {"preset", r.model_preset},
+  return {{"model", c.model.string()},      {"data", c.data.string()},
+          {"threshold", c.threshold},       {"preset", r.model_preset},
           {"metrics", r.metrics.to_json()}, {"seconds", r.seconds},
           {"images_per_s", r.images_per_s}};
 }

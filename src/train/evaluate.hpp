@@ -10,11 +10,11 @@ namespace shelfpick::train {
 
 struct EvalConfig {
   std::filesystem::path model, data;
-  double threshold = 0.4;    ///< predicted C = p_C > threshold (paper: 0.4)
-  std::size_t samples = 0;   ///< 0 = all; else a seeded random subset of this size
+  double threshold = 0.4;   ///< predicted C = p_C > threshold (paper: 0.4)
+  std::size_t samples = 0;  ///< 0 = all; else a seeded random subset of this size
   std::uint64_t seed = 1;
-  std::filesystem::path out; ///< overlay images (empty = none)
-  int images = 8;            ///< how many overlays
+  std::filesystem::path out;  ///< overlay images (empty = none)
+  int images = 8;             ///< how many overlays
   std::string device = "cpu";
   int threads = 0;
 };

@@ -15,7 +15,11 @@ constexpr int kFont = cv::FONT_HERSHEY_SIMPLEX;
 
 std::string tick(double v) {
   char buf[32];
-  std::snprintf(buf, sizeof buf, std::abs(v) >= 100 ? "%.0f" : std::abs(v) >= 1 ? "%.2g" : "%.3g", v);
+  std::snprintf(buf, sizeof buf,
+                std::abs(v) >= 100 ? "%.0f"
+                : std::abs(v) >= 1 ? "%.2g"
+                                   : "%.3g",
+                v);
   return buf;
 }
 
@@ -23,7 +27,8 @@ struct Frame {
   cv::Rect area;
   double y_lo, y_hi;
   int y(double v) const {
-    return area.y + area.height - static_cast<int>(std::lround((v - y_lo) / (y_hi - y_lo) * area.height));
+    return area.y + area.height -
+           static_cast<int>(std::lround((v - y_lo) / (y_hi - y_lo) * area.height));
   }
 };
 
@@ -57,14 +62,14 @@ cv::Mat line_plot(const std::string& title, const std::vector<Series>& series,
   if (!std::isfinite(lo)) lo = 0, hi = 1;
   const Frame f = draw_frame(img, title, lo, hi);
   auto x = [&](std::size_t i) {
-    return f.area.x + (n <= 1 ? f.area.width / 2
-                              : static_cast<int>(i * (f.area.width - 1) / (n - 1)));
+    return f.area.x +
+           (n <= 1 ? f.area.width / 2 : static_cast<int>(i * (f.area.width - 1) / (n - 1)));
   };
   for (std::size_t i = 0; i < n; i += std::max<std::size_t>(1, n / 10))
     cv::putText(img, std::to_string(i + 1), {x(i) - 4, f.area.y + f.area.height + 16}, kFont, 0.4,
                 kInk, 1, cv::LINE_AA);
-  cv::putText(img, x_label, {f.area.x + f.area.width / 2 - 20, size.height - 12}, kFont, 0.45,
-              kInk, 1, cv::LINE_AA);
+  cv::putText(img, x_label, {f.area.x + f.area.width / 2 - 20, size.height - 12}, kFont, 0.45, kInk,
+              1, cv::LINE_AA);
   int legend_x = f.area.x + 8;
   for (const auto& s : series) {
     cv::Point prev(-1, -1);
@@ -98,7 +103,8 @@ cv::Mat bar_chart(const std::string& title, const std::vector<Bar>& bars, cv::Si
     cv::line(img, {xc, f.y(b.low)}, {xc, f.y(b.high)}, kInk, 1);
     cv::line(img, {xc - 5, f.y(b.low)}, {xc + 5, f.y(b.low)}, kInk, 1);
     cv::line(img, {xc - 5, f.y(b.high)}, {xc + 5, f.y(b.high)}, kInk, 1);
-    cv::putText(img, b.label, {x0, f.area.y + f.area.height + 16}, kFont, 0.38, kInk, 1, cv::LINE_AA);
+    cv::putText(img, b.label, {x0, f.area.y + f.area.height + 16}, kFont, 0.38, kInk, 1,
+                cv::LINE_AA);
     cv::putText(img, tick(b.value), {x0, f.y(b.value) - 4}, kFont, 0.38, kInk, 1, cv::LINE_AA);
   }
   return img;

@@ -23,6 +23,7 @@ struct Bar {
   cv::Scalar colour;
 };
 /// Bars in [0, 1] with error bars.
-cv::Mat bar_chart(const std::string& title, const std::vector<Bar>& bars, cv::Size size = {640, 360});
+cv::Mat bar_chart(const std::string& title, const std::vector<Bar>& bars,
+                  cv::Size size = {640, 360});
 
 }  // namespace shelfpick

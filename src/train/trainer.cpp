@@ -136,8 +136,8 @@ void write_history(const std::vector<EpochResult>& history, const fs::path& run)
   std::ostringstream csv;
   csv << "epoch,lr,train_loss,val_loss,c_precision,c_recall,c_iou,seconds\n";
   for (const auto& e : history)
-    csv << e.epoch << ',' << e.lr << ',' << e.train_loss << ',' << e.val_loss << ','
-        << e.precision << ',' << e.recall << ',' << e.iou << ',' << e.seconds << '\n';
+    csv << e.epoch << ',' << e.lr << ',' << e.train_loss << ',' << e.val_loss << ',' << e.precision
+        << ',' << e.recall << ',' << e.iou << ',' << e.seconds << '\n';
   write_file_atomic(run / "metrics.csv", csv.str());
   Series train_loss{"train loss", {}, {200, 120, 0}}, val_loss{"val loss", {}, {0, 120, 230}};
   Series p{"C precision", {}, {200, 120, 0}}, r{"C recall", {}, {0, 160, 0}},
@@ -177,13 +177,14 @@ TrainResult train(const TrainConfig& config, bool resume,
   }
 
   const torch::Device device = model::parse_device(config.device);
-  if (config.threads > 0) torch::set_num_threads(config.threads);
+  model::set_threads(config.threads);
   torch::manual_seed(config.seed);
 
   const Dataset dataset(config.data);
   const SampleCache cache(dataset, config.model);
   const Split split = split_by_scene(dataset.records(), config.val_fraction, config.seed);
-  if (split.train.empty()) throw Error(config.data.string() + ": no training samples after the split");
+  if (split.train.empty())
+    throw Error(config.data.string() + ": no training samples after the split");
 
   model::CollapseNet net(config.model);
   if (!config.vgg_weights.empty()) model::load_vgg_weights(net, config.vgg_weights);
@@ -257,7 +258,8 @@ TrainResult train(const TrainConfig& config, bool resume,
       const torch::Tensor logits =
           net->forward(b.depth.to(device), b.extract.to(device), b.support.to(device));
       const torch::Tensor loss = torch::nn::functional::cross_entropy(
-          logits, b.label.to(device), torch::nn::functional::CrossEntropyFuncOptions().weight(weight));
+          logits, b.label.to(device),
+          torch::nn::functional::CrossEntropyFuncOptions().weight(weight));
       opt.zero_grad();
       loss.backward();
       opt.step();
@@ -271,7 +273,8 @@ TrainResult train(const TrainConfig& config, bool resume,
             std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
         const double ips = (step + 1) / std::max(secs, 1e-9);
         const double remaining = (steps - step - 1) + double(steps) * (config.epochs - epoch - 1);
-        progress({epoch + 1, config.epochs, step + 1, steps, ips, remaining / ips, loss_sum / (step + 1)});
+        progress({epoch + 1, config.epochs, step + 1, steps, ips, remaining / ips,
+                  loss_sum / (step + 1)});
       }
     }
 

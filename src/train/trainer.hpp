@@ -14,25 +14,25 @@ namespace shelfpick::train {
 
 /// Defaults are the paper's recipe.
 struct TrainConfig {
-  std::filesystem::path data;     ///< generated dataset folder
-  std::filesystem::path run;      ///< run folder (checkpoint, best model, CSV, plot)
-  model::ModelConfig model;       ///< architecture (preset lite by default)
+  std::filesystem::path data;  ///< generated dataset folder
+  std::filesystem::path run;   ///< run folder (checkpoint, best model, CSV, plot)
+  model::ModelConfig model;    ///< architecture (preset lite by default)
   int epochs = 50;
   double lr = 1e-4;
-  double lr_late = 1e-5;          ///< learning rate from `lr_drop_epoch` on
-  int lr_drop_epoch = 30;         ///< 0-based epoch index where lr_late starts
+  double lr_late = 1e-5;   ///< learning rate from `lr_drop_epoch` on
+  int lr_drop_epoch = 30;  ///< 0-based epoch index where lr_late starts
   int batch = 1;
   bool flip = true;
   double val_fraction = 0.1;
   std::uint64_t seed = 1;
-  int threads = 0;                ///< 0 = LibTorch's default (all cores)
+  int threads = 0;  ///< 0 = LibTorch's default (all cores)
   std::string device = "cpu";
-  NoiseModel noise;               ///< depth augmentation (off by default)
-  double collapse_weight = 1.0;   ///< cross-entropy weight of class C (1 = unweighted)
-  double threshold = 0.4;         ///< p_C threshold for the validation metrics
+  NoiseModel noise;                   ///< depth augmentation (off by default)
+  double collapse_weight = 1.0;       ///< cross-entropy weight of class C (1 = unweighted)
+  double threshold = 0.4;             ///< p_C threshold for the validation metrics
   std::size_t samples_per_epoch = 0;  ///< 0 = every training sample each epoch
-  std::string vgg_weights;        ///< optional TorchScript vgg16().features file
-  int freeze_vgg = 0;             ///< freeze this many VGG layers (torchvision indices)
+  std::string vgg_weights;            ///< optional TorchScript vgg16().features file
+  int freeze_vgg = 0;                 ///< freeze this many VGG layers (torchvision indices)
 
   /// Throws Error naming the flag if a value is impossible.
   void validate() const;
