@@ -20,6 +20,7 @@ find_package(nlohmann_json 3 REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(spdlog REQUIRED)
 find_package(Torch REQUIRED)
+find_package(PCL 1.10 REQUIRED COMPONENTS common io features search kdtree segmentation)
 
 add_compile_options(-Wall -Wextra)
 
@@ -64,6 +65,14 @@ add_library(shelfpick_ml STATIC
 target_link_libraries(shelfpick_ml PUBLIC shelfpick_core ${TORCH_LIBRARIES})
 target_include_directories(shelfpick_ml SYSTEM PUBLIC ${TORCH_INCLUDE_DIRS})
 
+# Perception (PCL) and the planner.
+add_library(shelfpick_plan STATIC
+  src/perception/segmenter.cpp
+)
+target_link_libraries(shelfpick_plan PUBLIC shelfpick_ml ${PCL_LIBRARIES})
+target_include_directories(shelfpick_plan SYSTEM PUBLIC ${PCL_INCLUDE_DIRS})
+target_compile_definitions(shelfpick_plan PUBLIC ${PCL_DEFINITIONS})
+
 add_executable(shelfpick
   src/cli/main.cpp
   src/cli/cmd_scene.cpp
@@ -75,7 +84,7 @@ add_executable(shelfpick
   src/cli/cmd_train.cpp
   src/cli/cmd_evaluate.cpp
 )
-target_link_libraries(shelfpick PRIVATE shelfpick_ml CLI11::CLI11)
+target_link_libraries(shelfpick PRIVATE shelfpick_plan CLI11::CLI11)
 
 if(SHELFPICK_BUILD_BENCH)
   add_executable(shelfpick_bench_generate bench/bench_generate.cpp)
@@ -96,9 +105,10 @@ if(SHELFPICK_BUILD_TESTS)
     tests/test_bad_input.cpp
     tests/test_model.cpp
     tests/test_bad_input_model.cpp
+    tests/test_perception.cpp
     tests/test_util.cpp
   )
-  target_link_libraries(shelfpick_tests PRIVATE shelfpick_ml GTest::gtest_main)
+  target_link_libraries(shelfpick_tests PRIVATE shelfpick_plan GTest::gtest_main)
   target_compile_definitions(shelfpick_tests PRIVATE
     SHELFPICK_BINARY="$<TARGET_FILE:shelfpick>")
   add_dependencies(shelfpick_tests shelfpick)

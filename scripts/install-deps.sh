@@ -6,6 +6,7 @@ packages=(
   libmujoco-dev libqhull-dev      # physics (MuJoCo's CMake config names qhull's include dir)
   libopencv-dev                   # images (PNG I/O, drawing)
   libtorch-dev                    # the network (LibTorch 1.13, CPU, oneDNN)
+  libpcl-dev                      # point clouds, normals, region growing (perception)
   nlohmann-json3-dev libcli11-dev libspdlog-dev
   libgtest-dev                    # tests
 )

@@ -1,0 +1,424 @@
+#include "perception/segmenter.hpp"
+
+#include <pcl/features/normal_3d.h>
+#include <pcl/point_cloud.h>
+#include <pcl/point_types.h>
+#include <pcl/search/kdtree.h>
+#include <pcl/segmentation/region_growing.h>
+
+#include <Eigen/Eigenvalues>
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <limits>
+#include <map>
+#include <numeric>
+#include <opencv2/imgproc.hpp>
+
+#include "common/error.hpp"
+#include "dataset/labels.hpp"
+
+namespace shelfpick::perception {
+
+namespace {
+
+constexpr double kDeg = 3.14159265358979323846 / 180.0;
+constexpr float kNaN = std::numeric_limits<float>::quiet_NaN();
+
+void check_depth(const cv::Mat& depth, const Intrinsics& k, const std::string& what) {
+  if (depth.empty() || depth.type() != CV_16UC1)
+    throw Error(what + ": depth must be a 16-bit single-channel image (mm)");
+  if (depth.cols != k.width || depth.rows != k.height)
+    throw Error(what + ": image is " + std::to_string(depth.cols) + " x " +
+                std::to_string(depth.rows) + " but the intrinsics say " + std::to_string(k.width) +
+                " x " + std::to_string(k.height));
+  if (cv::countNonZero(depth) == 0) throw Error(what + ": depth image has no valid pixel (all 0)");
+}
+
+Vec3 to_vec(const cv::Vec3f& p) { return {p[0], p[1], p[2]}; }
+
+/// Least-squares plane of the points under `mask`: centroid and unit normal toward the camera.
+bool fit_plane(const cv::Mat& points, const cv::Mat& mask, Vec3& centroid, Vec3& normal) {
+  Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+  Eigen::Matrix3d outer = Eigen::Matrix3d::Zero();
+  int n = 0;
+  for (int v = 0; v < mask.rows; ++v)
+    for (int u = 0; u < mask.cols; ++u) {
+      if (!mask.at<std::uint8_t>(v, u)) continue;
+      const cv::Vec3f& p = points.at<cv::Vec3f>(v, u);
+      if (!std::isfinite(p[2])) continue;
+      const Eigen::Vector3d q(p[0], p[1], p[2]);
+      sum += q, outer += q * q.transpose(), ++n;
+    }
+  if (n < 3) return false;
+  const Eigen::Vector3d mean = sum / n;
+  const Eigen::Matrix3d cov = outer / n - mean * mean.transpose();
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(cov);
+  Eigen::Vector3d nrm = eig.eigenvectors().col(0);
+  if (nrm.dot(-mean) < 0) nrm = -nrm;  // toward the camera (at the origin)
+  centroid = {mean.x(), mean.y(), mean.z()};
+  normal = Vec3{nrm.x(), nrm.y(), nrm.z()};
+  return true;
+}
+
+struct UnionFind {
+  std::vector<int> parent;
+  explicit UnionFind(int n) : parent(n) { std::iota(parent.begin(), parent.end(), 0); }
+  int find(int i) { return parent[i] == i ? i : parent[i] = find(parent[i]); }
+  void join(int a, int b) { parent[find(a)] = find(b); }
+};
+
+/// Region growing: face labels (CV_32S, -1 = none) of the in-workspace pixels.
+cv::Mat grow_faces(const cv::Mat& depth, const cv::Mat& points, const cv::Mat& inside,
+                   const SegmenterConfig& cfg) {
+  const int h = depth.rows, w = depth.cols;
+  // Pixels at a depth step or crease belong to no face until the end (normals there mix
+  // surfaces). On a plane 1/z is affine in (u, v), so its second difference along a row or
+  // column is 0; a step of `jump_mm` at depth z changes 1/z by about jump / z^2.
+  cv::Mat edge = cv::Mat::zeros(h, w, CV_8UC1);
+  auto inv = [&](int v, int u) {
+    const int d = depth.at<std::uint16_t>(v, u);
+    return d > 0 ? 1000.0 / d : 0.0;
+  };
+  for (int v = 0; v < h; ++v)
+    for (int u = 0; u < w; ++u) {
+      if (!inside.at<std::uint8_t>(v, u)) continue;
+      const double z = depth.at<std::uint16_t>(v, u) / 1000.0;
+      const double limit = cfg.jump_mm / 1000.0 / (z * z);
+      bool is_edge = false;
+      const int dirs[2][2] = {{0, 1}, {1, 0}};
+      for (const auto& o : dirs) {
+        const int v0 = v - o[0], u0 = u - o[1], v1 = v + o[0], u1 = u + o[1];
+        if (v0 < 0 || u0 < 0 || v1 >= h || u1 >= w) continue;
+        const double a0 = inv(v0, u0), a1 = inv(v1, u1);
+        if (a0 == 0 || a1 == 0) continue;  // next to missing depth: keep
+        if (std::abs(a0 - 2 * inv(v, u) + a1) > limit) is_edge = true;
+      }
+      if (is_edge) edge.at<std::uint8_t>(v, u) = 1;
+    }
+  // The usable points as an unorganised cloud; pixel_of maps a point back to its pixel.
+  pcl::PointCloud<pcl::PointXYZ>::Ptr cloud(new pcl::PointCloud<pcl::PointXYZ>);
+  std::vector<int> pixel_of;
+  for (int v = 0; v < h; ++v)
+    for (int u = 0; u < w; ++u) {
+      if (!inside.at<std::uint8_t>(v, u) || edge.at<std::uint8_t>(v, u)) continue;
+      const cv::Vec3f& p = points.at<cv::Vec3f>(v, u);
+      cloud->push_back(pcl::PointXYZ(p[0], p[1], p[2]));
+      pixel_of.push_back(v * w + u);
+    }
+  cv::Mat label(h, w, CV_32SC1, cv::Scalar(-1));
+  if (cloud->size() < static_cast<std::size_t>(cfg.neighbours)) return label;
+  pcl::search::KdTree<pcl::PointXYZ>::Ptr tree(new pcl::search::KdTree<pcl::PointXYZ>);
+  pcl::PointCloud<pcl::Normal>::Ptr normals(new pcl::PointCloud<pcl::Normal>);
+  pcl::NormalEstimation<pcl::PointXYZ, pcl::Normal> ne;
+  ne.setInputCloud(cloud);
+  ne.setSearchMethod(tree);
+  ne.setKSearch(cfg.neighbours);
+  ne.setViewPoint(0, 0, 0);
+  ne.compute(*normals);
+  pcl::RegionGrowing<pcl::PointXYZ, pcl::Normal> rg;
+  rg.setMinClusterSize(cfg.min_cluster);
+  rg.setMaxClusterSize(w * h);
+  rg.setSearchMethod(tree);
+  rg.setNumberOfNeighbours(cfg.neighbours);
+  rg.setInputCloud(cloud);
+  rg.setInputNormals(normals);
+  rg.setSmoothnessThreshold(static_cast<float>(cfg.smoothness_deg * kDeg));
+  rg.setCurvatureThreshold(static_cast<float>(cfg.curvature));
+  std::vector<pcl::PointIndices> clusters;
+  rg.extract(clusters);
+  for (std::size_t c = 0; c < clusters.size(); ++c)
+    for (int i : clusters[c].indices) {
+      const int px = pixel_of[i];
+      label.at<int>(px / w, px % w) = static_cast<int>(c);
+    }
+  // Unlabelled in-workspace pixels (steps, creases, small clusters) join the neighbouring
+  // face whose point is nearest in 3-D, if within `adjacency_mm`, a few pixels deep.
+  const double adj = cfg.adjacency_mm / 1000.0;
+  auto dist = [&](int v0, int u0, int v1, int u1) {
+    const cv::Vec3f d = points.at<cv::Vec3f>(v0, u0) - points.at<cv::Vec3f>(v1, u1);
+    return std::sqrt(double(d.dot(d)));
+  };
+  for (int pass = 0; pass < 6; ++pass) {
+    cv::Mat next = label.clone();
+    bool changed = false;
+    for (int v = 0; v < h; ++v)
+      for (int u = 0; u < w; ++u) {
+        if (label.at<int>(v, u) >= 0 || !inside.at<std::uint8_t>(v, u)) continue;
+        int best = -1;
+        double best_d = adj;
+        const int nb[4][2] = {{0, 1}, {0, -1}, {1, 0}, {-1, 0}};
+        for (const auto& o : nb) {
+          const int vv = v + o[0], uu = u + o[1];
+          if (vv < 0 || uu < 0 || vv >= h || uu >= w || label.at<int>(vv, uu) < 0) continue;
+          const double d = dist(v, u, vv, uu);
+          if (d <= best_d) best = label.at<int>(vv, uu), best_d = d;
+        }
+        if (best >= 0) next.at<int>(v, u) = best, changed = true;
+      }
+    label = next;
+    if (!changed) break;
+  }
+  return label;
+}
+
+std::vector<Face> faces_of(const cv::Mat& label, const cv::Mat& points, int count) {
+  std::vector<Face> faces(count);
+  for (int f = 0; f < count; ++f) {
+    faces[f].mask = label == f;
+    faces[f].pixels = cv::countNonZero(faces[f].mask);
+    if (!fit_plane(points, faces[f].mask, faces[f].centroid, faces[f].normal)) faces[f].pixels = 0;
+  }
+  return faces;
+}
+
+int max_label(const cv::Mat& label) {
+  double hi = -1;
+  cv::minMaxLoc(label, nullptr, &hi);
+  return static_cast<int>(hi) + 1;
+}
+
+/// Builds segments from groups of faces; drops small ones; orders left to right.
+std::vector<Segment> build_segments(const std::vector<Face>& faces, const std::vector<int>& group,
+                                    int groups, const cv::Mat& points, const CameraConfig& camera,
+                                    const SegmenterConfig& cfg) {
+  const CameraPose pose = camera_pose(camera);
+  std::vector<Segment> out;
+  for (int g = 0; g < groups; ++g) {
+    Segment s;
+    s.mask = cv::Mat::zeros(points.size(), CV_8UC1);
+    double best_out = -2;
+    for (std::size_t f = 0; f < faces.size(); ++f) {
+      if (group[f] != g || faces[f].pixels == 0) continue;
+      s.mask.setTo(255, faces[f].mask);
+      s.faces.push_back(faces[f]);
+      // The front face looks out of the shelf: its normal is closest to the shelf's -y.
+      const Vec3 n_shelf = pose.to_shelf(faces[f].normal) - pose.to_shelf({0, 0, 0});
+      if (-n_shelf.y > best_out) best_out = -n_shelf.y, s.front_face = int(s.faces.size()) - 1;
+    }
+    s.area = cv::countNonZero(s.mask);
+    if (s.area < cfg.min_segment_pixels || s.faces.empty()) continue;
+    Vec3 sum;
+    int n = 0;
+    for (int v = 0; v < s.mask.rows; ++v)
+      for (int u = 0; u < s.mask.cols; ++u)
+        if (s.mask.at<std::uint8_t>(v, u)) {
+          const cv::Vec3f& p = points.at<cv::Vec3f>(v, u);
+          if (std::isfinite(p[2])) sum = sum + to_vec(p), ++n;
+        }
+    s.centroid = sum * (1.0 / std::max(1, n));
+    s.front_normal = s.faces[s.front_face].normal;
+    out.push_back(std::move(s));
+  }
+  std::sort(out.begin(), out.end(), [](const Segment& a, const Segment& b) {
+    return a.centroid.x != b.centroid.x ? a.centroid.x < b.centroid.x : a.centroid.y < b.centroid.y;
+  });
+  for (std::size_t i = 0; i < out.size(); ++i) out[i].id = static_cast<int>(i);
+  return out;
+}
+
+cv::Mat inside_workspace(const cv::Mat& points, const CameraConfig& camera, const Workspace& ws) {
+  const CameraPose pose = camera_pose(camera);
+  cv::Mat inside = cv::Mat::zeros(points.size(), CV_8UC1);
+  for (int v = 0; v < points.rows; ++v)
+    for (int u = 0; u < points.cols; ++u) {
+      const cv::Vec3f& p = points.at<cv::Vec3f>(v, u);
+      if (std::isfinite(p[2]) && ws.contains(pose.to_shelf(to_vec(p))))
+        inside.at<std::uint8_t>(v, u) = 1;
+    }
+  return inside;
+}
+
+}  // namespace
+
+Workspace shelf_workspace(const Shelf& shelf, double margin, double front) {
+  Workspace w;
+  w.min = {-shelf.width / 2 + margin, -front, margin};
+  w.max = {shelf.width / 2 - margin, shelf.depth - margin, shelf.height - margin};
+  return w;
+}
+
+void SegmenterConfig::validate(const std::string& context) const {
+  if (!(workspace.max.x > workspace.min.x && workspace.max.y > workspace.min.y &&
+        workspace.max.z > workspace.min.z))
+    throw Error(context + ": workspace box must have max > min on every axis");
+  if (!(smoothness_deg > 0 && smoothness_deg < 90))
+    throw Error(context + ": smoothness_deg must be in (0, 90)");
+  if (!(curvature > 0)) throw Error(context + ": curvature must be > 0");
+  if (neighbours < 3) throw Error(context + ": neighbours must be >= 3");
+  if (min_cluster < 1 || min_segment_pixels < 1) throw Error(context + ": min sizes must be >= 1");
+  if (!(jump_mm > 0)) throw Error(context + ": jump_mm must be > 0");
+}
+
+cv::Mat depth_to_points(const cv::Mat& depth_mm, const Intrinsics& k) {
+  cv::Mat pts(depth_mm.size(), CV_32FC3);
+  for (int v = 0; v < depth_mm.rows; ++v)
+    for (int u = 0; u < depth_mm.cols; ++u) {
+      const int d = depth_mm.at<std::uint16_t>(v, u);
+      if (d == 0) {
+        pts.at<cv::Vec3f>(v, u) = {kNaN, kNaN, kNaN};
+        continue;
+      }
+      const double z = d / 1000.0;
+      pts.at<cv::Vec3f>(v, u) = {float((u - k.cx) * z / k.fx), float((v - k.cy) * z / k.fy),
+                                 float(z)};
+    }
+  return pts;
+}
+
+std::vector<Segment> segment_depth(const cv::Mat& depth_mm, const CameraConfig& camera,
+                                   const SegmenterConfig& cfg, const std::string& what) {
+  cfg.validate("segmentation");
+  check_depth(depth_mm, camera.intrinsics, what);
+  const cv::Mat points = depth_to_points(depth_mm, camera.intrinsics);
+  const cv::Mat inside = inside_workspace(points, camera, cfg.workspace);
+  const cv::Mat label = grow_faces(depth_mm, points, inside, cfg);
+  const int count = max_label(label);
+  const std::vector<Face> faces = faces_of(label, points, count);
+  // Faces of one box meet at a convex edge: along their shared boundary, the points lie on
+  // both faces' planes (the edge is the planes' intersection), the normals differ by at least
+  // `merge_angle_deg`, and each face lies behind the other's plane.
+  UnionFind uf(count);
+  struct Contact {
+    int touching = 0, on_both = 0;
+    Vec3 boundary_sum;
+  };
+  std::map<std::pair<int, int>, Contact> contacts;
+  const double adj = cfg.adjacency_mm / 1000.0, on_plane = adj;
+  auto plane_dist = [&](const Face& f, const cv::Vec3f& p) {
+    return std::abs((to_vec(p) - f.centroid).dot(f.normal));
+  };
+  for (int v = 0; v + 1 < label.rows; ++v)
+    for (int u = 0; u + 1 < label.cols; ++u) {
+      const int a = label.at<int>(v, u);
+      if (a < 0) continue;
+      for (const auto& [vv, uu] : {std::pair{v + 1, u}, std::pair{v, u + 1}}) {
+        const int b = label.at<int>(vv, uu);
+        if (b < 0 || b == a || faces[a].pixels == 0 || faces[b].pixels == 0) continue;
+        const cv::Vec3f& pa = points.at<cv::Vec3f>(v, u);
+        const cv::Vec3f& pb = points.at<cv::Vec3f>(vv, uu);
+        const cv::Vec3f d = pa - pb;
+        if (std::sqrt(double(d.dot(d))) > adj) continue;
+        Contact& c = contacts[{std::min(a, b), std::max(a, b)}];
+        ++c.touching;
+        c.boundary_sum = c.boundary_sum + (to_vec(pa) + to_vec(pb)) * 0.5;
+        if (plane_dist(faces[b], pa) < on_plane && plane_dist(faces[a], pb) < on_plane) ++c.on_both;
+      }
+    }
+  const double cos_merge = std::cos(cfg.merge_angle_deg * kDeg);
+  const double cos_coplanar = std::cos(2 * cfg.smoothness_deg * kDeg);
+  for (const auto& [pair, c] : contacts) {
+    const Face& a = faces[pair.first];
+    const Face& b = faces[pair.second];
+    if (c.touching < 3 || c.on_both < 0.6 * c.touching) continue;
+    if (a.normal.dot(b.normal) > cos_coplanar) {  // one plane split by region growing
+      uf.join(pair.first, pair.second);
+      continue;
+    }
+    if (a.normal.dot(b.normal) > cos_merge) continue;  // neither one plane nor a box edge
+    // Convexity on local patches: each face's points within `patch` of the boundary's middle.
+    const Vec3 mid = c.boundary_sum * (1.0 / c.touching);
+    const double patch = 2.5 * adj;
+    Vec3 sa, sb;
+    int na = 0, nb = 0;
+    for (int v = 0; v < label.rows; ++v)
+      for (int u = 0; u < label.cols; ++u) {
+        const int l = label.at<int>(v, u);
+        if (l != pair.first && l != pair.second) continue;
+        const Vec3 p = to_vec(points.at<cv::Vec3f>(v, u));
+        if ((p - mid).norm() > patch) continue;
+        if (l == pair.first)
+          sa = sa + p, ++na;
+        else
+          sb = sb + p, ++nb;
+      }
+    if (na == 0 || nb == 0) continue;
+    const Vec3 ca = sa * (1.0 / na), cb = sb * (1.0 / nb);
+    const double tol = 0.001;
+    const bool convex = (cb - ca).dot(a.normal) < tol && (ca - cb).dot(b.normal) < tol;
+    if (convex) uf.join(pair.first, pair.second);
+  }
+  std::vector<int> group(count), root_to_group(count, -1);
+  int groups = 0;
+  for (int f = 0; f < count; ++f) {
+    const int r = uf.find(f);
+    if (root_to_group[r] < 0) root_to_group[r] = groups++;
+    group[f] = root_to_group[r];
+  }
+  return build_segments(faces, group, groups, points, camera, cfg);
+}
+
+std::vector<Segment> segments_from_mask(const cv::Mat& depth_mm, const cv::Mat& instance,
+                                        const CameraConfig& camera, const SegmenterConfig& cfg,
+                                        const std::string& what) {
+  cfg.validate("segmentation");
+  check_depth(depth_mm, camera.intrinsics, what);
+  if (instance.empty() || instance.type() != CV_8UC1)
+    throw Error(what + ": instance mask must be an 8-bit single-channel image");
+  if (instance.size() != depth_mm.size())
+    throw Error(what + ": instance mask size differs from the depth image");
+  const cv::Mat points = depth_to_points(depth_mm, camera.intrinsics);
+  const cv::Mat inside = inside_workspace(points, camera, cfg.workspace);
+  const cv::Mat label = grow_faces(depth_mm, points, inside, cfg);
+  // Each object of the mask is a segment (id = value - 1); its faces are its intersections
+  // with the grown faces (or the whole object when none is big enough).
+  const int count = max_label(label);
+  const CameraPose pose = camera_pose(camera);
+  std::vector<Segment> out;
+  for (int k = 1; k < 255; ++k) {
+    const cv::Mat obj = (instance == k) & (depth_mm > 0);
+    const int area = cv::countNonZero(obj);
+    if (area == 0) continue;
+    Segment s;
+    s.id = k - 1;
+    s.area = area;
+    s.mask = obj;
+    for (int f = 0; f < count; ++f) {
+      Face face;
+      face.mask = obj & (label == f);
+      face.pixels = cv::countNonZero(face.mask);
+      if (face.pixels >= cfg.min_cluster &&
+          fit_plane(points, face.mask, face.centroid, face.normal))
+        s.faces.push_back(face);
+    }
+    if (s.faces.empty()) {
+      Face face;
+      face.mask = obj;
+      face.pixels = area;
+      if (!fit_plane(points, obj, face.centroid, face.normal)) continue;
+      s.faces.push_back(face);
+    }
+    double best_out = -2;
+    Vec3 sum;
+    int n = 0;
+    for (std::size_t f = 0; f < s.faces.size(); ++f) {
+      const Vec3 n_shelf = pose.to_shelf(s.faces[f].normal) - pose.to_shelf({0, 0, 0});
+      if (-n_shelf.y > best_out) best_out = -n_shelf.y, s.front_face = static_cast<int>(f);
+      sum = sum + s.faces[f].centroid * s.faces[f].pixels, n += s.faces[f].pixels;
+    }
+    s.centroid = sum * (1.0 / n);
+    s.front_normal = s.faces[s.front_face].normal;
+    out.push_back(std::move(s));
+  }
+  return out;
+}
+
+cv::Mat segments_preview(const cv::Mat& depth_mm, const std::vector<Segment>& segments) {
+  cv::Mat grey = depth_to_grey(depth_mm), out;
+  cv::cvtColor(grey, out, cv::COLOR_GRAY2BGR);
+  for (const auto& s : segments) {
+    const cv::Scalar colour((s.id * 97 + 40) % 256, (s.id * 57 + 160) % 256,
+                            (s.id * 151 + 90) % 256);
+    cv::Mat tint(out.size(), CV_8UC3, colour), blended;
+    cv::addWeighted(out, 0.35, tint, 0.65, 0, blended);
+    blended.copyTo(out, s.mask);
+    const cv::Moments m = cv::moments(s.mask, true);
+    if (m.m00 > 0)
+      cv::putText(out, std::to_string(s.id), {int(m.m10 / m.m00) - 4, int(m.m01 / m.m00) + 4},
+                  cv::FONT_HERSHEY_SIMPLEX, 0.4, {255, 255, 255}, 1, cv::LINE_AA);
+  }
+  return out;
+}
+
+}  // namespace shelfpick::perception

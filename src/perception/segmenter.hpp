@@ -1,0 +1,78 @@
+// Segmentation of a depth image into objects: depth -> point cloud -> workspace crop (removes
+// the shelf's planes) -> PCL region growing on normals -> faces merged into boxes -> masks.
+#pragma once
+
+#include <opencv2/core.hpp>
+#include <string>
+#include <vector>
+
+#include "camera/camera.hpp"
+#include "common/geometry.hpp"
+#include "scene/shelf.hpp"
+
+namespace shelfpick::perception {
+
+/// Axis-aligned box in the shelf frame, m.
+struct Workspace {
+  Vec3 min{-0.15, -0.05, 0.0}, max{0.15, 0.3, 0.5};
+  bool contains(const Vec3& p) const {
+    return p.x >= min.x && p.x <= max.x && p.y >= min.y && p.y <= max.y && p.z >= min.z &&
+           p.z <= max.z;
+  }
+};
+
+/// The shelf's interior shrunk by `margin` on the floor, back, sides and top, open at the
+/// front (down to `front` m in front of it): points outside are the shelf or the room.
+Workspace shelf_workspace(const Shelf& shelf, double margin = 0.004, double front = 0.05);
+
+struct SegmenterConfig {
+  Workspace workspace = shelf_workspace(Shelf{});
+  double smoothness_deg = 5.0;  ///< region growing: max. angle between neighbouring normals
+  double curvature = 0.05;      ///< region growing: max. curvature of a seed point
+  int neighbours = 16;          ///< region growing: k nearest neighbours
+  int min_cluster = 30;         ///< region growing: min. points of a face
+  double jump_mm = 4.0;         ///< depth step between neighbouring pixels that separates surfaces
+  double adjacency_mm = 10.0;   ///< neighbouring pixels closer than this in 3-D touch
+  double merge_angle_deg = 30;  ///< faces of one box meet at a convex edge at least this sharp
+  int min_segment_pixels = 40;  ///< smaller segments are dropped
+  void validate(const std::string& context) const;
+};
+
+/// One face of a segment (a plane fitted to its points).
+struct Face {
+  Vec3 centroid;  ///< camera frame, m
+  Vec3 normal;    ///< camera frame, unit, pointing toward the camera
+  int pixels = 0;
+  cv::Mat mask;  ///< CV_8UC1 0/255
+};
+
+struct Segment {
+  int id = 0;
+  int area = 0;       ///< pixels
+  Vec3 centroid;      ///< camera frame, m (mean of its points)
+  Vec3 front_normal;  ///< normal of the face looking out of the shelf, camera frame
+  cv::Mat mask;       ///< CV_8UC1 0/255
+  std::vector<Face> faces;
+  int front_face = 0;  ///< index into faces
+};
+
+/// Valid depth pixels -> points in the camera frame (NaN where there is no return).
+cv::Mat depth_to_points(const cv::Mat& depth_mm, const Intrinsics& k);
+
+/// Segments of a depth image (16-bit mm, size of the intrinsics). Throws Error(`what`: ...)
+/// for a wrong size or type, or an image without any valid depth.
+std::vector<Segment> segment_depth(const cv::Mat& depth_mm, const CameraConfig& camera,
+                                   const SegmenterConfig& config, const std::string& what);
+
+/// Segments from an external instance mask (0 none, k = object k): the same face analysis,
+/// without region growing. Labels are renumbered 0.. in the order of their values.
+std::vector<Segment> segments_from_mask(const cv::Mat& depth_mm, const cv::Mat& instance,
+                                        const CameraConfig& camera, const SegmenterConfig& config,
+                                        const std::string& what);
+
+}  // namespace shelfpick::perception
+
+namespace shelfpick::perception {
+/// Depth in grey with each segment in its own colour and its id at its centre (BGR).
+cv::Mat segments_preview(const cv::Mat& depth_mm, const std::vector<Segment>& segments);
+}  // namespace shelfpick::perception

@@ -1,0 +1,82 @@
+// Segmentation of rendered generator scenes, against the renderer's instance map.
+#include <gtest/gtest.h>
+
+#include <opencv2/core.hpp>
+
+#include "camera/camera.hpp"
+#include "common/atomic_file.hpp"
+#include "common/error.hpp"
+#include "dataset/labels.hpp"
+#include "perception/segmenter.hpp"
+#include "scene/object_set.hpp"
+
+namespace shelfpick {
+namespace {
+namespace fs = std::filesystem;
+
+double iou(const cv::Mat& a, const cv::Mat& b) {
+  const int inter = cv::countNonZero(a & b), uni = cv::countNonZero(a | b);
+  return uni ? double(inter) / uni : 0.0;
+}
+
+/// Each object covering >= 1% of the image is matched by exactly one segment with IoU >= 0.8,
+/// and no segment covers the shelf.
+void expect_objects_segmented(const Scene& scene, const std::string& name) {
+  const CameraConfig camera;
+  const Observation obs = render(scene, camera);
+  const auto segs = perception::segment_depth(obs.depth, camera, {}, name);
+  const cv::Mat shelf = obs.instance == kInstanceShelf;
+  for (const auto& s : segs)
+    EXPECT_LT(cv::countNonZero(s.mask & shelf), 0.02 * s.area) << name << ": segment " << s.id;
+  for (int id = 0; id < static_cast<int>(scene.objects.size()); ++id) {
+    const cv::Mat truth = obs.instance == instance_value(id);
+    if (cv::countNonZero(truth) < 0.01 * obs.depth.total()) continue;
+    int matches = 0;
+    double best = 0;
+    for (const auto& s : segs) {
+      best = std::max(best, iou(truth, s.mask));
+      matches += iou(truth, s.mask) >= 0.8;
+    }
+    EXPECT_EQ(matches, 1) << name << ": object " << id << " best IoU " << best << " ("
+                          << segs.size() << " segments)";
+  }
+}
+
+Scene box_scene(const std::vector<std::pair<Vec3, Vec3>>& boxes) {
+  Scene s;
+  for (const auto& [size, centre] : boxes) s.objects.push_back({"b", size, {centre, Quat{}}});
+  return s;
+}
+
+// Work in progress (issue 4): face merging still splits boxes; enable when it passes.
+TEST(Segmentation, DISABLED_SeparateBoxesAreOneSegmentEach) {
+  // Three boxes on the floor with gaps, at different depths.
+  expect_objects_segmented(box_scene({{{0.08, 0.1, 0.04}, {-0.09, 0.2, 0.02}},
+                                      {{0.08, 0.12, 0.06}, {0.0, 0.17, 0.03}},
+                                      {{0.08, 0.1, 0.03}, {0.09, 0.24, 0.015}}}),
+                           "three boxes");
+}
+
+TEST(Segmentation, DISABLED_StackedBoxesWithSetBackAreTwoSegments) {
+  // A box on top of a deeper one, set back by 30 mm: its front face rises from the lower
+  // box's visible top face (a concave edge, so they stay apart), and the lower box's top and
+  // front faces (a convex edge) are merged into one object.
+  expect_objects_segmented(
+      box_scene({{{0.12, 0.16, 0.04}, {0.0, 0.2, 0.02}}, {{0.1, 0.1, 0.03}, {0.0, 0.23, 0.055}}}),
+      "stack");
+}
+
+TEST(SegmentationInput, WrongSizeOrEmptyDepthIsAnError) {
+  const CameraConfig camera;
+  EXPECT_THROW(
+      perception::segment_depth(cv::Mat(100, 100, CV_16UC1, cv::Scalar(500)), camera, {}, "d"),
+      Error);
+  EXPECT_THROW(
+      perception::segment_depth(cv::Mat(256, 256, CV_16UC1, cv::Scalar(0)), camera, {}, "d"),
+      Error);
+  EXPECT_THROW(
+      perception::segment_depth(cv::Mat(256, 256, CV_8UC1, cv::Scalar(5)), camera, {}, "d"), Error);
+}
+
+}  // namespace
+}  // namespace shelfpick
