@@ -9,6 +9,7 @@
 #include "dataset/labels.hpp"
 #include "perception/segmenter.hpp"
 #include "scene/object_set.hpp"
+#include "sim/pile.hpp"
 
 namespace shelfpick {
 namespace {
@@ -48,8 +49,7 @@ Scene box_scene(const std::vector<std::pair<Vec3, Vec3>>& boxes) {
   return s;
 }
 
-// Work in progress (issue 4): face merging still splits boxes; enable when it passes.
-TEST(Segmentation, DISABLED_SeparateBoxesAreOneSegmentEach) {
+TEST(Segmentation, SeparateBoxesAreOneSegmentEach) {
   // Three boxes on the floor with gaps, at different depths.
   expect_objects_segmented(box_scene({{{0.08, 0.1, 0.04}, {-0.09, 0.2, 0.02}},
                                       {{0.08, 0.12, 0.06}, {0.0, 0.17, 0.03}},
@@ -57,7 +57,7 @@ TEST(Segmentation, DISABLED_SeparateBoxesAreOneSegmentEach) {
                            "three boxes");
 }
 
-TEST(Segmentation, DISABLED_StackedBoxesWithSetBackAreTwoSegments) {
+TEST(Segmentation, StackedBoxesWithSetBackAreTwoSegments) {
   // A box on top of a deeper one, set back by 30 mm: its front face rises from the lower
   // box's visible top face (a concave edge, so they stay apart), and the lower box's top and
   // front faces (a convex edge) are merged into one object.
@@ -65,6 +65,34 @@ TEST(Segmentation, DISABLED_StackedBoxesWithSetBackAreTwoSegments) {
       box_scene({{{0.12, 0.16, 0.04}, {0.0, 0.2, 0.02}}, {{0.1, 0.1, 0.03}, {0.0, 0.23, 0.055}}}),
       "stack");
 }
+
+struct Case {
+  const char* set;
+  int objects;
+  std::uint64_t seed;
+};
+void PrintTo(const Case& c, std::ostream* os) { *os << c.set << "/" << c.objects << "/" << c.seed; }
+
+class GeneratorScene : public ::testing::TestWithParam<Case> {};
+
+// Work in progress (issue 4): generator piles are still under-segmented (touching boxes of
+// the same front depth merge); see the issue note. Enable when it passes.
+TEST_P(GeneratorScene, DISABLED_EveryVisibleObjectIsOneSegment) {
+  const Case c = GetParam();
+  const ObjectSet set = load_object_set(std::filesystem::path(SHELFPICK_SOURCE_DIR) /
+                                        "configs/objects" / (std::string(c.set) + ".json"));
+  PileConfig p;
+  p.num_objects = c.objects;
+  const Scene scene = sim::make_pile(set, Shelf{}, Material{}, p, PhysicsSettings{},
+                                     sim::PileSettleConfig{}, c.seed)
+                          .scene;
+  expect_objects_segmented(scene, std::string(c.set) + std::to_string(c.seed));
+}
+
+INSTANTIATE_TEST_SUITE_P(Piles, GeneratorScene,
+                         ::testing::Values(Case{"various", 6, 11}, Case{"various", 6, 12},
+                                           Case{"various", 10, 13}, Case{"same", 6, 14},
+                                           Case{"same", 10, 17}));
 
 TEST(SegmentationInput, WrongSizeOrEmptyDepthIsAnError) {
   const CameraConfig camera;

@@ -163,6 +163,51 @@ cv::Mat grow_faces(const cv::Mat& depth, const cv::Mat& points, const cv::Mat& i
   return label;
 }
 
+/// Small faces (region-growing slivers along edges) join the neighbouring face they share the
+/// longest boundary with; labels are then renumbered 0..n-1.
+void absorb_small_faces(cv::Mat& label, int min_pixels) {
+  int count = 0;
+  {
+    double hi = -1;
+    cv::minMaxLoc(label, nullptr, &hi);
+    count = static_cast<int>(hi) + 1;
+  }
+  std::vector<int> pixels(count, 0);
+  for (int v = 0; v < label.rows; ++v)
+    for (int u = 0; u < label.cols; ++u)
+      if (label.at<int>(v, u) >= 0) ++pixels[label.at<int>(v, u)];
+  std::vector<std::map<int, int>> border(count);
+  for (int v = 0; v < label.rows; ++v)
+    for (int u = 0; u < label.cols; ++u) {
+      const int a = label.at<int>(v, u);
+      if (a < 0) continue;
+      for (const auto& [vv, uu] : {std::pair{v + 1, u}, std::pair{v, u + 1}}) {
+        if (vv >= label.rows || uu >= label.cols) continue;
+        const int b = label.at<int>(vv, uu);
+        if (b < 0 || b == a) continue;
+        ++border[a][b], ++border[b][a];
+      }
+    }
+  std::vector<int> target(count);
+  std::iota(target.begin(), target.end(), 0);
+  for (int f = 0; f < count; ++f) {
+    if (pixels[f] >= min_pixels || border[f].empty()) continue;
+    int best = -1, best_n = 0;
+    for (const auto& [g, n] : border[f])
+      if (pixels[g] >= min_pixels && n > best_n) best = g, best_n = n;
+    if (best >= 0) target[f] = best;
+  }
+  std::vector<int> renumber(count, -1);
+  int next = 0;
+  for (int f = 0; f < count; ++f)
+    if (target[f] == f && pixels[f] > 0) renumber[f] = next++;
+  for (int v = 0; v < label.rows; ++v)
+    for (int u = 0; u < label.cols; ++u) {
+      int& l = label.at<int>(v, u);
+      if (l >= 0) l = renumber[target[l]];
+    }
+}
+
 std::vector<Face> faces_of(const cv::Mat& label, const cv::Mat& points, int count) {
   std::vector<Face> faces(count);
   for (int f = 0; f < count; ++f) {
@@ -273,7 +318,8 @@ std::vector<Segment> segment_depth(const cv::Mat& depth_mm, const CameraConfig& 
   check_depth(depth_mm, camera.intrinsics, what);
   const cv::Mat points = depth_to_points(depth_mm, camera.intrinsics);
   const cv::Mat inside = inside_workspace(points, camera, cfg.workspace);
-  const cv::Mat label = grow_faces(depth_mm, points, inside, cfg);
+  cv::Mat label = grow_faces(depth_mm, points, inside, cfg);
+  absorb_small_faces(label, cfg.min_face_pixels);
   const int count = max_label(label);
   const std::vector<Face> faces = faces_of(label, points, count);
   // Faces of one box meet at a convex edge: along their shared boundary, the points lie on
@@ -289,21 +335,31 @@ std::vector<Segment> segment_depth(const cv::Mat& depth_mm, const CameraConfig& 
   auto plane_dist = [&](const Face& f, const cv::Vec3f& p) {
     return std::abs((to_vec(p) - f.centroid).dot(f.normal));
   };
-  for (int v = 0; v + 1 < label.rows; ++v)
-    for (int u = 0; u + 1 < label.cols; ++u) {
+  // Neighbours to the right and below, across up to kGap unlabelled pixels (creases).
+  constexpr int kGap = 3;
+  for (int v = 0; v < label.rows; ++v)
+    for (int u = 0; u < label.cols; ++u) {
       const int a = label.at<int>(v, u);
-      if (a < 0) continue;
-      for (const auto& [vv, uu] : {std::pair{v + 1, u}, std::pair{v, u + 1}}) {
-        const int b = label.at<int>(vv, uu);
-        if (b < 0 || b == a || faces[a].pixels == 0 || faces[b].pixels == 0) continue;
+      if (a < 0 || faces[a].pixels == 0) continue;
+      for (const auto& [dv, du] : {std::pair{1, 0}, std::pair{0, 1}}) {
+        int b = -1, vv = v, uu = u, steps = 0;
+        while (steps < kGap + 1) {
+          vv += dv, uu += du, ++steps;
+          if (vv >= label.rows || uu >= label.cols) break;
+          b = label.at<int>(vv, uu);
+          if (b >= 0) break;
+        }
+        if (b < 0 || b == a || faces[b].pixels == 0) continue;
         const cv::Vec3f& pa = points.at<cv::Vec3f>(v, u);
         const cv::Vec3f& pb = points.at<cv::Vec3f>(vv, uu);
         const cv::Vec3f d = pa - pb;
-        if (std::sqrt(double(d.dot(d))) > adj) continue;
+        if (std::sqrt(double(d.dot(d))) > adj * steps) continue;
         Contact& c = contacts[{std::min(a, b), std::max(a, b)}];
         ++c.touching;
         c.boundary_sum = c.boundary_sum + (to_vec(pa) + to_vec(pb)) * 0.5;
-        if (plane_dist(faces[b], pa) < on_plane && plane_dist(faces[a], pb) < on_plane) ++c.on_both;
+        if (plane_dist(faces[b], pa) < on_plane * steps &&
+            plane_dist(faces[a], pb) < on_plane * steps)
+          ++c.on_both;
       }
     }
   const double cos_merge = std::cos(cfg.merge_angle_deg * kDeg);

@@ -32,7 +32,8 @@ struct SegmenterConfig {
   int neighbours = 16;          ///< region growing: k nearest neighbours
   int min_cluster = 30;         ///< region growing: min. points of a face
   double jump_mm = 4.0;         ///< depth step between neighbouring pixels that separates surfaces
-  double adjacency_mm = 10.0;   ///< neighbouring pixels closer than this in 3-D touch
+  int min_face_pixels = 150;    ///< smaller faces (slivers along edges) join a neighbour
+  double adjacency_mm = 15.0;   ///< neighbouring pixels closer than this in 3-D touch
   double merge_angle_deg = 30;  ///< faces of one box meet at a convex edge at least this sharp
   int min_segment_pixels = 40;  ///< smaller segments are dropped
   void validate(const std::string& context) const;
