@@ -68,6 +68,7 @@ target_include_directories(shelfpick_ml SYSTEM PUBLIC ${TORCH_INCLUDE_DIRS})
 # Perception (PCL) and the planner.
 add_library(shelfpick_plan STATIC
   src/perception/segmenter.cpp
+  src/planner/selection.cpp
 )
 target_link_libraries(shelfpick_plan PUBLIC shelfpick_ml ${PCL_LIBRARIES})
 target_include_directories(shelfpick_plan SYSTEM PUBLIC ${PCL_INCLUDE_DIRS})
@@ -106,6 +107,7 @@ if(SHELFPICK_BUILD_TESTS)
     tests/test_model.cpp
     tests/test_bad_input_model.cpp
     tests/test_perception.cpp
+    tests/test_planner.cpp
     tests/test_util.cpp
   )
   target_link_libraries(shelfpick_tests PRIVATE shelfpick_plan GTest::gtest_main)

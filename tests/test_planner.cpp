@@ -1,0 +1,80 @@
+// Candidate enumeration and the choice of the action, with stub risk values.
+#include <gtest/gtest.h>
+
+#include "common/error.hpp"
+#include "planner/selection.hpp"
+
+namespace shelfpick::planner {
+namespace {
+
+TEST(Candidates, CountsForBothModes) {
+  const std::vector<int> six = {0, 1, 2, 3, 4, 5};
+  // safest: 6 x (5 supports + no support) = 36; without no-support 6 x 5 = 30
+  EXPECT_EQ(enumerate_candidates(six, Mode::kSafest).size(), 36u);
+  EXPECT_EQ(enumerate_candidates(six, Mode::kSafest, std::nullopt, false).size(), 30u);
+  // target: 5 supports + no support
+  EXPECT_EQ(enumerate_candidates(six, Mode::kTarget, 3).size(), 6u);
+  EXPECT_EQ(enumerate_candidates(six, Mode::kTarget, 3, false).size(), 5u);
+  for (const auto& c : enumerate_candidates(six, Mode::kTarget, 3)) {
+    EXPECT_EQ(c.extract, 3);
+    EXPECT_NE(c.support, std::optional<int>(3));
+  }
+  // ten objects: 10 x (9 supports + no support) = 100
+  std::vector<int> ten(10);
+  for (int i = 0; i < 10; ++i) ten[i] = i;
+  EXPECT_EQ(enumerate_candidates(ten, Mode::kSafest).size(), 100u);
+  // exactly one object: only its no-support candidate
+  const auto one = enumerate_candidates({7}, Mode::kSafest);
+  ASSERT_EQ(one.size(), 1u);
+  EXPECT_EQ(one[0], (CandidatePair{7, std::nullopt}));
+  EXPECT_THROW(enumerate_candidates(six, Mode::kTarget, 9), Error);
+}
+
+TEST(Risk, IndexIsTheFractionAboveThreshold) {
+  cv::Mat p(10, 10, CV_32FC1, cv::Scalar(0.1f));
+  p(cv::Rect(0, 0, 5, 2)).setTo(0.5f);  // 10 pixels at 0.5
+  p(cv::Rect(0, 5, 2, 1)).setTo(0.4f);  // 2 pixels exactly at the threshold: not counted
+  EXPECT_DOUBLE_EQ(risk_index(p, 0.4), 10.0 / 100);
+  EXPECT_NEAR(mean_probability(p), (10 * 0.5 + 2 * 0.4 + 88 * 0.1) / 100, 1e-6);
+}
+
+RankedCandidate cand(int e, std::optional<int> s, double risk, bool feasible = true) {
+  RankedCandidate c;
+  c.pair = {e, s};
+  c.risk = risk;
+  c.mean_pc = risk / 2;
+  c.feasible = feasible;
+  if (!feasible) c.infeasible_reason = "test";
+  return c;
+}
+
+TEST(Choice, ArgminFeasibleIsChosenInfeasibleSkipped) {
+  std::vector<RankedCandidate> c = {cand(0, 1, 0.30), cand(0, std::nullopt, 0.05), cand(1, 0, 0.10),
+                                    cand(2, 1, 0.02, false)};
+  Choice ch = choose(c, 1.0);
+  ASSERT_TRUE(ch.chosen);
+  EXPECT_EQ(*ch.chosen, 1u);  // 0.02 is infeasible; 0.05 is next
+  EXPECT_EQ(ch.order, (std::vector<std::size_t>{3, 1, 2, 0}));
+  // With the argmin feasible, it is chosen.
+  c[3].feasible = true;
+  EXPECT_EQ(*choose(c, 1.0).chosen, 3u);
+  // Ties in r_c are broken by mean p_C.
+  std::vector<RankedCandidate> tie = {cand(0, 1, 0.1), cand(1, 0, 0.1)};
+  tie[0].mean_pc = 0.2, tie[1].mean_pc = 0.1;
+  EXPECT_EQ(*choose(tie, 1.0).chosen, 1u);
+}
+
+TEST(Choice, NoSafeAction) {
+  const std::vector<RankedCandidate> infeasible = {cand(0, 1, 0.1, false), cand(1, 0, 0.2, false)};
+  const Choice a = choose(infeasible, 1.0);
+  EXPECT_FALSE(a.chosen);
+  EXPECT_NE(a.no_action_reason.find("feasible"), std::string::npos);
+  const std::vector<RankedCandidate> risky = {cand(0, 1, 0.3), cand(1, 0, 0.2)};
+  const Choice b = choose(risky, 0.1);
+  EXPECT_FALSE(b.chosen);
+  EXPECT_NE(b.no_action_reason.find("maximum"), std::string::npos);
+  EXPECT_EQ(b.order.size(), 2u);
+}
+
+}  // namespace
+}  // namespace shelfpick::planner
