@@ -69,6 +69,7 @@ target_include_directories(shelfpick_ml SYSTEM PUBLIC ${TORCH_INCLUDE_DIRS})
 add_library(shelfpick_plan STATIC
   src/perception/segmenter.cpp
   src/planner/selection.cpp
+  src/planner/feasibility.cpp
 )
 target_link_libraries(shelfpick_plan PUBLIC shelfpick_ml ${PCL_LIBRARIES})
 target_include_directories(shelfpick_plan SYSTEM PUBLIC ${PCL_INCLUDE_DIRS})

@@ -8,6 +8,7 @@
 #include "common/error.hpp"
 #include "dataset/labels.hpp"
 #include "perception/segmenter.hpp"
+#include "planner/feasibility.hpp"
 #include "scene/object_set.hpp"
 #include "sim/pile.hpp"
 
@@ -104,6 +105,53 @@ TEST(SegmentationInput, WrongSizeOrEmptyDepthIsAnError) {
       Error);
   EXPECT_THROW(
       perception::segment_depth(cv::Mat(256, 256, CV_8UC1, cv::Scalar(5)), camera, {}, "d"), Error);
+}
+
+}  // namespace
+}  // namespace shelfpick
+
+namespace shelfpick {
+namespace {
+
+TEST(ToolPoints, LieOnTheRightFaces) {
+  // Box A (front face at y = 0.15, 120 mm wide, 40 mm high) with box B (set back, 30 mm high)
+  // on top of it: suction on A's front face centre, the rod on B's top face.
+  Scene scene;
+  scene.objects.push_back({"a", {0.12, 0.16, 0.04}, {{0.0, 0.23, 0.02}, Quat{}}});
+  scene.objects.push_back({"b", {0.10, 0.10, 0.03}, {{0.0, 0.25, 0.055}, Quat{}}});
+  const CameraConfig camera;
+  const Observation obs = render(scene, camera);
+  // Objects from the renderer's instance map (an "external segmenter"), faces from the depth.
+  const auto segs =
+      perception::segments_from_mask(obs.depth, obs.instance, camera, {}, "tool scene");
+  const cv::Mat points = perception::depth_to_points(obs.depth, camera.intrinsics);
+  const CameraPose pose = camera_pose(camera);
+  const perception::Segment* a = nullptr;
+  const perception::Segment* b = nullptr;
+  for (const auto& s : segs) (s.id == 0 ? a : b) = &s;
+  ASSERT_TRUE(a && b) << segs.size() << " segments";
+  const auto suction = planner::suction_point(*a, points, camera.intrinsics);
+  ASSERT_TRUE(suction);
+  const Vec3 ps = pose.to_shelf(suction->point);
+  EXPECT_NEAR(ps.y, 0.15, 0.002);  // on A's front face
+  EXPECT_NEAR(ps.x, 0.0, 0.01);
+  EXPECT_NEAR(ps.z, 0.02, 0.01);
+  const Vec3 pull = pose.to_shelf(suction->direction) - pose.to_shelf({0, 0, 0});
+  EXPECT_LT(pull.y, -0.95);  // out of the shelf
+  const auto rod = planner::support_point(*b, points, camera, {});
+  ASSERT_TRUE(rod);
+  EXPECT_EQ(rod->face, "top");
+  const Vec3 pr = pose.to_shelf(rod->point);
+  EXPECT_NEAR(pr.z, 0.07, 0.002);  // on B's top face
+  EXPECT_GT(pr.y, 0.20);
+  EXPECT_LT(pr.y, 0.30);
+  const Vec3 press = pose.to_shelf(rod->direction) - pose.to_shelf({0, 0, 0});
+  EXPECT_LT(press.z, -0.95);  // pressing down
+  EXPECT_EQ(planner::infeasibility(suction, rod, true, camera, {}), "");
+  planner::FeasibilityConfig big_cup;
+  big_cup.suction_diameter = 0.05;  // larger than A's 40 mm high front face
+  EXPECT_NE(planner::infeasibility(suction, rod, true, camera, big_cup).find("suction"),
+            std::string::npos);
 }
 
 }  // namespace

@@ -1,0 +1,115 @@
+#include "planner/feasibility.hpp"
+
+#include <cmath>
+#include <cstdio>
+#include <opencv2/imgproc.hpp>
+
+namespace shelfpick::planner {
+
+namespace {
+
+constexpr double kDeg = 3.14159265358979323846 / 180.0;
+
+/// Largest inscribed disk of a mask: its centre pixel and radius in pixels.
+bool inscribed_disk(const cv::Mat& mask, cv::Point& centre, double& radius_px) {
+  if (cv::countNonZero(mask) == 0) return false;
+  cv::Mat padded, dist;
+  cv::copyMakeBorder(mask, padded, 1, 1, 1, 1, cv::BORDER_CONSTANT, 0);
+  cv::distanceTransform(padded, dist, cv::DIST_L2, cv::DIST_MASK_PRECISE);
+  double hi = 0;
+  cv::minMaxLoc(dist, nullptr, &hi);
+  // Of the (often many) pixels within half a pixel of the largest radius, the one nearest the
+  // face's centroid.
+  const cv::Moments m = cv::moments(mask, true);
+  const cv::Point2d mid(m.m10 / m.m00, m.m01 / m.m00);
+  double best = 1e18;
+  for (int v = 0; v < mask.rows; ++v)
+    for (int u = 0; u < mask.cols; ++u) {
+      if (dist.at<float>(v + 1, u + 1) < hi - 0.5) continue;
+      const double d2 = (u - mid.x) * (u - mid.x) + (v - mid.y) * (v - mid.y);
+      if (d2 < best) best = d2, centre = {u, v};
+    }
+  radius_px = hi;
+  return true;
+}
+
+std::optional<ToolPoint> tool_on_face(const perception::Face& face, const cv::Mat& points,
+                                      const Intrinsics& k, const char* name, bool press) {
+  cv::Point c;
+  double r = 0;
+  if (!inscribed_disk(face.mask, c, r)) return std::nullopt;
+  const cv::Vec3f p = points.at<cv::Vec3f>(c.y, c.x);
+  if (!std::isfinite(p[2])) return std::nullopt;
+  ToolPoint t;
+  t.point = {p[0], p[1], p[2]};
+  // A pixel at depth z spans z / f metres on a face seen head-on (a lower bound when tilted).
+  t.clear_diameter = 2 * r * p[2] / std::max(k.fx, k.fy);
+  t.direction = press ? face.normal * -1.0 : face.normal;
+  t.face = name;
+  return t;
+}
+
+Vec3 shelf_direction(const CameraPose& pose, const Vec3& d) {
+  return pose.to_shelf(d) - pose.to_shelf({0, 0, 0});
+}
+
+}  // namespace
+
+std::optional<ToolPoint> suction_point(const perception::Segment& target, const cv::Mat& points,
+                                       const Intrinsics& k) {
+  if (target.faces.empty()) return std::nullopt;
+  return tool_on_face(target.faces[target.front_face], points, k, "front", false);
+}
+
+std::optional<ToolPoint> support_point(const perception::Segment& support, const cv::Mat& points,
+                                       const CameraConfig& camera,
+                                       const FeasibilityConfig& config) {
+  const CameraPose pose = camera_pose(camera);
+  int top = -1;
+  double best = std::cos(config.top_face_max_tilt_deg * kDeg);
+  for (std::size_t f = 0; f < support.faces.size(); ++f) {
+    const double up = shelf_direction(pose, support.faces[f].normal).z;
+    if (up >= best) best = up, top = static_cast<int>(f);
+  }
+  if (top >= 0) {
+    auto t = tool_on_face(support.faces[top], points, camera.intrinsics, "top", true);
+    if (t && t->clear_diameter >= config.rod_diameter) return t;
+  }
+  if (support.faces.empty()) return std::nullopt;
+  return tool_on_face(support.faces[support.front_face], points, camera.intrinsics, "front", true);
+}
+
+std::string infeasibility(const std::optional<ToolPoint>& suction,
+                          const std::optional<ToolPoint>& support, bool has_support,
+                          const CameraConfig& camera, const FeasibilityConfig& config) {
+  char buf[160];
+  const CameraPose pose = camera_pose(camera);
+  if (!suction) return "target has no visible front face";
+  if (suction->clear_diameter < config.suction_diameter) {
+    std::snprintf(buf, sizeof buf,
+                  "target's front face holds a %.0f mm disk, the suction cup needs %.0f mm",
+                  suction->clear_diameter * 1000, config.suction_diameter * 1000);
+    return buf;
+  }
+  if (!config.tool_workspace.contains(pose.to_shelf(suction->point)))
+    return "suction point outside the workspace";
+  if (!has_support) return "";
+  if (!support) return "support has no reachable top or front face";
+  if (support->clear_diameter < config.rod_diameter) {
+    std::snprintf(buf, sizeof buf, "support's %s face holds a %.0f mm disk, the rod needs %.0f mm",
+                  support->face.c_str(), support->clear_diameter * 1000,
+                  config.rod_diameter * 1000);
+    return buf;
+  }
+  if (!config.tool_workspace.contains(pose.to_shelf(support->point)))
+    return "support point outside the workspace";
+  const double d = (suction->point - support->point).norm();
+  if (d < config.min_tool_distance) {
+    std::snprintf(buf, sizeof buf, "tool points %.0f mm apart, at least %.0f mm needed", d * 1000,
+                  config.min_tool_distance * 1000);
+    return buf;
+  }
+  return "";
+}
+
+}  // namespace shelfpick::planner

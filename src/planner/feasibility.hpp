@@ -1,0 +1,42 @@
+// Where the tools touch the objects, and whether the robot can do it ("if the robot's motion
+// is out of the control range, we eliminate it and select the next best").
+#pragma once
+
+#include <optional>
+#include <string>
+
+#include "camera/camera.hpp"
+#include "perception/segmenter.hpp"
+
+namespace shelfpick::planner {
+
+struct FeasibilityConfig {
+  double suction_diameter = 0.030;  ///< m; the target's front face must hold this disk
+  double rod_diameter = 0.010;      ///< m; the support's top or front face must hold this disk
+  perception::Workspace tool_workspace = perception::shelf_workspace(Shelf{}, 0.0, 0.10);
+  double min_tool_distance = 0.05;    ///< m between the suction and support points
+  double top_face_max_tilt_deg = 30;  ///< a face within this of horizontal counts as a top face
+};
+
+struct ToolPoint {
+  Vec3 point;      ///< camera frame, m
+  Vec3 direction;  ///< unit, camera frame: pull direction (suction) or press direction (rod)
+  double clear_diameter = 0;  ///< m, largest disk centred there that stays on the face
+  std::string face;           ///< "front" or "top"
+};
+
+/// Centre of the largest disk inside the target's front face; the pull direction is the face's
+/// outward normal. nullopt if the face holds no pixel.
+std::optional<ToolPoint> suction_point(const perception::Segment& target, const cv::Mat& points,
+                                       const Intrinsics& k);
+
+/// The support's top face if it has one (pressed down), else its front face (pressed in).
+std::optional<ToolPoint> support_point(const perception::Segment& support, const cv::Mat& points,
+                                       const CameraConfig& camera, const FeasibilityConfig& config);
+
+/// Empty string if feasible, else the first failing rule.
+std::string infeasibility(const std::optional<ToolPoint>& suction,
+                          const std::optional<ToolPoint>& support, bool has_support,
+                          const CameraConfig& camera, const FeasibilityConfig& config);
+
+}  // namespace shelfpick::planner
