@@ -1,6 +1,8 @@
 // Bad input to `train` and `evaluate`: a clear message naming it, a non-zero exit, no damage.
 #include <gtest/gtest.h>
 
+#include <unistd.h>
+
 #include <opencv2/core.hpp>
 
 #include "common/atomic_file.hpp"
@@ -32,8 +34,10 @@ void expect_error(const Result& r, const std::string& mentions) {
 /// A 2-scene dataset of 64 x 64 images, generated once; each test copies it.
 fs::path source_dataset() {
   static const fs::path dir = [] {
-    const auto d = test::fresh_dir("badml_source");
-    const auto cfg = test::fresh_dir("badml_cfg");
+    // Per process: ctest runs tests in parallel, each in its own process.
+    const std::string pid = std::to_string(::getpid());
+    const auto d = test::fresh_dir("badml_source_" + pid);
+    const auto cfg = test::fresh_dir("badml_cfg_" + pid);
     fs::create_directories(cfg);
     write_file_atomic(cfg / "c.json", R"({"camera": {"width": 64, "height": 64}})");
     const auto r = cli("generate --objects " + std::string(SHELFPICK_SOURCE_DIR) +

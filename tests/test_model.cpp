@@ -3,6 +3,8 @@
 #include <torch/script.h>
 #include <torch/torch.h>
 
+#include <unistd.h>
+
 #include <fstream>
 #include <sstream>
 
@@ -253,7 +255,8 @@ TEST(Metrics, PredictClassesAppliesTheThreshold) {
 /// A tiny generated dataset (2 scenes of 3 boxes, 64 x 64 images), made once per process.
 fs::path tiny_dataset() {
   static const fs::path dir = [] {
-    const auto d = test::fresh_dir("model_tiny_data");
+    // Per process: ctest runs tests in parallel, each in its own process.
+    const auto d = test::fresh_dir("model_tiny_data_" + std::to_string(::getpid()));
     GeneratorConfig c;
     c.objects = load_object_set(fs::path(SHELFPICK_SOURCE_DIR) / "configs/objects/various.json");
     c.pile.num_objects = 3;
