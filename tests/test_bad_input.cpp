@@ -12,28 +12,13 @@ namespace fs = std::filesystem;
 
 const std::string kVarious = std::string(SHELFPICK_SOURCE_DIR) + "/configs/objects/various.json";
 
-struct Result {
-  int code;
-  std::string out;
-};
-Result cli(const std::string& args) {
-  Result r;
-  r.code = test::run_cli(args, &r.out);
-  return r;
-}
+using test::cli;
+using test::expect_error;
 
 fs::path write(const fs::path& dir, const std::string& name, const std::string& text) {
   fs::create_directories(dir);
   write_file_atomic(dir / name, text);
   return dir / name;
-}
-
-void expect_error(const Result& r, const std::string& mentions) {
-  EXPECT_NE(r.code, 0) << r.out;
-  EXPECT_NE(r.out.find("error"), std::string::npos) << r.out;
-  EXPECT_NE(r.out.find(mentions), std::string::npos)
-      << "expected '" << mentions << "' in: " << r.out;
-  EXPECT_EQ(r.out.find("terminate called"), std::string::npos) << r.out;
 }
 
 TEST(BadInput, MissingObjectSet) {
@@ -138,7 +123,7 @@ TEST_F(SimulateBadInput, IdsOutOfRange) {
   expect_error(cli("simulate --scene " + scene + " --extract -1"), "--extract");
   expect_error(cli("simulate --scene " + scene + " --extract 0 --support 7"), "--support");
   expect_error(cli("simulate --scene " + scene + " --extract 1 --support 1"), "--support");
-  const Result ok = cli("simulate --scene " + scene + " --extract 0 --support 1");
+  const test::CliResult ok = cli("simulate --scene " + scene + " --extract 0 --support 1");
   EXPECT_EQ(ok.code, 0) << ok.out;
   EXPECT_NE(ok.out.find("verdict:"), std::string::npos);
 }

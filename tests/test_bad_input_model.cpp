@@ -12,24 +12,8 @@ namespace shelfpick {
 namespace {
 namespace fs = std::filesystem;
 
-struct Result {
-  int code;
-  std::string out;
-};
-Result cli(const std::string& args) {
-  Result r;
-  r.code = test::run_cli(args, &r.out);
-  return r;
-}
-
-void expect_error(const Result& r, const std::string& mentions) {
-  EXPECT_NE(r.code, 0) << r.out;
-  EXPECT_NE(r.out.find("error"), std::string::npos) << r.out;
-  EXPECT_NE(r.out.find(mentions), std::string::npos)
-      << "expected '" << mentions << "' in: " << r.out;
-  EXPECT_EQ(r.out.find("terminate called"), std::string::npos) << r.out;
-  EXPECT_EQ(r.out.find("internal error"), std::string::npos) << r.out;
-}
+using test::cli;
+using test::expect_error;
 
 /// A 2-scene dataset of 64 x 64 images, generated once; each test copies it.
 fs::path source_dataset() {

@@ -136,7 +136,7 @@ TEST(ToolPoints, LieOnTheRightFaces) {
   EXPECT_NEAR(ps.y, 0.15, 0.002);  // on A's front face
   EXPECT_NEAR(ps.x, 0.0, 0.01);
   EXPECT_NEAR(ps.z, 0.02, 0.01);
-  const Vec3 pull = pose.to_shelf(suction->direction) - pose.to_shelf({0, 0, 0});
+  const Vec3 pull = pose.direction_to_shelf(suction->direction);
   EXPECT_LT(pull.y, -0.95);  // out of the shelf
   const auto rod = planner::support_point(*b, points, camera, {});
   ASSERT_TRUE(rod);
@@ -145,7 +145,7 @@ TEST(ToolPoints, LieOnTheRightFaces) {
   EXPECT_NEAR(pr.z, 0.07, 0.002);  // on B's top face
   EXPECT_GT(pr.y, 0.20);
   EXPECT_LT(pr.y, 0.30);
-  const Vec3 press = pose.to_shelf(rod->direction) - pose.to_shelf({0, 0, 0});
+  const Vec3 press = pose.direction_to_shelf(rod->direction);
   EXPECT_LT(press.z, -0.95);  // pressing down
   EXPECT_EQ(planner::infeasibility(suction, rod, true, camera, {}), "");
   planner::FeasibilityConfig big_cup;

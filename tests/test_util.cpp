@@ -1,5 +1,6 @@
 #include "test_util.hpp"
 
+#include <gtest/gtest.h>
 #include <sys/wait.h>
 
 #include <algorithm>
@@ -37,6 +38,21 @@ int run_cli(const std::string& args, std::string* output) {
   while ((n = fread(buf, 1, sizeof buf, p)) > 0) output->append(buf, n);
   const int status = pclose(p);
   return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+}
+
+CliResult cli(const std::string& args) {
+  CliResult r;
+  r.code = run_cli(args, &r.out);
+  return r;
+}
+
+void expect_error(const CliResult& r, const std::string& mentions) {
+  EXPECT_NE(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("error"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find(mentions), std::string::npos)
+      << "expected '" << mentions << "' in: " << r.out;
+  EXPECT_EQ(r.out.find("terminate called"), std::string::npos) << r.out;
+  EXPECT_EQ(r.out.find("internal error"), std::string::npos) << r.out;
 }
 
 }  // namespace shelfpick::test

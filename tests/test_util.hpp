@@ -15,4 +15,13 @@ std::string tree_digest(const std::filesystem::path& root);
 /// Run the shelfpick CLI with `args`; returns the exit code and puts stdout+stderr in `output`.
 int run_cli(const std::string& args, std::string* output);
 
+struct CliResult {
+  int code;
+  std::string out;  ///< stdout and stderr
+};
+CliResult cli(const std::string& args);
+
+/// A bad-input failure: non-zero exit, an "error" line that mentions `mentions`, no crash.
+void expect_error(const CliResult& r, const std::string& mentions);
+
 }  // namespace shelfpick::test

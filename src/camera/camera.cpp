@@ -16,6 +16,10 @@ Vec3 CameraPose::to_shelf(const Vec3& p) const {
   return position + x_axis * p.x + y_axis * p.y + z_axis * p.z;
 }
 
+Vec3 CameraPose::direction_to_shelf(const Vec3& d) const {
+  return x_axis * d.x + y_axis * d.y + z_axis * d.z;
+}
+
 CameraPose camera_pose(const CameraConfig& c) {
   CameraPose pose;
   pose.position = c.position;

@@ -32,6 +32,8 @@ struct CameraPose {
   Vec3 x_axis, y_axis, z_axis;  ///< camera axes expressed in the shelf frame
   Vec3 to_camera(const Vec3& p_shelf) const;
   Vec3 to_shelf(const Vec3& p_camera) const;
+  /// A direction (rotation only) from the camera frame to the shelf frame.
+  Vec3 direction_to_shelf(const Vec3& d_camera) const;
 };
 CameraPose camera_pose(const CameraConfig& config);
 

@@ -163,15 +163,25 @@ cv::Mat grow_faces(const cv::Mat& depth, const cv::Mat& points, const cv::Mat& i
   return label;
 }
 
+int max_label(const cv::Mat& label) {
+  double hi = -1;
+  cv::minMaxLoc(label, nullptr, &hi);
+  return static_cast<int>(hi) + 1;
+}
+
+/// The front face looks out of the shelf: its normal is closest to the shelf's -y.
+int front_face_of(const std::vector<Face>& faces, const CameraPose& pose) {
+  int best = 0;
+  for (std::size_t f = 1; f < faces.size(); ++f)
+    if (pose.direction_to_shelf(faces[f].normal).y < pose.direction_to_shelf(faces[best].normal).y)
+      best = static_cast<int>(f);
+  return best;
+}
+
 /// Small faces (region-growing slivers along edges) join the neighbouring face they share the
 /// longest boundary with; labels are then renumbered 0..n-1.
 void absorb_small_faces(cv::Mat& label, int min_pixels) {
-  int count = 0;
-  {
-    double hi = -1;
-    cv::minMaxLoc(label, nullptr, &hi);
-    count = static_cast<int>(hi) + 1;
-  }
+  const int count = max_label(label);
   std::vector<int> pixels(count, 0);
   for (int v = 0; v < label.rows; ++v)
     for (int u = 0; u < label.cols; ++u)
@@ -218,12 +228,6 @@ std::vector<Face> faces_of(const cv::Mat& label, const cv::Mat& points, int coun
   return faces;
 }
 
-int max_label(const cv::Mat& label) {
-  double hi = -1;
-  cv::minMaxLoc(label, nullptr, &hi);
-  return static_cast<int>(hi) + 1;
-}
-
 /// Builds segments from groups of faces; drops small ones; orders left to right.
 std::vector<Segment> build_segments(const std::vector<Face>& faces, const std::vector<int>& group,
                                     int groups, const cv::Mat& points, const CameraConfig& camera,
@@ -233,17 +237,14 @@ std::vector<Segment> build_segments(const std::vector<Face>& faces, const std::v
   for (int g = 0; g < groups; ++g) {
     Segment s;
     s.mask = cv::Mat::zeros(points.size(), CV_8UC1);
-    double best_out = -2;
     for (std::size_t f = 0; f < faces.size(); ++f) {
       if (group[f] != g || faces[f].pixels == 0) continue;
       s.mask.setTo(255, faces[f].mask);
       s.faces.push_back(faces[f]);
-      // The front face looks out of the shelf: its normal is closest to the shelf's -y.
-      const Vec3 n_shelf = pose.to_shelf(faces[f].normal) - pose.to_shelf({0, 0, 0});
-      if (-n_shelf.y > best_out) best_out = -n_shelf.y, s.front_face = int(s.faces.size()) - 1;
     }
     s.area = cv::countNonZero(s.mask);
     if (s.area < cfg.min_segment_pixels || s.faces.empty()) continue;
+    s.front_face = front_face_of(s.faces, pose);
     Vec3 sum;
     int n = 0;
     for (int v = 0; v < s.mask.rows; ++v)
@@ -445,14 +446,10 @@ std::vector<Segment> segments_from_mask(const cv::Mat& depth_mm, const cv::Mat& 
       if (!fit_plane(points, obj, face.centroid, face.normal)) continue;
       s.faces.push_back(face);
     }
-    double best_out = -2;
+    s.front_face = front_face_of(s.faces, pose);
     Vec3 sum;
     int n = 0;
-    for (std::size_t f = 0; f < s.faces.size(); ++f) {
-      const Vec3 n_shelf = pose.to_shelf(s.faces[f].normal) - pose.to_shelf({0, 0, 0});
-      if (-n_shelf.y > best_out) best_out = -n_shelf.y, s.front_face = static_cast<int>(f);
-      sum = sum + s.faces[f].centroid * s.faces[f].pixels, n += s.faces[f].pixels;
-    }
+    for (const Face& f : s.faces) sum = sum + f.centroid * f.pixels, n += f.pixels;
     s.centroid = sum * (1.0 / n);
     s.front_normal = s.faces[s.front_face].normal;
     out.push_back(std::move(s));

@@ -49,10 +49,6 @@ std::optional<ToolPoint> tool_on_face(const perception::Face& face, const cv::Ma
   return t;
 }
 
-Vec3 shelf_direction(const CameraPose& pose, const Vec3& d) {
-  return pose.to_shelf(d) - pose.to_shelf({0, 0, 0});
-}
-
 }  // namespace
 
 std::optional<ToolPoint> suction_point(const perception::Segment& target, const cv::Mat& points,
@@ -68,7 +64,7 @@ std::optional<ToolPoint> support_point(const perception::Segment& support, const
   int top = -1;
   double best = std::cos(config.top_face_max_tilt_deg * kDeg);
   for (std::size_t f = 0; f < support.faces.size(); ++f) {
-    const double up = shelf_direction(pose, support.faces[f].normal).z;
+    const double up = pose.direction_to_shelf(support.faces[f].normal).z;
     if (up >= best) best = up, top = static_cast<int>(f);
   }
   if (top >= 0) {
