@@ -1,10 +1,13 @@
 #include "perception/segmenter.hpp"
 
+#include <pcl/ModelCoefficients.h>
+#include <pcl/console/print.h>
 #include <pcl/features/normal_3d.h>
 #include <pcl/point_cloud.h>
 #include <pcl/point_types.h>
 #include <pcl/search/kdtree.h>
 #include <pcl/segmentation/region_growing.h>
+#include <pcl/segmentation/sac_segmentation.h>
 
 #include <Eigen/Eigenvalues>
 #include <algorithm>
@@ -62,12 +65,59 @@ bool fit_plane(const cv::Mat& points, const cv::Mat& mask, Vec3& centroid, Vec3&
   return true;
 }
 
+/// Root-mean-square distance of the points under `mask` from a plane.
+double plane_rms(const cv::Mat& points, const cv::Mat& mask, const Vec3& centroid,
+                 const Vec3& normal) {
+  double sum = 0;
+  int n = 0;
+  for (int v = 0; v < mask.rows; ++v)
+    for (int u = 0; u < mask.cols; ++u) {
+      if (!mask.at<std::uint8_t>(v, u)) continue;
+      const cv::Vec3f& p = points.at<cv::Vec3f>(v, u);
+      if (!std::isfinite(p[2])) continue;
+      const double d = (to_vec(p) - centroid).dot(normal);
+      sum += d * d, ++n;
+    }
+  return n ? std::sqrt(sum / n) : 0.0;
+}
+
 struct UnionFind {
   std::vector<int> parent;
   explicit UnionFind(int n) : parent(n) { std::iota(parent.begin(), parent.end(), 0); }
   int find(int i) { return parent[i] == i ? i : parent[i] = find(parent[i]); }
   void join(int a, int b) { parent[find(a)] = find(b); }
 };
+
+/// Unlabelled in-workspace pixels (steps, creases, small clusters) join the neighbouring label
+/// whose point is nearest in 3-D, if within `adjacency` m, up to `passes` pixels deep.
+void fill_unlabelled(cv::Mat& label, const cv::Mat& points, const cv::Mat& inside, double adjacency,
+                     int passes = 6) {
+  const int h = label.rows, w = label.cols;
+  auto dist = [&](int v0, int u0, int v1, int u1) {
+    const cv::Vec3f d = points.at<cv::Vec3f>(v0, u0) - points.at<cv::Vec3f>(v1, u1);
+    return std::sqrt(double(d.dot(d)));
+  };
+  for (int pass = 0; pass < passes; ++pass) {
+    cv::Mat next = label.clone();
+    bool changed = false;
+    for (int v = 0; v < h; ++v)
+      for (int u = 0; u < w; ++u) {
+        if (label.at<int>(v, u) >= 0 || !inside.at<std::uint8_t>(v, u)) continue;
+        int best = -1;
+        double best_d = adjacency;
+        const int nb[4][2] = {{0, 1}, {0, -1}, {1, 0}, {-1, 0}};
+        for (const auto& o : nb) {
+          const int vv = v + o[0], uu = u + o[1];
+          if (vv < 0 || uu < 0 || vv >= h || uu >= w || label.at<int>(vv, uu) < 0) continue;
+          const double d = dist(v, u, vv, uu);
+          if (d <= best_d) best = label.at<int>(vv, uu), best_d = d;
+        }
+        if (best >= 0) next.at<int>(v, u) = best, changed = true;
+      }
+    label = next;
+    if (!changed) break;
+  }
+}
 
 /// Region growing: face labels (CV_32S, -1 = none) of the in-workspace pixels.
 cv::Mat grow_faces(const cv::Mat& depth, const cv::Mat& points, const cv::Mat& inside,
@@ -133,33 +183,7 @@ cv::Mat grow_faces(const cv::Mat& depth, const cv::Mat& points, const cv::Mat& i
       const int px = pixel_of[i];
       label.at<int>(px / w, px % w) = static_cast<int>(c);
     }
-  // Unlabelled in-workspace pixels (steps, creases, small clusters) join the neighbouring
-  // face whose point is nearest in 3-D, if within `adjacency_mm`, a few pixels deep.
-  const double adj = cfg.adjacency_mm / 1000.0;
-  auto dist = [&](int v0, int u0, int v1, int u1) {
-    const cv::Vec3f d = points.at<cv::Vec3f>(v0, u0) - points.at<cv::Vec3f>(v1, u1);
-    return std::sqrt(double(d.dot(d)));
-  };
-  for (int pass = 0; pass < 6; ++pass) {
-    cv::Mat next = label.clone();
-    bool changed = false;
-    for (int v = 0; v < h; ++v)
-      for (int u = 0; u < w; ++u) {
-        if (label.at<int>(v, u) >= 0 || !inside.at<std::uint8_t>(v, u)) continue;
-        int best = -1;
-        double best_d = adj;
-        const int nb[4][2] = {{0, 1}, {0, -1}, {1, 0}, {-1, 0}};
-        for (const auto& o : nb) {
-          const int vv = v + o[0], uu = u + o[1];
-          if (vv < 0 || uu < 0 || vv >= h || uu >= w || label.at<int>(vv, uu) < 0) continue;
-          const double d = dist(v, u, vv, uu);
-          if (d <= best_d) best = label.at<int>(vv, uu), best_d = d;
-        }
-        if (best >= 0) next.at<int>(v, u) = best, changed = true;
-      }
-    label = next;
-    if (!changed) break;
-  }
+  fill_unlabelled(label, points, inside, cfg.adjacency_mm / 1000.0);
   return label;
 }
 
@@ -167,6 +191,67 @@ int max_label(const cv::Mat& label) {
   double hi = -1;
   cv::minMaxLoc(label, nullptr, &hi);
   return static_cast<int>(hi) + 1;
+}
+
+/// Faces that are not planar (region growing can leak round a rounded-off crease) are split
+/// into planes by RANSAC, largest first; each plane's connected parts become faces.
+void split_nonplanar_faces(cv::Mat& label, const cv::Mat& points, const SegmenterConfig& cfg) {
+  const int count = max_label(label);
+  int next = count;
+  const double tol = cfg.planarity_mm / 1000.0;
+  for (int f = 0; f < count; ++f) {
+    cv::Mat mask = label == f;
+    Vec3 c, n;
+    if (cv::countNonZero(mask) < cfg.min_face_pixels || !fit_plane(points, mask, c, n)) continue;
+    if (plane_rms(points, mask, c, n) <= tol) continue;
+    pcl::PointCloud<pcl::PointXYZ>::Ptr cloud(new pcl::PointCloud<pcl::PointXYZ>);
+    std::vector<cv::Point> pixel_of;
+    for (int v = 0; v < mask.rows; ++v)
+      for (int u = 0; u < mask.cols; ++u)
+        if (mask.at<std::uint8_t>(v, u)) {
+          const cv::Vec3f& p = points.at<cv::Vec3f>(v, u);
+          cloud->push_back(pcl::PointXYZ(p[0], p[1], p[2]));
+          pixel_of.emplace_back(u, v);
+        }
+    std::vector<int> plane_of(cloud->size(), -1);
+    pcl::console::setVerbosityLevel(pcl::console::L_ERROR);  // RANSAC warns on thin slivers
+    pcl::SACSegmentation<pcl::PointXYZ> sac;
+    sac.setModelType(pcl::SACMODEL_PLANE);
+    sac.setMethodType(pcl::SAC_RANSAC);
+    sac.setDistanceThreshold(tol);
+    sac.setMaxIterations(200);
+    std::vector<int> remaining(cloud->size());
+    std::iota(remaining.begin(), remaining.end(), 0);
+    for (int plane = 0; plane < 4 && static_cast<int>(remaining.size()) >= cfg.min_face_pixels;
+         ++plane) {
+      pcl::IndicesPtr idx(new std::vector<int>(remaining));
+      sac.setInputCloud(cloud);
+      sac.setIndices(idx);
+      pcl::PointIndices inliers;
+      pcl::ModelCoefficients coeff;
+      sac.segment(inliers, coeff);
+      if (static_cast<int>(inliers.indices.size()) < cfg.min_face_pixels) break;
+      for (int i : inliers.indices) plane_of[i] = plane;
+      std::vector<int> rest;
+      for (int i : remaining)
+        if (plane_of[i] < 0) rest.push_back(i);
+      remaining.swap(rest);
+    }
+    // Each plane's connected parts get new labels; small parts and leftovers are unlabelled.
+    for (int plane = 0; plane < 4; ++plane) {
+      cv::Mat part = cv::Mat::zeros(mask.size(), CV_8UC1);
+      for (std::size_t i = 0; i < plane_of.size(); ++i)
+        if (plane_of[i] == plane) part.at<std::uint8_t>(pixel_of[i]) = 1;
+      cv::Mat cc;
+      const int parts = cv::connectedComponents(part, cc, 4, CV_32S);
+      for (int k = 1; k < parts; ++k) {
+        const cv::Mat piece = cc == k;
+        label.setTo(cv::countNonZero(piece) >= cfg.min_face_pixels ? next++ : -1, piece);
+      }
+    }
+    for (std::size_t i = 0; i < plane_of.size(); ++i)
+      if (plane_of[i] < 0) label.at<int>(pixel_of[i]) = -1;
+  }
 }
 
 /// The front face looks out of the shelf: its normal is closest to the shelf's -y.
@@ -178,9 +263,22 @@ int front_face_of(const std::vector<Face>& faces, const CameraPose& pose) {
   return best;
 }
 
-/// Small faces (region-growing slivers along edges) join the neighbouring face they share the
-/// longest boundary with; labels are then renumbered 0..n-1.
-void absorb_small_faces(cv::Mat& label, int min_pixels) {
+std::vector<Face> faces_of(const cv::Mat& label, const cv::Mat& points, int count) {
+  std::vector<Face> faces(count);
+  for (int f = 0; f < count; ++f) {
+    faces[f].mask = label == f;
+    faces[f].pixels = cv::countNonZero(faces[f].mask);
+    if (!fit_plane(points, faces[f].mask, faces[f].centroid, faces[f].normal)) faces[f].pixels = 0;
+  }
+  return faces;
+}
+
+/// Small faces (region-growing slivers along edges) are hosted by the neighbouring big face they
+/// share the longest boundary with among those whose plane they lie on (RMS distance below
+/// `tolerance`): they join its object's mask but not its plane fit. Returns host[f] (f itself
+/// for big faces and for small ones without such a neighbour, which stay faces of their own).
+std::vector<int> small_face_hosts(const cv::Mat& label, const std::vector<Face>& faces,
+                                  const cv::Mat& points, int min_pixels, double tolerance) {
   const int count = max_label(label);
   std::vector<int> pixels(count, 0);
   for (int v = 0; v < label.rows; ++v)
@@ -198,50 +296,33 @@ void absorb_small_faces(cv::Mat& label, int min_pixels) {
         ++border[a][b], ++border[b][a];
       }
     }
-  std::vector<int> target(count);
-  std::iota(target.begin(), target.end(), 0);
+  std::vector<int> host(count);
+  std::iota(host.begin(), host.end(), 0);
   for (int f = 0; f < count; ++f) {
-    if (pixels[f] >= min_pixels || border[f].empty()) continue;
-    int best = -1, best_n = 0;
+    if (pixels[f] >= min_pixels) continue;
+    int best_n = 0;
     for (const auto& [g, n] : border[f])
-      if (pixels[g] >= min_pixels && n > best_n) best = g, best_n = n;
-    if (best >= 0) target[f] = best;
+      if (pixels[g] >= min_pixels && n > best_n && faces[g].pixels > 0 &&
+          plane_rms(points, faces[f].mask, faces[g].centroid, faces[g].normal) < tolerance)
+        host[f] = g, best_n = n;
   }
-  std::vector<int> renumber(count, -1);
-  int next = 0;
-  for (int f = 0; f < count; ++f)
-    if (target[f] == f && pixels[f] > 0) renumber[f] = next++;
-  for (int v = 0; v < label.rows; ++v)
-    for (int u = 0; u < label.cols; ++u) {
-      int& l = label.at<int>(v, u);
-      if (l >= 0) l = renumber[target[l]];
-    }
-}
-
-std::vector<Face> faces_of(const cv::Mat& label, const cv::Mat& points, int count) {
-  std::vector<Face> faces(count);
-  for (int f = 0; f < count; ++f) {
-    faces[f].mask = label == f;
-    faces[f].pixels = cv::countNonZero(faces[f].mask);
-    if (!fit_plane(points, faces[f].mask, faces[f].centroid, faces[f].normal)) faces[f].pixels = 0;
-  }
-  return faces;
+  return host;
 }
 
 /// Builds segments from groups of faces; drops small ones; orders left to right.
-std::vector<Segment> build_segments(const std::vector<Face>& faces, const std::vector<int>& group,
+/// `object` holds each pixel's group (-1 none); a face belongs to its host's group.
+std::vector<Segment> build_segments(const std::vector<Face>& faces, const std::vector<int>& host,
+                                    const std::vector<int>& group, const cv::Mat& object,
                                     int groups, const cv::Mat& points, const CameraConfig& camera,
                                     const SegmenterConfig& cfg) {
   const CameraPose pose = camera_pose(camera);
   std::vector<Segment> out;
   for (int g = 0; g < groups; ++g) {
     Segment s;
-    s.mask = cv::Mat::zeros(points.size(), CV_8UC1);
-    for (std::size_t f = 0; f < faces.size(); ++f) {
-      if (group[f] != g || faces[f].pixels == 0) continue;
-      s.mask.setTo(255, faces[f].mask);
-      s.faces.push_back(faces[f]);
-    }
+    s.mask = object == g;
+    for (std::size_t f = 0; f < faces.size(); ++f)
+      if (group[f] == g && faces[f].pixels > 0 && host[f] == static_cast<int>(f))
+        s.faces.push_back(faces[f]);  // hosted faces: in the mask, not a plane of their own
     s.area = cv::countNonZero(s.mask);
     if (s.area < cfg.min_segment_pixels || s.faces.empty()) continue;
     s.front_face = front_face_of(s.faces, pose);
@@ -295,6 +376,11 @@ void SegmenterConfig::validate(const std::string& context) const {
   if (neighbours < 3) throw Error(context + ": neighbours must be >= 3");
   if (min_cluster < 1 || min_segment_pixels < 1) throw Error(context + ": min sizes must be >= 1");
   if (!(jump_mm > 0)) throw Error(context + ": jump_mm must be > 0");
+  if (!(adjacency_mm > 0 && coplanar_mm > 0 && planarity_mm > 0))
+    throw Error(context + ": adjacency_mm, coplanar_mm and planarity_mm must be > 0");
+  if (!(box_edge_tolerance_deg > 0 && box_edge_tolerance_deg < 45))
+    throw Error(context + ": box_edge_tolerance_deg must be in (0, 45)");
+  if (min_face_pixels < 1) throw Error(context + ": min_face_pixels must be >= 1");
 }
 
 cv::Mat depth_to_points(const cv::Mat& depth_mm, const Intrinsics& k) {
@@ -320,34 +406,43 @@ std::vector<Segment> segment_depth(const cv::Mat& depth_mm, const CameraConfig& 
   const cv::Mat points = depth_to_points(depth_mm, camera.intrinsics);
   const cv::Mat inside = inside_workspace(points, camera, cfg.workspace);
   cv::Mat label = grow_faces(depth_mm, points, inside, cfg);
-  absorb_small_faces(label, cfg.min_face_pixels);
+  split_nonplanar_faces(label, points, cfg);
   const int count = max_label(label);
   const std::vector<Face> faces = faces_of(label, points, count);
-  // Faces of one box meet at a convex edge: along their shared boundary, the points lie on
-  // both faces' planes (the edge is the planes' intersection), the normals differ by at least
-  // `merge_angle_deg`, and each face lies behind the other's plane.
+  const std::vector<int> host =
+      small_face_hosts(label, faces, points, cfg.min_face_pixels, 2 * cfg.planarity_mm / 1000.0);
+  // Faces of one box meet at a convex edge: along their shared boundary the points lie on both
+  // faces' planes (the edge is the planes' intersection), the normals are 90 degrees apart
+  // (within `box_edge_tolerance_deg`), and each face lies behind the other's plane. Touching
+  // parallel faces are one face only when flush (directly adjacent and on one plane).
   UnionFind uf(count);
   struct Contact {
-    int touching = 0, on_both = 0;
+    int touching = 0, on_both = 0, flush = 0;
     Vec3 boundary_sum;
   };
   std::map<std::pair<int, int>, Contact> contacts;
   const double adj = cfg.adjacency_mm / 1000.0, on_plane = adj;
+  const double flush_tol = cfg.coplanar_mm / 1000.0;
   auto plane_dist = [&](const Face& f, const cv::Vec3f& p) {
     return std::abs((to_vec(p) - f.centroid).dot(f.normal));
   };
-  // Neighbours to the right and below, across up to kGap unlabelled pixels (creases).
+  // Pixels of a small face count as its host's. Neighbours to the right and below, across up
+  // to kGap unlabelled pixels (creases).
+  auto host_of = [&](int v, int u) {
+    const int l = label.at<int>(v, u);
+    return l < 0 ? -1 : host[l];
+  };
   constexpr int kGap = 3;
   for (int v = 0; v < label.rows; ++v)
     for (int u = 0; u < label.cols; ++u) {
-      const int a = label.at<int>(v, u);
+      const int a = host_of(v, u);
       if (a < 0 || faces[a].pixels == 0) continue;
       for (const auto& [dv, du] : {std::pair{1, 0}, std::pair{0, 1}}) {
         int b = -1, vv = v, uu = u, steps = 0;
         while (steps < kGap + 1) {
           vv += dv, uu += du, ++steps;
           if (vv >= label.rows || uu >= label.cols) break;
-          b = label.at<int>(vv, uu);
+          b = host_of(vv, uu);
           if (b >= 0) break;
         }
         if (b < 0 || b == a || faces[b].pixels == 0) continue;
@@ -361,19 +456,24 @@ std::vector<Segment> segment_depth(const cv::Mat& depth_mm, const CameraConfig& 
         if (plane_dist(faces[b], pa) < on_plane * steps &&
             plane_dist(faces[a], pb) < on_plane * steps)
           ++c.on_both;
+        // Flush: directly adjacent (no crease or step pixel between) and on one plane.
+        if (steps == 1 && plane_dist(faces[b], pa) < flush_tol &&
+            plane_dist(faces[a], pb) < flush_tol)
+          ++c.flush;
       }
     }
-  const double cos_merge = std::cos(cfg.merge_angle_deg * kDeg);
+  const double cos_merge = std::sin(cfg.box_edge_tolerance_deg * kDeg);
   const double cos_coplanar = std::cos(2 * cfg.smoothness_deg * kDeg);
+  std::vector<std::pair<int, std::pair<int, int>>> edges;  // (touching, faces) of box edges
   for (const auto& [pair, c] : contacts) {
     const Face& a = faces[pair.first];
     const Face& b = faces[pair.second];
     if (c.touching < 3 || c.on_both < 0.6 * c.touching) continue;
-    if (a.normal.dot(b.normal) > cos_coplanar) {  // one plane split by region growing
-      uf.join(pair.first, pair.second);
+    if (a.normal.dot(b.normal) > cos_coplanar) {  // one plane split by region growing?
+      if (c.flush >= 0.9 * c.touching) uf.join(pair.first, pair.second);  // else two faces
       continue;
     }
-    if (a.normal.dot(b.normal) > cos_merge) continue;  // neither one plane nor a box edge
+    if (std::abs(a.normal.dot(b.normal)) > cos_merge) continue;  // not a box's 90-degree edge
     // Convexity on local patches: each face's points within `patch` of the boundary's middle.
     const Vec3 mid = c.boundary_sum * (1.0 / c.touching);
     const double patch = 2.5 * adj;
@@ -381,7 +481,7 @@ std::vector<Segment> segment_depth(const cv::Mat& depth_mm, const CameraConfig& 
     int na = 0, nb = 0;
     for (int v = 0; v < label.rows; ++v)
       for (int u = 0; u < label.cols; ++u) {
-        const int l = label.at<int>(v, u);
+        const int l = host_of(v, u);
         if (l != pair.first && l != pair.second) continue;
         const Vec3 p = to_vec(points.at<cv::Vec3f>(v, u));
         if ((p - mid).norm() > patch) continue;
@@ -393,17 +493,48 @@ std::vector<Segment> segment_depth(const cv::Mat& depth_mm, const CameraConfig& 
     if (na == 0 || nb == 0) continue;
     const Vec3 ca = sa * (1.0 / na), cb = sb * (1.0 / nb);
     const double tol = 0.001;
-    const bool convex = (cb - ca).dot(a.normal) < tol && (ca - cb).dot(b.normal) < tol;
-    if (convex) uf.join(pair.first, pair.second);
+    if ((cb - ca).dot(a.normal) < tol && (ca - cb).dot(b.normal) < tol)
+      edges.push_back({c.touching, pair});
+  }
+  // Box edges, longest first. A box shows at most one face per direction, so two groups whose
+  // faces include a parallel pair are two boxes (e.g. two boxes whose top faces are one plane).
+  std::sort(edges.begin(), edges.end(), [](const auto& x, const auto& y) {
+    return x.first != y.first ? x.first > y.first : x.second < y.second;
+  });
+  std::vector<std::vector<int>> members(count);
+  for (int f = 0; f < count; ++f) members[uf.find(f)].push_back(f);
+  for (const auto& [n, pair] : edges) {
+    const int ra = uf.find(pair.first), rb = uf.find(pair.second);
+    if (ra == rb) continue;
+    bool parallel = false;
+    for (int f : members[ra])
+      for (int g : members[rb])
+        if (host[f] == f && host[g] == g && faces[f].pixels && faces[g].pixels &&
+            faces[f].normal.dot(faces[g].normal) > cos_coplanar)
+          parallel = true;
+    if (parallel) continue;
+    uf.join(ra, rb);
+    const int r = uf.find(ra);
+    std::vector<int>& into = members[r];
+    std::vector<int>& from = members[r == ra ? rb : ra];
+    into.insert(into.end(), from.begin(), from.end());
+    from.clear();
   }
   std::vector<int> group(count), root_to_group(count, -1);
   int groups = 0;
   for (int f = 0; f < count; ++f) {
-    const int r = uf.find(f);
+    const int r = uf.find(host[f]);
     if (root_to_group[r] < 0) root_to_group[r] = groups++;
     group[f] = root_to_group[r];
   }
-  return build_segments(faces, group, groups, points, camera, cfg);
+  // Each pixel's object; pixels left without a face (creases, split leftovers) join the
+  // neighbouring object nearest in 3-D.
+  cv::Mat object(label.size(), CV_32SC1, cv::Scalar(-1));
+  for (int v = 0; v < label.rows; ++v)
+    for (int u = 0; u < label.cols; ++u)
+      if (label.at<int>(v, u) >= 0) object.at<int>(v, u) = group[label.at<int>(v, u)];
+  fill_unlabelled(object, points, inside, cfg.adjacency_mm / 1000.0, 3);
+  return build_segments(faces, host, group, object, groups, points, camera, cfg);
 }
 
 std::vector<Segment> segments_from_mask(const cv::Mat& depth_mm, const cv::Mat& instance,

@@ -34,8 +34,10 @@ struct SegmenterConfig {
   double jump_mm = 4.0;         ///< depth step between neighbouring pixels that separates surfaces
   int min_face_pixels = 150;    ///< smaller faces (slivers along edges) join a neighbour
   double adjacency_mm = 15.0;   ///< neighbouring pixels closer than this in 3-D touch
-  double merge_angle_deg = 30;  ///< faces of one box meet at a convex edge at least this sharp
-  int min_segment_pixels = 40;  ///< smaller segments are dropped
+  double box_edge_tolerance_deg = 8;  ///< faces of one box meet at a convex 90 +- this degree edge
+  double coplanar_mm = 1.5;           ///< faces this close to each other's plane are one plane
+  double planarity_mm = 2.0;          ///< faces with a larger RMS plane residual are split (RANSAC)
+  int min_segment_pixels = 150;       ///< smaller segments are dropped
   void validate(const std::string& context) const;
 };
 
