@@ -68,8 +68,12 @@ target_include_directories(shelfpick_ml SYSTEM PUBLIC ${TORCH_INCLUDE_DIRS})
 # Perception (PCL) and the planner.
 add_library(shelfpick_plan STATIC
   src/perception/segmenter.cpp
+  src/perception/input.cpp
   src/planner/selection.cpp
   src/planner/feasibility.cpp
+  src/planner/planner.cpp
+  src/planner/plan_config.cpp
+  src/planner/report.cpp
 )
 target_link_libraries(shelfpick_plan PUBLIC shelfpick_ml ${PCL_LIBRARIES})
 target_include_directories(shelfpick_plan SYSTEM PUBLIC ${PCL_INCLUDE_DIRS})
@@ -85,14 +89,20 @@ add_executable(shelfpick
   src/cli/cmd_export.cpp
   src/cli/cmd_train.cpp
   src/cli/cmd_evaluate.cpp
+  src/cli/cmd_plan.cpp
 )
 target_link_libraries(shelfpick PRIVATE shelfpick_plan CLI11::CLI11)
+# The shipped model, used when --model is not given.
+target_compile_definitions(shelfpick PRIVATE
+  SHELFPICK_DEFAULT_MODEL="${CMAKE_CURRENT_SOURCE_DIR}/models/lite-various/best.model")
 
 if(SHELFPICK_BUILD_BENCH)
   add_executable(shelfpick_bench_generate bench/bench_generate.cpp)
   target_link_libraries(shelfpick_bench_generate PRIVATE shelfpick_core)
   add_executable(shelfpick_bench_model bench/bench_model.cpp)
   target_link_libraries(shelfpick_bench_model PRIVATE shelfpick_ml)
+  add_executable(shelfpick_bench_plan bench/bench_plan.cpp)
+  target_link_libraries(shelfpick_bench_plan PRIVATE shelfpick_plan)
 endif()
 
 if(SHELFPICK_BUILD_TESTS)

@@ -23,6 +23,10 @@ Command add_merge(CLI::App& root);
 Command add_export(CLI::App& root);
 Command add_train(CLI::App& root);
 Command add_evaluate(CLI::App& root);
+Command add_plan(CLI::App& root);
+
+/// Exit codes: 0 success, 1 error (bad input), 2 usage, 3 no safe action (plan).
+constexpr int kExitNoSafeAction = 3;
 
 /// Options shared by commands that need generator settings.
 struct SettingsOptions {

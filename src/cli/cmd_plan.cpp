@@ -1,0 +1,123 @@
+// `shelfpick plan`: depth image (or point cloud) -> the safest (extract, support) action.
+#include <chrono>
+#include <cstdio>
+#include <iostream>
+#include <memory>
+
+#include "cli/commands.hpp"
+#include "common/atomic_file.hpp"
+#include "common/error.hpp"
+#include "model/input.hpp"
+#include "perception/input.hpp"
+#include "planner/plan_config.hpp"
+#include "planner/planner.hpp"
+#include "planner/report.hpp"
+
+namespace shelfpick::cli {
+
+namespace {
+
+cv::Point parse_pixel(const std::string& text) {
+  int u = 0, v = 0;
+  char tail = 0;
+  if (std::sscanf(text.c_str(), "%d,%d%c", &u, &v, &tail) != 2)
+    throw Error("--target-pixel: expected U,V (column,row), got '" + text + "'");
+  return {u, v};
+}
+
+}  // namespace
+
+Command add_plan(CLI::App& root) {
+  struct Args {
+    std::string model = SHELFPICK_DEFAULT_MODEL, depth, depth_range, camera, mask, config;
+    std::string mode = "safest", target_pixel, out, images, device = "cpu";
+    int target = -1, threads = 0;
+    bool timing = false, always_support = false;
+    double threshold = -1, max_risk = -1;
+    int batch = 0;
+  };
+  auto a = std::make_shared<Args>();
+  CLI::App* app = root.add_subcommand("plan", "choose the safest (extract, support) action");
+  app->add_option("--depth", a->depth,
+                  "depth: 16-bit PNG (mm), 8-bit image with --depth-range, or PCD/PLY cloud (m)")
+      ->required();
+  app->add_option("--depth-range", a->depth_range, "NEAR,FAR mm of an 8-bit depth image");
+  app->add_option("--camera", a->camera,
+                  "camera JSON (width, height, fx, fy, cx, cy or a ROS CameraInfo; optional "
+                  "position_m, look_at_m); default: the simulator's camera");
+  app->add_option("--mask", a->mask, "instance mask PNG from another segmenter (0 none, k obj)");
+  app->add_option("--model", a->model, "model file (default: the shipped lite-various)");
+  app->add_option("--mode", a->mode, "safest (choose E and S) or target (E given)")
+      ->check(CLI::IsMember({"safest", "target"}));
+  app->add_option("--target", a->target, "target mode: the target's segment id");
+  app->add_option("--target-pixel", a->target_pixel, "target mode: a pixel U,V on the target");
+  app->add_flag("--always-support", a->always_support, "leave out the no-support candidates");
+  app->add_option("--threshold", a->threshold, "predicted C: p_C > threshold (0.4)");
+  app->add_option("--max-risk", a->max_risk, "never choose r_c above this (1 = no limit)");
+  app->add_option("--config", a->config,
+                  "planner settings JSON (sections segmentation, feasibility; see README)");
+  app->add_option("--out", a->out, "write the plan JSON here (default: stdout)");
+  app->add_option("--images", a->images, "folder for segmentation/chosen/candidates pictures");
+  app->add_flag("--timing", a->timing, "report milliseconds per stage");
+  app->add_option("--device", a->device, "cpu, cuda or cuda:N");
+  app->add_option("--threads", a->threads, "CPU threads (0 = all)");
+  app->add_option("--batch", a->batch, "candidates per network batch (16)");
+  return {
+      app, [a] {
+        using Clock = std::chrono::steady_clock;
+        const auto t0 = Clock::now();
+        planner::PlannerConfig pc;
+        if (!a->config.empty()) pc = planner::planner_config_from_file(a->config);
+        pc.mode = a->mode == "target" ? planner::Mode::kTarget : planner::Mode::kSafest;
+        if (a->target >= 0) pc.target = a->target;
+        if (!a->target_pixel.empty()) pc.target_pixel = parse_pixel(a->target_pixel);
+        if (a->always_support) pc.no_support = false;
+        if (a->threshold >= 0) pc.threshold = a->threshold;
+        if (a->max_risk >= 0) pc.max_risk = a->max_risk;
+        if (a->batch != 0) pc.batch = a->batch;
+        pc.validate("plan");
+        model::set_threads(a->threads);
+
+        planner::PlanInput in;
+        if (!a->camera.empty()) in.camera = perception::load_camera(a->camera, &in.pose_known);
+        std::optional<perception::DepthRange> range;
+        if (!a->depth_range.empty())
+          range = perception::parse_depth_range(a->depth_range, "--depth-range");
+        in.depth = perception::load_depth(a->depth, range, in.camera.intrinsics);
+        if (!a->mask.empty())
+          in.instance = perception::load_instance_mask(a->mask, in.depth.size());
+        planner::Planner planner(planner::network_scorer(a->model, a->device, pc.batch), pc);
+        const double load_ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+
+        planner::Plan plan = planner.plan(in);
+        plan.timing.load = load_ms;
+        plan.timing.total += load_ms;
+        const Json j = planner::plan_to_json(plan, in, pc, {a->model, a->timing});
+        if (!a->images.empty()) planner::write_plan_pictures(a->images, plan, in, pc.threshold);
+        if (a->out.empty()) {
+          std::cout << j.dump(2) << "\n";
+        } else {
+          write_file_atomic(a->out, j.dump(2) + "\n");
+        }
+        // A one-line summary for people (stderr when the JSON goes to stdout).
+        FILE* human = a->out.empty() ? stderr : stdout;
+        if (const planner::Candidate* c = plan.chosen_candidate()) {
+          std::fprintf(
+              human, "plan: extract %d, support %s, r_c %.4f (%zu objects, %zu candidates)\n",
+              c->pair.extract, c->pair.support ? std::to_string(*c->pair.support).c_str() : "none",
+              c->risk, plan.segments.size(), plan.candidates.size());
+        } else {
+          std::fprintf(human, "plan: no safe action: %s\n", plan.no_action_reason.c_str());
+        }
+        if (a->timing) {
+          const planner::Timing& t = plan.timing;
+          std::fprintf(human,
+                       "timing ms: load %.1f  segmentation %.1f  encoding %.1f  scoring %.1f  "
+                       "total %.1f\n",
+                       t.load, t.segmentation, t.encoding, t.scoring, t.total);
+        }
+        return plan.chosen ? 0 : kExitNoSafeAction;
+      }};
+}
+
+}  // namespace shelfpick::cli

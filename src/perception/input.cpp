@@ -1,0 +1,200 @@
+#include "perception/input.hpp"
+
+#include <pcl/console/print.h>
+#include <pcl/io/pcd_io.h>
+#include <pcl/io/ply_io.h>
+#include <pcl/point_cloud.h>
+#include <pcl/point_types.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+
+#include "common/atomic_file.hpp"
+#include "common/error.hpp"
+#include "common/json_util.hpp"
+
+namespace shelfpick::perception {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+std::string lower_extension(const fs::path& p) {
+  std::string e = p.extension().string();
+  std::transform(e.begin(), e.end(), e.begin(), [](unsigned char c) { return std::tolower(c); });
+  return e;
+}
+
+void check_size(const cv::Mat& img, const Intrinsics& k, const std::string& what) {
+  if (img.cols != k.width || img.rows != k.height)
+    throw Error(what + ": image is " + std::to_string(img.cols) + " x " + std::to_string(img.rows) +
+                " but the camera intrinsics say " + std::to_string(k.width) + " x " +
+                std::to_string(k.height));
+}
+
+}  // namespace
+
+DepthRange parse_depth_range(const std::string& text, const std::string& what) {
+  DepthRange r;
+  char tail = 0;
+  if (std::sscanf(text.c_str(), "%lf,%lf%c", &r.near_mm, &r.far_mm, &tail) != 2)
+    throw Error(what + ": expected NEAR,FAR in mm (e.g. 400,900), got '" + text + "'");
+  if (!(r.near_mm > 0 && r.far_mm > r.near_mm && r.far_mm < 65535))
+    throw Error(what + ": need 0 < NEAR < FAR < 65535 mm, got '" + text + "'");
+  return r;
+}
+
+cv::Mat depth_from_8bit(const cv::Mat& grey, const DepthRange& r) {
+  cv::Mat out(grey.size(), CV_16UC1);
+  for (int v = 0; v < grey.rows; ++v)
+    for (int u = 0; u < grey.cols; ++u) {
+      const int g = grey.at<std::uint8_t>(v, u);
+      out.at<std::uint16_t>(v, u) =
+          g == 0 ? 0
+                 : static_cast<std::uint16_t>(
+                       std::lround(r.far_mm - (g - 1) / 254.0 * (r.far_mm - r.near_mm)));
+    }
+  return out;
+}
+
+cv::Mat depth_to_8bit(const cv::Mat& depth, const DepthRange& r) {
+  cv::Mat out(depth.size(), CV_8UC1);
+  for (int v = 0; v < depth.rows; ++v)
+    for (int u = 0; u < depth.cols; ++u) {
+      const int d = depth.at<std::uint16_t>(v, u);
+      if (d == 0) {
+        out.at<std::uint8_t>(v, u) = 0;
+        continue;
+      }
+      const double t = std::clamp((r.far_mm - d) / (r.far_mm - r.near_mm), 0.0, 1.0);
+      out.at<std::uint8_t>(v, u) = static_cast<std::uint8_t>(1 + std::lround(t * 254));
+    }
+  return out;
+}
+
+cv::Mat depth_from_cloud_file(const fs::path& path, const Intrinsics& k) {
+  const std::string what = path.string();
+  if (!fs::exists(path)) throw Error(what + ": no such file");
+  pcl::PointCloud<pcl::PointXYZ> cloud;
+  pcl::console::setVerbosityLevel(pcl::console::L_ALWAYS);  // our message names the file
+  const std::string ext = lower_extension(path);
+  int rc = -1;
+  try {
+    rc = ext == ".pcd" ? pcl::io::loadPCDFile(path.string(), cloud)
+                       : pcl::io::loadPLYFile(path.string(), cloud);
+  } catch (const std::exception& e) {
+    throw Error(what + ": not a readable point cloud (" + e.what() + ")");
+  }
+  if (rc < 0) throw Error(what + ": not a readable " + ext.substr(1) + " point cloud");
+  cv::Mat depth = cv::Mat::zeros(k.height, k.width, CV_16UC1);
+  const bool organized = cloud.height > 1 && static_cast<int>(cloud.width) == k.width &&
+                         static_cast<int>(cloud.height) == k.height;
+  if (cloud.height > 1 && !organized)
+    throw Error(what + ": organized cloud is " + std::to_string(cloud.width) + " x " +
+                std::to_string(cloud.height) + " but the camera intrinsics say " +
+                std::to_string(k.width) + " x " + std::to_string(k.height));
+  auto mm = [](float z) { return static_cast<int>(std::lround(z * 1000.0)); };
+  for (std::size_t i = 0; i < cloud.size(); ++i) {
+    const pcl::PointXYZ& p = cloud[i];
+    if (!std::isfinite(p.x) || !std::isfinite(p.y) || !std::isfinite(p.z) || p.z <= 0) continue;
+    const int d = mm(p.z);
+    if (d <= 0 || d > 65535) continue;
+    int u, v;
+    if (organized) {
+      u = static_cast<int>(i % cloud.width), v = static_cast<int>(i / cloud.width);
+    } else {
+      u = static_cast<int>(std::lround(k.fx * p.x / p.z + k.cx));
+      v = static_cast<int>(std::lround(k.fy * p.y / p.z + k.cy));
+      if (u < 0 || v < 0 || u >= k.width || v >= k.height) continue;
+    }
+    std::uint16_t& px = depth.at<std::uint16_t>(v, u);
+    if (px == 0 || d < px) px = static_cast<std::uint16_t>(d);
+  }
+  if (cv::countNonZero(depth) == 0)
+    throw Error(what + ": point cloud has no valid point in front of the camera");
+  return depth;
+}
+
+cv::Mat load_depth(const fs::path& path, const std::optional<DepthRange>& range,
+                   const Intrinsics& k) {
+  const std::string what = path.string();
+  const std::string ext = lower_extension(path);
+  if (ext == ".pcd" || ext == ".ply") {
+    if (range) throw Error(what + ": --depth-range is for 8-bit images, not point clouds");
+    return depth_from_cloud_file(path, k);
+  }
+  const cv::Mat img = read_png(path);  // any format OpenCV decodes
+  cv::Mat depth;
+  if (img.channels() != 1)
+    throw Error(what + ": depth must be a single-channel image (got " +
+                std::to_string(img.channels()) + " channels)");
+  if (img.depth() == CV_16U) {
+    if (range)
+      throw Error(what + ": is a 16-bit image (mm); --depth-range is only for 8-bit images");
+    depth = img;
+  } else if (img.depth() == CV_8U) {
+    if (!range)
+      throw Error(what + ": is an 8-bit image; give its depth range with --depth-range NEAR,FAR");
+    depth = depth_from_8bit(img, *range);
+  } else if (img.depth() == CV_32F) {
+    // 32-bit float images (metres, as some ROS drivers publish); NaN = no data.
+    depth = cv::Mat::zeros(img.size(), CV_16UC1);
+    for (int v = 0; v < img.rows; ++v)
+      for (int u = 0; u < img.cols; ++u) {
+        const float z = img.at<float>(v, u);
+        if (std::isfinite(z) && z > 0 && z < 65.0f)
+          depth.at<std::uint16_t>(v, u) = static_cast<std::uint16_t>(std::lround(z * 1000));
+      }
+  } else {
+    throw Error(what + ": depth must be 16-bit (mm), 8-bit with --depth-range, or float (m)");
+  }
+  check_size(depth, k, what);
+  if (cv::countNonZero(depth) == 0) throw Error(what + ": depth image has no valid pixel (all 0)");
+  return depth;
+}
+
+CameraConfig load_camera(const fs::path& path, bool* pose_known) {
+  Json j = read_json_file(path);
+  const std::string what = path.string();
+  if (!j.is_object()) throw Error(what + ": camera file must be a JSON object");
+  // ROS CameraInfo: K = [fx 0 cx; 0 fy cy; 0 0 1] (row-major); other fields are not used.
+  for (const char* key : {"K", "k"}) {
+    if (!j.contains(key)) continue;
+    const Json& m = j[key];
+    if (!m.is_array() || m.size() != 9 ||
+        !std::all_of(m.begin(), m.end(), [](const Json& x) { return x.is_number(); }))
+      throw Error(what + ": " + key + " must be an array of 9 numbers (row-major 3 x 3)");
+    j["fx"] = m[0], j["cx"] = m[2], j["fy"] = m[4], j["cy"] = m[5];
+    j.erase(key);
+  }
+  for (const char* key : {"header", "distortion_model", "D", "d", "R", "r", "P", "p", "binning_x",
+                          "binning_y", "roi"})
+    j.erase(key);
+  if (pose_known) *pose_known = j.contains("position_m") || j.contains("look_at_m");
+  for (const char* key : {"width", "height", "fx", "fy", "cx", "cy"})
+    if (!j.contains(key)) throw Error(what + ": missing intrinsics field '" + key + "'");
+  return camera_from_json(j, what);
+}
+
+cv::Mat load_instance_mask(const fs::path& path, const cv::Size& size) {
+  const std::string what = path.string();
+  const cv::Mat img = read_png(path);
+  if (img.channels() != 1 || (img.depth() != CV_8U && img.depth() != CV_16U))
+    throw Error(what + ": instance mask must be a single-channel 8- or 16-bit image");
+  if (img.size() != size)
+    throw Error(what + ": mask is " + std::to_string(img.cols) + " x " + std::to_string(img.rows) +
+                " but the depth image is " + std::to_string(size.width) + " x " +
+                std::to_string(size.height));
+  double hi = 0;
+  cv::minMaxLoc(img, nullptr, &hi);
+  if (hi < 1) throw Error(what + ": instance mask has no object (all 0)");
+  if (hi > 254)
+    throw Error(what + ": object values must be 1..254 (found " +
+                std::to_string(static_cast<int>(hi)) + ")");
+  cv::Mat out;
+  img.convertTo(out, CV_8UC1);
+  return out;
+}
+
+}  // namespace shelfpick::perception

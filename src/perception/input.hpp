@@ -1,0 +1,49 @@
+// What the planner reads from disk: depth images (16-bit mm, or 8-bit with a depth range),
+// point clouds (PCD, PLY), camera intrinsics (ROS CameraInfo fields) and instance masks.
+#pragma once
+
+#include <filesystem>
+#include <optional>
+#include <string>
+
+#include <opencv2/core.hpp>
+
+#include "camera/camera.hpp"
+
+namespace shelfpick::perception {
+
+/// Depth range of an 8-bit image: 255 = near, 1 = far, 0 = no data (mm).
+struct DepthRange {
+  double near_mm = 0, far_mm = 0;
+};
+
+/// "NEAR,FAR" in mm, 0 < NEAR < FAR; throws Error naming `what`.
+DepthRange parse_depth_range(const std::string& text, const std::string& what);
+
+/// 8-bit grey (bright = near) -> 16-bit mm: v in 1..255 maps linearly onto FAR..NEAR, 0 stays 0.
+cv::Mat depth_from_8bit(const cv::Mat& grey, const DepthRange& range);
+/// The inverse (for making such images): 0 stays 0, depths outside the range are clamped.
+cv::Mat depth_to_8bit(const cv::Mat& depth_mm, const DepthRange& range);
+
+/// A point cloud in the camera's optical frame (m) -> 16-bit depth image of the intrinsics'
+/// size: organized clouds of that size map point (row, col) to pixel (row, col); others are
+/// projected, keeping the nearest point per pixel. Throws Error if no point is valid.
+cv::Mat depth_from_cloud_file(const std::filesystem::path& path, const Intrinsics& k);
+
+/// Loads a depth image: 16-bit PNG/TIFF in mm, or 8-bit with `range` (required for 8-bit,
+/// refused for 16-bit); .pcd and .ply files go through depth_from_cloud_file. Checks the size
+/// against the intrinsics and that some depth is valid (not all 0).
+cv::Mat load_depth(const std::filesystem::path& path, const std::optional<DepthRange>& range,
+                   const Intrinsics& k);
+
+/// Camera JSON: the fields width, height, fx, fy, cx, cy (or a ROS CameraInfo with K/k; its
+/// header, distortion and projection fields are accepted and ignored: images are taken as
+/// rectified), and optionally position_m / look_at_m (the pose relative to the shelf).
+/// `pose_known` is set when the file gives the pose.
+CameraConfig load_camera(const std::filesystem::path& path, bool* pose_known);
+
+/// Instance mask (8- or 16-bit PNG, 0 = none, k = object k, values up to 254) -> CV_8UC1 of
+/// `size`; throws Error for a wrong size or no object.
+cv::Mat load_instance_mask(const std::filesystem::path& path, const cv::Size& size);
+
+}  // namespace shelfpick::perception

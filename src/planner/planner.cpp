@@ -1,0 +1,196 @@
+#include "planner/planner.hpp"
+
+#include <torch/torch.h>
+
+#include <chrono>
+
+#include "common/error.hpp"
+#include "model/input.hpp"
+#include "model/model_file.hpp"
+#include "model/net.hpp"
+
+namespace shelfpick::planner {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double ms_since(Clock::time_point t0) {
+  return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+}
+
+class NetworkScorer : public CandidateScorer {
+ public:
+  NetworkScorer(const std::string& path, const std::string& device, int batch, bool shared)
+      : net_(model::load_model(path)),
+        device_(model::parse_device(device)),
+        batch_(batch),
+        shared_(shared),
+        name_(path) {
+    if (batch < 1) throw Error("scoring batch must be >= 1, got " + std::to_string(batch));
+    net_->to(device_);
+    net_->eval();
+  }
+
+  std::vector<cv::Mat> score(const cv::Mat& depth, const std::vector<cv::Mat>& extract,
+                             const std::vector<cv::Mat>& support, Timing& timing) override {
+    const model::ModelConfig& mc = net_->config();
+    torch::NoGradGuard no_grad;
+    const auto t0 = Clock::now();
+    const torch::Tensor depth3 = model::depth_input(depth, mc, "depth").to(device_);
+    const cv::Mat empty = cv::Mat::zeros(depth.size(), CV_8UC1);
+    std::vector<torch::Tensor> e, s;
+    for (std::size_t i = 0; i < extract.size(); ++i) {
+      e.push_back(model::mask_input(extract[i], mc, "E mask"));
+      s.push_back(model::mask_input(support[i].empty() ? empty : support[i], mc, "S mask"));
+    }
+    std::vector<cv::Mat> out;
+    if (extract.empty()) return out;
+    const torch::Tensor em = torch::cat(e).to(device_), sm = torch::cat(s).to(device_);
+    torch::Tensor probs;
+    if (shared_) {
+      const model::DepthFeatures f = net_->encode_depth(depth3);
+      if (device_.is_cuda()) torch::cuda::synchronize();
+      timing.encoding += ms_since(t0);
+      const auto t1 = Clock::now();
+      std::vector<torch::Tensor> parts;
+      for (std::int64_t i = 0; i < em.size(0); i += batch_) {
+        const std::int64_t len = std::min<std::int64_t>(batch_, em.size(0) - i);
+        parts.push_back(
+            torch::softmax(net_->decode(f, em.narrow(0, i, len), sm.narrow(0, i, len)), 1)
+                .select(1, 3));
+      }
+      probs = torch::cat(parts).to(torch::kCPU);
+      timing.scoring += ms_since(t1);
+    } else {
+      std::vector<torch::Tensor> parts;
+      for (std::int64_t i = 0; i < em.size(0); ++i)
+        parts.push_back(
+            torch::softmax(net_->forward(depth3, em.narrow(0, i, 1), sm.narrow(0, i, 1)), 1)
+                .select(1, 3));
+      probs = torch::cat(parts).to(torch::kCPU);
+      timing.scoring += ms_since(t0);
+    }
+    for (std::int64_t i = 0; i < probs.size(0); ++i)
+      out.push_back(model::probability_image(probs[i], depth.size()));
+    return out;
+  }
+
+  std::string name() const override { return name_; }
+
+ private:
+  model::CollapseNet net_;
+  torch::Device device_;
+  int batch_;
+  bool shared_;
+  std::string name_;
+};
+
+}  // namespace
+
+std::unique_ptr<CandidateScorer> network_scorer(const std::string& model_path,
+                                                const std::string& device, int batch,
+                                                bool shared_encoder) {
+  return std::make_unique<NetworkScorer>(model_path, device, batch, shared_encoder);
+}
+
+void PlannerConfig::validate(const std::string& context) const {
+  segmenter.validate(context);
+  if (!(threshold > 0 && threshold < 1))
+    throw Error(context + ": threshold must be in (0, 1), got " + std::to_string(threshold));
+  if (!(max_risk >= 0 && max_risk <= 1))
+    throw Error(context + ": max r_c must be in [0, 1], got " + std::to_string(max_risk));
+  if (batch < 1) throw Error(context + ": batch must be >= 1");
+  if (mode == Mode::kTarget && !target && !target_pixel)
+    throw Error(context + ": target mode needs --target ID or --target-pixel U,V");
+  if (mode == Mode::kSafest && (target || target_pixel))
+    throw Error(context + ": --target/--target-pixel need --mode target");
+  if (!(feasibility.suction_diameter > 0 && feasibility.rod_diameter > 0 &&
+        feasibility.min_tool_distance >= 0))
+    throw Error(context + ": tool diameters must be > 0 and the tool distance >= 0");
+}
+
+const perception::Segment& Plan::segment(int id) const {
+  for (const auto& s : segments)
+    if (s.id == id) return s;
+  throw Error("plan: no segment " + std::to_string(id));
+}
+
+Planner::Planner(std::unique_ptr<CandidateScorer> scorer, PlannerConfig config)
+    : scorer_(std::move(scorer)), config_(std::move(config)) {
+  if (!scorer_) throw Error("planner: no scorer");
+  config_.validate("planner");
+}
+
+Plan Planner::plan(const PlanInput& in) const {
+  const auto t0 = Clock::now();
+  Plan plan;
+  // Segmentation (built-in region growing, or the external mask's objects).
+  const auto ts = Clock::now();
+  plan.segments =
+      in.instance.empty()
+          ? perception::segment_depth(in.depth, in.camera, config_.segmenter, "depth image")
+          : perception::segments_from_mask(in.depth, in.instance, in.camera, config_.segmenter,
+                                           "depth image");
+  plan.timing.segmentation = ms_since(ts);
+  if (plan.segments.empty()) throw Error("depth image: no object found in the workspace");
+  std::vector<int> ids;
+  for (const auto& s : plan.segments) ids.push_back(s.id);
+
+  // The target (target mode).
+  std::optional<int> target = config_.target;
+  if (config_.mode == Mode::kTarget && config_.target_pixel) {
+    const cv::Point p = *config_.target_pixel;
+    if (p.x < 0 || p.y < 0 || p.x >= in.depth.cols || p.y >= in.depth.rows)
+      throw Error("--target-pixel " + std::to_string(p.x) + "," + std::to_string(p.y) +
+                  ": outside the " + std::to_string(in.depth.cols) + " x " +
+                  std::to_string(in.depth.rows) + " image");
+    for (const auto& s : plan.segments)
+      if (s.mask.at<std::uint8_t>(p)) target = s.id;
+    if (!target)
+      throw Error("--target-pixel " + std::to_string(p.x) + "," + std::to_string(p.y) +
+                  ": no object at this pixel");
+  }
+  plan.target = config_.mode == Mode::kTarget ? target : std::nullopt;
+  const std::vector<CandidatePair> pairs =
+      enumerate_candidates(ids, config_.mode, target, config_.no_support);
+
+  // Scoring (shared encoder).
+  std::vector<cv::Mat> extract, support;
+  for (const auto& c : pairs) {
+    extract.push_back(plan.segment(c.extract).mask);
+    support.push_back(c.support ? plan.segment(*c.support).mask : cv::Mat());
+  }
+  const std::vector<cv::Mat> p_c = scorer_->score(in.depth, extract, support, plan.timing);
+  if (p_c.size() != pairs.size()) throw Error("scorer returned a wrong number of images");
+
+  // Tool points and feasibility.
+  const cv::Mat points = perception::depth_to_points(in.depth, in.camera.intrinsics);
+  std::vector<RankedCandidate> ranked;
+  std::vector<Candidate> cands;
+  for (std::size_t i = 0; i < pairs.size(); ++i) {
+    Candidate c;
+    c.pair = pairs[i];
+    c.risk = risk_index(p_c[i], config_.threshold);
+    c.mean_pc = mean_probability(p_c[i]);
+    c.suction = suction_point(plan.segment(c.pair.extract), points, in.camera.intrinsics);
+    if (c.pair.support)
+      c.support =
+          support_point(plan.segment(*c.pair.support), points, in.camera, config_.feasibility);
+    c.infeasible_reason = infeasibility(c.suction, c.support, c.pair.support.has_value(), in.camera,
+                                        config_.feasibility);
+    c.feasible = c.infeasible_reason.empty();
+    if (config_.keep_probabilities) c.p_collapse = p_c[i];
+    ranked.push_back({c.pair, c.risk, c.mean_pc, c.feasible, c.infeasible_reason});
+    cands.push_back(std::move(c));
+  }
+  const Choice choice = choose(ranked, config_.max_risk);
+  for (std::size_t i : choice.order) plan.candidates.push_back(std::move(cands[i]));
+  if (choice.chosen)
+    for (std::size_t k = 0; k < choice.order.size(); ++k)
+      if (choice.order[k] == *choice.chosen) plan.chosen = k;
+  plan.no_action_reason = choice.no_action_reason;
+  plan.timing.total = ms_since(t0);
+  return plan;
+}
+
+}  // namespace shelfpick::planner

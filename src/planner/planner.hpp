@@ -1,0 +1,98 @@
+// The planner: from one observation (depth + camera, optionally an external instance mask) to
+// a plan: segments, every (E, S) candidate scored by the network and checked for feasibility,
+// and the chosen action or "no safe action". Used by `shelfpick plan` and the trial harness.
+#pragma once
+
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+#include "camera/camera.hpp"
+#include "perception/segmenter.hpp"
+#include "planner/feasibility.hpp"
+#include "planner/selection.hpp"
+
+namespace shelfpick::planner {
+
+/// What the planner sees.
+struct PlanInput {
+  cv::Mat depth;           ///< CV_16UC1 mm, 0 = no data, size of the camera's intrinsics
+  CameraConfig camera;     ///< intrinsics, and the pose relative to the shelf
+  bool pose_known = true;  ///< false: shelf-frame outputs are left out
+  cv::Mat instance;        ///< optional external segmentation (CV_8UC1, 0 none, k object k)
+};
+
+struct PlannerConfig {
+  perception::SegmenterConfig segmenter;
+  FeasibilityConfig feasibility;
+  Mode mode = Mode::kSafest;
+  std::optional<int> target;              ///< target mode: the segment id ...
+  std::optional<cv::Point> target_pixel;  ///< ... or a pixel on it
+  bool no_support = true;                 ///< include (E, no support) candidates
+  double threshold = 0.4;                 ///< predicted C: p_C > threshold
+  double max_risk = 1.0;                  ///< r_c above this is never chosen
+  int batch = 16;                         ///< candidates decoded per batch
+  bool keep_probabilities = true;         ///< keep each candidate's p_C image (for pictures)
+  void validate(const std::string& context) const;
+};
+
+/// Milliseconds per stage.
+struct Timing {
+  double load = 0, segmentation = 0, encoding = 0, scoring = 0, total = 0;
+};
+
+/// Scores candidates of one scene: p_C images (CV_32FC1, size of the depth image).
+class CandidateScorer {
+ public:
+  virtual ~CandidateScorer() = default;
+  /// masks: CV_8UC1 0/255; an empty support mask = no support.
+  virtual std::vector<cv::Mat> score(const cv::Mat& depth_mm, const std::vector<cv::Mat>& extract,
+                                     const std::vector<cv::Mat>& support, Timing& timing) = 0;
+  /// A name for reports (e.g. the model file).
+  virtual std::string name() const = 0;
+};
+
+/// The collapse-prediction network (shared-encoder batches, or one forward pass per candidate
+/// when `shared_encoder` is false, for comparison).
+std::unique_ptr<CandidateScorer> network_scorer(const std::string& model_path,
+                                                const std::string& device = "cpu", int batch = 16,
+                                                bool shared_encoder = true);
+
+struct Candidate {
+  CandidatePair pair;
+  double risk = 0;     ///< r_c
+  double mean_pc = 0;  ///< mean p_C over the image
+  bool feasible = true;
+  std::string infeasible_reason;
+  std::optional<ToolPoint> suction, support;
+  cv::Mat p_collapse;  ///< CV_32FC1 (when kept)
+};
+
+struct Plan {
+  std::vector<perception::Segment> segments;
+  std::vector<Candidate> candidates;  ///< ranked, safest first
+  std::optional<std::size_t> chosen;  ///< index into candidates
+  std::string no_action_reason;
+  std::optional<int> target;  ///< target mode: the target segment
+  Timing timing;
+  const Candidate* chosen_candidate() const { return chosen ? &candidates[*chosen] : nullptr; }
+  const perception::Segment& segment(int id) const;
+};
+
+class Planner {
+ public:
+  Planner(std::unique_ptr<CandidateScorer> scorer, PlannerConfig config);
+  /// Throws Error for inputs it cannot plan on (bad depth, no object, unknown target).
+  Plan plan(const PlanInput& input) const;
+  const PlannerConfig& config() const { return config_; }
+  const CandidateScorer& scorer() const { return *scorer_; }
+
+ private:
+  std::unique_ptr<CandidateScorer> scorer_;
+  PlannerConfig config_;
+};
+
+}  // namespace shelfpick::planner

@@ -1,0 +1,207 @@
+#include "planner/report.hpp"
+
+#include <cmath>
+#include <cstdio>
+#include <opencv2/imgproc.hpp>
+
+#include "common/atomic_file.hpp"
+#include "common/error.hpp"
+#include "dataset/labels.hpp"
+
+namespace shelfpick::planner {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+constexpr int kScale = 2;  // pictures are drawn at twice the image size for legible text
+
+Json tool_json(const ToolPoint& t, const CameraPose* pose) {
+  Json j = {{"point_camera_m", vec3_json(t.point)},
+            {"direction_camera", vec3_json(t.direction)},
+            {"face", t.face},
+            {"clear_diameter_m", t.clear_diameter}};
+  if (pose) {
+    j["point_shelf_m"] = vec3_json(pose->to_shelf(t.point));
+    j["direction_shelf"] = vec3_json(pose->direction_to_shelf(t.direction));
+  }
+  return j;
+}
+
+Json candidate_json(const Candidate& c, std::size_t rank, const CameraPose* pose) {
+  Json j = {{"rank", rank},
+            {"extract", c.pair.extract},
+            {"support", c.pair.support ? Json(*c.pair.support) : Json(nullptr)},
+            {"risk", c.risk},
+            {"mean_p_collapse", c.mean_pc},
+            {"feasible", c.feasible},
+            {"infeasible_reason", c.feasible ? Json(nullptr) : Json(c.infeasible_reason)}};
+  j["suction"] = c.suction ? tool_json(*c.suction, pose) : Json(nullptr);
+  j["support_tool"] = c.support ? tool_json(*c.support, pose) : Json(nullptr);
+  return j;
+}
+
+cv::Point to_pixel(const Vec3& p, const Intrinsics& k) {
+  return {static_cast<int>(std::lround((k.fx * p.x / p.z + k.cx) * kScale)),
+          static_cast<int>(std::lround((k.fy * p.y / p.z + k.cy) * kScale))};
+}
+
+cv::Mat scaled(const cv::Mat& img) {
+  cv::Mat out;
+  cv::resize(img, out, img.size() * kScale, 0, 0, cv::INTER_NEAREST);
+  return out;
+}
+
+void caption(cv::Mat& img, const std::string& text, const cv::Scalar& colour, int line = 0) {
+  const cv::Point at(6, 18 + 18 * line);
+  cv::putText(img, text, at, cv::FONT_HERSHEY_SIMPLEX, 0.5, {0, 0, 0}, 3, cv::LINE_AA);
+  cv::putText(img, text, at, cv::FONT_HERSHEY_SIMPLEX, 0.5, colour, 1, cv::LINE_AA);
+}
+
+std::string pair_text(const CandidatePair& p) {
+  return "E" + std::to_string(p.extract) + (p.support ? " S" + std::to_string(*p.support) : " -");
+}
+
+}  // namespace
+
+Json plan_to_json(const Plan& plan, const PlanInput& in, const PlannerConfig& config,
+                  const ReportInfo& info) {
+  const CameraPose pose_value = camera_pose(in.camera);
+  const CameraPose* pose = in.pose_known ? &pose_value : nullptr;
+  Json j;
+  j["format"] = "shelfpick-plan";
+  j["version"] = kPlanFormatVersion;
+  j["model"] = info.model;
+  j["mode"] = config.mode == Mode::kSafest ? "safest" : "target";
+  j["target"] = plan.target ? Json(*plan.target) : Json(nullptr);
+  j["threshold"] = config.threshold;
+  j["max_risk"] = config.max_risk;
+  j["image"] = {{"width", in.depth.cols}, {"height", in.depth.rows}};
+  j["shelf_frame"] = pose != nullptr;
+  const Candidate* chosen = plan.chosen_candidate();
+  j["status"] = chosen ? "action" : "no_safe_action";
+  j["no_action_reason"] = chosen ? Json(nullptr) : Json(plan.no_action_reason);
+  if (chosen) {
+    Json a = {{"extract", chosen->pair.extract},
+              {"support", chosen->pair.support ? Json(*chosen->pair.support) : Json(nullptr)},
+              {"risk", chosen->risk},
+              {"mean_p_collapse", chosen->mean_pc}};
+    a["suction"] = tool_json(*chosen->suction, pose);
+    a["support_tool"] = chosen->support ? tool_json(*chosen->support, pose) : Json(nullptr);
+    j["action"] = a;
+  } else {
+    j["action"] = nullptr;
+  }
+  Json segs = Json::array();
+  for (const auto& s : plan.segments) {
+    const cv::Rect box = cv::boundingRect(s.mask);
+    Json js = {{"id", s.id},
+               {"area_px", s.area},
+               {"bbox_px", {box.x, box.y, box.width, box.height}},
+               {"centroid_camera_m", vec3_json(s.centroid)},
+               {"front_normal_camera", vec3_json(s.front_normal)},
+               {"faces", s.faces.size()}};
+    if (pose) {
+      js["centroid_shelf_m"] = vec3_json(pose->to_shelf(s.centroid));
+      js["front_normal_shelf"] = vec3_json(pose->direction_to_shelf(s.front_normal));
+    }
+    segs.push_back(js);
+  }
+  j["segments"] = segs;
+  Json cands = Json::array();
+  for (std::size_t i = 0; i < plan.candidates.size(); ++i)
+    cands.push_back(candidate_json(plan.candidates[i], i + 1, pose));
+  j["candidates"] = cands;
+  if (info.with_timing) {
+    const Timing& t = plan.timing;
+    j["timing_ms"] = {{"load", t.load},
+                      {"segmentation", t.segmentation},
+                      {"encoding", t.encoding},
+                      {"scoring", t.scoring},
+                      {"total", t.total}};
+  }
+  return j;
+}
+
+cv::Mat segmentation_picture(const cv::Mat& depth, const Plan& plan) {
+  std::vector<perception::Segment> segs = plan.segments;
+  for (auto& s : segs) cv::resize(s.mask, s.mask, depth.size() * kScale, 0, 0, cv::INTER_NEAREST);
+  cv::Mat img = perception::segments_preview(scaled(depth), segs);
+  caption(img, std::to_string(plan.segments.size()) + " objects", {255, 255, 255});
+  return img;
+}
+
+cv::Mat candidate_picture(const cv::Mat& depth, const Plan& plan, const Candidate& c,
+                          const PlanInput& in, double threshold) {
+  cv::Mat label = cv::Mat::zeros(depth.size(), CV_8UC1);
+  if (!c.p_collapse.empty()) label.setTo(kCollapse, c.p_collapse > threshold);
+  if (c.pair.support) label.setTo(kSupport, plan.segment(*c.pair.support).mask);
+  label.setTo(kExtract, plan.segment(c.pair.extract).mask);
+  cv::Mat img = scaled(label_preview(depth, label));
+  const Intrinsics& k = in.camera.intrinsics;
+  if (c.suction) {
+    cv::circle(img, to_pixel(c.suction->point, k), 6, {255, 255, 255}, 2, cv::LINE_AA);
+    cv::circle(img, to_pixel(c.suction->point, k), 2, {0, 255, 0}, -1, cv::LINE_AA);
+  }
+  if (c.support) {
+    const cv::Point p = to_pixel(c.support->point, k);
+    cv::drawMarker(img, p, {255, 255, 255}, cv::MARKER_TILTED_CROSS, 12, 2, cv::LINE_AA);
+  }
+  char buf[96];
+  std::snprintf(buf, sizeof buf, "%s  r_c %.4f", pair_text(c.pair).c_str(), c.risk);
+  caption(img, buf, {255, 255, 255});
+  if (!c.feasible) {
+    cv::line(img, {0, 0}, {img.cols - 1, img.rows - 1}, {0, 0, 255}, 2, cv::LINE_AA);
+    cv::line(img, {img.cols - 1, 0}, {0, img.rows - 1}, {0, 0, 255}, 2, cv::LINE_AA);
+    caption(img, "infeasible", {0, 0, 255}, 1);
+  }
+  return img;
+}
+
+cv::Mat chosen_picture(const cv::Mat& depth, const Plan& plan, const PlanInput& in,
+                       double threshold) {
+  if (const Candidate* c = plan.chosen_candidate()) {
+    cv::Mat img = candidate_picture(depth, plan, *c, in, threshold);
+    caption(img, "chosen (green E, blue S, red predicted C)", {0, 255, 255}, 1);
+    return img;
+  }
+  cv::Mat img;
+  cv::cvtColor(scaled(depth_to_grey(depth)), img, cv::COLOR_GRAY2BGR);
+  caption(img, "no safe action", {0, 0, 255});
+  caption(img, plan.no_action_reason, {0, 0, 255}, 1);
+  return img;
+}
+
+cv::Mat candidates_grid(const cv::Mat& depth, const Plan& plan, const PlanInput& in,
+                        double threshold) {
+  const int n = static_cast<int>(plan.candidates.size());
+  if (n == 0) return chosen_picture(depth, plan, in, threshold);
+  const int cols = static_cast<int>(std::ceil(std::sqrt(double(n))));
+  const int rows = (n + cols - 1) / cols;
+  const cv::Size tile = depth.size() * kScale;
+  cv::Mat grid(rows * tile.height, cols * tile.width, CV_8UC3, cv::Scalar(40, 40, 40));
+  for (int i = 0; i < n; ++i) {
+    cv::Mat t = candidate_picture(depth, plan, plan.candidates[i], in, threshold);
+    if (plan.chosen && static_cast<int>(*plan.chosen) == i)
+      cv::rectangle(t, {0, 0}, {t.cols - 1, t.rows - 1}, {0, 255, 255}, 4);
+    caption(t, "#" + std::to_string(i + 1), {200, 200, 200}, 2);
+    t.copyTo(
+        grid(cv::Rect((i % cols) * tile.width, (i / cols) * tile.height, tile.width, tile.height)));
+  }
+  // Large grids are shrunk so the file stays easy to open.
+  if (grid.cols > 2400)
+    cv::resize(grid, grid, {}, 2400.0 / grid.cols, 2400.0 / grid.cols, cv::INTER_AREA);
+  return grid;
+}
+
+void write_plan_pictures(const fs::path& dir, const Plan& plan, const PlanInput& in,
+                         double threshold) {
+  std::error_code ec;
+  fs::create_directories(dir, ec);
+  if (ec) throw Error(dir.string() + ": cannot create folder (" + ec.message() + ")");
+  write_png_atomic(dir / "segmentation.png", segmentation_picture(in.depth, plan));
+  write_png_atomic(dir / "chosen.png", chosen_picture(in.depth, plan, in, threshold));
+  write_png_atomic(dir / "candidates.png", candidates_grid(in.depth, plan, in, threshold));
+}
+
+}  // namespace shelfpick::planner
