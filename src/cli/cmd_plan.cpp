@@ -1,4 +1,5 @@
 // `shelfpick plan`: depth image (or point cloud) -> the safest (extract, support) action.
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <iostream>

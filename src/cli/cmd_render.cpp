@@ -6,13 +6,14 @@
 #include "cli/commands.hpp"
 #include "common/atomic_file.hpp"
 #include "dataset/labels.hpp"
+#include "perception/input.hpp"
 
 namespace shelfpick::cli {
 
 Command add_render(CLI::App& root) {
   struct Args {
     SettingsOptions settings;
-    std::string scene, depth, instance, preview, noise;
+    std::string scene, depth, instance, preview, noise, depth_range, camera_json;
     std::uint64_t seed = 1;
   };
   auto a = std::make_shared<Args>();
@@ -23,6 +24,10 @@ Command add_render(CLI::App& root) {
   app->add_option("--preview", a->preview, "colour picture of the instance map");
   app->add_option("--noise", a->noise, "depth noise model (see generate --noise)");
   app->add_option("--seed", a->seed, "seed of the noise");
+  app->add_option("--depth-range", a->depth_range,
+                  "write an 8-bit depth image instead: NEAR,FAR mm (255 = near, 0 = no data)");
+  app->add_option("--camera-json", a->camera_json,
+                  "also write the camera (intrinsics and pose) as JSON for plan --camera");
   a->settings.add(*app);
   return {app, [a] {
             const GeneratorConfig c = a->settings.load();
@@ -33,7 +38,12 @@ Command add_render(CLI::App& root) {
               Rng rng(a->seed);
               depth = apply_noise(depth, parse_noise(a->noise, "--noise"), rng);
             }
+            if (!a->depth_range.empty())
+              depth = perception::depth_to_8bit(
+                  depth, perception::parse_depth_range(a->depth_range, "--depth-range"));
             write_png_atomic(a->depth, depth);
+            if (!a->camera_json.empty())
+              write_file_atomic(a->camera_json, to_json(c.camera).dump(2) + "\n");
             if (!a->instance.empty()) write_png_atomic(a->instance, obs.instance);
             if (!a->preview.empty()) write_png_atomic(a->preview, instance_preview(obs.instance));
             std::printf("rendered %d x %d to %s\n", obs.intrinsics.width, obs.intrinsics.height,

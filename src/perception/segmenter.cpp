@@ -128,13 +128,13 @@ cv::Mat grow_faces(const cv::Mat& depth, const cv::Mat& points, const cv::Mat& i
   // column is 0; a step of `jump_mm` at depth z changes 1/z by about jump / z^2.
   cv::Mat edge = cv::Mat::zeros(h, w, CV_8UC1);
   auto inv = [&](int v, int u) {
-    const int d = depth.at<std::uint16_t>(v, u);
+    const float d = depth.at<float>(v, u);
     return d > 0 ? 1000.0 / d : 0.0;
   };
   for (int v = 0; v < h; ++v)
     for (int u = 0; u < w; ++u) {
       if (!inside.at<std::uint8_t>(v, u)) continue;
-      const double z = depth.at<std::uint16_t>(v, u) / 1000.0;
+      const double z = depth.at<float>(v, u) / 1000.0;
       const double limit = cfg.jump_mm / 1000.0 / (z * z);
       bool is_edge = false;
       const int dirs[2][2] = {{0, 1}, {1, 0}};
@@ -319,7 +319,11 @@ std::vector<Segment> build_segments(const std::vector<Face>& faces, const std::v
   std::vector<Segment> out;
   for (int g = 0; g < groups; ++g) {
     Segment s;
-    s.mask = object == g;
+    // Small holes (pixels without depth: sensor dropouts) are closed, but never over another
+    // object's pixels.
+    cv::morphologyEx(object == g, s.mask, cv::MORPH_CLOSE,
+                     cv::getStructuringElement(cv::MORPH_ELLIPSE, {5, 5}));
+    s.mask &= (object == g) | (object < 0);
     for (std::size_t f = 0; f < faces.size(); ++f)
       if (group[f] == g && faces[f].pixels > 0 && host[f] == static_cast<int>(f))
         s.faces.push_back(faces[f]);  // hosted faces: in the mask, not a plane of their own
@@ -359,10 +363,11 @@ cv::Mat inside_workspace(const cv::Mat& points, const CameraConfig& camera, cons
 
 }  // namespace
 
-Workspace shelf_workspace(const Shelf& shelf, double margin, double front) {
+Workspace shelf_workspace(const Shelf& shelf, double margin, double front, double back_margin) {
   Workspace w;
   w.min = {-shelf.width / 2 + margin, -front, margin};
-  w.max = {shelf.width / 2 - margin, shelf.depth - margin, shelf.height - margin};
+  w.max = {shelf.width / 2 - margin, shelf.depth - std::max(margin, back_margin),
+           shelf.height - margin};
   return w;
 }
 
@@ -381,13 +386,44 @@ void SegmenterConfig::validate(const std::string& context) const {
   if (!(box_edge_tolerance_deg > 0 && box_edge_tolerance_deg < 45))
     throw Error(context + ": box_edge_tolerance_deg must be in (0, 45)");
   if (min_face_pixels < 1) throw Error(context + ": min_face_pixels must be >= 1");
+  if (max_gap_px < 1 || max_gap_px > 20) throw Error(context + ": max_gap_px must be in 1..20");
+  if (smooth_radius_px < 0 || smooth_radius_px > 10 || !(smooth_range_mm > 0))
+    throw Error(context + ": smooth_radius_px must be in 0..10 and smooth_range_mm > 0");
+}
+
+cv::Mat smooth_depth(const cv::Mat& depth_mm, int radius, double range_mm) {
+  cv::Mat out(depth_mm.size(), CV_32FC1);
+  for (int v = 0; v < depth_mm.rows; ++v)
+    for (int u = 0; u < depth_mm.cols; ++u) {
+      const int d0 = depth_mm.at<std::uint16_t>(v, u);
+      if (d0 == 0 || radius == 0) {
+        out.at<float>(v, u) = static_cast<float>(d0);
+        continue;
+      }
+      double sum = 0;
+      int n = 0;
+      for (int dv = -radius; dv <= radius; ++dv)
+        for (int du = -radius; du <= radius; ++du) {
+          const int vv = v + dv, uu = u + du;
+          if (vv < 0 || uu < 0 || vv >= depth_mm.rows || uu >= depth_mm.cols) continue;
+          const int d = depth_mm.at<std::uint16_t>(vv, uu);
+          if (d == 0 || std::abs(d - d0) > range_mm) continue;
+          sum += d, ++n;
+        }
+      out.at<float>(v, u) = static_cast<float>(sum / n);
+    }
+  return out;
 }
 
 cv::Mat depth_to_points(const cv::Mat& depth_mm, const Intrinsics& k) {
+  if (depth_mm.type() != CV_16UC1 && depth_mm.type() != CV_32FC1)
+    throw Error("depth_to_points: depth must be 16-bit or float (mm)");
+  cv::Mat depth;
+  depth_mm.convertTo(depth, CV_32FC1);
   cv::Mat pts(depth_mm.size(), CV_32FC3);
   for (int v = 0; v < depth_mm.rows; ++v)
     for (int u = 0; u < depth_mm.cols; ++u) {
-      const int d = depth_mm.at<std::uint16_t>(v, u);
+      const float d = depth.at<float>(v, u);
       if (d == 0) {
         pts.at<cv::Vec3f>(v, u) = {kNaN, kNaN, kNaN};
         continue;
@@ -403,9 +439,10 @@ std::vector<Segment> segment_depth(const cv::Mat& depth_mm, const CameraConfig& 
                                    const SegmenterConfig& cfg, const std::string& what) {
   cfg.validate("segmentation");
   check_depth(depth_mm, camera.intrinsics, what);
-  const cv::Mat points = depth_to_points(depth_mm, camera.intrinsics);
+  const cv::Mat depth = smooth_depth(depth_mm, cfg.smooth_radius_px, cfg.smooth_range_mm);
+  const cv::Mat points = depth_to_points(depth, camera.intrinsics);
   const cv::Mat inside = inside_workspace(points, camera, cfg.workspace);
-  cv::Mat label = grow_faces(depth_mm, points, inside, cfg);
+  cv::Mat label = grow_faces(depth, points, inside, cfg);
   split_nonplanar_faces(label, points, cfg);
   const int count = max_label(label);
   const std::vector<Face> faces = faces_of(label, points, count);
@@ -427,12 +464,12 @@ std::vector<Segment> segment_depth(const cv::Mat& depth_mm, const CameraConfig& 
     return std::abs((to_vec(p) - f.centroid).dot(f.normal));
   };
   // Pixels of a small face count as its host's. Neighbours to the right and below, across up
-  // to kGap unlabelled pixels (creases).
+  // to max_gap_px unlabelled pixels (creases).
   auto host_of = [&](int v, int u) {
     const int l = label.at<int>(v, u);
     return l < 0 ? -1 : host[l];
   };
-  constexpr int kGap = 3;
+  const int kGap = cfg.max_gap_px;
   for (int v = 0; v < label.rows; ++v)
     for (int u = 0; u < label.cols; ++u) {
       const int a = host_of(v, u);
@@ -470,7 +507,7 @@ std::vector<Segment> segment_depth(const cv::Mat& depth_mm, const CameraConfig& 
     const Face& b = faces[pair.second];
     if (c.touching < 3 || c.on_both < 0.6 * c.touching) continue;
     if (a.normal.dot(b.normal) > cos_coplanar) {  // one plane split by region growing?
-      if (c.flush >= 0.9 * c.touching) uf.join(pair.first, pair.second);  // else two faces
+      if (c.flush >= 0.5 * c.touching) uf.join(pair.first, pair.second);  // else two faces
       continue;
     }
     if (std::abs(a.normal.dot(b.normal)) > cos_merge) continue;  // not a box's 90-degree edge
@@ -546,9 +583,10 @@ std::vector<Segment> segments_from_mask(const cv::Mat& depth_mm, const cv::Mat& 
     throw Error(what + ": instance mask must be an 8-bit single-channel image");
   if (instance.size() != depth_mm.size())
     throw Error(what + ": instance mask size differs from the depth image");
-  const cv::Mat points = depth_to_points(depth_mm, camera.intrinsics);
+  const cv::Mat depth = smooth_depth(depth_mm, cfg.smooth_radius_px, cfg.smooth_range_mm);
+  const cv::Mat points = depth_to_points(depth, camera.intrinsics);
   const cv::Mat inside = inside_workspace(points, camera, cfg.workspace);
-  const cv::Mat label = grow_faces(depth_mm, points, inside, cfg);
+  const cv::Mat label = grow_faces(depth, points, inside, cfg);
   // Each object of the mask is a segment (id = value - 1); its faces are its intersections
   // with the grown faces (or the whole object when none is big enough).
   const int count = max_label(label);

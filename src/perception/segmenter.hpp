@@ -21,19 +21,25 @@ struct Workspace {
   }
 };
 
-/// The shelf's interior shrunk by `margin` on the floor, back, sides and top, open at the
-/// front (down to `front` m in front of it): points outside are the shelf or the room.
-Workspace shelf_workspace(const Shelf& shelf, double margin = 0.004, double front = 0.05);
+/// The shelf's interior shrunk by `margin` on the floor, sides and top and by `back_margin` at
+/// the back wall (seen head-on, so depth noise moves its points the most), open at the front
+/// (down to `front` m in front of it): points outside are the shelf or the room.
+Workspace shelf_workspace(const Shelf& shelf, double margin = 0.004, double front = 0.05,
+                          double back_margin = 0.012);
 
 struct SegmenterConfig {
   Workspace workspace = shelf_workspace(Shelf{});
-  double smoothness_deg = 5.0;  ///< region growing: max. angle between neighbouring normals
-  double curvature = 0.05;      ///< region growing: max. curvature of a seed point
-  int neighbours = 16;          ///< region growing: k nearest neighbours
-  int min_cluster = 30;         ///< region growing: min. points of a face
-  double jump_mm = 4.0;         ///< depth step between neighbouring pixels that separates surfaces
-  int min_face_pixels = 150;    ///< smaller faces (slivers along edges) join a neighbour
-  double adjacency_mm = 15.0;   ///< neighbouring pixels closer than this in 3-D touch
+  int smooth_radius_px =
+      0;  ///< depth smoothing window radius (0 = off; plan turns it on for 8-bit input) ...
+  double smooth_range_mm = 5.0;  ///< ... averaging only neighbours this close in depth
+  double smoothness_deg = 5.0;   ///< region growing: max. angle between neighbouring normals
+  double curvature = 0.05;       ///< region growing: max. curvature of a seed point
+  int neighbours = 16;           ///< region growing: k nearest neighbours
+  int min_cluster = 30;          ///< region growing: min. points of a face
+  double jump_mm = 4.0;          ///< depth step between neighbouring pixels that separates surfaces
+  int min_face_pixels = 150;     ///< smaller faces (slivers along edges) join a neighbour
+  double adjacency_mm = 15.0;    ///< neighbouring pixels closer than this in 3-D touch
+  int max_gap_px = 3;            ///< faces touch across at most this many unlabelled pixels
   double box_edge_tolerance_deg = 8;  ///< faces of one box meet at a convex 90 +- this degree edge
   double coplanar_mm = 1.5;           ///< faces this close to each other's plane are one plane
   double planarity_mm = 2.0;          ///< faces with a larger RMS plane residual are split (RANSAC)
@@ -59,8 +65,14 @@ struct Segment {
   int front_face = 0;  ///< index into faces
 };
 
-/// Valid depth pixels -> points in the camera frame (NaN where there is no return).
+/// Valid depth pixels (16-bit or float mm) -> points in the camera frame (NaN where there is
+/// no return).
 cv::Mat depth_to_points(const cv::Mat& depth_mm, const Intrinsics& k);
+
+/// Edge-preserving smoothing against sensor noise and 8-bit quantisation: each valid pixel
+/// becomes the mean of the valid pixels in its (2r+1)^2 window within `range_mm` of it.
+/// Returns CV_32FC1 mm (0 = no data).
+cv::Mat smooth_depth(const cv::Mat& depth_mm, int radius, double range_mm);
 
 /// Segments of a depth image (16-bit mm, size of the intrinsics). Throws Error(`what`: ...)
 /// for a wrong size or type, or an image without any valid depth.

@@ -13,8 +13,11 @@ constexpr double kDeg = 3.14159265358979323846 / 180.0;
 /// Largest inscribed disk of a mask: its centre pixel and radius in pixels.
 bool inscribed_disk(const cv::Mat& mask, cv::Point& centre, double& radius_px) {
   if (cv::countNonZero(mask) == 0) return false;
-  cv::Mat padded, dist;
-  cv::copyMakeBorder(mask, padded, 1, 1, 1, 1, cv::BORDER_CONSTANT, 0);
+  // Isolated pixels without depth (sensor dropouts) inside a face do not stop a cup.
+  cv::Mat closed, padded, dist;
+  cv::morphologyEx(mask, closed, cv::MORPH_CLOSE,
+                   cv::getStructuringElement(cv::MORPH_ELLIPSE, {5, 5}));
+  cv::copyMakeBorder(closed, padded, 1, 1, 1, 1, cv::BORDER_CONSTANT, 0);
   cv::distanceTransform(padded, dist, cv::DIST_L2, cv::DIST_MASK_PRECISE);
   double hi = 0;
   cv::minMaxLoc(dist, nullptr, &hi);
@@ -38,12 +41,15 @@ std::optional<ToolPoint> tool_on_face(const perception::Face& face, const cv::Ma
   cv::Point c;
   double r = 0;
   if (!inscribed_disk(face.mask, c, r)) return std::nullopt;
-  const cv::Vec3f p = points.at<cv::Vec3f>(c.y, c.x);
-  if (!std::isfinite(p[2])) return std::nullopt;
+  (void)points;
+  // The disk centre's ray meets the face's plane there (also where that pixel has no depth).
+  const Vec3 ray{(c.x - k.cx) / k.fx, (c.y - k.cy) / k.fy, 1.0};
+  const double along = face.normal.dot(ray);
+  if (std::abs(along) < 1e-6) return std::nullopt;  // face seen edge-on
   ToolPoint t;
-  t.point = {p[0], p[1], p[2]};
+  t.point = ray * (face.normal.dot(face.centroid) / along);
   // A pixel at depth z spans z / f metres on a face seen head-on (a lower bound when tilted).
-  t.clear_diameter = 2 * r * p[2] / std::max(k.fx, k.fy);
+  t.clear_diameter = 2 * r * t.point.z / std::max(k.fx, k.fy);
   t.direction = press ? face.normal * -1.0 : face.normal;
   t.face = name;
   return t;

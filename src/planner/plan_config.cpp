@@ -27,6 +27,8 @@ PlannerConfig planner_config_from_json(const Json& j, const std::string& context
     const JsonReader s = r.child("segmentation");
     perception::SegmenterConfig& g = c.segmenter;
     read_box(s, "workspace", g.workspace);
+    g.smooth_radius_px = static_cast<int>(s.integer("smooth_radius_px", g.smooth_radius_px));
+    g.smooth_range_mm = s.number("smooth_range_mm", g.smooth_range_mm);
     g.smoothness_deg = s.number("smoothness_deg", g.smoothness_deg);
     g.curvature = s.number("curvature", g.curvature);
     g.neighbours = static_cast<int>(s.integer("neighbours", g.neighbours));
@@ -34,6 +36,7 @@ PlannerConfig planner_config_from_json(const Json& j, const std::string& context
     g.jump_mm = s.number("jump_mm", g.jump_mm);
     g.min_face_pixels = static_cast<int>(s.integer("min_face_pixels", g.min_face_pixels));
     g.adjacency_mm = s.number("adjacency_mm", g.adjacency_mm);
+    g.max_gap_px = static_cast<int>(s.integer("max_gap_px", g.max_gap_px));
     g.box_edge_tolerance_deg = s.number("box_edge_tolerance_deg", g.box_edge_tolerance_deg);
     g.coplanar_mm = s.number("coplanar_mm", g.coplanar_mm);
     g.planarity_mm = s.number("planarity_mm", g.planarity_mm);
@@ -66,6 +69,8 @@ Json to_json(const PlannerConfig& c) {
   const FeasibilityConfig& q = c.feasibility;
   return {{"segmentation",
            {{"workspace", box_json(g.workspace)},
+            {"smooth_radius_px", g.smooth_radius_px},
+            {"smooth_range_mm", g.smooth_range_mm},
             {"smoothness_deg", g.smoothness_deg},
             {"curvature", g.curvature},
             {"neighbours", g.neighbours},
@@ -73,6 +78,7 @@ Json to_json(const PlannerConfig& c) {
             {"jump_mm", g.jump_mm},
             {"min_face_pixels", g.min_face_pixels},
             {"adjacency_mm", g.adjacency_mm},
+            {"max_gap_px", g.max_gap_px},
             {"box_edge_tolerance_deg", g.box_edge_tolerance_deg},
             {"coplanar_mm", g.coplanar_mm},
             {"planarity_mm", g.planarity_mm},

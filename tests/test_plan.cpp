@@ -1,0 +1,335 @@
+// The planner end to end: inputs (8-bit, point clouds, external masks) against the 16-bit depth
+// of the same scene, the JSON schema, bad inputs and their exit codes.
+#include <gtest/gtest.h>
+#include <pcl/io/pcd_io.h>
+#include <pcl/io/ply_io.h>
+#include <pcl/point_cloud.h>
+#include <pcl/point_types.h>
+#include <unistd.h>
+
+#include <fstream>
+#include <limits>
+#include <opencv2/imgcodecs.hpp>
+
+#include "camera/camera.hpp"
+#include "common/atomic_file.hpp"
+#include "common/json_util.hpp"
+#include "model/model_file.hpp"
+#include "model/net.hpp"
+#include "perception/input.hpp"
+#include "perception/segmenter.hpp"
+#include "planner/planner.hpp"
+#include "test_util.hpp"
+
+namespace shelfpick {
+namespace {
+
+namespace fs = std::filesystem;
+using test::cli;
+using test::expect_error;
+
+/// A fresh, existing folder of this test process.
+fs::path work_dir(const std::string& name) {
+  const fs::path d = test::fresh_dir(name + "_" + std::to_string(getpid()));
+  fs::create_directories(d);
+  return d;
+}
+
+double iou(const cv::Mat& a, const cv::Mat& b) {
+  const int inter = cv::countNonZero(a & b), uni = cv::countNonZero(a | b);
+  return uni ? double(inter) / uni : 0.0;
+}
+
+/// Three boxes on the floor at different depths and a box on top of the middle one, set back.
+Scene test_scene() {
+  Scene s;
+  s.objects.push_back({"a", {0.08, 0.10, 0.04}, {{-0.09, 0.20, 0.02}, Quat{}}});
+  s.objects.push_back({"b", {0.09, 0.14, 0.05}, {{0.0, 0.17, 0.025}, Quat{}}});
+  s.objects.push_back({"c", {0.08, 0.10, 0.03}, {{0.09, 0.24, 0.015}, Quat{}}});
+  s.objects.push_back({"d", {0.07, 0.08, 0.03}, {{0.0, 0.20, 0.065}, Quat{}}});
+  return s;
+}
+
+/// Every segment of `a` has a segment of `b` with IoU >= min_iou, and the counts agree.
+void expect_same_segments(const std::vector<perception::Segment>& a,
+                          const std::vector<perception::Segment>& b, double min_iou,
+                          const std::string& what) {
+  ASSERT_EQ(a.size(), b.size()) << what;
+  for (const auto& s : a) {
+    double best = 0;
+    for (const auto& t : b) best = std::max(best, iou(s.mask, t.mask));
+    EXPECT_GE(best, min_iou) << what << ": segment " << s.id;
+  }
+}
+
+struct Fixture {
+  fs::path dir;
+  CameraConfig camera;
+  Observation obs;
+  std::vector<perception::Segment> segments;  // of the 16-bit depth
+};
+
+Fixture make_fixture(const std::string& name) {
+  Fixture f;
+  f.dir = work_dir(name);
+  f.obs = render(test_scene(), f.camera);
+  write_png_atomic(f.dir / "depth.png", f.obs.depth);
+  f.segments = perception::segment_depth(f.obs.depth, f.camera, {}, "16-bit depth");
+  return f;
+}
+
+TEST(PlanInputs, EightBitDepthGivesTheSameSegments) {
+  Fixture f = make_fixture("plan_8bit");
+  ASSERT_EQ(f.segments.size(), 4u);
+  const perception::DepthRange range{400, 900};
+  write_png_atomic(f.dir / "depth8.png", perception::depth_to_8bit(f.obs.depth, range));
+  const cv::Mat d8 = perception::load_depth(f.dir / "depth8.png", range, f.camera.intrinsics);
+  // The mapping: every valid pixel within half a grey level (about 1 mm) of the true depth.
+  for (int v = 0; v < d8.rows; ++v)
+    for (int u = 0; u < d8.cols; ++u) {
+      const int truth = f.obs.depth.at<std::uint16_t>(v, u);
+      if (truth < 400 || truth > 900) continue;
+      ASSERT_NEAR(d8.at<std::uint16_t>(v, u), truth, 1.5) << u << "," << v;
+    }
+  // With the smoothing `plan` switches on for 8-bit input.
+  perception::SegmenterConfig smooth;
+  smooth.smooth_radius_px = 3;
+  expect_same_segments(f.segments, perception::segment_depth(d8, f.camera, smooth, "8-bit"), 0.9,
+                       "8-bit");
+}
+
+TEST(PlanInputs, PointCloudsGiveTheSameDepthAndSegments) {
+  Fixture f = make_fixture("plan_cloud");
+  const cv::Mat pts = perception::depth_to_points(f.obs.depth, f.camera.intrinsics);
+  pcl::PointCloud<pcl::PointXYZ> organized(pts.cols, pts.rows), loose;
+  for (int v = 0; v < pts.rows; ++v)
+    for (int u = 0; u < pts.cols; ++u) {
+      const cv::Vec3f& p = pts.at<cv::Vec3f>(v, u);
+      organized.at(u, v) = pcl::PointXYZ(p[0], p[1], p[2]);
+      if (std::isfinite(p[2])) loose.push_back(pcl::PointXYZ(p[0], p[1], p[2]));
+    }
+  organized.is_dense = false;
+  pcl::io::savePCDFileBinary((f.dir / "organized.pcd").string(), organized);
+  pcl::io::savePLYFileBinary((f.dir / "loose.ply").string(), loose);
+  for (const char* name : {"organized.pcd", "loose.ply"}) {
+    const cv::Mat d = perception::load_depth(f.dir / name, std::nullopt, f.camera.intrinsics);
+    EXPECT_EQ(cv::countNonZero(d != f.obs.depth), 0) << name;
+    expect_same_segments(f.segments, perception::segment_depth(d, f.camera, {}, name), 0.99, name);
+  }
+}
+
+TEST(PlanInputs, ExternalMaskGivesTheSameSegments) {
+  Fixture f = make_fixture("plan_mask");
+  cv::Mat mask = f.obs.instance.clone();
+  mask.setTo(0, mask == kInstanceShelf);  // an external segmenter labels objects only
+  write_png_atomic(f.dir / "mask.png", mask);
+  const cv::Mat loaded = perception::load_instance_mask(f.dir / "mask.png", mask.size());
+  const auto from_mask =
+      perception::segments_from_mask(f.obs.depth, loaded, f.camera, {}, "external mask");
+  // The mask also holds crease and step pixels the region growing leaves out: IoU >= 0.85.
+  expect_same_segments(f.segments, from_mask, 0.85, "external mask");
+}
+
+TEST(PlanInputs, CameraInfoJson) {
+  const fs::path dir = work_dir("plan_caminfo");
+  std::ofstream(dir / "info.json")
+      << R"({"header": {"frame_id": "cam"}, "width": 320, "height": 240,
+             "distortion_model": "plumb_bob", "D": [0, 0, 0, 0, 0],
+             "K": [300, 0, 160.5, 0, 301, 119.5, 0, 0, 1],
+             "R": [1, 0, 0, 0, 1, 0, 0, 0, 1], "P": [300, 0, 160.5, 0, 0, 301, 119.5, 0, 0, 0, 1, 0]})";
+  bool pose = true;
+  const CameraConfig c = perception::load_camera(dir / "info.json", &pose);
+  EXPECT_EQ(c.intrinsics.width, 320);
+  EXPECT_EQ(c.intrinsics.height, 240);
+  EXPECT_DOUBLE_EQ(c.intrinsics.fx, 300);
+  EXPECT_DOUBLE_EQ(c.intrinsics.fy, 301);
+  EXPECT_DOUBLE_EQ(c.intrinsics.cx, 160.5);
+  EXPECT_DOUBLE_EQ(c.intrinsics.cy, 119.5);
+  EXPECT_FALSE(pose);
+}
+
+/// A lite model with random weights (the CLI's behaviour, not the prediction, is tested).
+fs::path random_model(const fs::path& dir,
+                      model::ModelConfig config = model::preset_config("lite")) {
+  torch::manual_seed(3);
+  model::CollapseNet net(config);
+  const fs::path p = dir / "random.model";
+  model::save_model(net, p);
+  return p;
+}
+
+TEST(PlanCli, JsonValidatesAgainstTheSchemaAndPicturesAreWritten) {
+  Fixture f = make_fixture("plan_cli");
+  const fs::path model = random_model(f.dir);
+  const std::string schema = (fs::path(SHELFPICK_SOURCE_DIR) / "docs/plan.schema.json").string();
+  const std::string base =
+      "plan --model " + model.string() + " --depth " + (f.dir / "depth.png").string();
+  const auto r = cli(base + " --out " + (f.dir / "plan.json").string() + " --images " +
+                     (f.dir / "img").string() + " --timing --threads 1");
+  ASSERT_TRUE(r.code == 0 || r.code == 3) << r.out;
+  for (const char* pic : {"segmentation.png", "chosen.png", "candidates.png"})
+    EXPECT_FALSE(cv::imread((f.dir / "img" / pic).string()).empty()) << pic;
+  const Json j = read_json_file(f.dir / "plan.json");
+  EXPECT_EQ(j["segments"].size(), 4u);
+  EXPECT_EQ(j["candidates"].size(), 16u);  // 4 x 3 pairs + 4 without support
+  EXPECT_TRUE(j.contains("timing_ms"));
+  EXPECT_EQ(std::system(("/usr/bin/python3 -m jsonschema -i " + (f.dir / "plan.json").string() +
+                         " " + schema)
+                            .c_str()),
+            0);
+  // Target mode with a camera file without a pose: no shelf-frame fields, still valid.
+  std::ofstream(f.dir / "cam.json")
+      << R"({"width": 256, "height": 256, "fx": 380, "fy": 380, "cx": 127.5, "cy": 127.5})";
+  const auto t = cli(base + " --camera " + (f.dir / "cam.json").string() +
+                     " --mode target --target 1 --out " + (f.dir / "target.json").string());
+  ASSERT_TRUE(t.code == 0 || t.code == 3) << t.out;
+  const Json jt = read_json_file(f.dir / "target.json");
+  EXPECT_EQ(jt["candidates"].size(), 4u);  // 3 supports + none
+  EXPECT_FALSE(jt["shelf_frame"].get<bool>());
+  EXPECT_FALSE(jt["segments"][0].contains("centroid_shelf_m"));
+  EXPECT_EQ(std::system(("/usr/bin/python3 -m jsonschema -i " + (f.dir / "target.json").string() +
+                         " " + schema)
+                            .c_str()),
+            0);
+  // The schema rejects a broken plan (so the check above can fail).
+  Json broken = j;
+  broken.erase("candidates");
+  write_file_atomic(f.dir / "broken.json", broken.dump());
+  EXPECT_NE(std::system(("/usr/bin/python3 -m jsonschema -i " + (f.dir / "broken.json").string() +
+                         " " + schema + " 2>/dev/null")
+                            .c_str()),
+            0);
+}
+
+TEST(PlanCli, OneObjectHasOnlyItsNoSupportCandidate) {
+  const fs::path dir = work_dir("plan_one");
+  Scene s;
+  s.objects.push_back({"a", {0.10, 0.10, 0.04}, {{0.0, 0.20, 0.02}, Quat{}}});
+  write_png_atomic(dir / "depth.png", render(s, CameraConfig{}).depth);
+  const auto r = cli("plan --model " + random_model(dir).string() + " --depth " +
+                     (dir / "depth.png").string() + " --out " + (dir / "plan.json").string());
+  ASSERT_TRUE(r.code == 0 || r.code == 3) << r.out;
+  const Json j = read_json_file(dir / "plan.json");
+  ASSERT_EQ(j["candidates"].size(), 1u);
+  EXPECT_TRUE(j["candidates"][0]["support"].is_null());
+}
+
+TEST(PlanCli, NoSafeActionHasItsOwnExitCode) {
+  Fixture f = make_fixture("plan_nosafe");
+  std::ofstream(f.dir / "big_cup.json") << R"({"feasibility": {"suction_diameter_m": 0.5}})";
+  const auto r =
+      cli("plan --model " + random_model(f.dir).string() + " --depth " +
+          (f.dir / "depth.png").string() + " --config " + (f.dir / "big_cup.json").string() +
+          " --out " + (f.dir / "plan.json").string());
+  EXPECT_EQ(r.code, 3) << r.out;
+  const Json j = read_json_file(f.dir / "plan.json");
+  EXPECT_EQ(j["status"], "no_safe_action");
+  EXPECT_TRUE(j["action"].is_null());
+  EXPECT_EQ(j["no_action_reason"], "no candidate is feasible");
+}
+
+TEST(PlanCli, BadInputs) {
+  Fixture f = make_fixture("plan_bad");
+  const std::string model = random_model(f.dir).string();
+  const std::string depth = (f.dir / "depth.png").string();
+  auto plan = [&](const std::string& args) { return cli("plan --model " + model + " " + args); };
+  // Missing and corrupt files.
+  expect_error(plan("--depth " + (f.dir / "nope.png").string()), "nope.png");
+  write_file_atomic(f.dir / "corrupt.png", "not a png");
+  expect_error(plan("--depth " + (f.dir / "corrupt.png").string()), "corrupt.png");
+  expect_error(cli("plan --model " + (f.dir / "none.model").string() + " --depth " + depth),
+               "none.model");
+  expect_error(plan("--depth " + depth + " --camera " + (f.dir / "nocam.json").string()),
+               "nocam.json");
+  // Size disagreeing with the intrinsics.
+  std::ofstream(f.dir / "cam320.json")
+      << R"({"width": 320, "height": 240, "fx": 300, "fy": 300, "cx": 160, "cy": 120})";
+  expect_error(plan("--depth " + depth + " --camera " + (f.dir / "cam320.json").string()),
+               "intrinsics");
+  // All-zero depth, NaN depth (float image), 8-bit without a range, 16-bit with one.
+  write_png_atomic(f.dir / "zero.png", cv::Mat::zeros(256, 256, CV_16UC1));
+  expect_error(plan("--depth " + (f.dir / "zero.png").string()), "no valid pixel");
+  cv::imwrite((f.dir / "nan.tiff").string(),
+              cv::Mat(256, 256, CV_32FC1, cv::Scalar(std::numeric_limits<float>::quiet_NaN())));
+  expect_error(plan("--depth " + (f.dir / "nan.tiff").string()), "no valid pixel");
+  write_png_atomic(f.dir / "grey.png", cv::Mat(256, 256, CV_8UC1, cv::Scalar(100)));
+  expect_error(plan("--depth " + (f.dir / "grey.png").string()), "--depth-range");
+  expect_error(plan("--depth " + depth + " --depth-range 400,900"), "16-bit");
+  expect_error(plan("--depth " + (f.dir / "grey.png").string() + " --depth-range 900,400"),
+               "NEAR < FAR");
+  // A point cloud without a valid point.
+  pcl::PointCloud<pcl::PointXYZ> empty_cloud;
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  for (int i = 0; i < 10; ++i) empty_cloud.push_back(pcl::PointXYZ(nan, nan, nan));
+  empty_cloud.is_dense = false;
+  pcl::io::savePCDFileASCII((f.dir / "nan.pcd").string(), empty_cloud);
+  expect_error(plan("--depth " + (f.dir / "nan.pcd").string()), "no valid point");
+  write_file_atomic(f.dir / "junk.ply", "ply\nformat nonsense\n");
+  expect_error(plan("--depth " + (f.dir / "junk.ply").string()), "junk.ply");
+  // Targets that are not objects.
+  expect_error(plan("--depth " + depth + " --mode target --target 9"), "--target 9");
+  expect_error(plan("--depth " + depth + " --mode target --target-pixel 2,2"), "no object");
+  expect_error(plan("--depth " + depth + " --mode target --target-pixel 999,2"), "outside");
+  expect_error(plan("--depth " + depth + " --mode target"), "--target");
+  // No object: an empty shelf.
+  write_png_atomic(f.dir / "shelf.png", render(Scene{}, f.camera).depth);
+  expect_error(plan("--depth " + (f.dir / "shelf.png").string()), "no object");
+  // A LibTorch archive that is not a collapse model, and a file that is no archive at all.
+  torch::save(torch::ones({3}), (f.dir / "tensor.pt").string());
+  expect_error(cli("plan --model " + (f.dir / "tensor.pt").string() + " --depth " + depth),
+               "tensor.pt");
+  expect_error(cli("plan --model " + depth + " --depth " + depth), "depth.png");
+  // A mask of the wrong size, and bad settings.
+  write_png_atomic(f.dir / "mask_small.png", cv::Mat(10, 10, CV_8UC1, cv::Scalar(1)));
+  expect_error(plan("--depth " + depth + " --mask " + (f.dir / "mask_small.png").string()),
+               "mask_small.png");
+  expect_error(plan("--depth " + depth + " --threshold 1.5"), "threshold");
+  std::ofstream(f.dir / "typo.json") << R"({"feasibility": {"suction_diameter": 0.02}})";
+  expect_error(plan("--depth " + depth + " --config " + (f.dir / "typo.json").string()),
+               "suction_diameter");
+  // Bad inputs exit with 1 (errors), not 3 (no safe action) or a crash.
+  EXPECT_EQ(plan("--depth " + (f.dir / "zero.png").string()).code, 1);
+}
+
+}  // namespace
+}  // namespace shelfpick
+
+namespace shelfpick {
+namespace {
+
+// The stand-in for a real 8-bit structured-light photo (scripts/make_test_photo.sh): noise,
+// dropouts, missing edges and 2.4 mm depth steps. Each box covering >= 1% of the image is found
+// (most of it in one segment, which is mostly that box), and nothing on the shelf is a segment.
+TEST(PlanInputs, NoisyEightBitPhotoFindsTheBoxes) {
+  const fs::path data = fs::path(SHELFPICK_SOURCE_DIR) / "tests/data";
+  bool pose = false;
+  const CameraConfig camera = perception::load_camera(data / "structured_light_camera.json", &pose);
+  EXPECT_TRUE(pose);
+  const cv::Mat depth = perception::load_depth(
+      data / "structured_light_8bit.png", perception::DepthRange{400, 1000}, camera.intrinsics);
+  const cv::Mat truth = read_png(data / "structured_light_instance.png");
+  perception::SegmenterConfig cfg;  // what `plan` uses for 8-bit input with this range
+  cfg.smooth_radius_px = 3;
+  cfg.smooth_range_mm = 3 * 600.0 / 254;
+  cfg.coplanar_mm = 1.5 * 600.0 / 254;
+  const auto segs = perception::segment_depth(depth, camera, cfg, "photo");
+  const cv::Mat shelf = truth == kInstanceShelf;
+  for (const auto& s : segs)
+    EXPECT_LT(cv::countNonZero(s.mask & shelf), 0.05 * s.area) << "segment " << s.id;
+  int found = 0, objects = 0;
+  for (int k = 1; k < 255; ++k) {
+    const cv::Mat obj = truth == k;
+    const int area = cv::countNonZero(obj);
+    if (area < 0.01 * truth.total()) continue;
+    ++objects;
+    for (const auto& s : segs) {
+      const int inter = cv::countNonZero(obj & s.mask);
+      if (inter >= 0.7 * area && inter >= 0.8 * s.area) ++found;
+    }
+  }
+  EXPECT_EQ(objects, 3);  // the fourth box is mostly hidden (under 1% of the image)
+  EXPECT_EQ(found, objects);
+}
+
+}  // namespace
+}  // namespace shelfpick
