@@ -9,6 +9,7 @@ packages=(
   libpcl-dev                      # point clouds, normals, region growing (perception)
   nlohmann-json3-dev libcli11-dev libspdlog-dev
   libgtest-dev                    # tests
+  python3-jsonschema              # tests: plan JSON against docs/plan.schema.json
 )
 missing=()
 for p in "${packages[@]}"; do
