@@ -103,6 +103,9 @@ if(SHELFPICK_BUILD_BENCH)
   target_link_libraries(shelfpick_bench_model PRIVATE shelfpick_ml)
   add_executable(shelfpick_bench_plan bench/bench_plan.cpp)
   target_link_libraries(shelfpick_bench_plan PRIVATE shelfpick_plan)
+  target_compile_definitions(shelfpick_bench_plan PRIVATE
+    SHELFPICK_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}"
+    SHELFPICK_DEFAULT_MODEL="${CMAKE_CURRENT_SOURCE_DIR}/models/lite-various/best.model")
 endif()
 
 if(SHELFPICK_BUILD_TESTS)

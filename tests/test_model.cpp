@@ -206,6 +206,33 @@ TEST(Model, SharedEncoderScoringEqualsPlainForward) {
   }
 }
 
+TEST(Model, PairScoringFromSegmentMasksEqualsPlainForward) {
+  // Masks given once per segment, candidates index them (repeats, no support = -1).
+  torch::manual_seed(12);
+  torch::set_num_threads(1);
+  CollapseNet net(tiny_config());
+  {
+    net->train();
+    torch::NoGradGuard ng;
+    net->forward(torch::randn({2, 3, 64, 64}), torch::rand({2, 1, 64, 64}).round(),
+                 torch::rand({2, 1, 64, 64}).round());
+  }
+  const auto depth = torch::randn({1, 3, 64, 64});
+  const auto masks = (torch::rand({3, 1, 64, 64}) > 0.7).to(torch::kFloat32);
+  const std::vector<std::pair<int, int>> pairs = {{0, 1}, {0, 2}, {1, 0}, {2, -1}, {0, -1}};
+  const auto p_c = model::score_pairs(net, depth, masks, pairs, 2, true);
+  ASSERT_EQ(p_c.size(0), 5);
+  net->eval();
+  torch::NoGradGuard ng;
+  const auto none = torch::zeros({1, 1, 64, 64});
+  for (std::size_t i = 0; i < pairs.size(); ++i) {
+    const auto [e, s] = pairs[i];
+    const auto plain = torch::softmax(
+        net->forward(depth, masks[e].unsqueeze(0), s < 0 ? none : masks[s].unsqueeze(0)), 1);
+    EXPECT_LE((plain[0][3] - p_c[i]).abs().max().item<double>(), 1e-4) << "candidate " << i;
+  }
+}
+
 TEST(Metrics, HandMadeMasks) {
   // 10 x 10 image. Truth C: rows 0-3, cols 0-3 (16 px). Predicted C: rows 2-4, cols 0-3
   // (12 px): 8 true positives, 4 false positives, 8 false negatives.

@@ -1,5 +1,7 @@
 #include "model/net.hpp"
 
+#include <chrono>
+
 #include <cmath>
 
 #include "common/error.hpp"
@@ -165,6 +167,53 @@ torch::Tensor CollapseNetImpl::decode(const DepthFeatures& features,
   return head_->forward(x);
 }
 
+CollapseNetImpl::SceneTerms CollapseNetImpl::scene_terms(const DepthFeatures& f) {
+  SceneTerms t;
+  const auto& up = stages_[0].up;
+  const std::int64_t c5 = f.pools[4].size(1);
+  t.up0 = torch::conv_transpose2d(f.pools[4], up->weight.narrow(0, 0, c5), up->bias, 2);
+  for (int s = 0; s < 4; ++s) {
+    auto conv = stages_[s].conv[0]->as<nn::Conv2d>();
+    const std::int64_t own = stages_[s].up->weight.size(1);
+    const torch::Tensor& skip = f.pools[3 - s];
+    t.skip[s] = torch::conv2d(skip, conv->weight.narrow(1, own, skip.size(1)), conv->bias, 1, 1);
+  }
+  return t;
+}
+
+namespace {
+torch::Tensor mask_term(nn::Sequential& encoder, const nn::ConvTranspose2d& up, std::int64_t offset,
+                        const torch::Tensor& masks) {
+  const torch::Tensor features = encoder->forward(masks);
+  return torch::conv_transpose2d(features, up->weight.narrow(0, offset, features.size(1)), {}, 2);
+}
+}  // namespace
+
+torch::Tensor CollapseNetImpl::extract_term(const torch::Tensor& masks) {
+  return mask_term(extract_encoder_, stages_[0].up, config_.vgg_channels()[4], masks);
+}
+
+torch::Tensor CollapseNetImpl::support_term(const torch::Tensor& masks) {
+  return mask_term(support_encoder_, stages_[0].up,
+                   config_.vgg_channels()[4] + config_.mask_channels()[4], masks);
+}
+
+torch::Tensor CollapseNetImpl::decode_terms(const SceneTerms& t, const torch::Tensor& up0) {
+  torch::Tensor x = up0;
+  for (int s = 0; s < 5; ++s) {
+    if (s > 0) x = stages_[s].up->forward(x);
+    if (s < 4) {
+      auto conv = stages_[s].conv[0]->as<nn::Conv2d>();
+      x = torch::conv2d(x, conv->weight.narrow(1, 0, x.size(1)), {}, 1, 1) + t.skip[s];
+      x = stages_[s].conv[2]->as<nn::ReLU>()->forward(
+          stages_[s].conv[1]->as<nn::BatchNorm2d>()->forward(x));
+    } else {
+      x = stages_[s].conv->forward(x);
+    }
+  }
+  return head_->forward(x);
+}
+
 torch::Tensor CollapseNetImpl::forward(const torch::Tensor& depth3,
                                        const torch::Tensor& extract_mask,
                                        const torch::Tensor& support_mask) {
@@ -176,20 +225,58 @@ torch::Tensor score_candidates(CollapseNet& net, const torch::Tensor& depth3,
                                const torch::Tensor& support_masks, int batch) {
   if (extract_masks.size(0) != support_masks.size(0))
     throw Error("scoring: as many E masks as S masks are needed");
+  const std::int64_t n = extract_masks.size(0);
+  std::vector<std::pair<int, int>> pairs;
+  for (std::int64_t i = 0; i < n; ++i)
+    pairs.emplace_back(static_cast<int>(i), static_cast<int>(n + i));
+  return score_pairs(net, depth3, torch::cat({extract_masks, support_masks}), pairs, batch);
+}
+
+torch::Tensor score_pairs(CollapseNet& net, const torch::Tensor& depth3, const torch::Tensor& masks,
+                          const std::vector<std::pair<int, int>>& pairs, int batch,
+                          bool collapse_only, double* encode_ms, double* decode_ms) {
+  using Clock = std::chrono::steady_clock;
+  auto ms = [](Clock::time_point t0) {
+    return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+  };
+  const auto t0 = Clock::now();
   if (batch < 1) throw Error("scoring: batch must be >= 1");
+  if (pairs.empty()) return torch::empty({0});
+  const std::int64_t m = masks.size(0);
+  for (const auto& [e, s] : pairs)
+    if (e < 0 || e >= m || s < -1 || s >= m) throw Error("scoring: mask index out of range");
   net->eval();
   torch::NoGradGuard no_grad;
   const torch::Device device = net->parameters().front().device();
-  const DepthFeatures f = net->encode_depth(depth3.to(device));
+  const auto scene = net->scene_terms(net->encode_depth(depth3.to(device)));
+  const torch::Tensor all = masks.to(device);
+  const torch::Tensor e_terms = net->extract_term(all);
+  // Row m of the support terms is the empty mask ("no support").
+  const torch::Tensor s_terms =
+      net->support_term(torch::cat({all, torch::zeros_like(all[0]).unsqueeze(0)}));
+  const bool cuda = device.is_cuda();
+  if (cuda) torch::cuda::synchronize();
+  if (encode_ms) *encode_ms += ms(t0);
+  const auto t1 = Clock::now();
   std::vector<torch::Tensor> out;
-  const std::int64_t n = extract_masks.size(0);
+  const std::int64_t n = static_cast<std::int64_t>(pairs.size());
   for (std::int64_t i = 0; i < n; i += batch) {
     const std::int64_t len = std::min<std::int64_t>(batch, n - i);
-    out.push_back(torch::softmax(net->decode(f, extract_masks.narrow(0, i, len).to(device),
-                                             support_masks.narrow(0, i, len).to(device)),
-                                 1));
+    std::vector<std::int64_t> ei, si;
+    for (std::int64_t k = i; k < i + len; ++k) {
+      ei.push_back(pairs[k].first);
+      si.push_back(pairs[k].second < 0 ? m : pairs[k].second);
+    }
+    const auto opts = torch::TensorOptions().dtype(torch::kLong).device(device);
+    const torch::Tensor up0 = scene.up0 + e_terms.index_select(0, torch::tensor(ei, opts)) +
+                              s_terms.index_select(0, torch::tensor(si, opts));
+    const torch::Tensor p = torch::softmax(net->decode_terms(scene, up0), 1);
+    out.push_back(collapse_only ? p.select(1, 3) : p);
   }
-  return torch::cat(out);
+  torch::Tensor result = torch::cat(out);
+  if (cuda) torch::cuda::synchronize();
+  if (decode_ms) *decode_ms += ms(t1);
+  return result;
 }
 
 std::int64_t parameter_count(const torch::nn::Module& m) {

@@ -58,6 +58,21 @@ class CollapseNetImpl : public torch::nn::Module {
   torch::Tensor decode(const DepthFeatures& features, const torch::Tensor& extract_mask,
                        const torch::Tensor& support_mask);
 
+  /// Fast candidate decoding (eval mode). Both the stage-0 transposed convolution and each
+  /// stage's convolution act linearly on concatenated inputs, so they split into a part of the
+  /// depth features (computed once per scene: `SceneTerms`), a part of each mask (once per
+  /// segment), and the per-candidate rest. Equal to decode() up to float rounding.
+  struct SceneTerms {
+    torch::Tensor up0;                  ///< stage 0's transposed conv of pool5, with its bias
+    std::array<torch::Tensor, 4> skip;  ///< stage s's conv of its skip input (pool4..pool1)
+  };
+  SceneTerms scene_terms(const DepthFeatures& features);
+  /// Stage 0's transposed conv of the E (or S) mask encoder's output, [B, C, h, w].
+  torch::Tensor extract_term(const torch::Tensor& masks);
+  torch::Tensor support_term(const torch::Tensor& masks);
+  /// Logits from stage 0's up-sampled input: scene.up0 + extract_term + support_term.
+  torch::Tensor decode_terms(const SceneTerms& scene, const torch::Tensor& up0);
+
   const ModelConfig& config() const { return config_; }
   /// The depth encoder, laid out as torchvision's vgg16().features (indices 0..30).
   torch::nn::Sequential& vgg() { return vgg_; }
@@ -81,6 +96,17 @@ TORCH_MODULE(CollapseNet);
 torch::Tensor score_candidates(CollapseNet& net, const torch::Tensor& depth3,
                                const torch::Tensor& extract_masks,
                                const torch::Tensor& support_masks, int batch = 16);
+
+/// The same from each segment's mask once: `masks` [M, 1, H, W]; candidate i extracts
+/// masks[pairs[i].first] and supports masks[pairs[i].second] (-1 = no support). Mask encoders
+/// run once per mask, the depth-only parts of the decoder once per scene (see SceneTerms).
+/// Returns p_C [N, H, W] (class 3) when `collapse_only`, else probabilities [N, 4, H, W].
+/// `encode_ms` / `decode_ms` (optional) receive the time of the per-scene and per-mask parts
+/// and of the per-candidate decoding.
+torch::Tensor score_pairs(CollapseNet& net, const torch::Tensor& depth3, const torch::Tensor& masks,
+                          const std::vector<std::pair<int, int>>& pairs, int batch = 16,
+                          bool collapse_only = false, double* encode_ms = nullptr,
+                          double* decode_ms = nullptr);
 
 /// Number of parameters of a module (all, trainable or not).
 std::int64_t parameter_count(const torch::nn::Module& m);

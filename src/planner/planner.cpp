@@ -3,6 +3,7 @@
 #include <torch/torch.h>
 
 #include <chrono>
+#include <map>
 
 #include "common/error.hpp"
 #include "model/input.hpp"
@@ -31,44 +32,35 @@ class NetworkScorer : public CandidateScorer {
     net_->eval();
   }
 
-  std::vector<cv::Mat> score(const cv::Mat& depth, const std::vector<cv::Mat>& extract,
-                             const std::vector<cv::Mat>& support, Timing& timing) override {
+  std::vector<cv::Mat> score(const cv::Mat& depth, const std::vector<cv::Mat>& masks,
+                             const std::vector<std::pair<int, int>>& pairs,
+                             Timing& timing) override {
     const model::ModelConfig& mc = net_->config();
+    std::vector<cv::Mat> out;
+    if (pairs.empty()) return out;
     torch::NoGradGuard no_grad;
     const auto t0 = Clock::now();
     const torch::Tensor depth3 = model::depth_input(depth, mc, "depth").to(device_);
-    const cv::Mat empty = cv::Mat::zeros(depth.size(), CV_8UC1);
-    std::vector<torch::Tensor> e, s;
-    for (std::size_t i = 0; i < extract.size(); ++i) {
-      e.push_back(model::mask_input(extract[i], mc, "E mask"));
-      s.push_back(model::mask_input(support[i].empty() ? empty : support[i], mc, "S mask"));
-    }
-    std::vector<cv::Mat> out;
-    if (extract.empty()) return out;
-    const torch::Tensor em = torch::cat(e).to(device_), sm = torch::cat(s).to(device_);
+    std::vector<torch::Tensor> m;
+    for (const cv::Mat& mask : masks) m.push_back(model::mask_input(mask, mc, "mask"));
+    const torch::Tensor all = torch::cat(m).to(device_);
+    timing.encoding += ms_since(t0);
     torch::Tensor probs;
     if (shared_) {
-      const model::DepthFeatures f = net_->encode_depth(depth3);
-      if (device_.is_cuda()) torch::cuda::synchronize();
-      timing.encoding += ms_since(t0);
+      probs = model::score_pairs(net_, depth3, all, pairs, batch_, true, &timing.encoding,
+                                 &timing.scoring)
+                  .to(torch::kCPU);
+    } else {
       const auto t1 = Clock::now();
+      const torch::Tensor none = torch::zeros_like(all[0]).unsqueeze(0);
       std::vector<torch::Tensor> parts;
-      for (std::int64_t i = 0; i < em.size(0); i += batch_) {
-        const std::int64_t len = std::min<std::int64_t>(batch_, em.size(0) - i);
+      for (const auto& [e, s] : pairs)
         parts.push_back(
-            torch::softmax(net_->decode(f, em.narrow(0, i, len), sm.narrow(0, i, len)), 1)
+            torch::softmax(
+                net_->forward(depth3, all[e].unsqueeze(0), s < 0 ? none : all[s].unsqueeze(0)), 1)
                 .select(1, 3));
-      }
       probs = torch::cat(parts).to(torch::kCPU);
       timing.scoring += ms_since(t1);
-    } else {
-      std::vector<torch::Tensor> parts;
-      for (std::int64_t i = 0; i < em.size(0); ++i)
-        parts.push_back(
-            torch::softmax(net_->forward(depth3, em.narrow(0, i, 1), sm.narrow(0, i, 1)), 1)
-                .select(1, 3));
-      probs = torch::cat(parts).to(torch::kCPU);
-      timing.scoring += ms_since(t0);
     }
     for (std::int64_t i = 0; i < probs.size(0); ++i)
       out.push_back(model::probability_image(probs[i], depth.size()));
@@ -154,17 +146,27 @@ Plan Planner::plan(const PlanInput& in) const {
   const std::vector<CandidatePair> pairs =
       enumerate_candidates(ids, config_.mode, target, config_.no_support);
 
-  // Scoring (shared encoder).
-  std::vector<cv::Mat> extract, support;
-  for (const auto& c : pairs) {
-    extract.push_back(plan.segment(c.extract).mask);
-    support.push_back(c.support ? plan.segment(*c.support).mask : cv::Mat());
+  // Scoring (shared encoder): one mask per segment, candidates index them.
+  std::vector<cv::Mat> masks;
+  std::map<int, int> index_of;
+  for (const auto& s : plan.segments) {
+    index_of[s.id] = static_cast<int>(masks.size());
+    masks.push_back(s.mask);
   }
-  const std::vector<cv::Mat> p_c = scorer_->score(in.depth, extract, support, plan.timing);
+  std::vector<std::pair<int, int>> indices;
+  for (const auto& c : pairs)
+    indices.emplace_back(index_of.at(c.extract), c.support ? index_of.at(*c.support) : -1);
+  const std::vector<cv::Mat> p_c = scorer_->score(in.depth, masks, indices, plan.timing);
   if (p_c.size() != pairs.size()) throw Error("scorer returned a wrong number of images");
 
   // Tool points and feasibility.
   const cv::Mat points = perception::depth_to_points(in.depth, in.camera.intrinsics);
+  // Each segment's suction and support points (computed once, used by many candidates).
+  std::map<int, std::optional<ToolPoint>> suction_of, support_of;
+  for (const auto& s : plan.segments) {
+    suction_of[s.id] = suction_point(s, points, in.camera.intrinsics);
+    support_of[s.id] = support_point(s, points, in.camera, config_.feasibility);
+  }
   std::vector<RankedCandidate> ranked;
   std::vector<Candidate> cands;
   for (std::size_t i = 0; i < pairs.size(); ++i) {
@@ -172,10 +174,8 @@ Plan Planner::plan(const PlanInput& in) const {
     c.pair = pairs[i];
     c.risk = risk_index(p_c[i], config_.threshold);
     c.mean_pc = mean_probability(p_c[i]);
-    c.suction = suction_point(plan.segment(c.pair.extract), points, in.camera.intrinsics);
-    if (c.pair.support)
-      c.support =
-          support_point(plan.segment(*c.pair.support), points, in.camera, config_.feasibility);
+    c.suction = suction_of[c.pair.extract];
+    if (c.pair.support) c.support = support_of[*c.pair.support];
     c.infeasible_reason = infeasibility(c.suction, c.support, c.pair.support.has_value(), in.camera,
                                         config_.feasibility);
     c.feasible = c.infeasible_reason.empty();

@@ -48,9 +48,11 @@ struct Timing {
 class CandidateScorer {
  public:
   virtual ~CandidateScorer() = default;
-  /// masks: CV_8UC1 0/255; an empty support mask = no support.
-  virtual std::vector<cv::Mat> score(const cv::Mat& depth_mm, const std::vector<cv::Mat>& extract,
-                                     const std::vector<cv::Mat>& support, Timing& timing) = 0;
+  /// masks: one CV_8UC1 0/255 mask per segment; candidate i extracts masks[pairs[i].first] and
+  /// supports masks[pairs[i].second] (-1 = no support).
+  virtual std::vector<cv::Mat> score(const cv::Mat& depth_mm, const std::vector<cv::Mat>& masks,
+                                     const std::vector<std::pair<int, int>>& pairs,
+                                     Timing& timing) = 0;
   /// A name for reports (e.g. the model file).
   virtual std::string name() const = 0;
 };
