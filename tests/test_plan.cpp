@@ -7,8 +7,10 @@
 #include <pcl/point_types.h>
 #include <unistd.h>
 
+#include <cmath>
 #include <fstream>
 #include <limits>
+#include <map>
 #include <opencv2/imgcodecs.hpp>
 
 #include "camera/camera.hpp"
@@ -166,7 +168,7 @@ TEST(PlanCli, JsonValidatesAgainstTheSchemaAndPicturesAreWritten) {
       "plan --model " + model.string() + " --depth " + (f.dir / "depth.png").string();
   const auto r = cli(base + " --out " + (f.dir / "plan.json").string() + " --images " +
                      (f.dir / "img").string() + " --timing --threads 1");
-  ASSERT_TRUE(r.code == 0 || r.code == 3) << r.out;
+  ASSERT_TRUE(r.code == 0 || r.code == 4) << r.out;
   for (const char* pic : {"segmentation.png", "chosen.png", "candidates.png"})
     EXPECT_FALSE(cv::imread((f.dir / "img" / pic).string()).empty()) << pic;
   const Json j = read_json_file(f.dir / "plan.json");
@@ -182,7 +184,7 @@ TEST(PlanCli, JsonValidatesAgainstTheSchemaAndPicturesAreWritten) {
       << R"({"width": 256, "height": 256, "fx": 380, "fy": 380, "cx": 127.5, "cy": 127.5})";
   const auto t = cli(base + " --camera " + (f.dir / "cam.json").string() +
                      " --mode target --target 1 --out " + (f.dir / "target.json").string());
-  ASSERT_TRUE(t.code == 0 || t.code == 3) << t.out;
+  ASSERT_TRUE(t.code == 0 || t.code == 4) << t.out;
   const Json jt = read_json_file(f.dir / "target.json");
   EXPECT_EQ(jt["candidates"].size(), 4u);  // 3 supports + none
   EXPECT_FALSE(jt["shelf_frame"].get<bool>());
@@ -208,7 +210,7 @@ TEST(PlanCli, OneObjectHasOnlyItsNoSupportCandidate) {
   write_png_atomic(dir / "depth.png", render(s, CameraConfig{}).depth);
   const auto r = cli("plan --model " + random_model(dir).string() + " --depth " +
                      (dir / "depth.png").string() + " --out " + (dir / "plan.json").string());
-  ASSERT_TRUE(r.code == 0 || r.code == 3) << r.out;
+  ASSERT_TRUE(r.code == 0 || r.code == 4) << r.out;
   const Json j = read_json_file(dir / "plan.json");
   ASSERT_EQ(j["candidates"].size(), 1u);
   EXPECT_TRUE(j["candidates"][0]["support"].is_null());
@@ -221,7 +223,7 @@ TEST(PlanCli, NoSafeActionHasItsOwnExitCode) {
       cli("plan --model " + random_model(f.dir).string() + " --depth " +
           (f.dir / "depth.png").string() + " --config " + (f.dir / "big_cup.json").string() +
           " --out " + (f.dir / "plan.json").string());
-  EXPECT_EQ(r.code, 3) << r.out;
+  EXPECT_EQ(r.code, 4) << r.out;
   const Json j = read_json_file(f.dir / "plan.json");
   EXPECT_EQ(j["status"], "no_safe_action");
   EXPECT_TRUE(j["action"].is_null());
@@ -287,7 +289,7 @@ TEST(PlanCli, BadInputs) {
   std::ofstream(f.dir / "typo.json") << R"({"feasibility": {"suction_diameter": 0.02}})";
   expect_error(plan("--depth " + depth + " --config " + (f.dir / "typo.json").string()),
                "suction_diameter");
-  // Bad inputs exit with 1 (errors), not 3 (no safe action) or a crash.
+  // Bad inputs exit with 1 (errors), not 4 (no safe action) or a crash.
   EXPECT_EQ(plan("--depth " + (f.dir / "zero.png").string()).code, 1);
 }
 
@@ -329,6 +331,89 @@ TEST(PlanInputs, NoisyEightBitPhotoFindsTheBoxes) {
   }
   EXPECT_EQ(objects, 3);  // the fourth box is mostly hidden (under 1% of the image)
   EXPECT_EQ(found, objects);
+}
+
+}  // namespace
+}  // namespace shelfpick
+
+namespace shelfpick {
+namespace {
+
+/// Scores candidate i with r_c = risks[pair] (that fraction of the image's pixels at p_C = 0.9,
+/// the first rows), independent of the images.
+class StubScorer : public planner::CandidateScorer {
+ public:
+  std::map<std::pair<int, int>, double> risks;  // (E index, S index or -1) -> r_c
+  std::vector<cv::Mat> score(const cv::Mat& depth, const std::vector<cv::Mat>&,
+                             const std::vector<std::pair<int, int>>& pairs,
+                             planner::Timing&) override {
+    std::vector<cv::Mat> out;
+    for (const auto& p : pairs) {
+      cv::Mat m = cv::Mat::zeros(depth.size(), CV_32FC1);
+      const auto it = risks.find(p);
+      const double r = it == risks.end() ? 0.5 : it->second;
+      const int pixels = static_cast<int>(std::lround(r * m.total()));
+      for (int i = 0; i < pixels; ++i) m.at<float>(i / m.cols, i % m.cols) = 0.9f;
+      out.push_back(m);
+    }
+    return out;
+  }
+  std::string name() const override { return "stub"; }
+};
+
+/// A 20 mm cup and tools 20 mm apart: every candidate of the test scene is feasible.
+planner::PlannerConfig small_cup() {
+  planner::PlannerConfig c;
+  c.feasibility.suction_diameter = 0.02;
+  c.feasibility.min_tool_distance = 0.02;
+  return c;
+}
+
+planner::Plan stub_plan(const std::map<std::pair<int, int>, double>& risks,
+                        planner::PlannerConfig config = small_cup()) {
+  auto stub = std::make_unique<StubScorer>();
+  stub->risks = risks;
+  planner::PlanInput in;
+  in.depth = render(test_scene(), in.camera).depth;
+  return planner::Planner(std::move(stub), config).plan(in);
+}
+
+TEST(PlannerStub, ArgminFeasibleIsChosenInfeasibleSkippedNoneGivesNoSafeAction) {
+  // Segments (left to right): 0 = a, 1 = b with d on top (1 and 2 by x), 3 = c. Risks set by
+  // the test; all others 0.5.
+  const planner::Plan p = stub_plan({{{3, 0}, 0.01}, {{1, -1}, 0.02}, {{2, 1}, 0.03}});
+  ASSERT_EQ(p.segments.size(), 4u);
+  for (const auto& c : p.candidates) {
+    EXPECT_TRUE(c.feasible) << c.infeasible_reason;
+  }
+  ASSERT_EQ(p.candidates.size(), 16u);
+  ASSERT_TRUE(p.chosen);
+  EXPECT_NEAR(p.candidates[0].risk, 0.01, 1e-4);  // ranked by r_c
+  EXPECT_NEAR(p.candidates[1].risk, 0.02, 1e-4);
+  const planner::Candidate* c = p.chosen_candidate();
+  EXPECT_EQ(c->pair.extract, 3);
+  EXPECT_EQ(c->pair.support, std::optional<int>(0));
+  // With supports infeasible (tools at least 1 m apart), the best no-support candidate wins.
+  planner::PlannerConfig far = small_cup();
+  far.feasibility.min_tool_distance = 1.0;
+  const planner::Plan q = stub_plan({{{3, 0}, 0.01}, {{1, -1}, 0.02}, {{2, 1}, 0.03}}, far);
+  ASSERT_TRUE(q.chosen);
+  EXPECT_FALSE(q.candidates[0].feasible);
+  EXPECT_NE(q.candidates[0].infeasible_reason.find("apart"), std::string::npos);
+  EXPECT_EQ(q.chosen_candidate()->pair.extract, 1);
+  EXPECT_FALSE(q.chosen_candidate()->pair.support);
+  // A cup bigger than every face: nothing is feasible.
+  planner::PlannerConfig big;
+  big.feasibility.suction_diameter = 0.5;
+  const planner::Plan r = stub_plan({}, big);
+  EXPECT_FALSE(r.chosen);
+  EXPECT_EQ(r.no_action_reason, "no candidate is feasible");
+  // Every feasible r_c above the maximum.
+  planner::PlannerConfig strict = small_cup();
+  strict.max_risk = 0.1;
+  const planner::Plan s = stub_plan({}, strict);
+  EXPECT_FALSE(s.chosen);
+  EXPECT_NE(s.no_action_reason.find("above the maximum"), std::string::npos);
 }
 
 }  // namespace

@@ -25,8 +25,9 @@ Command add_train(CLI::App& root);
 Command add_evaluate(CLI::App& root);
 Command add_plan(CLI::App& root);
 
-/// Exit codes: 0 success, 1 error (bad input), 2 usage, 3 no safe action (plan).
-constexpr int kExitNoSafeAction = 3;
+/// Exit codes: 0 success, 1 error (bad input), 2 usage, 3 generate stopped early, 4 no safe
+/// action (plan).
+constexpr int kExitNoSafeAction = 4;
 
 /// Options shared by commands that need generator settings.
 struct SettingsOptions {
