@@ -74,6 +74,7 @@ add_library(shelfpick_plan STATIC
   src/planner/planner.cpp
   src/planner/plan_config.cpp
   src/planner/report.cpp
+  src/trial/trial.cpp
 )
 target_link_libraries(shelfpick_plan PUBLIC shelfpick_ml ${PCL_LIBRARIES})
 target_include_directories(shelfpick_plan SYSTEM PUBLIC ${PCL_INCLUDE_DIRS})
@@ -90,10 +91,12 @@ add_executable(shelfpick
   src/cli/cmd_train.cpp
   src/cli/cmd_evaluate.cpp
   src/cli/cmd_plan.cpp
+  src/cli/cmd_demo.cpp
 )
 target_link_libraries(shelfpick PRIVATE shelfpick_plan CLI11::CLI11)
 # The shipped model, used when --model is not given.
 target_compile_definitions(shelfpick PRIVATE
+  SHELFPICK_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}"
   SHELFPICK_DEFAULT_MODEL="${CMAKE_CURRENT_SOURCE_DIR}/models/lite-various/best.model")
 
 if(SHELFPICK_BUILD_BENCH)

@@ -418,3 +418,19 @@ TEST(PlannerStub, ArgminFeasibleIsChosenInfeasibleSkippedNoneGivesNoSafeAction) 
 
 }  // namespace
 }  // namespace shelfpick
+
+namespace shelfpick {
+namespace {
+
+TEST(Demo, RunsAndWritesTheReport) {
+  const fs::path dir = work_dir("demo");
+  const auto r = cli("demo --seed 2 --threads 1 --out " + (dir / "report").string());
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("outcome:"), std::string::npos) << r.out;
+  for (const char* f : {"report.md", "observation.png", "segmentation.png", "chosen.png",
+                        "candidates.png", "before.png", "after.png", "plan.json"})
+    EXPECT_TRUE(fs::exists(dir / "report" / f)) << f;
+}
+
+}  // namespace
+}  // namespace shelfpick

@@ -34,7 +34,7 @@ Command add_plan(CLI::App& root) {
     std::string mode = "safest", target_pixel, out, images, device = "cpu";
     int target = -1, threads = 0;
     bool timing = false, always_support = false;
-    double threshold = -1, max_risk = -1;
+    double threshold = -1, max_risk = -1, suction_mm = -1;
     int batch = 0;
   };
   auto a = std::make_shared<Args>();
@@ -55,6 +55,7 @@ Command add_plan(CLI::App& root) {
   app->add_flag("--always-support", a->always_support, "leave out the no-support candidates");
   app->add_option("--threshold", a->threshold, "predicted C: p_C > threshold (0.4)");
   app->add_option("--max-risk", a->max_risk, "never choose r_c above this (1 = no limit)");
+  app->add_option("--suction-mm", a->suction_mm, "suction cup diameter in mm (30)");
   app->add_option("--config", a->config,
                   "planner settings JSON (sections segmentation, feasibility; see README)");
   app->add_option("--out", a->out, "write the plan JSON here (default: stdout)");

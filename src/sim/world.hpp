@@ -58,6 +58,7 @@ struct ExtractionResult {
   std::vector<int> collapsed;         ///< ids of collapsed objects (sorted)
   Pose target_final;                  ///< target's pose at the end of the pull
   Pose support_final;                 ///< support's pose at the end (if any)
+  std::vector<Pose> final_poses;      ///< every object's pose at the end, by id
   double sim_time = 0;                ///< simulated s
   bool collapse_free() const { return collapsed.empty(); }
 };
@@ -81,7 +82,8 @@ class World {
   SettleReport settle(const RestCriteria& rest, double max_time);
 
   /// Extract `target` (pulled horizontally out of the front as if by a suction cup) while
-  /// `support` is held still, then let the others settle; starts from the scene's poses.
+  /// `support` is held still, then let the others settle; starts from the scene's poses and
+  /// returns to them afterwards (the end state is in the result's final_poses).
   ExtractionResult extract(int target, std::optional<int> support, const ExtractionConfig& config);
 
  private:
