@@ -92,6 +92,7 @@ add_executable(shelfpick
   src/cli/cmd_evaluate.cpp
   src/cli/cmd_plan.cpp
   src/cli/cmd_demo.cpp
+  src/cli/cmd_trial.cpp
 )
 target_link_libraries(shelfpick PRIVATE shelfpick_plan CLI11::CLI11)
 # The shipped model, used when --model is not given.

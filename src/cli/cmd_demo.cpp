@@ -54,13 +54,12 @@ Command add_demo(CLI::App& root) {
                           std::chrono::system_clock::now().time_since_epoch().count() % 1000000);
             planner::PlannerConfig pc;
             pc.feasibility.suction_diameter = a->suction_mm / 1000;
-            trial::NetworkPolicy policy(
-                std::make_unique<planner::Planner>(planner::network_scorer(a->model), pc));
+            const auto policy = trial::make_policy("network", a->model, pc);
             std::printf("demo: pile of %d %s boxes, seed %llu (repeat with --seed %llu)\n",
                         tc.world.pile.num_objects, tc.world.objects.name.c_str(),
                         static_cast<unsigned long long>(seed),
                         static_cast<unsigned long long>(seed));
-            const trial::TrialOutcome t = trial::run_trial(tc, policy, seed);
+            const trial::TrialOutcome t = trial::run_trial(tc, *policy, seed);
             const trial::Decision& d = t.decision;
 
             // Report.

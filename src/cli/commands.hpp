@@ -25,6 +25,7 @@ Command add_train(CLI::App& root);
 Command add_evaluate(CLI::App& root);
 Command add_plan(CLI::App& root);
 Command add_demo(CLI::App& root);
+Command add_trial(CLI::App& root);
 
 /// Exit codes: 0 success, 1 error (bad input), 2 usage, 3 generate stopped early, 4 no safe
 /// action (plan).

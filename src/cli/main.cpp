@@ -35,7 +35,7 @@ int main(int argc, char** argv) {
   std::vector<cli::Command> commands = {
       cli::add_generate(app), cli::add_scene(app), cli::add_simulate(app), cli::add_render(app),
       cli::add_export(app),   cli::add_merge(app), cli::add_train(app),    cli::add_evaluate(app),
-      cli::add_plan(app),     cli::add_demo(app)};
+      cli::add_plan(app),     cli::add_demo(app),     cli::add_trial(app)};
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -214,7 +214,7 @@ void split_nonplanar_faces(cv::Mat& label, const cv::Mat& points, const Segmente
           pixel_of.emplace_back(u, v);
         }
     std::vector<int> plane_of(cloud->size(), -1);
-    pcl::console::setVerbosityLevel(pcl::console::L_ERROR);  // RANSAC warns on thin slivers
+    pcl::console::setVerbosityLevel(pcl::console::L_ALWAYS);  // RANSAC complains of thin slivers
     pcl::SACSegmentation<pcl::PointXYZ> sac;
     sac.setModelType(pcl::SACMODEL_PLANE);
     sac.setMethodType(pcl::SAC_RANSAC);

@@ -129,9 +129,12 @@ Plan Planner::plan(const PlanInput& in) const {
   for (const auto& s : plan.segments) ids.push_back(s.id);
 
   // The target (target mode).
+  const Mode mode = in.target_pixel ? Mode::kTarget : config_.mode;
   std::optional<int> target = config_.target;
-  if (config_.mode == Mode::kTarget && config_.target_pixel) {
-    const cv::Point p = *config_.target_pixel;
+  const std::optional<cv::Point> pixel = in.target_pixel ? in.target_pixel : config_.target_pixel;
+  if (mode == Mode::kTarget && pixel) {
+    target.reset();
+    const cv::Point p = *pixel;
     if (p.x < 0 || p.y < 0 || p.x >= in.depth.cols || p.y >= in.depth.rows)
       throw Error("--target-pixel " + std::to_string(p.x) + "," + std::to_string(p.y) +
                   ": outside the " + std::to_string(in.depth.cols) + " x " +
@@ -142,9 +145,9 @@ Plan Planner::plan(const PlanInput& in) const {
       throw Error("--target-pixel " + std::to_string(p.x) + "," + std::to_string(p.y) +
                   ": no object at this pixel");
   }
-  plan.target = config_.mode == Mode::kTarget ? target : std::nullopt;
+  plan.target = mode == Mode::kTarget ? target : std::nullopt;
   const std::vector<CandidatePair> pairs =
-      enumerate_candidates(ids, config_.mode, target, config_.no_support);
+      enumerate_candidates(ids, mode, target, config_.no_support);
 
   // Scoring (shared encoder): one mask per segment, candidates index them.
   std::vector<cv::Mat> masks;

@@ -23,6 +23,8 @@ struct PlanInput {
   CameraConfig camera;     ///< intrinsics, and the pose relative to the shelf
   bool pose_known = true;  ///< false: shelf-frame outputs are left out
   cv::Mat instance;        ///< optional external segmentation (CV_8UC1, 0 none, k object k)
+  /// Target mode for this plan (overrides the config's mode): a pixel on the target.
+  std::optional<cv::Point> target_pixel;
 };
 
 struct PlannerConfig {

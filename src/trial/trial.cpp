@@ -1,13 +1,281 @@
 #include "trial/trial.hpp"
 
+#include <algorithm>
 #include <chrono>
+#include <cmath>
+#include <limits>
 #include <map>
+#include <opencv2/imgproc.hpp>
 
 #include "common/error.hpp"
 #include "common/rng.hpp"
+#include "perception/segmenter.hpp"
 #include "sim/pile.hpp"
 
 namespace shelfpick::trial {
+
+const std::vector<std::string> kPolicies = {"network", "random", "nosupport", "heuristic",
+                                            "oracle"};
+
+namespace {
+
+/// p_C = 0 everywhere: the planner's segmentation and feasibility without the network.
+class ZeroScorer : public planner::CandidateScorer {
+ public:
+  std::vector<cv::Mat> score(const cv::Mat& depth, const std::vector<cv::Mat>&,
+                             const std::vector<std::pair<int, int>>& pairs,
+                             planner::Timing&) override {
+    return std::vector<cv::Mat>(pairs.size(), cv::Mat::zeros(depth.size(), CV_32FC1));
+  }
+  std::string name() const override { return "none"; }
+};
+
+/// A pixel of the object nearest its centroid (what a user would click on).
+std::optional<cv::Point> pixel_on(const cv::Mat& instance, int id) {
+  const cv::Mat m = instance == instance_value(id);
+  const cv::Moments mo = cv::moments(m, true);
+  if (mo.m00 == 0) return std::nullopt;
+  const double cu = mo.m10 / mo.m00, cv_ = mo.m01 / mo.m00;
+  std::optional<cv::Point> best;
+  double best_d = std::numeric_limits<double>::max();
+  for (int v = 0; v < m.rows; ++v)
+    for (int u = 0; u < m.cols; ++u)
+      if (m.at<std::uint8_t>(v, u)) {
+        const double d = (u - cu) * (u - cu) + (v - cv_) * (v - cv_);
+        if (d < best_d) best_d = d, best = cv::Point(u, v);
+      }
+  return best;
+}
+
+/// Base of the policies that plan on the observation: segmentation, candidates, feasibility.
+class PlannerPolicy : public Policy {
+ public:
+  PlannerPolicy(std::unique_ptr<planner::CandidateScorer> scorer, planner::PlannerConfig config)
+      : planner_(std::move(scorer), std::move(config)) {}
+
+  Decision decide(const TrialContext& ctx) const override {
+    Decision d;
+    planner::PlanInput in;
+    in.depth = ctx.obs.depth;
+    in.camera = ctx.config.world.camera;
+    if (ctx.target) {
+      in.target_pixel = pixel_on(ctx.obs.instance, *ctx.target);
+      if (!in.target_pixel) {
+        d.reason = "target not visible";
+        return d;
+      }
+    }
+    try {
+      d.plan = planner_.plan(in);
+    } catch (const Error& e) {
+      d.reason = e.what();
+      return d;
+    }
+    const std::optional<std::size_t> pick = choose(*d.plan, ctx);
+    if (!pick) {
+      d.reason = "no safe action: " + (d.plan->no_action_reason.empty()
+                                           ? std::string("no feasible candidate")
+                                           : d.plan->no_action_reason);
+      return d;
+    }
+    const planner::Candidate& c = d.plan->candidates[*pick];
+    d.plan->chosen = *pick;
+    // Segments are mapped to scene objects only to execute the action.
+    const auto e = object_of_segment(d.plan->segment(c.pair.extract).mask, ctx.obs.instance);
+    if (!e) {
+      d.reason = "the chosen target segment is not one object";
+      return d;
+    }
+    d.extract = *e;
+    if (c.pair.support) {
+      const auto s = object_of_segment(d.plan->segment(*c.pair.support).mask, ctx.obs.instance);
+      if (!s || *s == *e) {
+        d.reason = "the chosen support segment is not one other object";
+        return d;
+      }
+      d.support = s;
+    }
+    d.act = true;
+    return d;
+  }
+
+ protected:
+  /// Index into the plan's ranked candidates, or nullopt for no action.
+  virtual std::optional<std::size_t> choose(const planner::Plan& plan,
+                                            const TrialContext& ctx) const = 0;
+  planner::Planner planner_;
+};
+
+/// The planner as it is: the safest feasible candidate by the network.
+class NetworkPolicy : public PlannerPolicy {
+ public:
+  using PlannerPolicy::PlannerPolicy;
+
+ protected:
+  std::optional<std::size_t> choose(const planner::Plan& plan, const TrialContext&) const override {
+    return plan.chosen;
+  }
+};
+
+/// The network's safest feasible candidate without a support (the support arm left out).
+class NoSupportPolicy : public PlannerPolicy {
+ public:
+  using PlannerPolicy::PlannerPolicy;
+
+ protected:
+  std::optional<std::size_t> choose(const planner::Plan& plan, const TrialContext&) const override {
+    for (std::size_t i = 0; i < plan.candidates.size(); ++i) {
+      const auto& c = plan.candidates[i];
+      if (c.feasible && !c.pair.support && c.risk <= planner_.config().max_risk) return i;
+    }
+    return std::nullopt;
+  }
+};
+
+/// A random feasible candidate (seeded per trial).
+class RandomPolicy : public PlannerPolicy {
+ public:
+  using PlannerPolicy::PlannerPolicy;
+
+ protected:
+  std::optional<std::size_t> choose(const planner::Plan& plan,
+                                    const TrialContext& ctx) const override {
+    std::vector<std::size_t> feasible;
+    for (std::size_t i = 0; i < plan.candidates.size(); ++i)
+      if (plan.candidates[i].feasible) feasible.push_back(i);
+    if (feasible.empty()) return std::nullopt;
+    Rng rng(derive_seed(ctx.seed, 0x72616e64ULL));  // "rand"
+    return feasible[rng.below(feasible.size())];
+  }
+};
+
+/// Geometry only: support the segment that rests most on the target (largest footprint
+/// overlap above it, shelf frame), else none; in safest mode the target with the least resting
+/// on it.
+class HeuristicPolicy : public PlannerPolicy {
+ public:
+  using PlannerPolicy::PlannerPolicy;
+
+ protected:
+  struct Extent {
+    Vec3 lo{1e9, 1e9, 1e9}, hi{-1e9, -1e9, -1e9};
+  };
+
+  std::optional<std::size_t> choose(const planner::Plan& plan,
+                                    const TrialContext& ctx) const override {
+    const CameraConfig& camera = ctx.config.world.camera;
+    const CameraPose pose = camera_pose(camera);
+    const cv::Mat points = perception::depth_to_points(ctx.obs.depth, camera.intrinsics);
+    std::map<int, Extent> ext;
+    for (const auto& s : plan.segments) {
+      Extent& e = ext[s.id];
+      for (int v = 0; v < s.mask.rows; ++v)
+        for (int u = 0; u < s.mask.cols; ++u) {
+          if (!s.mask.at<std::uint8_t>(v, u)) continue;
+          const cv::Vec3f& p = points.at<cv::Vec3f>(v, u);
+          if (!std::isfinite(p[2])) continue;
+          const Vec3 q = pose.to_shelf({p[0], p[1], p[2]});
+          e.lo = {std::min(e.lo.x, q.x), std::min(e.lo.y, q.y), std::min(e.lo.z, q.z)};
+          e.hi = {std::max(e.hi.x, q.x), std::max(e.hi.y, q.y), std::max(e.hi.z, q.z)};
+        }
+    }
+    // Footprint overlap (m^2) of `s` above `e`: s's bottom at most 1 cm below e's top.
+    auto above = [&](int s, int e) {
+      const Extent &a = ext[s], &b = ext[e];
+      if (a.lo.z < b.hi.z - 0.01 || a.hi.z <= b.hi.z) return 0.0;
+      const double ox = std::min(a.hi.x, b.hi.x) - std::max(a.lo.x, b.lo.x);
+      const double oy = std::min(a.hi.y, b.hi.y) - std::max(a.lo.y, b.lo.y);
+      return ox > 0 && oy > 0 ? ox * oy : 0.0;
+    };
+    std::optional<std::size_t> best;
+    double best_load = std::numeric_limits<double>::max();
+    for (const auto& e : plan.segments) {
+      if (plan.target && e.id != *plan.target) continue;
+      double load = 0, most = 0;
+      std::optional<int> support;
+      for (const auto& s : plan.segments) {
+        if (s.id == e.id) continue;
+        const double a = above(s.id, e.id);
+        load += a;
+        if (a > most) most = a, support = s.id;
+      }
+      // The candidate (e, support) if feasible.
+      for (std::size_t i = 0; i < plan.candidates.size(); ++i) {
+        const auto& c = plan.candidates[i];
+        if (c.pair.extract != e.id || c.pair.support != support || !c.feasible) continue;
+        if (load < best_load) best_load = load, best = i;
+      }
+    }
+    return best;
+  }
+};
+
+/// With the true state: simulates every candidate over the visible objects and picks a
+/// collapse-free one (else the one that collapses least).
+class OraclePolicy : public Policy {
+ public:
+  Decision decide(const TrialContext& ctx) const override {
+    Decision d;
+    const GeneratorConfig& w = ctx.config.world;
+    const std::vector<int> visible = visible_objects(
+        ctx.obs, static_cast<int>(ctx.scene.objects.size()), w.min_visible_fraction);
+    std::vector<int> extracts = visible;
+    if (ctx.target) extracts = {*ctx.target};
+    sim::World world(ctx.scene, w.physics);
+    std::optional<sim::ExtractionResult> best;
+    auto worse = [](const sim::ExtractionResult& a, const sim::ExtractionResult& b) {
+      // a worse than b: not removed, or more collapsed objects.
+      if (a.target_removed != b.target_removed) return !a.target_removed;
+      return a.collapsed.size() > b.collapsed.size();
+    };
+    bool any_free = false;
+    for (int e : extracts) {
+      std::vector<std::optional<int>> supports = {std::nullopt};
+      for (int s : visible)
+        if (s != e) supports.push_back(s);
+      for (const auto& s : supports) {
+        sim::ExtractionResult r;
+        try {
+          r = world.extract(e, s, w.extraction);
+        } catch (const sim::UnstableSimulation&) {
+          continue;
+        }
+        const bool ok = r.target_removed && r.collapsed.empty();
+        if (!best || worse(*best, r)) best = r;
+        if (ok) {
+          any_free = true;
+          break;
+        }
+      }
+      if (any_free) break;
+    }
+    d.any_collapse_free = any_free;
+    if (!best) {
+      d.reason = "no candidate could be simulated";
+      return d;
+    }
+    d.act = true;
+    d.extract = best->target;
+    d.support = best->support;
+    d.simulated = best;
+    return d;
+  }
+};
+
+}  // namespace
+
+std::unique_ptr<Policy> make_policy(const std::string& name, const std::string& model,
+                                    const planner::PlannerConfig& pc) {
+  if (name == "network") return std::make_unique<NetworkPolicy>(planner::network_scorer(model), pc);
+  if (name == "nosupport")
+    return std::make_unique<NoSupportPolicy>(planner::network_scorer(model), pc);
+  if (name == "random") return std::make_unique<RandomPolicy>(std::make_unique<ZeroScorer>(), pc);
+  if (name == "heuristic")
+    return std::make_unique<HeuristicPolicy>(std::make_unique<ZeroScorer>(), pc);
+  if (name == "oracle") return std::make_unique<OraclePolicy>();
+  throw Error("--policy: unknown policy '" + name +
+              "' (network, random, nosupport, heuristic, oracle)");
+}
 
 std::optional<int> object_of_segment(const cv::Mat& mask, const cv::Mat& instance) {
   std::map<int, int> votes;
@@ -27,45 +295,15 @@ std::optional<int> object_of_segment(const cv::Mat& mask, const cv::Mat& instanc
   return best;
 }
 
-NetworkPolicy::NetworkPolicy(std::unique_ptr<planner::Planner> planner)
-    : planner_(std::move(planner)) {}
-
-Decision NetworkPolicy::decide(const Observation& obs, const CameraConfig& camera) const {
-  Decision d;
-  planner::PlanInput in;
-  in.depth = obs.depth;
-  in.camera = camera;
-  try {
-    d.plan = planner_->plan(in);
-  } catch (const Error& e) {
-    d.reason = e.what();
-    return d;
-  }
-  const planner::Candidate* c = d.plan->chosen_candidate();
-  if (!c) {
-    d.reason = "no safe action: " + d.plan->no_action_reason;
-    return d;
-  }
-  // The planner's segments are mapped to scene objects only to execute the action.
-  const auto e = object_of_segment(d.plan->segment(c->pair.extract).mask, obs.instance);
-  if (!e) {
-    d.reason = "the chosen target segment is not one object";
-    return d;
-  }
-  d.extract = *e;
-  if (c->pair.support) {
-    const auto s = object_of_segment(d.plan->segment(*c->pair.support).mask, obs.instance);
-    if (!s || *s == *e) {
-      d.reason = "the chosen support segment is not one other object";
-      return d;
-    }
-    d.support = s;
-  }
-  d.act = true;
-  return d;
+std::vector<int> visible_objects(const Observation& obs, int num_objects, double min_fraction) {
+  const std::vector<int> px = visible_pixels(obs.instance, num_objects);
+  std::vector<int> out;
+  for (int i = 0; i < num_objects; ++i)
+    if (px[i] >= min_fraction * obs.instance.total()) out.push_back(i);
+  return out;
 }
 
-TrialOutcome run_trial(const TrialConfig& cfg, const NetworkPolicy& policy, std::uint64_t seed) {
+TrialOutcome run_trial(const TrialConfig& cfg, const Policy& policy, std::uint64_t seed) {
   TrialOutcome t;
   t.seed = seed;
   const GeneratorConfig& w = cfg.world;
@@ -76,23 +314,43 @@ TrialOutcome run_trial(const TrialConfig& cfg, const NetworkPolicy& policy, std:
     Rng rng(derive_seed(seed, 0x6e6f697365ULL));  // "noise"
     t.observation.depth = apply_noise(t.observation.depth, cfg.noise, rng);
   }
+  if (cfg.mode == planner::Mode::kTarget) {
+    const std::vector<int> visible = visible_objects(
+        t.observation, static_cast<int>(t.before.objects.size()), w.min_visible_fraction);
+    if (visible.empty()) throw Error("trial: no visible object in pile " + std::to_string(seed));
+    Rng rng(derive_seed(seed, 0x746172676574ULL));  // "target"
+    t.target = visible[rng.below(visible.size())];
+  }
+  const TrialContext ctx{t.before, t.observation, cfg, t.target, seed};
   const auto t0 = std::chrono::steady_clock::now();
-  t.decision = policy.decide(t.observation, w.camera);
+  t.decision = policy.decide(ctx);
   t.decision_ms =
       std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
   t.after = t.before;
   if (!t.decision.act) return t;
-  sim::World world(t.before, w.physics);
-  try {
-    t.result = world.extract(t.decision.extract, t.decision.support, w.extraction);
-  } catch (const sim::UnstableSimulation& e) {
-    t.decision.reason = std::string("simulation became unstable: ") + e.what();
-    return t;
+  if (t.decision.simulated) {
+    t.result = t.decision.simulated;
+  } else {
+    sim::World world(t.before, w.physics);
+    try {
+      t.result = world.extract(t.decision.extract, t.decision.support, w.extraction);
+    } catch (const sim::UnstableSimulation& e) {
+      t.decision.reason = std::string("simulation became unstable: ") + e.what();
+      return t;
+    }
   }
   for (std::size_t i = 0; i < t.after.objects.size(); ++i)
     t.after.objects[i].pose = t.result->final_poses[i];
   t.success = t.result->target_removed && t.result->collapsed.empty();
   return t;
+}
+
+std::pair<double, double> wilson_interval(int k, int n, double z) {
+  if (n <= 0) return {0, 1};
+  const double p = double(k) / n, z2 = z * z;
+  const double centre = (p + z2 / (2 * n)) / (1 + z2 / n);
+  const double half = z * std::sqrt(p * (1 - p) / n + z2 / (4.0 * n * n)) / (1 + z2 / n);
+  return {std::max(0.0, centre - half), std::min(1.0, centre + half)};
 }
 
 }  // namespace shelfpick::trial

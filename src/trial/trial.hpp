@@ -7,6 +7,7 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include "camera/noise.hpp"
 #include "dataset/config.hpp"
@@ -18,21 +19,47 @@ namespace shelfpick::trial {
 struct TrialConfig {
   GeneratorConfig world;  ///< objects, shelf, material, pile, physics, settle, extraction, camera
   NoiseModel noise;       ///< applied to the observed depth
+  planner::Mode mode = planner::Mode::kSafest;  ///< target: the target is drawn per trial
+};
+
+/// What a policy sees.
+struct TrialContext {
+  const Scene& scene;      ///< the true state (only the oracle may look)
+  const Observation& obs;  ///< noisy depth; the instance map is only used to map segments
+  const TrialConfig& config;
+  std::optional<int> target;  ///< target mode: the scene object to extract
+  std::uint64_t seed;         ///< for randomised policies
 };
 
 /// What a policy decided, in the scene's object ids (mapped from its segments).
 struct Decision {
-  bool act = false;                   ///< false: no safe action
-  int extract = -1;                   ///< scene object id
-  std::optional<int> support;         ///< scene object id
-  std::string reason;                 ///< why not acting, or why the decision could not be mapped
+  bool act = false;            ///< false: no action (the reason says why)
+  int extract = -1;            ///< scene object id
+  std::optional<int> support;  ///< scene object id
+  std::string reason;
   std::optional<planner::Plan> plan;  ///< planner-based policies: the plan
+  /// oracle: whether some candidate was collapse-free, and the simulated result of the choice
+  std::optional<bool> any_collapse_free;
+  std::optional<sim::ExtractionResult> simulated;
 };
+
+class Policy {
+ public:
+  virtual ~Policy() = default;
+  virtual Decision decide(const TrialContext& ctx) const = 0;
+};
+
+/// "network", "random", "nosupport", "heuristic" or "oracle"; the planner-based ones use
+/// `planner_config` and (network, nosupport) the model file.
+std::unique_ptr<Policy> make_policy(const std::string& name, const std::string& model,
+                                    const planner::PlannerConfig& planner_config);
+extern const std::vector<std::string> kPolicies;
 
 struct TrialOutcome {
   std::uint64_t seed = 0;
   Scene before;
   Observation observation;  ///< depth with noise, instance map without
+  std::optional<int> target;
   Decision decision;
   std::optional<sim::ExtractionResult> result;  ///< when the decision was executed
   Scene after;                                  ///< poses after the extraction
@@ -44,18 +71,13 @@ struct TrialOutcome {
 /// renderer's instance map; nullopt if none.
 std::optional<int> object_of_segment(const cv::Mat& segment_mask, const cv::Mat& instance);
 
-/// The planner as a policy ("network"): plans on the noisy depth, maps E and S to objects.
-class NetworkPolicy {
- public:
-  explicit NetworkPolicy(std::unique_ptr<planner::Planner> planner);
-  Decision decide(const Observation& obs, const CameraConfig& camera) const;
-  const planner::Planner& planner() const { return *planner_; }
-
- private:
-  std::unique_ptr<planner::Planner> planner_;
-};
+/// Objects covering at least `min_fraction` of the image.
+std::vector<int> visible_objects(const Observation& obs, int num_objects, double min_fraction);
 
 /// One trial with pile seed `seed`.
-TrialOutcome run_trial(const TrialConfig& config, const NetworkPolicy& policy, std::uint64_t seed);
+TrialOutcome run_trial(const TrialConfig& config, const Policy& policy, std::uint64_t seed);
+
+/// 95% Wilson score interval of `successes` out of `n`.
+std::pair<double, double> wilson_interval(int successes, int n, double z = 1.959964);
 
 }  // namespace shelfpick::trial

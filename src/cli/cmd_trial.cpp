@@ -1,0 +1,258 @@
+// `shelfpick trial`: closed-loop trials of one policy in one condition, with the success rate,
+// its 95% Wilson interval, the collapse counts and the decision time; optional report.
+#include <torch/torch.h>
+
+#include <atomic>
+#include <chrono>
+#include <cstdio>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <thread>
+
+#include "cli/commands.hpp"
+#include "common/atomic_file.hpp"
+#include "common/error.hpp"
+#include "dataset/labels.hpp"
+#include "model/input.hpp"
+#include "planner/report.hpp"
+#include "scene/object_set.hpp"
+#include "train/plot.hpp"
+#include "trial/trial.hpp"
+
+namespace shelfpick::cli {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+struct Summary {
+  int trials = 0, successes = 0, acted = 0, any_free = 0, oracle_known = 0;
+  std::map<int, int> collapsed;          // number of collapsed objects -> trials
+  std::map<std::string, int> no_action;  // reason -> trials
+  double decision_ms = 0;
+};
+
+std::string percent(double x) {
+  char b[32];
+  std::snprintf(b, sizeof b, "%.1f%%", 100 * x);
+  return b;
+}
+
+void write_example(const fs::path& dir, int k, const trial::TrialOutcome& t,
+                   const trial::TrialConfig& tc, double threshold) {
+  const std::string p = "trial" + std::to_string(k) + "_";
+  write_png_atomic(dir / (p + "observation.png"), depth_to_grey(t.observation.depth));
+  write_png_atomic(dir / (p + "before.png"), instance_preview(t.observation.instance));
+  Scene after = t.after;
+  if (t.result && t.result->target_removed)
+    after.objects[t.result->target].pose.position = {0, -10, 0};  // carried away
+  write_png_atomic(dir / (p + "after.png"),
+                   instance_preview(render(after, tc.world.camera).instance));
+  if (t.decision.plan) {
+    planner::PlanInput in;
+    in.depth = t.observation.depth;
+    in.camera = tc.world.camera;
+    write_png_atomic(dir / (p + "chosen.png"),
+                     planner::chosen_picture(in.depth, *t.decision.plan, in, threshold));
+  }
+}
+
+}  // namespace
+
+Command add_trial(CLI::App& root) {
+  struct Args {
+    SettingsOptions settings;
+    std::string model = SHELFPICK_DEFAULT_MODEL, objects, policy = "network", mode = "safest";
+    std::string noise = "default", report, json;
+    int count = 6, trials = 200, workers = 0, examples = 3;
+    std::uint64_t seed = 1000000;
+    double suction_mm = 15;
+    bool quiet = false;
+  };
+  auto a = std::make_shared<Args>();
+  CLI::App* app = root.add_subcommand("trial", "closed-loop trials of a policy in simulation");
+  app->add_option("--model", a->model, "model file (network, nosupport; default: lite-various)");
+  app->add_option("--objects", a->objects, "object set JSON")->required();
+  app->add_option("--count", a->count, "objects per pile (6)");
+  app->add_option("--trials", a->trials, "number of trials (200)");
+  app->add_option("--policy", a->policy, "network, random, nosupport, heuristic or oracle");
+  app->add_option("--mode", a->mode, "safest (policy picks E and S) or target (E drawn)")
+      ->check(CLI::IsMember({"safest", "target"}));
+  app->add_option("--seed", a->seed, "first pile seed (trial i uses seed + i; 1000000)");
+  app->add_option("--workers", a->workers, "parallel trials (0 = all cores)");
+  app->add_option("--noise", a->noise, "depth noise of the observation (default)");
+  app->add_option("--suction-mm", a->suction_mm, "suction cup diameter (15)");
+  app->add_option("--report", a->report, "folder for a Markdown report with pictures");
+  app->add_option("--examples", a->examples, "example trials with pictures in the report (3)");
+  app->add_option("--json", a->json, "write the results as JSON");
+  app->add_flag("--quiet", a->quiet, "no progress line");
+  a->settings.add(*app);
+  return {
+      app, [a] {
+        if (a->trials < 1) throw Error("--trials: must be >= 1, got " + std::to_string(a->trials));
+        if (a->count < 1) throw Error("--count: must be >= 1, got " + std::to_string(a->count));
+        if (a->workers < 0) throw Error("--workers: must be >= 0");
+        trial::TrialConfig tc;
+        tc.world = a->settings.load();
+        tc.world.objects = load_object_set(a->objects);
+        tc.world.pile.num_objects = a->count;
+        validate(tc.world);
+        tc.noise = parse_noise(a->noise, "--noise");
+        tc.mode = a->mode == "target" ? planner::Mode::kTarget : planner::Mode::kSafest;
+        planner::PlannerConfig pc;
+        pc.feasibility.suction_diameter = a->suction_mm / 1000;
+        pc.validate("trial");
+        const int workers = std::max(
+            1, std::min(a->trials, a->workers > 0
+                                       ? a->workers
+                                       : static_cast<int>(std::thread::hardware_concurrency())));
+        model::set_threads(1);  // parallelism is across trials
+        // One policy per worker (each its own network); made up front so errors surface here.
+        std::vector<std::unique_ptr<trial::Policy>> policies;
+        for (int w = 0; w < workers; ++w)
+          policies.push_back(trial::make_policy(a->policy, a->model, pc));
+
+        std::vector<std::optional<trial::TrialOutcome>> outcomes(a->trials);
+        std::vector<std::string> errors(a->trials);
+        std::atomic<int> next{0}, done{0};
+        const auto t0 = std::chrono::steady_clock::now();
+        auto work = [&](int w) {
+          for (int i = next++; i < a->trials; i = next++) {
+            try {
+              trial::TrialOutcome t = trial::run_trial(tc, *policies[w], a->seed + i);
+              // Keep pictures' inputs only for the examples.
+              if (i >= a->examples) t.decision.plan.reset();
+              outcomes[i] = std::move(t);
+            } catch (const Error& e) {
+              errors[i] = e.what();
+            }
+            ++done;
+          }
+        };
+        std::vector<std::thread> pool;
+        for (int w = 0; w < workers; ++w) pool.emplace_back(work, w);
+        const bool tty = !a->quiet && isatty(fileno(stderr));
+        while (tty && done < a->trials) {
+          std::this_thread::sleep_for(std::chrono::milliseconds(500));
+          const double s =
+              std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+          std::fprintf(stderr, "\r  trials %d/%d  %.1f trials/s   ", done.load(), a->trials,
+                       done / std::max(s, 1e-9));
+        }
+        for (auto& t : pool) t.join();
+        if (tty) std::fprintf(stderr, "\n");
+        const double wall =
+            std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+
+        Summary s;
+        for (int i = 0; i < a->trials; ++i) {
+          if (!outcomes[i]) {
+            // A pile that could not be made is not a trial of the policy.
+            s.no_action["pile not generated: " + errors[i]]++;
+            continue;
+          }
+          const trial::TrialOutcome& t = *outcomes[i];
+          ++s.trials;
+          s.successes += t.success;
+          s.decision_ms += t.decision_ms;
+          if (t.decision.any_collapse_free) {
+            ++s.oracle_known;
+            s.any_free += *t.decision.any_collapse_free;
+          }
+          if (t.result) {
+            ++s.acted;
+            s.collapsed[static_cast<int>(t.result->collapsed.size())]++;
+          } else {
+            std::string r = t.decision.reason;
+            if (r.rfind("no safe action", 0) == 0) r = "no safe action";
+            s.no_action[r]++;
+          }
+        }
+        if (s.trials == 0) throw Error("trial: no pile could be generated (see --count)");
+        const auto [lo, hi] = trial::wilson_interval(s.successes, s.trials);
+        const double rate = double(s.successes) / s.trials;
+        const double mean_ms = s.decision_ms / s.trials;
+        std::printf(
+            "trial: policy %s, mode %s, %d %s objects per pile, %d trials (seeds %llu..%llu)\n",
+            a->policy.c_str(), a->mode.c_str(), a->count, tc.world.objects.name.c_str(), s.trials,
+            static_cast<unsigned long long>(a->seed),
+            static_cast<unsigned long long>(a->seed + a->trials - 1));
+        std::printf("success       %d/%d = %s (95%% Wilson %s - %s)\n", s.successes, s.trials,
+                    percent(rate).c_str(), percent(lo).c_str(), percent(hi).c_str());
+        std::printf("collapsed     ");
+        for (const auto& [n, k] : s.collapsed) std::printf("%d objects: %d  ", n, k);
+        std::printf("(%d executed)\n", s.acted);
+        for (const auto& [r, k] : s.no_action) std::printf("no action     %d: %s\n", k, r.c_str());
+        std::printf(
+            "decision      %.1f ms mean (%.2f decisions/s per worker), wall %.1f s with %d "
+            "workers\n",
+            mean_ms, 1000 / std::max(mean_ms, 1e-9), wall, workers);
+        if (s.oracle_known)
+          std::printf("oracle        %d/%d scenes have a collapse-free candidate (%s)\n",
+                      s.any_free, s.oracle_known,
+                      percent(double(s.any_free) / s.oracle_known).c_str());
+
+        Json j = {{"policy", a->policy},
+                  {"mode", a->mode},
+                  {"objects", tc.world.objects.name},
+                  {"count", a->count},
+                  {"model", a->model},
+                  {"seed", a->seed},
+                  {"trials", s.trials},
+                  {"successes", s.successes},
+                  {"success_rate", rate},
+                  {"wilson95", {lo, hi}},
+                  {"mean_decision_ms", mean_ms},
+                  {"wall_s", wall},
+                  {"workers", workers}};
+        Json col = Json::object();
+        for (const auto& [n, k] : s.collapsed) col[std::to_string(n)] = k;
+        j["collapsed_objects"] = col;
+        Json na = Json::object();
+        for (const auto& [r, k] : s.no_action) na[r] = k;
+        j["no_action"] = na;
+        if (s.oracle_known)
+          j["scenes_with_collapse_free_candidate"] = double(s.any_free) / s.oracle_known;
+        if (!a->json.empty()) write_file_atomic(a->json, j.dump(2) + "\n");
+
+        if (!a->report.empty()) {
+          const fs::path dir = a->report;
+          std::error_code ec;
+          fs::create_directories(dir, ec);
+          if (ec) throw Error(dir.string() + ": cannot create folder (" + ec.message() + ")");
+          write_png_atomic(
+              dir / "success.png",
+              bar_chart("success rate (95% Wilson)", {{a->policy, rate, lo, hi, {60, 160, 60}}}));
+          std::string md = "# shelfpick trial\n\n| condition | " + a->policy + " |\n|---|---|\n";
+          md += "| " + std::to_string(a->count) + " " + tc.world.objects.name + ", " + a->mode +
+                " | " + percent(rate) + " [" + percent(lo) + ", " + percent(hi) + "] (" +
+                std::to_string(s.successes) + "/" + std::to_string(s.trials) + ") |\n\n";
+          md += "![](success.png)\n\n## Examples\n\n";
+          for (int i = 0; i < std::min(a->examples, a->trials); ++i) {
+            if (!outcomes[i]) continue;
+            const trial::TrialOutcome& t = *outcomes[i];
+            write_example(dir, i, t, tc, pc.threshold);
+            const std::string p = "trial" + std::to_string(i) + "_";
+            md += "### Trial " + std::to_string(i) + " (seed " + std::to_string(t.seed) +
+                  "): " + (t.success ? "success" : "failure") + "\n\n";
+            if (t.result) {
+              md += "Extract object " + std::to_string(t.result->target) + ", support " +
+                    (t.result->support ? std::to_string(*t.result->support) : "none") +
+                    "; collapsed: " + std::to_string(t.result->collapsed.size()) + ".\n\n";
+            } else {
+              md += "No action: " + t.decision.reason + ".\n\n";
+            }
+            md += "| observation | chosen | before | after |\n|---|---|---|---|\n| ![](" + p +
+                  "observation.png) | " +
+                  (t.decision.plan ? "![](" + p + "chosen.png)" : std::string("-")) + " | ![](" +
+                  p + "before.png) | ![](" + p + "after.png) |\n\n";
+          }
+          write_file_atomic(dir / "report.md", md);
+          std::printf("report        %s\n", (dir / "report.md").string().c_str());
+        }
+        return 0;
+      }};
+}
+
+}  // namespace shelfpick::cli
