@@ -127,6 +127,7 @@ if(SHELFPICK_BUILD_TESTS)
     tests/test_perception.cpp
     tests/test_planner.cpp
     tests/test_plan.cpp
+    tests/test_trial.cpp
     tests/test_util.cpp
   )
   target_link_libraries(shelfpick_tests PRIVATE shelfpick_plan GTest::gtest_main)

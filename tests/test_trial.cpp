@@ -1,0 +1,112 @@
+// Closed-loop trials: the Wilson interval, the policies on known situations, the CLI and its
+// bad inputs.
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <fstream>
+
+#include "camera/camera.hpp"
+#include "common/json_util.hpp"
+#include "scene/object_set.hpp"
+#include "test_util.hpp"
+#include "trial/trial.hpp"
+
+namespace shelfpick {
+namespace {
+
+namespace fs = std::filesystem;
+using test::cli;
+using test::expect_error;
+
+TEST(Trial, WilsonIntervalKnownValues) {
+  // Wilson (1927) score interval, z = 1.96: 5/10 -> [0.2366, 0.7634]; 0/10 -> [0, 0.2775];
+  // 10/10 -> [0.7225, 1].
+  auto [lo, hi] = trial::wilson_interval(5, 10);
+  EXPECT_NEAR(lo, 0.2366, 1e-3);
+  EXPECT_NEAR(hi, 0.7634, 1e-3);
+  std::tie(lo, hi) = trial::wilson_interval(0, 10);
+  EXPECT_NEAR(lo, 0.0, 1e-9);
+  EXPECT_NEAR(hi, 0.2775, 1e-3);
+  std::tie(lo, hi) = trial::wilson_interval(10, 10);
+  EXPECT_NEAR(lo, 0.7225, 1e-3);
+  EXPECT_NEAR(hi, 1.0, 1e-9);
+}
+
+TEST(Trial, SegmentsMapToTheObjectTheyCover) {
+  cv::Mat instance(10, 10, CV_8UC1, cv::Scalar(0));
+  instance(cv::Rect(0, 0, 5, 10)).setTo(instance_value(2));
+  instance(cv::Rect(5, 0, 5, 10)).setTo(instance_value(4));
+  cv::Mat seg = cv::Mat::zeros(10, 10, CV_8UC1);
+  seg(cv::Rect(0, 0, 6, 10)).setTo(255);  // 50 px of object 2, 10 of object 4
+  EXPECT_EQ(trial::object_of_segment(seg, instance), std::optional<int>(2));
+  seg.setTo(0);
+  seg(cv::Rect(3, 0, 4, 10)).setTo(255);  // half and half: not one object
+  seg(cv::Rect(3, 0, 1, 10)).setTo(0);    // 10 px of 2, 20 of 4 ... of 30
+  EXPECT_EQ(trial::object_of_segment(seg, instance), std::optional<int>(4));
+}
+
+TEST(Trial, OracleFindsTheSafeActionOfABridge) {
+  // Box A lies across B and C: pulling B alone drops A; an oracle must find a collapse-free
+  // action (e.g. A itself, or B with A supported), and report that one exists.
+  trial::TrialConfig tc;
+  tc.world.objects =
+      load_object_set(fs::path(SHELFPICK_SOURCE_DIR) / "configs/objects/various.json");
+  Scene s;
+  s.objects.push_back({"a", {0.20, 0.10, 0.02}, {{0.0, 0.20, 0.05}, Quat{}}});
+  s.objects.push_back({"b", {0.06, 0.10, 0.04}, {{-0.06, 0.20, 0.02}, Quat{}}});
+  s.objects.push_back({"c", {0.06, 0.10, 0.04}, {{0.06, 0.20, 0.02}, Quat{}}});
+  const Observation obs = render(s, tc.world.camera);
+  const auto oracle = trial::make_policy("oracle", "", {});
+  const trial::Decision d = oracle->decide({s, obs, tc, std::optional<int>(1), 7});
+  ASSERT_TRUE(d.act) << d.reason;
+  ASSERT_TRUE(d.any_collapse_free);
+  EXPECT_TRUE(*d.any_collapse_free);
+  EXPECT_EQ(d.extract, 1);                      // target mode: B
+  EXPECT_EQ(d.support, std::optional<int>(0));  // the only safe support is A
+  ASSERT_TRUE(d.simulated);
+  EXPECT_TRUE(d.simulated->collapsed.empty());
+}
+
+TEST(TrialCli, RunsEveryPolicyAndWritesTheReport) {
+  const fs::path dir = test::fresh_dir("trial_cli_" + std::to_string(getpid()));
+  fs::create_directories(dir);
+  const std::string base =
+      "trial --objects " +
+      (fs::path(SHELFPICK_SOURCE_DIR) / "configs/objects/various.json").string() +
+      " --count 4 --trials 2 --workers 2 --quiet";
+  for (const char* p : {"network", "random", "nosupport", "heuristic", "oracle"}) {
+    const auto r =
+        cli(base + " --policy " + p + " --json " + (dir / (std::string(p) + ".json")).string());
+    ASSERT_EQ(r.code, 0) << p << ": " << r.out;
+    const Json j = read_json_file(dir / (std::string(p) + ".json"));
+    EXPECT_EQ(j["trials"], 2) << p;
+    const double rate = j["success_rate"];
+    EXPECT_GE(rate, j["wilson95"][0].get<double>());
+    EXPECT_LE(rate, j["wilson95"][1].get<double>());
+  }
+  const auto r = cli(base + " --mode target --report " + (dir / "report").string());
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_TRUE(fs::exists(dir / "report" / "report.md"));
+  EXPECT_TRUE(fs::exists(dir / "report" / "success.png"));
+  EXPECT_TRUE(fs::exists(dir / "report" / "trial0_before.png"));
+}
+
+TEST(TrialCli, BadInputs) {
+  const fs::path dir = test::fresh_dir("trial_bad_" + std::to_string(getpid()));
+  fs::create_directories(dir);
+  const std::string various =
+      (fs::path(SHELFPICK_SOURCE_DIR) / "configs/objects/various.json").string();
+  const std::string base = "trial --objects " + various + " --quiet";
+  expect_error(cli(base + " --trials 0"), "--trials");
+  expect_error(cli(base + " --count 0"), "--count");
+  expect_error(cli(base + " --count 60"), "do not fit");
+  expect_error(cli(base + " --model " + (dir / "none.model").string()), "none.model");
+  expect_error(cli(base + " --policy clever"), "clever");
+  expect_error(cli("trial --objects " + (dir / "none.json").string()), "none.json");
+  std::ofstream(dir / "huge.json")
+      << R"({"name": "huge", "units": "mm", "boxes": [{"name": "h", "size": [900, 100, 50]}]})";
+  expect_error(cli("trial --quiet --objects " + (dir / "huge.json").string()), "larger than the shelf");
+}
+
+}  // namespace
+}  // namespace shelfpick
