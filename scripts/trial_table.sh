@@ -1,0 +1,52 @@
+#!/usr/bin/env bash
+# The closed-loop results table (README): every condition x policy, TRIALS trials each, run
+# with WORKERS parallel trials; prints a Markdown table and keeps each run's JSON in OUT.
+# Usage: scripts/trial_table.sh [TRIALS (200)] [WORKERS (all cores)] [OUT (runs/trials)]
+set -euo pipefail
+cd "$(dirname "$0")/.."
+trials=${1:-200}
+workers=${2:-0}
+out=${3:-runs/trials}
+bin=build/shelfpick
+mkdir -p "$out"
+conditions=(
+  "5 same|--objects configs/objects/same.json --count 5"
+  "5 various|--objects configs/objects/various.json --count 5"
+  "5 novel|--objects configs/objects/novel.json --count 5"
+  "10 same|--objects configs/objects/same.json --count 10 --config configs/piles/spread-100mm.json"
+  "5 various, target|--objects configs/objects/various.json --count 5 --mode target"
+)
+policies=(
+  "network (various model)|--policy network --model models/lite-various/best.model"
+  "network (same model)|--policy network --model models/lite-same/best.model"
+  "nosupport (various model)|--policy nosupport --model models/lite-various/best.model"
+  "random|--policy random"
+  "heuristic|--policy heuristic"
+  "oracle|--policy oracle"
+)
+start=$(date +%s)
+header="| condition |"
+rule="|---|"
+for p in "${policies[@]}"; do header+=" ${p%%|*} |"; rule+="---|"; done
+rows=()
+for c in "${conditions[@]}"; do
+  name=${c%%|*}
+  row="| $name |"
+  for p in "${policies[@]}"; do
+    key=$(echo "$name ${p%%|*}" | tr -c 'a-z0-9\n' '_')
+    # shellcheck disable=SC2086
+    $bin trial ${c#*|} ${p#*|} --trials "$trials" --workers "$workers" --quiet \
+      --json "$out/$key.json" > "$out/$key.txt"
+    rate=$(sed -n 's/.*"success_rate": \([0-9.e-]*\).*/\1/p' "$out/$key.json")
+    lo=$(sed -n '/"wilson95"/{n;s/ *\([0-9.e-]*\).*/\1/p}' "$out/$key.json")
+    hi=$(sed -n '/"wilson95"/{n;n;s/ *\([0-9.e-]*\).*/\1/p}' "$out/$key.json")
+    row+=$(awk -v r="$rate" -v l="$lo" -v h="$hi" 'BEGIN { printf " %.0f%% [%.0f, %.0f] |", 100*r, 100*l, 100*h }')
+    echo "$name / ${p%%|*}: $(grep '^success' "$out/$key.txt")" >&2
+  done
+  rows+=("$row")
+done
+echo "$header"
+echo "$rule"
+printf '%s\n' "${rows[@]}"
+echo
+echo "$trials trials per cell, success % [95% Wilson interval]; wall time $(( $(date +%s) - start )) s"
