@@ -2,6 +2,8 @@
 # The closed-loop results table (README): every condition x policy, TRIALS trials each, run
 # with WORKERS parallel trials; prints a Markdown table and keeps each run's JSON in OUT.
 # Usage: scripts/trial_table.sh [TRIALS (200)] [WORKERS (all cores)] [OUT (runs/trials)]
+# POLICIES=REGEX limits the columns (e.g. POLICIES='random|oracle'); runs whose JSON exists in
+# OUT are not repeated.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 trials=${1:-200}
@@ -27,6 +29,11 @@ policies=(
 start=$(date +%s)
 header="| condition |"
 rule="|---|"
+selected=()
+for p in "${policies[@]}"; do
+  if [[ -z "${POLICIES:-}" || "${p%%|*}" =~ ${POLICIES} ]]; then selected+=("$p"); fi
+done
+policies=("${selected[@]}")
 for p in "${policies[@]}"; do header+=" ${p%%|*} |"; rule+="---|"; done
 rows=()
 for c in "${conditions[@]}"; do
@@ -34,9 +41,11 @@ for c in "${conditions[@]}"; do
   row="| $name |"
   for p in "${policies[@]}"; do
     key=$(echo "$name ${p%%|*}" | tr -c 'a-z0-9\n' '_')
-    # shellcheck disable=SC2086
-    $bin trial ${c#*|} ${p#*|} --trials "$trials" --workers "$workers" --quiet \
-      --json "$out/$key.json" > "$out/$key.txt"
+    if [ ! -f "$out/$key.json" ]; then
+      # shellcheck disable=SC2086
+      $bin trial ${c#*|} ${p#*|} --trials "$trials" --workers "$workers" --quiet \
+        --json "$out/$key.json" > "$out/$key.txt"
+    fi
     rate=$(sed -n 's/.*"success_rate": \([0-9.e-]*\).*/\1/p' "$out/$key.json")
     lo=$(sed -n '/"wilson95"/{n;s/ *\([0-9.e-]*\).*/\1/p}' "$out/$key.json")
     hi=$(sed -n '/"wilson95"/{n;n;s/ *\([0-9.e-]*\).*/\1/p}' "$out/$key.json")

@@ -246,7 +246,7 @@ torch::Tensor score_pairs(CollapseNet& net, const torch::Tensor& depth3, const t
   for (const auto& [e, s] : pairs)
     if (e < 0 || e >= m || s < -1 || s >= m) throw Error("scoring: mask index out of range");
   net->eval();
-  torch::NoGradGuard no_grad;
+  c10::InferenceMode inference;  // no autograd bookkeeping at all
   const torch::Device device = net->parameters().front().device();
   const auto scene = net->scene_terms(net->encode_depth(depth3.to(device)));
   const torch::Tensor all = masks.to(device);

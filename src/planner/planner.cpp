@@ -38,7 +38,7 @@ class NetworkScorer : public CandidateScorer {
     const model::ModelConfig& mc = net_->config();
     std::vector<cv::Mat> out;
     if (pairs.empty()) return out;
-    torch::NoGradGuard no_grad;
+    c10::InferenceMode inference;
     const auto t0 = Clock::now();
     const torch::Tensor depth3 = model::depth_input(depth, mc, "depth").to(device_);
     std::vector<torch::Tensor> m;
