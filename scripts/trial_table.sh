@@ -9,7 +9,7 @@ cd "$(dirname "$0")/.."
 trials=${1:-200}
 workers=${2:-0}
 out=${3:-runs/trials}
-bin=build/shelfpick
+bin=${SHELFPICK:-build/shelfpick}
 mkdir -p "$out"
 conditions=(
   "5 same|--objects configs/objects/same.json --count 5"
