@@ -2,6 +2,7 @@
 # The closed-loop results table (README): every condition x policy, TRIALS trials each, run
 # with WORKERS parallel trials; prints a Markdown table and keeps each run's JSON in OUT.
 # Usage: scripts/trial_table.sh [TRIALS (200)] [WORKERS (all cores)] [OUT (runs/trials)]
+# OUT/report/report.md collects every cell (table, bar chart, example trials).
 # POLICIES=REGEX limits the columns (e.g. POLICIES='random|oracle'); runs whose JSON exists in
 # OUT are not repeated.
 set -euo pipefail
@@ -44,7 +45,7 @@ for c in "${conditions[@]}"; do
     if [ ! -f "$out/$key.json" ]; then
       # shellcheck disable=SC2086
       $bin trial ${c#*|} ${p#*|} --trials "$trials" --workers "$workers" --quiet \
-        --json "$out/$key.json" > "$out/$key.txt"
+        --json "$out/$key.json" --report "$out/report" > "$out/$key.txt"
     fi
     rate=$(sed -n 's/.*"success_rate": \([0-9.e-]*\).*/\1/p' "$out/$key.json")
     lo=$(sed -n '/"wilson95"/{n;s/ *\([0-9.e-]*\).*/\1/p}' "$out/$key.json")

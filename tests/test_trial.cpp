@@ -6,6 +6,7 @@
 #include <fstream>
 
 #include "camera/camera.hpp"
+#include "common/atomic_file.hpp"
 #include "common/json_util.hpp"
 #include "scene/object_set.hpp"
 #include "test_util.hpp"
@@ -88,7 +89,18 @@ TEST(TrialCli, RunsEveryPolicyAndWritesTheReport) {
   ASSERT_EQ(r.code, 0) << r.out;
   EXPECT_TRUE(fs::exists(dir / "report" / "report.md"));
   EXPECT_TRUE(fs::exists(dir / "report" / "success.png"));
-  EXPECT_TRUE(fs::exists(dir / "report" / "trial0_before.png"));
+  EXPECT_TRUE(
+      fs::exists(dir / "report" / "4_various__target___network__lite_various__trial0_before.png"));
+  // A second run adds its cell to the same report: one row per condition, one column per policy.
+  ASSERT_EQ(cli(base + " --policy random --report " + (dir / "report").string()).code, 0);
+  const Json cells = read_json_file(dir / "report" / "cells.json");
+  ASSERT_EQ(cells.size(), 2u);
+  EXPECT_EQ(cells[0]["condition"], "4 various, target");
+  EXPECT_EQ(cells[1]["condition"], "4 various");
+  EXPECT_EQ(cells[1]["policy"], "random");
+  const std::string md = read_file(dir / "report" / "report.md");
+  EXPECT_NE(md.find("| 4 various, target |"), std::string::npos) << md;
+  EXPECT_NE(md.find("| 4 various |"), std::string::npos) << md;
 }
 
 TEST(TrialCli, BadInputs) {
@@ -105,7 +117,8 @@ TEST(TrialCli, BadInputs) {
   expect_error(cli("trial --objects " + (dir / "none.json").string()), "none.json");
   std::ofstream(dir / "huge.json")
       << R"({"name": "huge", "units": "mm", "boxes": [{"name": "h", "size": [900, 100, 50]}]})";
-  expect_error(cli("trial --quiet --objects " + (dir / "huge.json").string()), "larger than the shelf");
+  expect_error(cli("trial --quiet --objects " + (dir / "huge.json").string()),
+               "larger than the shelf");
 }
 
 }  // namespace

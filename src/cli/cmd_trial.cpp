@@ -2,7 +2,9 @@
 // its 95% Wilson interval, the collapse counts and the decision time; optional report.
 #include <torch/torch.h>
 
+#include <algorithm>
 #include <atomic>
+#include <cctype>
 #include <chrono>
 #include <cstdio>
 #include <map>
@@ -39,9 +41,8 @@ std::string percent(double x) {
   return b;
 }
 
-void write_example(const fs::path& dir, int k, const trial::TrialOutcome& t,
+void write_example(const fs::path& dir, const std::string& p, const trial::TrialOutcome& t,
                    const trial::TrialConfig& tc, double threshold) {
-  const std::string p = "trial" + std::to_string(k) + "_";
   write_png_atomic(dir / (p + "observation.png"), depth_to_grey(t.observation.depth));
   write_png_atomic(dir / (p + "before.png"), instance_preview(t.observation.instance));
   Scene after = t.after;
@@ -217,39 +218,111 @@ Command add_trial(CLI::App& root) {
         if (!a->json.empty()) write_file_atomic(a->json, j.dump(2) + "\n");
 
         if (!a->report.empty()) {
+          // The report folder accumulates: each run adds (or replaces) its cell — one row per
+          // condition, one column per policy — in cells.json; table and chart cover them all.
           const fs::path dir = a->report;
           std::error_code ec;
           fs::create_directories(dir, ec);
           if (ec) throw Error(dir.string() + ": cannot create folder (" + ec.message() + ")");
-          write_png_atomic(
-              dir / "success.png",
-              bar_chart("success rate (95% Wilson)", {{a->policy, rate, lo, hi, {60, 160, 60}}}));
-          std::string md = "# shelfpick trial\n\n| condition | " + a->policy + " |\n|---|---|\n";
-          md += "| " + std::to_string(a->count) + " " + tc.world.objects.name + ", " + a->mode +
-                " | " + percent(rate) + " [" + percent(lo) + ", " + percent(hi) + "] (" +
-                std::to_string(s.successes) + "/" + std::to_string(s.trials) + ") |\n\n";
-          md += "![](success.png)\n\n## Examples\n\n";
+          std::string condition = std::to_string(a->count) + " " + tc.world.objects.name;
+          if (a->mode == "target") condition += ", target";
+          std::string column = a->policy;
+          if (a->policy == "network" || a->policy == "nosupport")
+            column += " (" + fs::path(a->model).parent_path().filename().string() + ")";
+          const std::string key = condition + " / " + column;
+          std::string cell_id;
+          for (char ch : key) cell_id += std::isalnum(static_cast<unsigned char>(ch)) ? ch : '_';
+          Json cells =
+              fs::exists(dir / "cells.json") ? read_json_file(dir / "cells.json") : Json::array();
+          if (!cells.is_array()) throw Error((dir / "cells.json").string() + ": not a cell list");
+          Json cell = {{"condition", condition},
+                       {"policy", column},
+                       {"id", cell_id},
+                       {"successes", s.successes},
+                       {"trials", s.trials},
+                       {"rate", rate},
+                       {"low", lo},
+                       {"high", hi},
+                       {"mean_decision_ms", mean_ms}};
+          bool replaced = false;
+          for (auto& c : cells)
+            if (c["condition"] == condition && c["policy"] == column) c = cell, replaced = true;
+          if (!replaced) cells.push_back(cell);
+          write_file_atomic(dir / "cells.json", cells.dump(2) + "\n");
+          std::vector<std::string> rows, cols;
+          for (const auto& c : cells) {
+            const std::string r = c["condition"], k = c["policy"];
+            if (std::find(rows.begin(), rows.end(), r) == rows.end()) rows.push_back(r);
+            if (std::find(cols.begin(), cols.end(), k) == cols.end()) cols.push_back(k);
+          }
+          std::string md =
+              "# shelfpick trials\n\nSuccess % [95% Wilson interval] (successes / "
+              "trials).\n\n| condition |";
+          std::string rule = "|---|";
+          for (const auto& k : cols) md += " " + k + " |", rule += "---|";
+          md += "\n" + rule + "\n";
+          std::vector<Bar> bars;
+          const cv::Scalar palette[] = {{60, 160, 60},  {200, 120, 40}, {60, 60, 200},
+                                        {160, 60, 160}, {40, 170, 200}, {120, 120, 120}};
+          for (const auto& r : rows) {
+            md += "| " + r + " |";
+            for (std::size_t ci = 0; ci < cols.size(); ++ci) {
+              const Json* found = nullptr;
+              for (const auto& c : cells)
+                if (c["condition"] == r && c["policy"] == cols[ci]) found = &c;
+              if (!found) {
+                md += " - |";
+                continue;
+              }
+              const Json& c = *found;
+              md += " " + percent(c["rate"]) + " [" + percent(c["low"]) + ", " +
+                    percent(c["high"]) + "] (" + std::to_string(c["successes"].get<int>()) + "/" +
+                    std::to_string(c["trials"].get<int>()) + ") |";
+              std::string label = cols[ci];         // short in the chart: "network (lite-various)"
+              const auto paren = label.find(" (");  // -> "network/various"
+              if (paren != std::string::npos) {
+                std::string model = label.substr(paren + 2, label.size() - paren - 3);
+                if (model.rfind("lite-", 0) == 0) model = model.substr(5);
+                label = label.substr(0, paren) + "/" + model;
+              }
+              bars.push_back({r + ": " + label, c["rate"], c["low"], c["high"], palette[ci % 6]});
+            }
+            md += "\n";
+          }
+          write_png_atomic(dir / "success.png",
+                           bar_chart("success rate (95% Wilson)", bars,
+                                     {std::max(640, 190 * static_cast<int>(bars.size())), 400}));
+          md += "\n![](success.png)\n\n## Example trials\n\n";
+          // This run's examples (pictures named by cell); earlier runs' sections are kept.
+          std::string examples;
           for (int i = 0; i < std::min(a->examples, a->trials); ++i) {
             if (!outcomes[i]) continue;
             const trial::TrialOutcome& t = *outcomes[i];
-            write_example(dir, i, t, tc, pc.threshold);
-            const std::string p = "trial" + std::to_string(i) + "_";
-            md += "### Trial " + std::to_string(i) + " (seed " + std::to_string(t.seed) +
-                  "): " + (t.success ? "success" : "failure") + "\n\n";
+            const std::string p = cell_id + "_trial" + std::to_string(i) + "_";
+            write_example(dir, p, t, tc, pc.threshold);
+            examples += "#### Trial " + std::to_string(i) + " (seed " + std::to_string(t.seed) +
+                        "): " + (t.success ? "success" : "failure") + "\n\n";
             if (t.result) {
-              md += "Extract object " + std::to_string(t.result->target) + ", support " +
-                    (t.result->support ? std::to_string(*t.result->support) : "none") +
-                    "; collapsed: " + std::to_string(t.result->collapsed.size()) + ".\n\n";
+              examples += "Extract object " + std::to_string(t.result->target) + ", support " +
+                          (t.result->support ? std::to_string(*t.result->support) : "none") +
+                          "; collapsed: " + std::to_string(t.result->collapsed.size()) + ".\n\n";
             } else {
-              md += "No action: " + t.decision.reason + ".\n\n";
+              examples += "No action: " + t.decision.reason + ".\n\n";
             }
-            md += "| observation | chosen | before | after |\n|---|---|---|---|\n| ![](" + p +
-                  "observation.png) | " +
-                  (t.decision.plan ? "![](" + p + "chosen.png)" : std::string("-")) + " | ![](" +
-                  p + "before.png) | ![](" + p + "after.png) |\n\n";
+            examples += "| observation | chosen | before | after |\n|---|---|---|---|\n| ![](" + p +
+                        "observation.png) | " +
+                        (t.decision.plan ? "![](" + p + "chosen.png)" : std::string("-")) +
+                        " | ![](" + p + "before.png) | ![](" + p + "after.png) |\n\n";
+          }
+          write_file_atomic(dir / ("examples_" + cell_id + ".md"),
+                            "### " + key + "\n\n" + examples);
+          for (const auto& c : cells) {
+            const fs::path f = dir / ("examples_" + c["id"].get<std::string>() + ".md");
+            if (fs::exists(f)) md += read_file(f);
           }
           write_file_atomic(dir / "report.md", md);
-          std::printf("report        %s\n", (dir / "report.md").string().c_str());
+          std::printf("report        %s (%zu cells)\n", (dir / "report.md").string().c_str(),
+                      cells.size());
         }
         return 0;
       }};
