@@ -94,8 +94,8 @@ TEST(PlanInputs, EightBitDepthGivesTheSameSegments) {
       ASSERT_NEAR(d8.at<std::uint16_t>(v, u), truth, 1.5) << u << "," << v;
     }
   // With the smoothing `plan` switches on for 8-bit input.
-  perception::SegmenterConfig smooth;
-  smooth.smooth_radius_px = 3;
+  const perception::SegmenterConfig smooth = perception::settings_for_8bit({}, range);
+  EXPECT_EQ(smooth.smooth_radius_px, 3);
   expect_same_segments(f.segments, perception::segment_depth(d8, f.camera, smooth, "8-bit"), 0.9,
                        "8-bit");
 }
@@ -310,10 +310,10 @@ TEST(PlanInputs, NoisyEightBitPhotoFindsTheBoxes) {
   const cv::Mat depth = perception::load_depth(
       data / "structured_light_8bit.png", perception::DepthRange{400, 1000}, camera.intrinsics);
   const cv::Mat truth = read_png(data / "structured_light_instance.png");
-  perception::SegmenterConfig cfg;  // what `plan` uses for 8-bit input with this range
-  cfg.smooth_radius_px = 3;
-  cfg.smooth_range_mm = 3 * 600.0 / 254;
-  cfg.coplanar_mm = 1.5 * 600.0 / 254;
+  // What `plan --depth-range 400,1000` uses.
+  const perception::SegmenterConfig cfg =
+      perception::settings_for_8bit({}, perception::DepthRange{400, 1000});
+  EXPECT_DOUBLE_EQ(cfg.coplanar_mm, 1.5 * 600.0 / 254);
   const auto segs = perception::segment_depth(depth, camera, cfg, "photo");
   const cv::Mat shelf = truth == kInstanceShelf;
   for (const auto& s : segs)

@@ -83,8 +83,10 @@ Command add_plan(CLI::App& root) {
         planner::PlanInput in;
         if (!a->camera.empty()) in.camera = perception::load_camera(a->camera, &in.pose_known);
         std::optional<perception::DepthRange> range;
-        if (!a->depth_range.empty())
+        if (!a->depth_range.empty()) {
           range = perception::parse_depth_range(a->depth_range, "--depth-range");
+          pc.segmenter = perception::settings_for_8bit(pc.segmenter, *range);
+        }
         in.depth = perception::load_depth(a->depth, range, in.camera.intrinsics);
         if (!a->mask.empty())
           in.instance = perception::load_instance_mask(a->mask, in.depth.size());

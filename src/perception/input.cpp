@@ -73,6 +73,16 @@ cv::Mat depth_to_8bit(const cv::Mat& depth, const DepthRange& r) {
   return out;
 }
 
+SegmenterConfig settings_for_8bit(SegmenterConfig c, const DepthRange& r) {
+  const double step = (r.far_mm - r.near_mm) / 254;
+  if (c.smooth_radius_px == 0) {
+    c.smooth_radius_px = 3;
+    c.smooth_range_mm = std::max(5.0, 3 * step);
+  }
+  c.coplanar_mm = std::max(c.coplanar_mm, 1.5 * step);
+  return c;
+}
+
 cv::Mat depth_from_cloud_file(const fs::path& path, const Intrinsics& k) {
   const std::string what = path.string();
   if (!fs::exists(path)) throw Error(what + ": no such file");

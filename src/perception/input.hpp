@@ -9,6 +9,7 @@
 #include <opencv2/core.hpp>
 
 #include "camera/camera.hpp"
+#include "perception/segmenter.hpp"
 
 namespace shelfpick::perception {
 
@@ -24,6 +25,11 @@ DepthRange parse_depth_range(const std::string& text, const std::string& what);
 cv::Mat depth_from_8bit(const cv::Mat& grey, const DepthRange& range);
 /// The inverse (for making such images): 0 stays 0, depths outside the range are clamped.
 cv::Mat depth_to_8bit(const cv::Mat& depth_mm, const DepthRange& range);
+
+/// Segmentation settings for 8-bit depth, which comes in steps of (FAR - NEAR) / 254 mm:
+/// unless `config` already smooths, an edge-preserving mean of radius 3 px within 3 steps
+/// (at least 5 mm); coplanar_mm widened to at least 1.5 steps.
+SegmenterConfig settings_for_8bit(SegmenterConfig config, const DepthRange& range);
 
 /// A point cloud in the camera's optical frame (m) -> 16-bit depth image of the intrinsics'
 /// size: organized clouds of that size map point (row, col) to pixel (row, col); others are
