@@ -1,5 +1,6 @@
 // Benchmark of the network: training and inference images/s for lite and paper, and
-// shared-encoder scoring of 36 candidates against 36 plain forward passes.
+// shared-encoder scoring of the 36 candidates of a 6-object scene (every ordered (E, S) pair of
+// 6 segment masks, plus (E, no support) for each) against 36 plain forward passes.
 // Usage: shelfpick_bench_model [seconds-per-figure (default 10)] [threads (default all)]
 #include <torch/torch.h>
 
@@ -16,7 +17,8 @@ using Clock = std::chrono::steady_clock;
 
 namespace {
 
-/// Runs `f` (which processes `per_call` images) until `seconds` have passed; images/s.
+/// Runs `f` (which processes `per_call` images) until `seconds` have passed and at least 3
+/// calls were made; images/s.
 double rate(double seconds, int per_call, const std::function<void()>& f) {
   f();  // warm-up
   const auto t0 = Clock::now();
@@ -26,7 +28,7 @@ double rate(double seconds, int per_call, const std::function<void()>& f) {
     f();
     ++calls;
     elapsed = std::chrono::duration<double>(Clock::now() - t0).count();
-  } while (elapsed < seconds);
+  } while (elapsed < seconds || calls < 3);
   return calls * per_call / elapsed;
 }
 
@@ -35,8 +37,9 @@ double rate(double seconds, int per_call, const std::function<void()>& f) {
 int main(int argc, char** argv) {
   const double seconds = argc > 1 ? std::atof(argv[1]) : 10;
   set_threads(argc > 2 ? std::atoi(argv[2]) : 0);
-  std::printf("LibTorch %s, %d threads, %.0f s per figure\n", TORCH_VERSION,
-              torch::get_num_threads(), seconds);
+  const std::string blas = blas_library();
+  std::printf("LibTorch %s, %d threads, %.0f s per figure, BLAS %s\n", TORCH_VERSION,
+              torch::get_num_threads(), seconds, blas.empty() ? "(none found)" : blas.c_str());
   std::printf("%-6s %10s %5s %14s %14s %14s %14s %8s\n", "preset", "params", "batch", "train img/s",
               "infer img/s", "36 plain ms", "36 shared ms", "ratio");
   for (const char* preset : {"lite", "paper"}) {
@@ -63,17 +66,22 @@ int main(int argc, char** argv) {
         net->forward(depth, e, s);
       });
       double plain_ms = 0, shared_ms = 0;
-      if (batch == 1) {  // 36 candidates of one scene
+      if (batch == 1) {  // the 36 candidates of a 6-object scene
         const auto d1 = torch::randn({1, 3, h, w});
-        const auto e36 = (torch::rand({36, 1, h, w}) > 0.8).to(torch::kFloat32);
-        const auto s36 = (torch::rand({36, 1, h, w}) > 0.8).to(torch::kFloat32);
-        plain_ms =
-            1000 / rate(seconds, 1, [&] {
-              torch::NoGradGuard ng;
-              for (int i = 0; i < 36; ++i)
-                torch::softmax(net->forward(d1, e36[i].unsqueeze(0), s36[i].unsqueeze(0)), 1);
-            });
-        shared_ms = 1000 / rate(seconds, 1, [&] { score_candidates(net, d1, e36, s36, 12); });
+        const auto masks = (torch::rand({6, 1, h, w}) > 0.8).to(torch::kFloat32);
+        const auto none = torch::zeros({1, 1, h, w});
+        std::vector<std::pair<int, int>> pairs;
+        for (int e = 0; e < 6; ++e)
+          for (int s = -1; s < 6; ++s)
+            if (s != e) pairs.emplace_back(e, s);
+        plain_ms = 1000 / rate(seconds, 1, [&] {
+                     torch::NoGradGuard ng;
+                     for (const auto& [e, s] : pairs)
+                       torch::softmax(net->forward(d1, masks[e].unsqueeze(0),
+                                                   s < 0 ? none : masks[s].unsqueeze(0)),
+                                      1);
+                   });
+        shared_ms = 1000 / rate(seconds, 1, [&] { score_pairs(net, d1, masks, pairs, 12); });
         std::printf("%-6s %10lld %5d %14.1f %14.1f %14.1f %14.1f %8.2f\n", preset,
                     static_cast<long long>(parameter_count(*net)), batch, train, infer, plain_ms,
                     shared_ms, plain_ms / shared_ms);

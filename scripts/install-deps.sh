@@ -6,6 +6,7 @@ packages=(
   libmujoco-dev libqhull-dev      # physics (MuJoCo's CMake config names qhull's include dir)
   libopencv-dev                   # images (PNG I/O, drawing)
   libtorch-dev                    # the network (LibTorch 1.13, CPU, oneDNN)
+  libopenblas0-openmp             # a fast BLAS for LibTorch (see below)
   libpcl-dev                      # point clouds, normals, region growing (perception)
   nlohmann-json3-dev libcli11-dev libspdlog-dev
   libgtest-dev                    # tests
@@ -15,12 +16,24 @@ missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
 done
-if [ ${#missing[@]} -eq 0 ]; then
-  echo "install-deps: all ${#packages[@]} packages present"
-  exit 0
-fi
 SUDO=""
 [ "$(id -u)" -ne 0 ] && SUDO="sudo"
-echo "install-deps: installing ${missing[*]}"
-$SUDO apt-get update -qq
-DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}"
+if [ ${#missing[@]} -eq 0 ]; then
+  echo "install-deps: all ${#packages[@]} packages present"
+else
+  echo "install-deps: installing ${missing[*]}"
+  $SUDO apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}"
+fi
+# Debian's LibTorch calls whichever libblas.so.3 the alternatives system selects. The reference
+# (netlib) BLAS makes every BLAS-backed layer (transposed convolutions, small convolutions) 5-10x
+# slower; OpenBLAS's pthread build oversubscribes the cores next to LibTorch's OpenMP threads.
+# So select the OpenMP build explicitly (it shares LibTorch's OpenMP thread pool).
+multiarch=$(gcc -print-multiarch 2>/dev/null || echo x86_64-linux-gnu)
+for lib in libblas.so.3 liblapack.so.3; do
+  target="/usr/lib/$multiarch/openblas-openmp/$lib"
+  current=$(readlink -f "/usr/lib/$multiarch/$lib" 2>/dev/null || true)
+  if [ -e "$target" ] && [ "$current" != "$(readlink -f "$target")" ]; then
+    $SUDO update-alternatives --set "$lib-$multiarch" "$target"
+  fi
+done

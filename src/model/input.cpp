@@ -1,5 +1,8 @@
 #include "model/input.hpp"
 
+#include <spdlog/spdlog.h>
+
+#include <fstream>
 #include <opencv2/imgproc.hpp>
 #include <thread>
 
@@ -62,6 +65,31 @@ void set_threads(int threads) {
   if (threads < 0) throw Error("--threads: must be >= 0, got " + std::to_string(threads));
   const int n = threads > 0 ? threads : static_cast<int>(std::thread::hardware_concurrency());
   torch::set_num_threads(std::max(1, n));
+  const std::string blas = blas_library();
+  if (is_reference_blas(blas))
+    spdlog::warn(
+        "the reference BLAS ({}) is loaded: the network runs several times slower; install "
+        "libopenblas0-openmp (bash scripts/install-deps.sh selects it)",
+        blas);
+}
+
+std::string blas_library() {
+  std::ifstream maps("/proc/self/maps");
+  std::string line;
+  while (std::getline(maps, line)) {
+    const auto slash = line.find('/');
+    if (slash == std::string::npos) continue;
+    const std::string path = line.substr(slash);
+    const std::string name = path.substr(path.rfind('/') + 1);
+    if (name.rfind("libblas.so", 0) == 0 || name.rfind("libopenblas", 0) == 0 ||
+        name.rfind("libmkl_rt", 0) == 0)
+      return path;
+  }
+  return "";
+}
+
+bool is_reference_blas(const std::string& path) {
+  return path.find("/blas/libblas.so") != std::string::npos;
 }
 
 torch::Device parse_device(const std::string& name) {

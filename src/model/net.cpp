@@ -260,8 +260,11 @@ torch::Tensor score_pairs(CollapseNet& net, const torch::Tensor& depth3, const t
   const auto t1 = Clock::now();
   std::vector<torch::Tensor> out;
   const std::int64_t n = static_cast<std::int64_t>(pairs.size());
-  for (std::int64_t i = 0; i < n; i += batch) {
-    const std::int64_t len = std::min<std::int64_t>(batch, n - i);
+  // Equal batches of at most `batch` (36 at 16 -> 12, 12, 12 rather than 16, 16, 4).
+  const std::int64_t batches = (n + batch - 1) / batch;
+  const std::int64_t size = (n + batches - 1) / batches;
+  for (std::int64_t i = 0; i < n; i += size) {
+    const std::int64_t len = std::min<std::int64_t>(size, n - i);
     std::vector<std::int64_t> ei, si;
     for (std::int64_t k = i; k < i + len; ++k) {
       ei.push_back(pairs[k].first);
