@@ -54,6 +54,7 @@ Command add_demo(CLI::App& root) {
                           std::chrono::system_clock::now().time_since_epoch().count() % 1000000);
             planner::PlannerConfig pc;
             pc.feasibility.suction_diameter = a->suction_mm / 1000;
+            pc.segmenter.threads = a->threads;
             const auto policy = trial::make_policy("network", a->model, pc);
             std::printf("demo: pile of %d %s boxes, seed %llu (repeat with --seed %llu)\n",
                         tc.world.pile.num_objects, tc.world.objects.name.c_str(),

@@ -77,6 +77,7 @@ Command add_plan(CLI::App& root) {
         if (a->threshold >= 0) pc.threshold = a->threshold;
         if (a->max_risk >= 0) pc.max_risk = a->max_risk;
         if (a->batch != 0) pc.batch = a->batch;
+        pc.segmenter.threads = a->threads;
         pc.validate("plan");
         model::set_threads(a->threads);
 

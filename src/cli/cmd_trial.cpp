@@ -103,6 +103,7 @@ Command add_trial(CLI::App& root) {
         tc.mode = a->mode == "target" ? planner::Mode::kTarget : planner::Mode::kSafest;
         planner::PlannerConfig pc;
         pc.feasibility.suction_diameter = a->suction_mm / 1000;
+        pc.segmenter.threads = 1;  // parallelism is across trials
         pc.validate("trial");
         const int workers = std::max(
             1, std::min(a->trials, a->workers > 0

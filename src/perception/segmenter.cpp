@@ -18,6 +18,7 @@
 #include <map>
 #include <numeric>
 #include <opencv2/imgproc.hpp>
+#include <thread>
 
 #include "common/error.hpp"
 #include "dataset/labels.hpp"
@@ -119,6 +120,54 @@ void fill_unlabelled(cv::Mat& label, const cv::Mat& points, const cv::Mat& insid
   }
 }
 
+/// PCL's region growing, given each point's k nearest neighbours instead of searching them
+/// again (the normal estimation already found the same ones).
+class RegionGrowingWithNeighbours : public pcl::RegionGrowing<pcl::PointXYZ, pcl::Normal> {
+ public:
+  explicit RegionGrowingWithNeighbours(std::vector<pcl::Indices> neighbours)
+      : neighbours_(std::move(neighbours)) {}
+
+ protected:
+  bool prepareForSegmentation() override {
+    return !input_->points.empty() && normals_ && input_->size() == normals_->size() &&
+           neighbours_.size() == input_->size();
+  }
+  void findPointNeighbours() override { point_neighbours_ = std::move(neighbours_); }
+
+ private:
+  std::vector<pcl::Indices> neighbours_;
+};
+
+/// Each point's k nearest neighbours (itself included) and its normal (PCA of them, turned
+/// toward the camera) and curvature, as pcl::NormalEstimation computes them; `threads`
+/// workers share the k-d tree.
+void neighbours_and_normals(const pcl::PointCloud<pcl::PointXYZ>::Ptr& cloud, int k, int threads,
+                            std::vector<pcl::Indices>& neighbours,
+                            pcl::PointCloud<pcl::Normal>& normals) {
+  pcl::search::KdTree<pcl::PointXYZ> tree;
+  tree.setInputCloud(cloud);
+  const int n = static_cast<int>(cloud->size());
+  neighbours.assign(n, {});
+  normals.resize(n);
+  auto work = [&](int begin, int end) {
+    std::vector<float> dist;
+    for (int i = begin; i < end; ++i) {
+      tree.nearestKSearch(i, k, neighbours[i], dist);
+      pcl::Normal& nm = normals[i];
+      Eigen::Vector4f plane;
+      pcl::computePointNormal(*cloud, neighbours[i], plane, nm.curvature);
+      nm.normal_x = plane[0], nm.normal_y = plane[1], nm.normal_z = plane[2];
+      pcl::flipNormalTowardsViewpoint((*cloud)[i], 0.f, 0.f, 0.f, nm.normal_x, nm.normal_y,
+                                      nm.normal_z);
+    }
+  };
+  const int workers = std::max(1, std::min(threads, n / 1000 + 1));
+  std::vector<std::thread> pool;
+  for (int t = 1; t < workers; ++t) pool.emplace_back(work, n * t / workers, n * (t + 1) / workers);
+  work(0, n / workers);
+  for (auto& th : pool) th.join();
+}
+
 /// Region growing: face labels (CV_32S, -1 = none) of the in-workspace pixels.
 cv::Mat grow_faces(const cv::Mat& depth, const cv::Mat& points, const cv::Mat& inside,
                    const SegmenterConfig& cfg) {
@@ -159,18 +208,14 @@ cv::Mat grow_faces(const cv::Mat& depth, const cv::Mat& points, const cv::Mat& i
     }
   cv::Mat label(h, w, CV_32SC1, cv::Scalar(-1));
   if (cloud->size() < static_cast<std::size_t>(cfg.neighbours)) return label;
-  pcl::search::KdTree<pcl::PointXYZ>::Ptr tree(new pcl::search::KdTree<pcl::PointXYZ>);
   pcl::PointCloud<pcl::Normal>::Ptr normals(new pcl::PointCloud<pcl::Normal>);
-  pcl::NormalEstimation<pcl::PointXYZ, pcl::Normal> ne;
-  ne.setInputCloud(cloud);
-  ne.setSearchMethod(tree);
-  ne.setKSearch(cfg.neighbours);
-  ne.setViewPoint(0, 0, 0);
-  ne.compute(*normals);
-  pcl::RegionGrowing<pcl::PointXYZ, pcl::Normal> rg;
+  std::vector<pcl::Indices> neighbours;
+  const int threads =
+      cfg.threads > 0 ? cfg.threads : static_cast<int>(std::thread::hardware_concurrency());
+  neighbours_and_normals(cloud, cfg.neighbours, threads, neighbours, *normals);
+  RegionGrowingWithNeighbours rg(std::move(neighbours));
   rg.setMinClusterSize(cfg.min_cluster);
   rg.setMaxClusterSize(w * h);
-  rg.setSearchMethod(tree);
   rg.setNumberOfNeighbours(cfg.neighbours);
   rg.setInputCloud(cloud);
   rg.setInputNormals(normals);
@@ -380,6 +425,7 @@ void SegmenterConfig::validate(const std::string& context) const {
   if (!(curvature > 0)) throw Error(context + ": curvature must be > 0");
   if (neighbours < 3) throw Error(context + ": neighbours must be >= 3");
   if (min_cluster < 1 || min_segment_pixels < 1) throw Error(context + ": min sizes must be >= 1");
+  if (threads < 0) throw Error(context + ": threads must be >= 0");
   if (!(jump_mm > 0)) throw Error(context + ": jump_mm must be > 0");
   if (!(adjacency_mm > 0 && coplanar_mm > 0 && planarity_mm > 0))
     throw Error(context + ": adjacency_mm, coplanar_mm and planarity_mm must be > 0");

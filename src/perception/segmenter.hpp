@@ -44,6 +44,7 @@ struct SegmenterConfig {
   double coplanar_mm = 1.5;           ///< faces this close to each other's plane are one plane
   double planarity_mm = 2.0;          ///< faces with a larger RMS plane residual are split (RANSAC)
   int min_segment_pixels = 150;       ///< smaller segments are dropped
+  int threads = 0;  ///< workers for the neighbour search and normals (0 = all cores)
   void validate(const std::string& context) const;
 };
 
