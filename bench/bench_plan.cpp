@@ -1,5 +1,7 @@
 // Benchmark of the planner: per-stage milliseconds over generator scenes (6 and 10 objects),
-// with the shared encoder and with one plain forward pass per candidate.
+// with the shared encoder (scoring every candidate, or only the feasible ones) and with one
+// plain forward pass per candidate. "cands" is scored/all when they differ; ms/cand is
+// (encode + score) per scored candidate.
 // Usage: shelfpick_bench_plan [model (default: the shipped lite-various)] [scenes per size (10)]
 //                             [threads (default all)]
 #include <cstdio>
@@ -20,16 +22,18 @@ int main(int argc, char** argv) {
   model::set_threads(argc > 3 ? std::atoi(argv[3]) : 0);
   const ObjectSet set =
       load_object_set(std::string(SHELFPICK_SOURCE_DIR) + "/configs/objects/various.json");
-  std::printf(
-      "model %s, %d threads, %d scenes per size (various, boxes up to 100 mm from the "
-      "back wall)\n",
-      model.c_str(), torch::get_num_threads(), scenes);
-  std::printf("%-8s %7s %6s %11s %11s %11s %11s %11s\n", "objects", "scorer", "cands", "segment",
-              "encode", "score", "total", "ms/cand");
-  for (int objects : {6, 10}) {
+  std::printf("model %s, %d threads, %d scenes per size (various)\n", model.c_str(),
+              torch::get_num_threads(), scenes);
+  std::printf("%-8s %-7s %-14s %6s %9s %9s %9s %9s %9s\n", "objects", "spread", "scorer", "cands",
+              "segment", "encode", "score", "total", "ms/cand");
+  // 6 boxes against the back wall (the generator's default): none hides another, so all 6 are
+  // segments and there are 36 candidates. 10 boxes need room in depth
+  // (configs/piles/spread-100mm.json); boxes then hide each other, so fewer are visible.
+  const std::pair<int, double> sizes[] = {{6, 0.0}, {10, 0.1}};
+  for (const auto& [objects, spread] : sizes) {
     PileConfig p;
     p.num_objects = objects;
-    p.depth_spread = 0.1;  // 10 boxes need room in depth (configs/piles/spread-100mm.json)
+    p.depth_spread = spread;
     std::vector<planner::PlanInput> inputs;
     for (int i = 0; i < scenes; ++i) {
       const Scene scene = sim::make_pile(set, Shelf{}, Material{}, p, PhysicsSettings{},
@@ -39,24 +43,35 @@ int main(int argc, char** argv) {
       in.depth = render(scene, in.camera).depth;
       inputs.push_back(in);
     }
-    for (bool shared : {true, false}) {
+    struct Row {
+      const char* name;
+      bool shared, score_infeasible;
+    };
+    for (const Row& row :
+         {Row{"shared", true, true}, Row{"shared+feas", true, false}, Row{"plain", false, true}}) {
       planner::PlannerConfig pc;
       pc.keep_probabilities = false;
-      planner::Planner planner(planner::network_scorer(model, "cpu", 16, shared), pc);
+      pc.score_infeasible = row.score_infeasible;
+      planner::Planner planner(planner::network_scorer(model, "cpu", 16, row.shared), pc);
       planner.plan(inputs[0]);  // warm-up
       planner::Timing sum;
-      double candidates = 0;
+      double candidates = 0, scored = 0;
       for (const auto& in : inputs) {
         const planner::Plan plan = planner.plan(in);
         sum.segmentation += plan.timing.segmentation, sum.encoding += plan.timing.encoding;
         sum.scoring += plan.timing.scoring, sum.total += plan.timing.total;
         candidates += plan.candidates.size();
+        for (const auto& c : plan.candidates) scored += c.scored;
       }
       const double n = inputs.size();
-      std::printf("%-8d %7s %6.1f %11.1f %11.1f %11.1f %11.1f %11.2f\n", objects,
-                  shared ? "shared" : "plain", candidates / n, sum.segmentation / n,
-                  sum.encoding / n, sum.scoring / n, sum.total / n,
-                  (sum.encoding + sum.scoring) / candidates);
+      char cands[32];
+      if (scored < candidates)
+        std::snprintf(cands, sizeof cands, "%.1f/%.1f", scored / n, candidates / n);
+      else
+        std::snprintf(cands, sizeof cands, "%.1f", candidates / n);
+      std::printf("%-8d %-7.2f %-14s %6s %9.1f %9.1f %9.1f %9.1f %9.2f\n", objects, spread,
+                  row.name, cands, sum.segmentation / n, sum.encoding / n, sum.scoring / n,
+                  sum.total / n, (sum.encoding + sum.scoring) / std::max(1.0, scored));
     }
   }
   return 0;

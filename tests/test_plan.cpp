@@ -179,6 +179,25 @@ TEST(PlanCli, JsonValidatesAgainstTheSchemaAndPicturesAreWritten) {
                          " " + schema)
                             .c_str()),
             0);
+  // --feasible-only: infeasible candidates have no r_c (null, still valid); feasible ones keep
+  // theirs.
+  const auto fo = cli(base + " --feasible-only --out " + (f.dir / "feasible.json").string());
+  ASSERT_TRUE(fo.code == 0 || fo.code == 4) << fo.out;
+  const Json jf = read_json_file(f.dir / "feasible.json");
+  ASSERT_EQ(jf["candidates"].size(), j["candidates"].size());
+  EXPECT_FALSE(jf["score_infeasible"].get<bool>());
+  for (const Json& c : jf["candidates"]) {
+    EXPECT_EQ(c["risk"].is_null(), !c["feasible"].get<bool>());
+    if (c["risk"].is_null()) continue;
+    for (const Json& d : j["candidates"])
+      if (d["extract"] == c["extract"] && d["support"] == c["support"]) {
+        EXPECT_NEAR(d["risk"].get<double>(), c["risk"].get<double>(), 3.0 / (256 * 256));
+      }
+  }
+  EXPECT_EQ(std::system(("/usr/bin/python3 -m jsonschema -i " + (f.dir / "feasible.json").string() +
+                         " " + schema)
+                            .c_str()),
+            0);
   // Target mode with a camera file without a pose: no shelf-frame fields, still valid.
   std::ofstream(f.dir / "cam.json")
       << R"({"width": 256, "height": 256, "fx": 380, "fy": 380, "cx": 127.5, "cy": 127.5})";
@@ -402,6 +421,25 @@ TEST(PlannerStub, ArgminFeasibleIsChosenInfeasibleSkippedNoneGivesNoSafeAction) 
   EXPECT_NE(q.candidates[0].infeasible_reason.find("apart"), std::string::npos);
   EXPECT_EQ(q.chosen_candidate()->pair.extract, 1);
   EXPECT_FALSE(q.chosen_candidate()->pair.support);
+  // Scoring only the feasible candidates: the same choice; the infeasible ones are unscored,
+  // ranked after every scored one, and the scorer never saw them.
+  planner::PlannerConfig far_only = far;
+  far_only.score_infeasible = false;
+  const planner::Plan q2 = stub_plan({{{3, 0}, 0.01}, {{1, -1}, 0.02}, {{2, 1}, 0.03}}, far_only);
+  ASSERT_TRUE(q2.chosen);
+  EXPECT_EQ(q2.chosen_candidate()->pair, q.chosen_candidate()->pair);
+  ASSERT_EQ(q2.candidates.size(), 16u);
+  bool unscored_seen = false;
+  int scored = 0;
+  for (const auto& c : q2.candidates) {
+    EXPECT_EQ(c.scored, c.feasible);
+    if (!c.scored) unscored_seen = true;
+    if (c.scored) {
+      ++scored;
+      EXPECT_FALSE(unscored_seen) << "a scored candidate after an unscored one";
+    }
+  }
+  EXPECT_EQ(scored, 4);  // the four no-support candidates
   // A cup bigger than every face: nothing is feasible.
   planner::PlannerConfig big;
   big.feasibility.suction_diameter = 0.5;

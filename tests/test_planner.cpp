@@ -58,6 +58,13 @@ TEST(Choice, ArgminFeasibleIsChosenInfeasibleSkipped) {
   // With the argmin feasible, it is chosen.
   c[3].feasible = true;
   EXPECT_EQ(*choose(c, 1.0).chosen, 3u);
+  // An unscored candidate (r_c unknown) ranks last and is never chosen, even if marked
+  // feasible.
+  std::vector<RankedCandidate> u = {cand(0, 1, 0.0), cand(1, 0, 0.2), cand(2, 1, 0.3)};
+  u[0].scored = false;
+  const Choice cu = choose(u, 1.0);
+  EXPECT_EQ(cu.order, (std::vector<std::size_t>{1, 2, 0}));
+  EXPECT_EQ(*cu.chosen, 1u);
   // Ties in r_c are broken by mean p_C.
   std::vector<RankedCandidate> tie = {cand(0, 1, 0.1), cand(1, 0, 0.1)};
   tie[0].mean_pc = 0.2, tie[1].mean_pc = 0.1;

@@ -33,7 +33,7 @@ Command add_plan(CLI::App& root) {
     std::string model = SHELFPICK_DEFAULT_MODEL, depth, depth_range, camera, mask, config;
     std::string mode = "safest", target_pixel, out, images, device = "cpu";
     int target = -1, threads = 0;
-    bool timing = false, always_support = false;
+    bool timing = false, always_support = false, feasible_only = false;
     double threshold = -1, max_risk = -1, suction_mm = -1;
     int batch = 0;
   };
@@ -53,6 +53,8 @@ Command add_plan(CLI::App& root) {
   app->add_option("--target", a->target, "target mode: the target's segment id");
   app->add_option("--target-pixel", a->target_pixel, "target mode: a pixel U,V on the target");
   app->add_flag("--always-support", a->always_support, "leave out the no-support candidates");
+  app->add_flag("--feasible-only", a->feasible_only,
+                "score only feasible candidates (faster; infeasible ones get no r_c)");
   app->add_option("--threshold", a->threshold, "predicted C: p_C > threshold (0.4)");
   app->add_option("--max-risk", a->max_risk, "never choose r_c above this (1 = no limit)");
   app->add_option("--suction-mm", a->suction_mm, "suction cup diameter in mm (30)");
@@ -74,6 +76,7 @@ Command add_plan(CLI::App& root) {
         if (a->target >= 0) pc.target = a->target;
         if (!a->target_pixel.empty()) pc.target_pixel = parse_pixel(a->target_pixel);
         if (a->always_support) pc.no_support = false;
+        if (a->feasible_only) pc.score_infeasible = false;
         if (a->threshold >= 0) pc.threshold = a->threshold;
         if (a->max_risk >= 0) pc.max_risk = a->max_risk;
         if (a->batch != 0) pc.batch = a->batch;

@@ -55,6 +55,7 @@ PlannerConfig planner_config_from_json(const Json& j, const std::string& context
   }
   c.threshold = r.number("threshold", c.threshold);
   c.max_risk = r.number("max_risk", c.max_risk);
+  c.score_infeasible = r.boolean("score_infeasible", c.score_infeasible);
   r.finish();
   c.validate(context);
   return c;
@@ -90,7 +91,8 @@ Json to_json(const PlannerConfig& c) {
             {"top_face_max_tilt_deg", q.top_face_max_tilt_deg},
             {"tool_workspace", box_json(q.tool_workspace)}}},
           {"threshold", c.threshold},
-          {"max_risk", c.max_risk}};
+          {"max_risk", c.max_risk},
+          {"score_infeasible", c.score_infeasible}};
 }
 
 }  // namespace shelfpick::planner

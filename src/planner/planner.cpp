@@ -149,6 +149,27 @@ Plan Planner::plan(const PlanInput& in) const {
   const std::vector<CandidatePair> pairs =
       enumerate_candidates(ids, mode, target, config_.no_support);
 
+  // Tool points and feasibility (geometry only, before scoring).
+  const cv::Mat points = perception::depth_to_points(in.depth, in.camera.intrinsics);
+  // Each segment's suction and support points (computed once, used by many candidates).
+  std::map<int, std::optional<ToolPoint>> suction_of, support_of;
+  for (const auto& s : plan.segments) {
+    suction_of[s.id] = suction_point(s, points, in.camera.intrinsics);
+    support_of[s.id] = support_point(s, points, in.camera, config_.feasibility);
+  }
+  std::vector<Candidate> cands;
+  for (const CandidatePair& pair : pairs) {
+    Candidate c;
+    c.pair = pair;
+    c.suction = suction_of[pair.extract];
+    if (pair.support) c.support = support_of[*pair.support];
+    c.infeasible_reason = infeasibility(c.suction, c.support, pair.support.has_value(), in.camera,
+                                        config_.feasibility);
+    c.feasible = c.infeasible_reason.empty();
+    c.scored = c.feasible || config_.score_infeasible;
+    cands.push_back(std::move(c));
+  }
+
   // Scoring (shared encoder): one mask per segment, candidates index them.
   std::vector<cv::Mat> masks;
   std::map<int, int> index_of;
@@ -157,35 +178,24 @@ Plan Planner::plan(const PlanInput& in) const {
     masks.push_back(s.mask);
   }
   std::vector<std::pair<int, int>> indices;
-  for (const auto& c : pairs)
+  std::vector<std::size_t> scored;
+  for (std::size_t i = 0; i < cands.size(); ++i) {
+    if (!cands[i].scored) continue;
+    const CandidatePair& c = cands[i].pair;
     indices.emplace_back(index_of.at(c.extract), c.support ? index_of.at(*c.support) : -1);
+    scored.push_back(i);
+  }
   const std::vector<cv::Mat> p_c = scorer_->score(in.depth, masks, indices, plan.timing);
-  if (p_c.size() != pairs.size()) throw Error("scorer returned a wrong number of images");
-
-  // Tool points and feasibility.
-  const cv::Mat points = perception::depth_to_points(in.depth, in.camera.intrinsics);
-  // Each segment's suction and support points (computed once, used by many candidates).
-  std::map<int, std::optional<ToolPoint>> suction_of, support_of;
-  for (const auto& s : plan.segments) {
-    suction_of[s.id] = suction_point(s, points, in.camera.intrinsics);
-    support_of[s.id] = support_point(s, points, in.camera, config_.feasibility);
+  if (p_c.size() != indices.size()) throw Error("scorer returned a wrong number of images");
+  for (std::size_t k = 0; k < scored.size(); ++k) {
+    Candidate& c = cands[scored[k]];
+    c.risk = risk_index(p_c[k], config_.threshold);
+    c.mean_pc = mean_probability(p_c[k]);
+    if (config_.keep_probabilities) c.p_collapse = p_c[k];
   }
   std::vector<RankedCandidate> ranked;
-  std::vector<Candidate> cands;
-  for (std::size_t i = 0; i < pairs.size(); ++i) {
-    Candidate c;
-    c.pair = pairs[i];
-    c.risk = risk_index(p_c[i], config_.threshold);
-    c.mean_pc = mean_probability(p_c[i]);
-    c.suction = suction_of[c.pair.extract];
-    if (c.pair.support) c.support = support_of[*c.pair.support];
-    c.infeasible_reason = infeasibility(c.suction, c.support, c.pair.support.has_value(), in.camera,
-                                        config_.feasibility);
-    c.feasible = c.infeasible_reason.empty();
-    if (config_.keep_probabilities) c.p_collapse = p_c[i];
-    ranked.push_back({c.pair, c.risk, c.mean_pc, c.feasible, c.infeasible_reason});
-    cands.push_back(std::move(c));
-  }
+  for (const Candidate& c : cands)
+    ranked.push_back({c.pair, c.risk, c.mean_pc, c.feasible, c.infeasible_reason, c.scored});
   const Choice choice = choose(ranked, config_.max_risk);
   for (std::size_t i : choice.order) plan.candidates.push_back(std::move(cands[i]));
   if (choice.chosen)

@@ -38,6 +38,8 @@ struct PlannerConfig {
   double max_risk = 1.0;                  ///< r_c above this is never chosen
   int batch = 16;                         ///< candidates decoded per batch
   bool keep_probabilities = true;         ///< keep each candidate's p_C image (for pictures)
+  /// false: only feasible candidates are scored (faster; infeasible ones get no r_c).
+  bool score_infeasible = true;
   void validate(const std::string& context) const;
 };
 
@@ -67,8 +69,9 @@ std::unique_ptr<CandidateScorer> network_scorer(const std::string& model_path,
 
 struct Candidate {
   CandidatePair pair;
-  double risk = 0;     ///< r_c
-  double mean_pc = 0;  ///< mean p_C over the image
+  double risk = 0;     ///< r_c (0 when not scored)
+  double mean_pc = 0;  ///< mean p_C over the image (0 when not scored)
+  bool scored = true;  ///< false: infeasible and left unscored (score_infeasible = false)
   bool feasible = true;
   std::string infeasible_reason;
   std::optional<ToolPoint> suction, support;

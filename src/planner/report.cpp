@@ -32,8 +32,8 @@ Json candidate_json(const Candidate& c, std::size_t rank, const CameraPose* pose
   Json j = {{"rank", rank},
             {"extract", c.pair.extract},
             {"support", c.pair.support ? Json(*c.pair.support) : Json(nullptr)},
-            {"risk", c.risk},
-            {"mean_p_collapse", c.mean_pc},
+            {"risk", c.scored ? Json(c.risk) : Json(nullptr)},
+            {"mean_p_collapse", c.scored ? Json(c.mean_pc) : Json(nullptr)},
             {"feasible", c.feasible},
             {"infeasible_reason", c.feasible ? Json(nullptr) : Json(c.infeasible_reason)}};
   j["suction"] = c.suction ? tool_json(*c.suction, pose) : Json(nullptr);
@@ -76,6 +76,7 @@ Json plan_to_json(const Plan& plan, const PlanInput& in, const PlannerConfig& co
   j["target"] = plan.target ? Json(*plan.target) : Json(nullptr);
   j["threshold"] = config.threshold;
   j["max_risk"] = config.max_risk;
+  j["score_infeasible"] = config.score_infeasible;
   j["image"] = {{"width", in.depth.cols}, {"height", in.depth.rows}};
   j["shelf_frame"] = pose != nullptr;
   const Candidate* chosen = plan.chosen_candidate();
@@ -148,7 +149,10 @@ cv::Mat candidate_picture(const cv::Mat& depth, const Plan& plan, const Candidat
     cv::drawMarker(img, p, {255, 255, 255}, cv::MARKER_TILTED_CROSS, 12, 2, cv::LINE_AA);
   }
   char buf[96];
-  std::snprintf(buf, sizeof buf, "%s  r_c %.4f", pair_text(c.pair).c_str(), c.risk);
+  if (c.scored)
+    std::snprintf(buf, sizeof buf, "%s  r_c %.4f", pair_text(c.pair).c_str(), c.risk);
+  else
+    std::snprintf(buf, sizeof buf, "%s  not scored", pair_text(c.pair).c_str());
   caption(img, buf, {255, 255, 255});
   if (!c.feasible) {
     cv::line(img, {0, 0}, {img.cols - 1, img.rows - 1}, {0, 0, 255}, 2, cv::LINE_AA);

@@ -39,14 +39,15 @@ Choice choose(const std::vector<RankedCandidate>& c, double max_risk) {
   out.order.resize(c.size());
   std::iota(out.order.begin(), out.order.end(), 0);
   std::stable_sort(out.order.begin(), out.order.end(), [&](std::size_t a, std::size_t b) {
-    if (c[a].risk != c[b].risk) return c[a].risk < c[b].risk;
-    if (c[a].mean_pc != c[b].mean_pc) return c[a].mean_pc < c[b].mean_pc;
+    if (c[a].scored != c[b].scored) return c[a].scored;
+    if (c[a].scored && c[a].risk != c[b].risk) return c[a].risk < c[b].risk;
+    if (c[a].scored && c[a].mean_pc != c[b].mean_pc) return c[a].mean_pc < c[b].mean_pc;
     if (c[a].pair.extract != c[b].pair.extract) return c[a].pair.extract < c[b].pair.extract;
     return c[a].pair.support.value_or(-1) < c[b].pair.support.value_or(-1);
   });
   bool any_feasible = false;
   for (std::size_t i : out.order) {
-    if (!c[i].feasible) continue;
+    if (!c[i].feasible || !c[i].scored) continue;
     any_feasible = true;
     if (c[i].risk <= max_risk) {
       out.chosen = i;

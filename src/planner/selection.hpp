@@ -39,6 +39,7 @@ struct RankedCandidate {
   double mean_pc = 0;  ///< mean p_C
   bool feasible = true;
   std::string infeasible_reason;  ///< empty when feasible
+  bool scored = true;             ///< false: not scored (infeasible, --feasible-only); no r_c
 };
 
 struct Choice {
@@ -47,8 +48,9 @@ struct Choice {
   std::string no_action_reason;  ///< set when nothing is chosen
 };
 
-/// Ranks by r_c, then mean p_C, then (E, S) ids; chooses the first feasible candidate whose
-/// r_c <= max_risk. Nothing is chosen (with the reason) when none qualifies.
+/// Ranks by r_c, then mean p_C, then (E, S) ids, unscored candidates last (by ids); chooses the
+/// first feasible scored candidate whose r_c <= max_risk. Nothing is chosen (with the reason)
+/// when none qualifies.
 Choice choose(const std::vector<RankedCandidate>& candidates, double max_risk);
 
 }  // namespace shelfpick::planner
