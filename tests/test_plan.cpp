@@ -247,6 +247,12 @@ TEST(PlanCli, NoSafeActionHasItsOwnExitCode) {
   EXPECT_EQ(j["status"], "no_safe_action");
   EXPECT_TRUE(j["action"].is_null());
   EXPECT_EQ(j["no_action_reason"], "no candidate is feasible");
+  // The same cup from the command line.
+  const auto flag = cli("plan --model " + random_model(f.dir).string() + " --depth " +
+                        (f.dir / "depth.png").string() + " --suction-mm 500 --out " +
+                        (f.dir / "flag.json").string());
+  EXPECT_EQ(flag.code, 4) << flag.out;
+  EXPECT_EQ(read_json_file(f.dir / "flag.json")["no_action_reason"], "no candidate is feasible");
 }
 
 TEST(PlanCli, BadInputs) {
@@ -262,6 +268,7 @@ TEST(PlanCli, BadInputs) {
                "none.model");
   expect_error(plan("--depth " + depth + " --camera " + (f.dir / "nocam.json").string()),
                "nocam.json");
+  expect_error(plan("--depth " + depth + " --suction-mm 0"), "--suction-mm");
   // Size disagreeing with the intrinsics.
   std::ofstream(f.dir / "cam320.json")
       << R"({"width": 320, "height": 240, "fx": 300, "fy": 300, "cx": 160, "cy": 120})";

@@ -77,6 +77,11 @@ Command add_plan(CLI::App& root) {
         if (!a->target_pixel.empty()) pc.target_pixel = parse_pixel(a->target_pixel);
         if (a->always_support) pc.no_support = false;
         if (a->feasible_only) pc.score_infeasible = false;
+        if (a->suction_mm != -1) {
+          if (!(a->suction_mm > 0))
+            throw Error("--suction-mm: must be > 0, got " + std::to_string(a->suction_mm));
+          pc.feasibility.suction_diameter = a->suction_mm / 1000;
+        }
         if (a->threshold >= 0) pc.threshold = a->threshold;
         if (a->max_risk >= 0) pc.max_risk = a->max_risk;
         if (a->batch != 0) pc.batch = a->batch;
