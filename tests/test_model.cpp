@@ -31,6 +31,17 @@ ModelConfig tiny_config(int h = 64, int w = 64) {
   return c;
 }
 
+/// A tiny-config net whose batch-norm statistics moved away from their initial values (one
+/// training-mode pass), so that eval-mode decoding tests see non-trivial statistics.
+CollapseNet net_with_moved_statistics() {
+  CollapseNet net(tiny_config());
+  net->train();
+  torch::NoGradGuard ng;
+  net->forward(torch::randn({2, 3, 64, 64}), torch::rand({2, 1, 64, 64}).round(),
+               torch::rand({2, 1, 64, 64}).round());
+  return net;
+}
+
 std::int64_t vgg_params(CollapseNet& net) {
   std::int64_t n = 0;
   for (const auto& p : net->vgg()->parameters()) n += p.numel();
@@ -185,13 +196,7 @@ TEST(Model, LoadingAMismatchedArchitectureFails) {
 TEST(Model, SharedEncoderScoringEqualsPlainForward) {
   torch::manual_seed(11);
   torch::set_num_threads(1);
-  CollapseNet net(tiny_config());
-  {
-    net->train();
-    torch::NoGradGuard ng;
-    net->forward(torch::randn({2, 3, 64, 64}), torch::rand({2, 1, 64, 64}).round(),
-                 torch::rand({2, 1, 64, 64}).round());
-  }
+  CollapseNet net = net_with_moved_statistics();
   const auto depth = torch::randn({1, 3, 64, 64});
   const int n = 7;
   const auto e = (torch::rand({n, 1, 64, 64}) > 0.7).to(torch::kFloat32);
@@ -210,13 +215,7 @@ TEST(Model, PairScoringFromSegmentMasksEqualsPlainForward) {
   // Masks given once per segment, candidates index them (repeats, no support = -1).
   torch::manual_seed(12);
   torch::set_num_threads(1);
-  CollapseNet net(tiny_config());
-  {
-    net->train();
-    torch::NoGradGuard ng;
-    net->forward(torch::randn({2, 3, 64, 64}), torch::rand({2, 1, 64, 64}).round(),
-                 torch::rand({2, 1, 64, 64}).round());
-  }
+  CollapseNet net = net_with_moved_statistics();
   const auto depth = torch::randn({1, 3, 64, 64});
   const auto masks = (torch::rand({3, 1, 64, 64}) > 0.7).to(torch::kFloat32);
   const std::vector<std::pair<int, int>> pairs = {{0, 1}, {0, 2}, {1, 0}, {2, -1}, {0, -1}};

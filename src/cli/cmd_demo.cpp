@@ -71,13 +71,7 @@ Command add_demo(CLI::App& root) {
             planner::PlanInput in;
             in.depth = t.observation.depth;
             in.camera = tc.world.camera;
-            write_png_atomic(dir / "observation.png", depth_to_grey(t.observation.depth));
-            write_png_atomic(dir / "before.png", instance_preview(t.observation.instance));
-            Scene after = t.after;  // the robot has carried the target away: out of view
-            if (t.result && t.result->target_removed)
-              after.objects[t.result->target].pose.position = {0, -10, 0};
-            write_png_atomic(dir / "after.png",
-                             instance_preview(render(after, tc.world.camera).instance));
+            trial::write_trial_pictures(dir, "", t, tc.world.camera);
             if (d.plan) {
               planner::write_plan_pictures(dir, *d.plan, in, pc.threshold);
               write_file_atomic(

@@ -43,13 +43,7 @@ std::string percent(double x) {
 
 void write_example(const fs::path& dir, const std::string& p, const trial::TrialOutcome& t,
                    const trial::TrialConfig& tc, double threshold) {
-  write_png_atomic(dir / (p + "observation.png"), depth_to_grey(t.observation.depth));
-  write_png_atomic(dir / (p + "before.png"), instance_preview(t.observation.instance));
-  Scene after = t.after;
-  if (t.result && t.result->target_removed)
-    after.objects[t.result->target].pose.position = {0, -10, 0};  // carried away
-  write_png_atomic(dir / (p + "after.png"),
-                   instance_preview(render(after, tc.world.camera).instance));
+  trial::write_trial_pictures(dir, p, t, tc.world.camera);
   if (t.decision.plan) {
     planner::PlanInput in;
     in.depth = t.observation.depth;

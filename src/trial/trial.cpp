@@ -7,8 +7,10 @@
 #include <map>
 #include <opencv2/imgproc.hpp>
 
+#include "common/atomic_file.hpp"
 #include "common/error.hpp"
 #include "common/rng.hpp"
+#include "dataset/labels.hpp"
 #include "perception/segmenter.hpp"
 #include "sim/pile.hpp"
 
@@ -343,6 +345,16 @@ TrialOutcome run_trial(const TrialConfig& cfg, const Policy& policy, std::uint64
     t.after.objects[i].pose = t.result->final_poses[i];
   t.success = t.result->target_removed && t.result->collapsed.empty();
   return t;
+}
+
+void write_trial_pictures(const std::filesystem::path& dir, const std::string& prefix,
+                          const TrialOutcome& t, const CameraConfig& camera) {
+  write_png_atomic(dir / (prefix + "observation.png"), depth_to_grey(t.observation.depth));
+  write_png_atomic(dir / (prefix + "before.png"), instance_preview(t.observation.instance));
+  Scene after = t.after;
+  if (t.result && t.result->target_removed)
+    after.objects[t.result->target].pose.position = {0, -10, 0};  // carried away
+  write_png_atomic(dir / (prefix + "after.png"), instance_preview(render(after, camera).instance));
 }
 
 std::pair<double, double> wilson_interval(int k, int n, double z) {

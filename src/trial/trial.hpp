@@ -4,6 +4,7 @@
 #pragma once
 
 #include <cstdint>
+#include <filesystem>
 #include <memory>
 #include <optional>
 #include <string>
@@ -76,6 +77,12 @@ std::vector<int> visible_objects(const Observation& obs, int num_objects, double
 
 /// One trial with pile seed `seed`.
 TrialOutcome run_trial(const TrialConfig& config, const Policy& policy, std::uint64_t seed);
+
+/// Pictures of a trial for reports: `<prefix>observation.png` (the observed depth in grey),
+/// `<prefix>before.png` and `<prefix>after.png` (objects by colour before and after the
+/// extraction; after it the robot has carried a removed target out of view).
+void write_trial_pictures(const std::filesystem::path& dir, const std::string& prefix,
+                          const TrialOutcome& t, const CameraConfig& camera);
 
 /// 95% Wilson score interval of `successes` out of `n`.
 std::pair<double, double> wilson_interval(int successes, int n, double z = 1.959964);
