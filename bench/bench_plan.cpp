@@ -22,8 +22,9 @@ int main(int argc, char** argv) {
   model::set_threads(argc > 3 ? std::atoi(argv[3]) : 0);
   const ObjectSet set =
       load_object_set(std::string(SHELFPICK_SOURCE_DIR) + "/configs/objects/various.json");
-  std::printf("model %s, %d threads, %d scenes per size (various)\n", model.c_str(),
-              torch::get_num_threads(), scenes);
+  const std::string blas = model::blas_library();
+  std::printf("model %s, %d threads, %d scenes per size (various), BLAS %s\n", model.c_str(),
+              torch::get_num_threads(), scenes, blas.empty() ? "(none found)" : blas.c_str());
   std::printf("%-8s %-7s %-14s %6s %9s %9s %9s %9s %9s\n", "objects", "spread", "scorer", "cands",
               "segment", "encode", "score", "total", "ms/cand");
   // 6 boxes against the back wall (the generator's default): none hides another, so all 6 are

@@ -69,6 +69,15 @@ TEST(Model, OutputShapeForBothPresetsAndNonSquareInput) {
   EXPECT_EQ(out.sizes(), (std::vector<std::int64_t>{2, 4, 96, 160}));
 }
 
+TEST(Model, ReferenceBlasIsRecognised) {
+  // Debian's alternatives: the netlib build lives in .../blas/, OpenBLAS in .../openblas-*/.
+  EXPECT_TRUE(model::is_reference_blas("/usr/lib/x86_64-linux-gnu/blas/libblas.so.3.11.0"));
+  EXPECT_FALSE(model::is_reference_blas(
+      "/usr/lib/x86_64-linux-gnu/openblas-openmp/libopenblasp-r0.3.21.so"));
+  EXPECT_FALSE(model::is_reference_blas("/usr/lib/x86_64-linux-gnu/openblas-pthread/libblas.so.3"));
+  EXPECT_FALSE(model::is_reference_blas(""));
+}
+
 TEST(Model, ParameterCounts) {
   CollapseNet paper(model::preset_config("paper"));
   // torchvision's vgg16().features: 13 convs, 14,714,688 parameters.

@@ -1,7 +1,6 @@
 #include "model/input.hpp"
 
-#include <spdlog/spdlog.h>
-
+#include <cstdio>
 #include <fstream>
 #include <opencv2/imgproc.hpp>
 #include <thread>
@@ -67,10 +66,11 @@ void set_threads(int threads) {
   torch::set_num_threads(std::max(1, n));
   const std::string blas = blas_library();
   if (is_reference_blas(blas))
-    spdlog::warn(
-        "the reference BLAS ({}) is loaded: the network runs several times slower; install "
-        "libopenblas0-openmp (bash scripts/install-deps.sh selects it)",
-        blas);
+    std::fprintf(stderr,
+                 "shelfpick: warning: the reference BLAS (%s) is loaded: the network runs several "
+                 "times slower; install libopenblas0-openmp (bash scripts/install-deps.sh selects "
+                 "it)\n",
+                 blas.c_str());
 }
 
 std::string blas_library() {
