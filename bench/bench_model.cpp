@@ -82,11 +82,11 @@ int main(int argc, char** argv) {
                                       1);
                    });
         shared_ms = 1000 / rate(seconds, 1, [&] { score_pairs(net, d1, masks, pairs, 12); });
-        std::printf("%-6s %10lld %5d %14.1f %14.1f %14.1f %14.1f %8.2f\n", preset,
+        std::printf("%-6s %10lld %5d %14.2f %14.2f %14.1f %14.1f %8.2f\n", preset,
                     static_cast<long long>(parameter_count(*net)), batch, train, infer, plain_ms,
                     shared_ms, plain_ms / shared_ms);
       } else {
-        std::printf("%-6s %10lld %5d %14.1f %14.1f %14s %14s %8s\n", preset,
+        std::printf("%-6s %10lld %5d %14.2f %14.2f %14s %14s %8s\n", preset,
                     static_cast<long long>(parameter_count(*net)), batch, train, infer, "-", "-",
                     "-");
       }

@@ -117,7 +117,7 @@ def main():
                     net(d, e, s)
 
             inf = rate(seconds, batch, infer)
-            print(f"{preset:6} {params:>10} {batch:>5} {train:>14.1f} {inf:>14.1f}", flush=True)
+            print(f"{preset:6} {params:>10} {batch:>5} {train:>14.2f} {inf:>14.2f}", flush=True)
 
 
 if __name__ == "__main__":
