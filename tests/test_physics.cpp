@@ -114,15 +114,15 @@ TEST(Physics, TargetEndsOutsideShelfAndSupportDoesNotMove) {
   sim::World w(s, PhysicsSettings{});
   const sim::ExtractionResult r = w.extract(1, 0, sim::ExtractionConfig{});
   SceneObject moved = s.objects[1];
-  moved.pose = r.target_final;
+  moved.pose = r.target_final();
   for (const Vec3& c : box_corners(moved)) EXPECT_LT(c.y, 0.0);
   // Pulled straight out: no sideways or vertical motion, no rotation.
-  EXPECT_NEAR(r.target_final.position.x, s.objects[1].pose.position.x, 1e-9);
-  EXPECT_NEAR(r.target_final.position.z, s.objects[1].pose.position.z, 1e-9);
-  EXPECT_LT(rotation_between(r.target_final.orientation, s.objects[1].pose.orientation), 1e-9);
+  EXPECT_NEAR(r.target_final().position.x, s.objects[1].pose.position.x, 1e-9);
+  EXPECT_NEAR(r.target_final().position.z, s.objects[1].pose.position.z, 1e-9);
+  EXPECT_LT(rotation_between(r.target_final().orientation, s.objects[1].pose.orientation), 1e-9);
   const Pose& before = s.objects[0].pose;
-  EXPECT_LT((r.support_final.position - before.position).norm(), 1e-6);
-  EXPECT_LT(rotation_between(r.support_final.orientation, before.orientation), 1e-6);
+  EXPECT_LT((r.support_final().position - before.position).norm(), 1e-6);
+  EXPECT_LT(rotation_between(r.support_final().orientation, before.orientation), 1e-6);
 }
 
 TEST(Physics, ExtractionIsRepeatableAndLeavesTheWorldUnchanged) {

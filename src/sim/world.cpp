@@ -204,14 +204,12 @@ ExtractionResult World::extract(int target, std::optional<int> support, const Ex
   r.target = target;
   r.support = support;
   r.sim_time = data_->time;
-  r.target_final = pose(target);
+  for (int i = 0; i < n; ++i) r.final_poses.push_back(pose(i));
   double front = -1e9;
   SceneObject moved = scene_.objects[target];
-  moved.pose = r.target_final;
+  moved.pose = r.target_final();
   for (const Vec3& p : box_corners(moved)) front = std::max(front, p.y);
   r.target_removed = front < 0;
-  if (support) r.support_final = pose(*support);
-  for (int i = 0; i < n; ++i) r.final_poses.push_back(pose(i));
   const double max_rot = c.collapse_rotation_deg * M_PI / 180;
   for (int i = 0; i < n; ++i) {
     if (i == target) continue;

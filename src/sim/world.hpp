@@ -56,11 +56,13 @@ struct ExtractionResult {
   bool target_removed = false;        ///< target ended entirely in front of the shelf
   std::vector<ObjectMotion> motions;  ///< every object except the target, by id
   std::vector<int> collapsed;         ///< ids of collapsed objects (sorted)
-  Pose target_final;                  ///< target's pose at the end of the pull
-  Pose support_final;                 ///< support's pose at the end (if any)
   std::vector<Pose> final_poses;      ///< every object's pose at the end, by id
   double sim_time = 0;                ///< simulated s
   bool collapse_free() const { return collapsed.empty(); }
+  /// The target's pose at the end of the pull.
+  const Pose& target_final() const { return final_poses.at(target); }
+  /// The support's pose at the end (call only with a support).
+  const Pose& support_final() const { return final_poses.at(support.value()); }
 };
 
 class World {
