@@ -8,7 +8,6 @@
 #include "cli/commands.hpp"
 #include "common/atomic_file.hpp"
 #include "common/error.hpp"
-#include "dataset/labels.hpp"
 #include "model/input.hpp"
 #include "planner/report.hpp"
 #include "scene/object_set.hpp"
@@ -65,9 +64,7 @@ Command add_demo(CLI::App& root) {
 
             // Report.
             const fs::path dir = a->out;
-            std::error_code ec;
-            fs::create_directories(dir, ec);
-            if (ec) throw Error(dir.string() + ": cannot create folder (" + ec.message() + ")");
+            create_folder(dir);
             planner::PlanInput in;
             in.depth = t.observation.depth;
             in.camera = tc.world.camera;

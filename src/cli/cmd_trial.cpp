@@ -1,7 +1,5 @@
 // `shelfpick trial`: closed-loop trials of one policy in one condition, with the success rate,
 // its 95% Wilson interval, the collapse counts and the decision time; optional report.
-#include <torch/torch.h>
-
 #include <algorithm>
 #include <atomic>
 #include <cctype>
@@ -15,7 +13,6 @@
 #include "cli/commands.hpp"
 #include "common/atomic_file.hpp"
 #include "common/error.hpp"
-#include "dataset/labels.hpp"
 #include "model/input.hpp"
 #include "planner/report.hpp"
 #include "scene/object_set.hpp"
@@ -216,9 +213,7 @@ Command add_trial(CLI::App& root) {
           // The report folder accumulates: each run adds (or replaces) its cell — one row per
           // condition, one column per policy — in cells.json; table and chart cover them all.
           const fs::path dir = a->report;
-          std::error_code ec;
-          fs::create_directories(dir, ec);
-          if (ec) throw Error(dir.string() + ": cannot create folder (" + ec.message() + ")");
+          create_folder(dir);
           std::string condition = std::to_string(a->count) + " " + tc.world.objects.name;
           if (a->mode == "target") condition += ", target";
           std::string column = a->policy;

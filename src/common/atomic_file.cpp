@@ -28,6 +28,12 @@ void write_file_atomic(const fs::path& path, std::string_view bytes) {
   }
 }
 
+void create_folder(const fs::path& dir) {
+  std::error_code ec;
+  fs::create_directories(dir, ec);
+  if (ec) throw Error(dir.string() + ": cannot create folder (" + ec.message() + ")");
+}
+
 std::string read_file(const fs::path& path) {
   std::ifstream in(path, std::ios::binary);
   if (!in) throw Error(path.string() + ": cannot open (missing or unreadable)");

@@ -11,6 +11,10 @@ namespace shelfpick {
 /// Throws shelfpick::Error naming the path on failure.
 void write_file_atomic(const std::filesystem::path& path, std::string_view bytes);
 
+/// Create `dir` and its parents if missing; throws shelfpick::Error "<dir>: cannot create
+/// folder (<reason>)" on failure.
+void create_folder(const std::filesystem::path& dir);
+
 /// Read a whole file; throws shelfpick::Error naming the path if it cannot be read.
 std::string read_file(const std::filesystem::path& path);
 

@@ -88,9 +88,7 @@ SceneResult simulate_scene(const GeneratorConfig& c, int index) {
 }
 
 void write_scene_files(const SceneResult& r, const fs::path& folder) {
-  std::error_code ec;
-  fs::create_directories(folder, ec);
-  if (ec) throw Error(folder.string() + ": cannot create folder (" + ec.message() + ")");
+  create_folder(folder);
   save_scene(r.scene, folder / "scene.json");
   write_png_atomic(folder / "depth.png", r.view.depth);
   write_png_atomic(folder / "instance.png", r.view.instance);

@@ -53,8 +53,7 @@ long long merge_datasets(const std::vector<fs::path>& shards, const fs::path& ou
   std::error_code ec;
   if (fs::exists(out) && !(fs::is_directory(out) && fs::is_empty(out)))
     throw Error(out.string() + ": output folder exists and is not empty");
-  fs::create_directories(out, ec);
-  if (ec) throw Error(out.string() + ": cannot create folder (" + ec.message() + ")");
+  create_folder(out);
 
   std::string manifest, scenes;
   long long samples = 0;

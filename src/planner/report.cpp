@@ -200,9 +200,7 @@ cv::Mat candidates_grid(const cv::Mat& depth, const Plan& plan, const PlanInput&
 
 void write_plan_pictures(const fs::path& dir, const Plan& plan, const PlanInput& in,
                          double threshold) {
-  std::error_code ec;
-  fs::create_directories(dir, ec);
-  if (ec) throw Error(dir.string() + ": cannot create folder (" + ec.message() + ")");
+  create_folder(dir);
   write_png_atomic(dir / "segmentation.png", segmentation_picture(in.depth, plan));
   write_png_atomic(dir / "chosen.png", chosen_picture(in.depth, plan, in, threshold));
   write_png_atomic(dir / "candidates.png", candidates_grid(in.depth, plan, in, threshold));
