@@ -5,7 +5,6 @@
 #include <pcl/io/ply_io.h>
 #include <pcl/point_cloud.h>
 #include <pcl/point_types.h>
-#include <unistd.h>
 
 #include <cmath>
 #include <fstream>
@@ -30,12 +29,7 @@ namespace fs = std::filesystem;
 using test::cli;
 using test::expect_error;
 
-/// A fresh, existing folder of this test process.
-fs::path work_dir(const std::string& name) {
-  const fs::path d = test::fresh_dir(name + "_" + std::to_string(getpid()));
-  fs::create_directories(d);
-  return d;
-}
+using test::work_dir;
 
 double iou(const cv::Mat& a, const cv::Mat& b) {
   const int inter = cv::countNonZero(a & b), uni = cv::countNonZero(a | b);

@@ -1,7 +1,6 @@
 // Closed-loop trials: the Wilson interval, the policies on known situations, the CLI and its
 // bad inputs.
 #include <gtest/gtest.h>
-#include <unistd.h>
 
 #include <fstream>
 
@@ -69,8 +68,7 @@ TEST(Trial, OracleFindsTheSafeActionOfABridge) {
 }
 
 TEST(TrialCli, RunsEveryPolicyAndWritesTheReport) {
-  const fs::path dir = test::fresh_dir("trial_cli_" + std::to_string(getpid()));
-  fs::create_directories(dir);
+  const fs::path dir = test::work_dir("trial_cli");
   const std::string base =
       "trial --objects " +
       (fs::path(SHELFPICK_SOURCE_DIR) / "configs/objects/various.json").string() +
@@ -104,8 +102,7 @@ TEST(TrialCli, RunsEveryPolicyAndWritesTheReport) {
 }
 
 TEST(TrialCli, BadInputs) {
-  const fs::path dir = test::fresh_dir("trial_bad_" + std::to_string(getpid()));
-  fs::create_directories(dir);
+  const fs::path dir = test::work_dir("trial_bad");
   const std::string various =
       (fs::path(SHELFPICK_SOURCE_DIR) / "configs/objects/various.json").string();
   const std::string base = "trial --objects " + various + " --quiet";

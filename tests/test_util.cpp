@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 #include <sys/wait.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <cstdio>
@@ -16,6 +17,12 @@ fs::path fresh_dir(const std::string& name) {
   const fs::path p = fs::temp_directory_path() / ("shelfpick_test_" + name);
   fs::remove_all(p);
   return p;
+}
+
+fs::path work_dir(const std::string& name) {
+  const fs::path d = fresh_dir(name + "_" + std::to_string(getpid()));
+  fs::create_directories(d);
+  return d;
 }
 
 std::string tree_digest(const fs::path& root) {

@@ -9,6 +9,10 @@ namespace shelfpick::test {
 /// A fresh, empty temporary folder (removed first if it exists).
 std::filesystem::path fresh_dir(const std::string& name);
 
+/// fresh_dir(name + "_" + this process's id), created: a folder of this test process only
+/// (ctest runs test processes in parallel).
+std::filesystem::path work_dir(const std::string& name);
+
 /// Every regular file under `root`, relative path -> contents.
 std::string tree_digest(const std::filesystem::path& root);
 
