@@ -27,8 +27,8 @@ int main(int argc, char** argv) {
               torch::get_num_threads(), scenes, blas.empty() ? "(none found)" : blas.c_str());
   std::printf("%-8s %-7s %-14s %6s %9s %9s %9s %9s %9s\n", "objects", "spread", "scorer", "cands",
               "segment", "encode", "score", "total", "ms/cand");
-  // 6 boxes against the back wall (the generator's default): none hides another, so all 6 are
-  // segments and there are 36 candidates. 10 boxes need room in depth
+  // 6 boxes against the back wall (the generator's default): none hides another, so up to 36
+  // candidates (fewer where neighbours are not told apart). 10 boxes need room in depth
   // (configs/piles/spread-100mm.json); boxes then hide each other, so fewer are visible.
   const std::pair<int, double> sizes[] = {{6, 0.0}, {10, 0.1}};
   for (const auto& [objects, spread] : sizes) {
