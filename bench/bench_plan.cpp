@@ -3,7 +3,7 @@
 // plain forward pass per candidate. "cands" is scored/all when they differ; ms/cand is
 // (encode + score) per scored candidate.
 // Usage: shelfpick_bench_plan [model (default: the shipped lite-various)] [scenes per size (10)]
-//                             [threads (default all)]
+//                             [threads (default all)] [batch (default: the planner's)]
 #include <cstdio>
 #include <cstdlib>
 #include <string>
@@ -20,11 +20,13 @@ int main(int argc, char** argv) {
   const std::string model = argc > 1 && argv[1][0] ? argv[1] : SHELFPICK_DEFAULT_MODEL;
   const int scenes = argc > 2 ? std::atoi(argv[2]) : 10;
   model::set_threads(argc > 3 ? std::atoi(argv[3]) : 0);
+  const int batch = argc > 4 ? std::atoi(argv[4]) : planner::PlannerConfig{}.batch;
   const ObjectSet set =
       load_object_set(std::string(SHELFPICK_SOURCE_DIR) + "/configs/objects/various.json");
   const std::string blas = model::blas_library();
-  std::printf("model %s, %d threads, %d scenes per size (various), BLAS %s\n", model.c_str(),
-              torch::get_num_threads(), scenes, blas.empty() ? "(none found)" : blas.c_str());
+  std::printf("model %s, %d threads, batch %d, %d scenes per size (various), BLAS %s\n",
+              model.c_str(), torch::get_num_threads(), batch, scenes,
+              blas.empty() ? "(none found)" : blas.c_str());
   std::printf("%-8s %-7s %-14s %6s %9s %9s %9s %9s %9s\n", "objects", "spread", "scorer", "cands",
               "segment", "encode", "score", "total", "ms/cand");
   // 6 boxes against the back wall (the generator's default): none hides another, so up to 36
@@ -53,7 +55,7 @@ int main(int argc, char** argv) {
       planner::PlannerConfig pc;
       pc.keep_probabilities = false;
       pc.score_infeasible = row.score_infeasible;
-      planner::Planner planner(planner::network_scorer(model, "cpu", 16, row.shared), pc);
+      planner::Planner planner(planner::network_scorer(model, "cpu", batch, row.shared), pc);
       planner.plan(inputs[0]);  // warm-up
       planner::Timing sum;
       double candidates = 0, scored = 0;

@@ -167,17 +167,67 @@ torch::Tensor CollapseNetImpl::decode(const DepthFeatures& features,
   return head_->forward(x);
 }
 
+namespace {
+
+/// Eval-mode batch norm as y = scale * x + shift.
+std::pair<torch::Tensor, torch::Tensor> folded(const nn::BatchNorm2dImpl& bn) {
+  const torch::Tensor scale = bn.weight / torch::sqrt(bn.running_var + bn.options.eps());
+  return {scale, bn.bias - bn.running_mean * scale};
+}
+
+torch::Tensor channels_last(const torch::Tensor& t) {
+  return t.contiguous(torch::MemoryFormat::ChannelsLast);
+}
+
+/// [N, C, h, w] -> [N*h*w, C] rows of channels (a view when `x` is channels-last).
+torch::Tensor pixel_rows(const torch::Tensor& x) {
+  return x.permute({0, 2, 3, 1}).reshape({-1, x.size(1)});
+}
+
+/// Transposed convolution, kernel 2, stride 2, as one matrix product: `w` [C, 2*2*O] with
+/// columns (ky, kx, o). Returns [N, O, 2h, 2w] in channels-last layout.
+torch::Tensor up2x2(const torch::Tensor& x, const torch::Tensor& w, const torch::Tensor& bias) {
+  const std::int64_t n = x.size(0), h = x.size(2), wd = x.size(3), o = w.size(1) / 4;
+  return torch::addmm(bias, pixel_rows(x), w)
+      .view({n, h, wd, 2, 2, o})
+      .permute({0, 1, 3, 2, 4, 5})
+      .reshape({n, 2 * h, 2 * wd, o})
+      .permute({0, 3, 1, 2});
+}
+
+}  // namespace
+
 CollapseNetImpl::SceneTerms CollapseNetImpl::scene_terms(const DepthFeatures& f) {
+  torch::NoGradGuard no_grad;
   SceneTerms t;
   const auto& up = stages_[0].up;
   const std::int64_t c5 = f.pools[4].size(1);
   t.up0 = torch::conv_transpose2d(f.pools[4], up->weight.narrow(0, 0, c5), up->bias, 2);
-  for (int s = 0; s < 4; ++s) {
+  for (int s = 0; s < 5; ++s) {
     auto conv = stages_[s].conv[0]->as<nn::Conv2d>();
+    const auto [scale, shift] = folded(*stages_[s].conv[1]->as<nn::BatchNorm2d>());
     const std::int64_t own = stages_[s].up->weight.size(1);
-    const torch::Tensor& skip = f.pools[3 - s];
-    t.skip[s] = torch::conv2d(skip, conv->weight.narrow(1, own, skip.size(1)), conv->bias, 1, 1);
+    t.conv[s] = channels_last(conv->weight.narrow(1, 0, own) * scale.view({-1, 1, 1, 1}));
+    if (s < 4) {
+      const torch::Tensor& skip = f.pools[3 - s];
+      const torch::Tensor raw =
+          torch::conv2d(skip, conv->weight.narrow(1, own, skip.size(1)), conv->bias, 1, 1);
+      t.skip[s] = channels_last(raw * scale.view({1, -1, 1, 1}) + shift.view({1, -1, 1, 1}));
+    } else {
+      t.conv4_bias = conv->bias * scale + shift;
+    }
+    if (s > 0) {  // ConvTranspose2d weight [C_in, C_out, 2, 2] -> [C_in, (ky, kx, C_out)]
+      const torch::Tensor& w = stages_[s].up->weight;
+      t.up[s] = w.permute({0, 2, 3, 1}).reshape({w.size(0), -1}).contiguous();
+      t.up_bias[s] = stages_[s].up->bias.repeat({4});
+    }
   }
+  const torch::Tensor w = head_->weight.flatten(1);  // [4, C]
+  t.head = w.t().contiguous();
+  t.head_bias = head_->bias;
+  // p_C = 1 / (1 + sum_k exp(l_k - l_C)) over k = B, E, S.
+  t.collapse = (w.narrow(0, 0, 3) - w.narrow(0, 3, 1)).t().contiguous();
+  t.collapse_bias = head_->bias.narrow(0, 0, 3) - head_->bias.narrow(0, 3, 1);
   return t;
 }
 
@@ -198,20 +248,28 @@ torch::Tensor CollapseNetImpl::support_term(const torch::Tensor& masks) {
                    config_.vgg_channels()[4] + config_.mask_channels()[4], masks);
 }
 
-torch::Tensor CollapseNetImpl::decode_terms(const SceneTerms& t, const torch::Tensor& up0) {
-  torch::Tensor x = up0;
+torch::Tensor CollapseNetImpl::decode_terms(const SceneTerms& t, const torch::Tensor& up0,
+                                            bool collapse_only) {
+  torch::NoGradGuard no_grad;
+  torch::Tensor x = channels_last(up0);
   for (int s = 0; s < 5; ++s) {
-    if (s > 0) x = stages_[s].up->forward(x);
-    if (s < 4) {
-      auto conv = stages_[s].conv[0]->as<nn::Conv2d>();
-      x = torch::conv2d(x, conv->weight.narrow(1, 0, x.size(1)), {}, 1, 1) + t.skip[s];
-      x = stages_[s].conv[2]->as<nn::ReLU>()->forward(
-          stages_[s].conv[1]->as<nn::BatchNorm2d>()->forward(x));
-    } else {
-      x = stages_[s].conv->forward(x);
-    }
+    if (s > 0) x = up2x2(x, t.up[s], t.up_bias[s]);
+    if (s < 4)
+      x = torch::conv2d(x, t.conv[s], {}, 1, 1).add_(t.skip[s]).relu_();
+    else
+      x = torch::conv2d(x, t.conv[s], t.conv4_bias, 1, 1).relu_();
   }
-  return head_->forward(x);
+  const std::int64_t n = x.size(0), h = x.size(2), w = x.size(3);
+  if (collapse_only)
+    return torch::addmm(t.collapse_bias, pixel_rows(x), t.collapse)
+        .exp_()
+        .sum(1)
+        .add_(1)
+        .reciprocal_()
+        .view({n, h, w});
+  return torch::softmax(torch::addmm(t.head_bias, pixel_rows(x), t.head).view({n, h, w, 4}), 3)
+      .permute({0, 3, 1, 2})
+      .contiguous();
 }
 
 torch::Tensor CollapseNetImpl::forward(const torch::Tensor& depth3,
@@ -273,8 +331,7 @@ torch::Tensor score_pairs(CollapseNet& net, const torch::Tensor& depth3, const t
     const auto opts = torch::TensorOptions().dtype(torch::kLong).device(device);
     const torch::Tensor up0 = scene.up0 + e_terms.index_select(0, torch::tensor(ei, opts)) +
                               s_terms.index_select(0, torch::tensor(si, opts));
-    const torch::Tensor p = torch::softmax(net->decode_terms(scene, up0), 1);
-    out.push_back(collapse_only ? p.select(1, 3) : p);
+    out.push_back(net->decode_terms(scene, up0, collapse_only));
   }
   torch::Tensor result = torch::cat(out);
   if (cuda) torch::cuda::synchronize();

@@ -61,17 +61,28 @@ class CollapseNetImpl : public torch::nn::Module {
   /// Fast candidate decoding (eval mode). Both the stage-0 transposed convolution and each
   /// stage's convolution act linearly on concatenated inputs, so they split into a part of the
   /// depth features (computed once per scene: `SceneTerms`), a part of each mask (once per
-  /// segment), and the per-candidate rest. Equal to decode() up to float rounding.
+  /// segment), and the per-candidate rest. For that rest SceneTerms also holds the decoder's
+  /// weights in an inference form: each batch norm (running statistics) folded into the
+  /// convolution before it, each later transposed convolution (kernel 2, stride 2, so no
+  /// overlap) as one matrix product, channels-last layout, and the head as matrices over
+  /// channels. Equal to decode() up to float rounding; build it again after the weights change.
   struct SceneTerms {
     torch::Tensor up0;                  ///< stage 0's transposed conv of pool5, with its bias
-    std::array<torch::Tensor, 4> skip;  ///< stage s's conv of its skip input (pool4..pool1)
+    std::array<torch::Tensor, 4> skip;  ///< stage s's conv of pool4..pool1 + bias, normalised
+    std::array<torch::Tensor, 5> conv;  ///< stage s's conv weight (own input), BN scale folded
+    torch::Tensor conv4_bias;           ///< stage 4's bias with its batch norm folded in
+    std::array<torch::Tensor, 5> up, up_bias;  ///< stages 1-4: [C_in, 2*2*C_out], bias x4
+    torch::Tensor head, head_bias;             ///< [C, 4] and [4]: class logits
+    torch::Tensor collapse, collapse_bias;     ///< [C, 3] and [3]: logits of B, E, S minus C's
   };
   SceneTerms scene_terms(const DepthFeatures& features);
   /// Stage 0's transposed conv of the E (or S) mask encoder's output, [B, C, h, w].
   torch::Tensor extract_term(const torch::Tensor& masks);
   torch::Tensor support_term(const torch::Tensor& masks);
-  /// Logits from stage 0's up-sampled input: scene.up0 + extract_term + support_term.
-  torch::Tensor decode_terms(const SceneTerms& scene, const torch::Tensor& up0);
+  /// From stage 0's up-sampled input (scene.up0 + extract_term + support_term): class
+  /// probabilities [B, 4, H, W], or p_C [B, H, W] when `collapse_only`.
+  torch::Tensor decode_terms(const SceneTerms& scene, const torch::Tensor& up0,
+                             bool collapse_only = false);
 
   const ModelConfig& config() const { return config_; }
   /// The depth encoder, laid out as torchvision's vgg16().features (indices 0..30).

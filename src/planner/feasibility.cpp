@@ -10,9 +10,17 @@ namespace {
 
 constexpr double kDeg = 3.14159265358979323846 / 180.0;
 
-/// Largest inscribed disk of a mask: its centre pixel and radius in pixels.
-bool inscribed_disk(const cv::Mat& mask, cv::Point& centre, double& radius_px) {
-  if (cv::countNonZero(mask) == 0) return false;
+/// Largest inscribed disk of a mask: its centre pixel and radius in pixels. Worked out on the
+/// mask's bounding box with a margin: closing cannot reach outside the box, and the nearest
+/// pixel off the face is never further away than the margin, so this equals the whole image.
+bool inscribed_disk(const cv::Mat& full, cv::Point& centre, double& radius_px) {
+  const cv::Rect box = cv::boundingRect(full);  // of the non-zero pixels
+  if (box.area() == 0) return false;
+  constexpr int kMargin = 4;  // > the closing's reach (2)
+  const cv::Rect roi = cv::Rect(box.x - kMargin, box.y - kMargin, box.width + 2 * kMargin,
+                                box.height + 2 * kMargin) &
+                       cv::Rect(0, 0, full.cols, full.rows);
+  const cv::Mat mask = full(roi);
   // Isolated pixels without depth (sensor dropouts) inside a face do not stop a cup.
   cv::Mat closed, padded, dist;
   cv::morphologyEx(mask, closed, cv::MORPH_CLOSE,
@@ -30,18 +38,17 @@ bool inscribed_disk(const cv::Mat& mask, cv::Point& centre, double& radius_px) {
     for (int u = 0; u < mask.cols; ++u) {
       if (dist.at<float>(v + 1, u + 1) < hi - 0.5) continue;
       const double d2 = (u - mid.x) * (u - mid.x) + (v - mid.y) * (v - mid.y);
-      if (d2 < best) best = d2, centre = {u, v};
+      if (d2 < best) best = d2, centre = {u + roi.x, v + roi.y};
     }
   radius_px = hi;
   return true;
 }
 
-std::optional<ToolPoint> tool_on_face(const perception::Face& face, const cv::Mat& points,
-                                      const Intrinsics& k, const char* name, bool press) {
+std::optional<ToolPoint> tool_on_face(const perception::Face& face, const Intrinsics& k,
+                                      const char* name, bool press) {
   cv::Point c;
   double r = 0;
   if (!inscribed_disk(face.mask, c, r)) return std::nullopt;
-  (void)points;
   // The disk centre's ray meets the face's plane there (also where that pixel has no depth).
   const Vec3 ray{(c.x - k.cx) / k.fx, (c.y - k.cy) / k.fy, 1.0};
   const double along = face.normal.dot(ray);
@@ -57,13 +64,12 @@ std::optional<ToolPoint> tool_on_face(const perception::Face& face, const cv::Ma
 
 }  // namespace
 
-std::optional<ToolPoint> suction_point(const perception::Segment& target, const cv::Mat& points,
-                                       const Intrinsics& k) {
+std::optional<ToolPoint> suction_point(const perception::Segment& target, const Intrinsics& k) {
   if (target.faces.empty()) return std::nullopt;
-  return tool_on_face(target.faces[target.front_face], points, k, "front", false);
+  return tool_on_face(target.faces[target.front_face], k, "front", false);
 }
 
-std::optional<ToolPoint> support_point(const perception::Segment& support, const cv::Mat& points,
+std::optional<ToolPoint> support_point(const perception::Segment& support,
                                        const CameraConfig& camera,
                                        const FeasibilityConfig& config) {
   const CameraPose pose = camera_pose(camera);
@@ -74,11 +80,11 @@ std::optional<ToolPoint> support_point(const perception::Segment& support, const
     if (up >= best) best = up, top = static_cast<int>(f);
   }
   if (top >= 0) {
-    auto t = tool_on_face(support.faces[top], points, camera.intrinsics, "top", true);
+    auto t = tool_on_face(support.faces[top], camera.intrinsics, "top", true);
     if (t && t->clear_diameter >= config.rod_diameter) return t;
   }
   if (support.faces.empty()) return std::nullopt;
-  return tool_on_face(support.faces[support.front_face], points, camera.intrinsics, "front", true);
+  return tool_on_face(support.faces[support.front_face], camera.intrinsics, "front", true);
 }
 
 std::string infeasibility(const std::optional<ToolPoint>& suction,

@@ -27,11 +27,10 @@ struct ToolPoint {
 
 /// Centre of the largest disk inside the target's front face; the pull direction is the face's
 /// outward normal. nullopt if the face holds no pixel.
-std::optional<ToolPoint> suction_point(const perception::Segment& target, const cv::Mat& points,
-                                       const Intrinsics& k);
+std::optional<ToolPoint> suction_point(const perception::Segment& target, const Intrinsics& k);
 
 /// The support's top face if it has one (pressed down), else its front face (pressed in).
-std::optional<ToolPoint> support_point(const perception::Segment& support, const cv::Mat& points,
+std::optional<ToolPoint> support_point(const perception::Segment& support,
                                        const CameraConfig& camera, const FeasibilityConfig& config);
 
 /// Empty string if feasible, else the first failing rule.

@@ -2,6 +2,8 @@
 
 #include <torch/torch.h>
 
+#include <opencv2/imgproc.hpp>
+
 #include <chrono>
 #include <map>
 
@@ -63,7 +65,8 @@ class NetworkScorer : public CandidateScorer {
       timing.scoring += ms_since(t1);
     }
     for (std::int64_t i = 0; i < probs.size(0); ++i)
-      out.push_back(model::probability_image(probs[i], depth.size()));
+      out.push_back(model::probability_image(
+          probs[i], {static_cast<int>(probs.size(2)), static_cast<int>(probs.size(1))}));
     return out;
   }
 
@@ -150,12 +153,11 @@ Plan Planner::plan(const PlanInput& in) const {
       enumerate_candidates(ids, mode, target, config_.no_support);
 
   // Tool points and feasibility (geometry only, before scoring).
-  const cv::Mat points = perception::depth_to_points(in.depth, in.camera.intrinsics);
   // Each segment's suction and support points (computed once, used by many candidates).
   std::map<int, std::optional<ToolPoint>> suction_of, support_of;
   for (const auto& s : plan.segments) {
-    suction_of[s.id] = suction_point(s, points, in.camera.intrinsics);
-    support_of[s.id] = support_point(s, points, in.camera, config_.feasibility);
+    suction_of[s.id] = suction_point(s, in.camera.intrinsics);
+    support_of[s.id] = support_point(s, in.camera, config_.feasibility);
   }
   std::vector<Candidate> cands;
   for (const CandidatePair& pair : pairs) {
@@ -191,7 +193,10 @@ Plan Planner::plan(const PlanInput& in) const {
     Candidate& c = cands[scored[k]];
     c.risk = risk_index(p_c[k], config_.threshold);
     c.mean_pc = mean_probability(p_c[k]);
-    if (config_.keep_probabilities) c.p_collapse = p_c[k];
+    if (config_.keep_probabilities && p_c[k].size() != in.depth.size())
+      cv::resize(p_c[k], c.p_collapse, in.depth.size(), 0, 0, cv::INTER_LINEAR);
+    else if (config_.keep_probabilities)
+      c.p_collapse = p_c[k];
   }
   std::vector<RankedCandidate> ranked;
   for (const Candidate& c : cands)

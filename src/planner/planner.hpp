@@ -48,7 +48,9 @@ struct Timing {
   double load = 0, segmentation = 0, encoding = 0, scoring = 0, total = 0;
 };
 
-/// Scores candidates of one scene: p_C images (CV_32FC1, size of the depth image).
+/// Scores candidates of one scene: p_C images (CV_32FC1) at the scorer's own resolution (the
+/// network's output size; r_c and mean p_C are fractions of the image, so they do not depend
+/// on it). The planner resizes them to the depth image's size only to keep them.
 class CandidateScorer {
  public:
   virtual ~CandidateScorer() = default;
@@ -75,7 +77,7 @@ struct Candidate {
   bool feasible = true;
   std::string infeasible_reason;
   std::optional<ToolPoint> suction, support;
-  cv::Mat p_collapse;  ///< CV_32FC1 (when kept)
+  cv::Mat p_collapse;  ///< CV_32FC1, size of the depth image (when kept)
 };
 
 struct Plan {
