@@ -54,6 +54,7 @@ target_compile_definitions(shelfpick_core PUBLIC
 # The network and its training: the only code that includes LibTorch (slow to compile).
 add_library(shelfpick_ml STATIC
   src/model/net.cpp
+  src/model/inference.cpp
   src/model/model_file.cpp
   src/model/input.cpp
   src/train/metrics.cpp

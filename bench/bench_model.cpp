@@ -1,6 +1,8 @@
-// Benchmark of the network: training and inference images/s for lite and paper, and
+// Benchmark of the network: training images/s, inference images/s through the module's
+// forward() ("fwd") and through InferenceNet::predict() (the inference path shelfpick uses:
+// batch norms folded, channels-last, see model/inference.hpp), for lite and paper, and
 // shared-encoder scoring of the 36 candidates of a 6-object scene (every ordered (E, S) pair of
-// 6 segment masks, plus (E, no support) for each) against 36 plain forward passes.
+// 6 segment masks, plus (E, no support) for each) against 36 plain predict() passes.
 // Usage: shelfpick_bench_model [seconds-per-figure (default 10)] [threads (default all)]
 #include <torch/torch.h>
 
@@ -9,6 +11,7 @@
 #include <cstdlib>
 #include <functional>
 
+#include "model/inference.hpp"
 #include "model/input.hpp"
 #include "model/net.hpp"
 
@@ -40,8 +43,8 @@ int main(int argc, char** argv) {
   const std::string blas = blas_library();
   std::printf("LibTorch %s, %d threads, %.0f s per figure, BLAS %s\n", TORCH_VERSION,
               torch::get_num_threads(), seconds, blas.empty() ? "(none found)" : blas.c_str());
-  std::printf("%-6s %10s %5s %14s %14s %14s %14s %8s\n", "preset", "params", "batch", "train img/s",
-              "infer img/s", "36 plain ms", "36 shared ms", "ratio");
+  std::printf("%-6s %10s %5s %12s %12s %12s %12s %12s %6s\n", "preset", "params", "batch",
+              "train img/s", "fwd img/s", "infer img/s", "36 plain ms", "36 shared ms", "ratio");
   for (const char* preset : {"lite", "paper"}) {
     torch::manual_seed(1);
     const ModelConfig c = preset_config(preset);
@@ -61,10 +64,12 @@ int main(int argc, char** argv) {
         opt.step();
       });
       net->eval();
-      const double infer = rate(seconds, batch, [&] {
+      const double forward = rate(seconds, batch, [&] {
         torch::NoGradGuard ng;
         net->forward(depth, e, s);
       });
+      const InferenceNet fast(*net);
+      const double infer = rate(seconds, batch, [&] { fast.predict(depth, e, s); });
       double plain_ms = 0, shared_ms = 0;
       if (batch == 1) {  // the 36 candidates of a 6-object scene
         const auto d1 = torch::randn({1, 3, h, w});
@@ -74,21 +79,19 @@ int main(int argc, char** argv) {
         for (int e = 0; e < 6; ++e)
           for (int s = -1; s < 6; ++s)
             if (s != e) pairs.emplace_back(e, s);
-        plain_ms = 1000 / rate(seconds, 1, [&] {
-                     torch::NoGradGuard ng;
-                     for (const auto& [e, s] : pairs)
-                       torch::softmax(net->forward(d1, masks[e].unsqueeze(0),
-                                                   s < 0 ? none : masks[s].unsqueeze(0)),
-                                      1);
-                   });
-        shared_ms = 1000 / rate(seconds, 1, [&] { score_pairs(net, d1, masks, pairs, 12); });
-        std::printf("%-6s %10lld %5d %14.2f %14.2f %14.1f %14.1f %8.2f\n", preset,
-                    static_cast<long long>(parameter_count(*net)), batch, train, infer, plain_ms,
-                    shared_ms, plain_ms / shared_ms);
+        plain_ms =
+            1000 / rate(seconds, 1, [&] {
+              for (const auto& [e, s] : pairs)
+                fast.predict(d1, masks[e].unsqueeze(0), s < 0 ? none : masks[s].unsqueeze(0));
+            });
+        shared_ms = 1000 / rate(seconds, 1, [&] { score_pairs(fast, d1, masks, pairs, 12); });
+        std::printf("%-6s %10lld %5d %12.2f %12.2f %12.2f %12.1f %12.1f %6.2f\n", preset,
+                    static_cast<long long>(parameter_count(*net)), batch, train, forward, infer,
+                    plain_ms, shared_ms, plain_ms / shared_ms);
       } else {
-        std::printf("%-6s %10lld %5d %14.2f %14.2f %14s %14s %8s\n", preset,
-                    static_cast<long long>(parameter_count(*net)), batch, train, infer, "-", "-",
-                    "-");
+        std::printf("%-6s %10lld %5d %12.2f %12.2f %12.2f %12s %12s %6s\n", preset,
+                    static_cast<long long>(parameter_count(*net)), batch, train, forward, infer,
+                    "-", "-", "-");
       }
       std::fflush(stdout);
     }

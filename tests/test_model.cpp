@@ -11,6 +11,7 @@
 #include "common/atomic_file.hpp"
 #include "common/error.hpp"
 #include "dataset/generator.hpp"
+#include "model/inference.hpp"
 #include "model/input.hpp"
 #include "model/model_file.hpp"
 #include "model/net.hpp"
@@ -211,13 +212,32 @@ TEST(Model, SharedEncoderScoringEqualsPlainForward) {
   const auto e = (torch::rand({n, 1, 64, 64}) > 0.7).to(torch::kFloat32);
   auto s = (torch::rand({n, 1, 64, 64}) > 0.8).to(torch::kFloat32);
   s[3].zero_();  // "no support"
-  const auto shared = model::score_candidates(net, depth, e, s, 3);
   net->eval();
+  const auto shared = model::score_candidates(model::InferenceNet(*net), depth, e, s, 3);
   torch::NoGradGuard ng;
   for (int i = 0; i < n; ++i) {
     const auto plain = torch::softmax(net->forward(depth, e[i].unsqueeze(0), s[i].unsqueeze(0)), 1);
     EXPECT_LE((plain[0] - shared[i]).abs().max().item<double>(), 1e-4) << "candidate " << i;
   }
+}
+
+TEST(Model, PredictEqualsSoftmaxOfForward) {
+  // The inference form (folded batch norms, channels-last, matrix-product transposed
+  // convolutions) on a batch of two different scenes, at a non-square size.
+  torch::manual_seed(13);
+  torch::set_num_threads(1);
+  CollapseNet net = net_with_moved_statistics();
+  const auto depth = torch::randn({2, 3, 64, 96});
+  const auto e = (torch::rand({2, 1, 64, 96}) > 0.7).to(torch::kFloat32);
+  const auto s = (torch::rand({2, 1, 64, 96}) > 0.8).to(torch::kFloat32);
+  net->eval();
+  const auto fast = model::InferenceNet(*net).predict(depth, e, s);
+  torch::NoGradGuard ng;
+  const auto plain = torch::softmax(net->forward(depth, e, s), 1);
+  ASSERT_EQ(fast.sizes(), plain.sizes());
+  EXPECT_LE((plain - fast).abs().max().item<double>(), 1e-4);
+  // Scene 1 is not scene 0's answer: the batch is decoded per scene.
+  EXPECT_GT((plain[0] - plain[1]).abs().max().item<double>(), 1e-3);
 }
 
 TEST(Model, PairScoringFromSegmentMasksEqualsPlainForward) {
@@ -228,9 +248,9 @@ TEST(Model, PairScoringFromSegmentMasksEqualsPlainForward) {
   const auto depth = torch::randn({1, 3, 64, 64});
   const auto masks = (torch::rand({3, 1, 64, 64}) > 0.7).to(torch::kFloat32);
   const std::vector<std::pair<int, int>> pairs = {{0, 1}, {0, 2}, {1, 0}, {2, -1}, {0, -1}};
-  const auto p_c = model::score_pairs(net, depth, masks, pairs, 2, true);
-  ASSERT_EQ(p_c.size(0), 5);
   net->eval();
+  const auto p_c = model::score_pairs(model::InferenceNet(*net), depth, masks, pairs, 2, true);
+  ASSERT_EQ(p_c.size(0), 5);
   torch::NoGradGuard ng;
   const auto none = torch::zeros({1, 1, 64, 64});
   for (std::size_t i = 0; i < pairs.size(); ++i) {

@@ -8,6 +8,7 @@
 #include <map>
 
 #include "common/error.hpp"
+#include "model/inference.hpp"
 #include "model/input.hpp"
 #include "model/model_file.hpp"
 #include "model/net.hpp"
@@ -24,20 +25,18 @@ double ms_since(Clock::time_point t0) {
 class NetworkScorer : public CandidateScorer {
  public:
   NetworkScorer(const std::string& path, const std::string& device, int batch, bool shared)
-      : net_(model::load_model(path)),
-        device_(model::parse_device(device)),
+      : net_(loaded(path, model::parse_device(device))),
+        device_(net_.device()),
         batch_(batch),
         shared_(shared),
         name_(path) {
     if (batch < 1) throw Error("scoring batch must be >= 1, got " + std::to_string(batch));
-    net_->to(device_);
-    net_->eval();
   }
 
   std::vector<cv::Mat> score(const cv::Mat& depth, const std::vector<cv::Mat>& masks,
                              const std::vector<std::pair<int, int>>& pairs,
                              Timing& timing) override {
-    const model::ModelConfig& mc = net_->config();
+    const model::ModelConfig& mc = net_.config();
     std::vector<cv::Mat> out;
     if (pairs.empty()) return out;
     c10::InferenceMode inference;
@@ -58,8 +57,7 @@ class NetworkScorer : public CandidateScorer {
       std::vector<torch::Tensor> parts;
       for (const auto& [e, s] : pairs)
         parts.push_back(
-            torch::softmax(
-                net_->forward(depth3, all[e].unsqueeze(0), s < 0 ? none : all[s].unsqueeze(0)), 1)
+            net_.predict(depth3, all[e].unsqueeze(0), s < 0 ? none : all[s].unsqueeze(0))
                 .select(1, 3));
       probs = torch::cat(parts).to(torch::kCPU);
       timing.scoring += ms_since(t1);
@@ -73,7 +71,13 @@ class NetworkScorer : public CandidateScorer {
   std::string name() const override { return name_; }
 
  private:
-  model::CollapseNet net_;
+  static model::InferenceNet loaded(const std::string& path, torch::Device device) {
+    model::CollapseNet net = model::load_model(path);
+    net->to(device);
+    return model::InferenceNet(*net);
+  }
+
+  model::InferenceNet net_;
   torch::Device device_;
   int batch_;
   bool shared_;
