@@ -4,12 +4,14 @@
 // shared-encoder scoring of the 36 candidates of a 6-object scene (every ordered (E, S) pair of
 // 6 segment masks, plus (E, no support) for each) against 36 plain predict() passes.
 // Usage: shelfpick_bench_model [seconds-per-figure (default 10)] [threads (default all)]
+//                              [preset: lite or paper (default both)]
 #include <torch/torch.h>
 
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
 #include <functional>
+#include <string>
 
 #include "model/inference.hpp"
 #include "model/input.hpp"
@@ -45,7 +47,9 @@ int main(int argc, char** argv) {
               torch::get_num_threads(), seconds, blas.empty() ? "(none found)" : blas.c_str());
   std::printf("%-6s %10s %5s %12s %12s %12s %12s %12s %6s\n", "preset", "params", "batch",
               "train img/s", "fwd img/s", "infer img/s", "36 plain ms", "36 shared ms", "ratio");
+  const std::string only = argc > 3 ? argv[3] : "";
   for (const char* preset : {"lite", "paper"}) {
+    if (!only.empty() && only != preset) continue;
     torch::manual_seed(1);
     const ModelConfig c = preset_config(preset);
     CollapseNet net(c);

@@ -1,7 +1,7 @@
 // Benchmark of the planner: per-stage milliseconds over generator scenes (6 and 10 objects),
 // with the shared encoder (scoring every candidate, or only the feasible ones) and with one
-// plain forward pass per candidate. "cands" is scored/all when they differ; ms/cand is
-// (encode + score) per scored candidate.
+// plain forward pass per candidate, and with n^2 candidates as if every box were a segment.
+// "cands" is scored/all when they differ; ms/cand is (encode + score) per scored candidate.
 // Usage: shelfpick_bench_plan [model (default: the shipped lite-various)] [scenes per size (10)]
 //                             [threads (default all)] [batch (default: the planner's)]
 #include <cstdio>
@@ -76,6 +76,39 @@ int main(int argc, char** argv) {
                   row.name, cands, sum.segmentation / n, sum.encoding / n, sum.scoring / n,
                   sum.total / n, (sum.encoding + sum.scoring) / std::max(1.0, scored));
     }
+    // As if every box were a segment (n^2 candidates: 36 for 6, 110 for 10): the network scores
+    // `objects` masks (the pile's segment masks, repeated where fewer were found) in every
+    // ordered pair plus no support; segmentation and the rest as measured by the plans.
+    planner::PlannerConfig pc;
+    pc.keep_probabilities = false;
+    const planner::Planner planner(planner::network_scorer(model, "cpu", batch, true), pc);
+    const auto scorer = planner::network_scorer(model, "cpu", batch, true);
+    planner::Timing sum;
+    int pairs_per_scene = 0;
+    for (std::size_t i = 0; i <= inputs.size(); ++i) {  // i = 0: warm-up
+      const planner::PlanInput& in = inputs[i == 0 ? 0 : i - 1];
+      const planner::Plan plan = planner.plan(in);
+      std::vector<cv::Mat> masks;
+      for (int k = 0; k < objects; ++k)
+        masks.push_back(plan.segments[k % plan.segments.size()].mask);
+      std::vector<std::pair<int, int>> pairs;
+      for (int e = 0; e < objects; ++e)
+        for (int s = -1; s < objects; ++s)
+          if (s != e) pairs.emplace_back(e, s);
+      pairs_per_scene = static_cast<int>(pairs.size());
+      planner::Timing t;
+      scorer->score(in.depth, masks, pairs, t);
+      if (i == 0) continue;
+      sum.segmentation += plan.timing.segmentation, sum.encoding += t.encoding;
+      sum.scoring += t.scoring;
+      sum.total +=
+          plan.timing.total - plan.timing.encoding - plan.timing.scoring + t.encoding + t.scoring;
+    }
+    const double n = inputs.size();
+    std::printf("%-8d %-7.2f %-14s %6d %9.1f %9.1f %9.1f %9.1f %9.2f\n", objects, spread,
+                "shared n^2", pairs_per_scene, sum.segmentation / n, sum.encoding / n,
+                sum.scoring / n, sum.total / n,
+                (sum.encoding + sum.scoring) / (n * pairs_per_scene));
   }
   return 0;
 }

@@ -2,7 +2,7 @@
 """PyTorch eager reference for bench/bench_model.cpp: the same architecture (src/model/net.cpp)
 and the same measurements, so the C++ path can be compared on the same CPU.
 
-Usage: /usr/bin/python3 bench/torch_reference.py [seconds-per-figure] [threads]
+Usage: /usr/bin/python3 bench/torch_reference.py [seconds-per-figure] [threads] [lite|paper]
 Needs Debian's python3-torch and python3-torchvision (not needed by the project itself).
 """
 import sys
@@ -91,7 +91,10 @@ def main():
         torch.set_num_threads(int(sys.argv[2]))
     print(f"PyTorch {torch.__version__} eager, {torch.get_num_threads()} threads, {seconds:.0f} s per figure")
     print(f"{'preset':6} {'params':>10} {'batch':>5} {'train img/s':>14} {'infer img/s':>14}")
+    only = sys.argv[3] if len(sys.argv) > 3 else None
     for preset, width, size in [("lite", 0.25, 128), ("paper", 1.0, 256)]:
+        if only and preset != only:
+            continue
         torch.manual_seed(1)
         net = CollapseNet(width)
         params = sum(p.numel() for p in net.parameters())
