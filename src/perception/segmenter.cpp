@@ -11,6 +11,7 @@
 
 #include <Eigen/Eigenvalues>
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -117,6 +118,63 @@ void fill_unlabelled(cv::Mat& label, const cv::Mat& points, const cv::Mat& insid
       }
     label = next;
     if (!changed) break;
+  }
+}
+
+/// Pixels just outside the workspace (`band`) that continue a face's plane outward join that
+/// face and its object: grown from face pixels, 4-connected, a pixel per pass, each step
+/// within `adjacency` in 3-D, ending within `plane_tol` of the face's plane, and pointing out
+/// across the workspace side the pixel is beyond (mostly down for the floor, back for the back
+/// wall), so a line of floor or wall that happens to lie on a face's plane is not taken.
+void recover_band(cv::Mat& label, cv::Mat& object, std::vector<Face>& faces,
+                  const std::vector<int>& host, const cv::Mat& points, const cv::Mat& band,
+                  const CameraPose& pose, const Workspace& ws, double plane_tol, double adjacency,
+                  int passes) {
+  const int h = label.rows, w = label.cols;
+  auto outward = [&](const Vec3& p) {  // shelf frame, unit (zero inside the workspace)
+    Vec3 o{p.x < ws.min.x   ? -1.0
+           : p.x > ws.max.x ? 1.0
+                            : 0.0,
+           p.y < ws.min.y   ? -1.0
+           : p.y > ws.max.y ? 1.0
+                            : 0.0,
+           p.z < ws.min.z   ? -1.0
+           : p.z > ws.max.z ? 1.0
+                            : 0.0};
+    const double n = o.norm();
+    return n > 0 ? o * (1.0 / n) : o;
+  };
+  for (int pass = 0; pass < passes; ++pass) {
+    std::vector<std::array<int, 4>> added;  // v, u, face, object
+    for (int v = 0; v < h; ++v)
+      for (int u = 0; u < w; ++u) {
+        if (!band.at<std::uint8_t>(v, u) || object.at<int>(v, u) >= 0) continue;
+        const Vec3 p = to_vec(points.at<cv::Vec3f>(v, u));
+        const Vec3 ps = pose.to_shelf(p);
+        const Vec3 out = outward(ps);
+        const int nb[4][2] = {{0, 1}, {0, -1}, {1, 0}, {-1, 0}};
+        double best = plane_tol;
+        std::array<int, 4> pick{-1, -1, -1, -1};
+        for (const auto& o : nb) {
+          const int vv = v + o[0], uu = u + o[1];
+          if (vv < 0 || uu < 0 || vv >= h || uu >= w) continue;
+          const int l = label.at<int>(vv, uu), obj = object.at<int>(vv, uu);
+          if (l < 0 || obj < 0) continue;
+          const Vec3 q = to_vec(points.at<cv::Vec3f>(vv, uu));
+          const double step = (p - q).norm();
+          if (step > adjacency || (ps - pose.to_shelf(q)).dot(out) < 0.7 * step) continue;
+          const Face& f = faces[host[l]];
+          const double d = std::abs((p - f.centroid).dot(f.normal));
+          if (d <= best) best = d, pick = {v, u, l, obj};
+        }
+        if (pick[0] >= 0) added.push_back(pick);
+      }
+    if (added.empty()) break;
+    for (const auto& [v, u, l, obj] : added) {
+      label.at<int>(v, u) = l, object.at<int>(v, u) = obj;
+      cv::Mat& mask = faces[host[l]].mask;
+      if (!mask.empty()) mask.at<std::uint8_t>(v, u) = 255;
+    }
   }
 }
 
@@ -429,6 +487,7 @@ void SegmenterConfig::validate(const std::string& context) const {
   if (!(jump_mm > 0)) throw Error(context + ": jump_mm must be > 0");
   if (!(adjacency_mm > 0 && coplanar_mm > 0 && planarity_mm > 0))
     throw Error(context + ": adjacency_mm, coplanar_mm and planarity_mm must be > 0");
+  if (!(recover_mm >= 0)) throw Error(context + ": recover_mm must be >= 0");
   if (!(box_edge_tolerance_deg > 0 && box_edge_tolerance_deg < 45))
     throw Error(context + ": box_edge_tolerance_deg must be in (0, 45)");
   if (min_face_pixels < 1) throw Error(context + ": min_face_pixels must be >= 1");
@@ -491,7 +550,7 @@ std::vector<Segment> segment_depth(const cv::Mat& depth_mm, const CameraConfig& 
   cv::Mat label = grow_faces(depth, points, inside, cfg);
   split_nonplanar_faces(label, points, cfg);
   const int count = max_label(label);
-  const std::vector<Face> faces = faces_of(label, points, count);
+  std::vector<Face> faces = faces_of(label, points, count);
   const std::vector<int> host =
       small_face_hosts(label, faces, points, cfg.min_face_pixels, 2 * cfg.planarity_mm / 1000.0);
   // Faces of one box meet at a convex edge: along their shared boundary the points lie on both
@@ -617,6 +676,14 @@ std::vector<Segment> segment_depth(const cv::Mat& depth_mm, const CameraConfig& 
     for (int u = 0; u < label.cols; ++u)
       if (label.at<int>(v, u) >= 0) object.at<int>(v, u) = group[label.at<int>(v, u)];
   fill_unlabelled(object, points, inside, cfg.adjacency_mm / 1000.0, 3);
+  if (cfg.recover_mm > 0) {
+    Workspace outer = cfg.workspace;
+    const double r = cfg.recover_mm / 1000.0;
+    outer.min = outer.min - Vec3{r, r, r}, outer.max = outer.max + Vec3{r, r, r};
+    const cv::Mat band = inside_workspace(points, camera, outer) & (inside == 0);
+    recover_band(label, object, faces, host, points, band, camera_pose(camera), cfg.workspace,
+                 cfg.planarity_mm / 1000.0, cfg.adjacency_mm / 1000.0, 16);
+  }
   return build_segments(faces, host, group, object, groups, points, camera, cfg);
 }
 

@@ -44,6 +44,12 @@ struct SegmenterConfig {
   double coplanar_mm = 1.5;           ///< faces this close to each other's plane are one plane
   double planarity_mm = 2.0;          ///< faces with a larger RMS plane residual are split (RANSAC)
   int min_segment_pixels = 150;       ///< smaller segments are dropped
+  /// The workspace crop also cuts each box's strip within the margins (the bottom of a box on
+  /// the floor, the back of a top face at the back wall): pixels up to this far outside the
+  /// workspace that continue a face's plane outward (within planarity_mm) are given back to
+  /// it. Keep it below the workspace's margins (4 mm), so that the shelf itself (and the line
+  /// where a box meets it, which lies on both) is never reached. 0 = off.
+  double recover_mm = 3.0;
   int threads = 0;  ///< workers for the neighbour search and normals (0 = all cores)
   void validate(const std::string& context) const;
 };

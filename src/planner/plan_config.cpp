@@ -41,6 +41,7 @@ PlannerConfig planner_config_from_json(const Json& j, const std::string& context
     g.coplanar_mm = s.number("coplanar_mm", g.coplanar_mm);
     g.planarity_mm = s.number("planarity_mm", g.planarity_mm);
     g.min_segment_pixels = static_cast<int>(s.integer("min_segment_pixels", g.min_segment_pixels));
+    g.recover_mm = s.number("recover_mm", g.recover_mm);
     s.finish();
   }
   if (r.has("feasibility")) {
@@ -83,7 +84,8 @@ Json to_json(const PlannerConfig& c) {
             {"box_edge_tolerance_deg", g.box_edge_tolerance_deg},
             {"coplanar_mm", g.coplanar_mm},
             {"planarity_mm", g.planarity_mm},
-            {"min_segment_pixels", g.min_segment_pixels}}},
+            {"min_segment_pixels", g.min_segment_pixels},
+            {"recover_mm", g.recover_mm}}},
           {"feasibility",
            {{"suction_diameter_m", q.suction_diameter},
             {"rod_diameter_m", q.rod_diameter},
