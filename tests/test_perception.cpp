@@ -67,6 +67,14 @@ TEST(Segmentation, StackedBoxesWithSetBackAreTwoSegments) {
       "stack");
 }
 
+TEST(Segmentation, FlushFrontsOfBoxesOfDifferentHeightsAreTwoSegments) {
+  // Two boxes side by side, touching, their front faces on one plane: region growing makes one
+  // face of both fronts, and the two top faces (at different heights) tell the boxes apart.
+  expect_objects_segmented(
+      box_scene({{{0.08, 0.1, 0.04}, {-0.04, 0.2, 0.02}}, {{0.08, 0.1, 0.07}, {0.04, 0.2, 0.035}}}),
+      "flush fronts");
+}
+
 struct Case {
   const char* set;
   int objects;

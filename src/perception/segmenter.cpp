@@ -121,6 +121,94 @@ void fill_unlabelled(cv::Mat& label, const cv::Mat& points, const cv::Mat& insid
   }
 }
 
+/// Region growing makes one face of two boxes' flush faces (say their fronts); that face has
+/// box edges to a face of each box (their tops), and the second edge is refused (two parallel
+/// faces in one box). Such a face is split between the two boxes: each of its pixels goes to
+/// the box whose edge face is nearer in the image; the part for the other box becomes a face
+/// of its own. Parts under `min_pixels` are left as they are.
+void split_shared_faces(cv::Mat& label, std::vector<Face>& faces, std::vector<int>& host,
+                        UnionFind& uf,
+                        const std::vector<std::pair<int, std::pair<int, int>>>& accepted,
+                        const std::vector<std::pair<int, std::pair<int, int>>>& refused,
+                        const cv::Mat& points, double cos_parallel, int min_pixels) {
+  std::vector<bool> done(faces.size(), false);
+  auto pixels_of = [&](int face) {  // the face and the small faces it hosts
+    cv::Mat m = cv::Mat::zeros(label.size(), CV_8UC1);
+    for (int v = 0; v < label.rows; ++v)
+      for (int u = 0; u < label.cols; ++u) {
+        const int l = label.at<int>(v, u);
+        if (l >= 0 && host[l] == face) m.at<std::uint8_t>(v, u) = 255;
+      }
+    return m;
+  };
+  for (const auto& [length, ab] : refused)
+    for (const auto& [shared, other] : {ab, std::pair{ab.second, ab.first}}) {
+      if (done[shared] || uf.find(shared) == uf.find(other)) continue;
+      // Joined with `shared` by a box edge at most twice as long, parallel to `other`.
+      int partner = -1;
+      for (const auto& [n_touch, xy] : accepted) {
+        const int n = xy.first == shared ? xy.second : xy.second == shared ? xy.first : -1;
+        if (n >= 0 && uf.find(n) == uf.find(shared) && n_touch <= 2 * length &&
+            faces[n].normal.dot(faces[other].normal) > cos_parallel)
+          partner = n;
+      }
+      if (partner < 0) continue;
+      const cv::Mat mine = pixels_of(shared);
+      cv::Mat to_other, to_partner;
+      cv::distanceTransform(~pixels_of(other), to_other, cv::DIST_L2, 3);
+      cv::distanceTransform(~pixels_of(partner), to_partner, cv::DIST_L2, 3);
+      // Where `shared` meets each edge face (within 3 pixels), and the direction along both
+      // edges (principal axis of those pixels): a pixel goes to the box whose stretch of edge
+      // is nearer along that direction, the nearer edge face where both stretches cover it.
+      std::vector<cv::Point2f> contact[2];
+      for (int v = 0; v < label.rows; ++v)
+        for (int u = 0; u < label.cols; ++u)
+          if (mine.at<std::uint8_t>(v, u)) {
+            if (to_other.at<float>(v, u) <= 3) contact[0].emplace_back(u, v);
+            if (to_partner.at<float>(v, u) <= 3) contact[1].emplace_back(u, v);
+          }
+      if (contact[0].size() < 3 || contact[1].size() < 3) continue;
+      std::vector<cv::Point2f> both(contact[0]);
+      both.insert(both.end(), contact[1].begin(), contact[1].end());
+      cv::PCA pca(cv::Mat(both).reshape(1), cv::noArray(), cv::PCA::DATA_AS_ROW);
+      const cv::Point2f axis(pca.eigenvectors.at<float>(0, 0), pca.eigenvectors.at<float>(0, 1));
+      float lo[2] = {1e9f, 1e9f}, hi[2] = {-1e9f, -1e9f};
+      for (int k = 0; k < 2; ++k)
+        for (const cv::Point2f& c : contact[k]) {
+          const float t = c.dot(axis);
+          lo[k] = std::min(lo[k], t), hi[k] = std::max(hi[k], t);
+        }
+      cv::Mat moved = cv::Mat::zeros(label.size(), CV_8UC1);
+      for (int v = 0; v < label.rows; ++v)
+        for (int u = 0; u < label.cols; ++u) {
+          if (!mine.at<std::uint8_t>(v, u)) continue;
+          const float t = cv::Point2f(u, v).dot(axis);
+          const float d0 = std::max({0.f, lo[0] - t, t - hi[0]});
+          const float d1 = std::max({0.f, lo[1] - t, t - hi[1]});
+          const bool to_o =
+              d0 != d1 ? d0 < d1 : to_other.at<float>(v, u) < to_partner.at<float>(v, u);
+          if (to_o) moved.at<std::uint8_t>(v, u) = 255;
+        }
+      const int n_moved = cv::countNonZero(moved);
+      if (n_moved < min_pixels || cv::countNonZero(mine) - n_moved < min_pixels) continue;
+      Face part;
+      part.mask = moved;
+      part.pixels = n_moved;
+      if (!fit_plane(points, part.mask, part.centroid, part.normal)) continue;
+      const int id = static_cast<int>(faces.size());
+      label.setTo(id, moved);
+      faces[shared].mask &= ~moved;
+      faces[shared].pixels = cv::countNonZero(faces[shared].mask);
+      fit_plane(points, faces[shared].mask, faces[shared].centroid, faces[shared].normal);
+      faces.push_back(std::move(part));
+      host.push_back(id);
+      uf.parent.push_back(id);
+      uf.join(id, other);
+      done[shared] = true;
+      done.push_back(true);
+    }
+}
+
 /// Pixels just outside the workspace (`band`) that continue a face's plane outward join that
 /// face and its object: grown from face pixels, 4-connected, a pixel per pass, each step
 /// within `adjacency` in 3-D, ending within `plane_tol` of the face's plane, and pointing out
@@ -551,7 +639,7 @@ std::vector<Segment> segment_depth(const cv::Mat& depth_mm, const CameraConfig& 
   split_nonplanar_faces(label, points, cfg);
   const int count = max_label(label);
   std::vector<Face> faces = faces_of(label, points, count);
-  const std::vector<int> host =
+  std::vector<int> host =
       small_face_hosts(label, faces, points, cfg.min_face_pixels, 2 * cfg.planarity_mm / 1000.0);
   // Faces of one box meet at a convex edge: along their shared boundary the points lie on both
   // faces' planes (the edge is the planes' intersection), the normals are 90 degrees apart
@@ -645,6 +733,7 @@ std::vector<Segment> segment_depth(const cv::Mat& depth_mm, const CameraConfig& 
   });
   std::vector<std::vector<int>> members(count);
   for (int f = 0; f < count; ++f) members[uf.find(f)].push_back(f);
+  std::vector<std::pair<int, std::pair<int, int>>> accepted, refused;  // as `edges`
   for (const auto& [n, pair] : edges) {
     const int ra = uf.find(pair.first), rb = uf.find(pair.second);
     if (ra == rb) continue;
@@ -654,7 +743,11 @@ std::vector<Segment> segment_depth(const cv::Mat& depth_mm, const CameraConfig& 
         if (host[f] == f && host[g] == g && faces[f].pixels && faces[g].pixels &&
             faces[f].normal.dot(faces[g].normal) > cos_coplanar)
           parallel = true;
-    if (parallel) continue;
+    if (parallel) {
+      refused.push_back({n, pair});
+      continue;
+    }
+    accepted.push_back({n, pair});
     uf.join(ra, rb);
     const int r = uf.find(ra);
     std::vector<int>& into = members[r];
@@ -662,9 +755,12 @@ std::vector<Segment> segment_depth(const cv::Mat& depth_mm, const CameraConfig& 
     into.insert(into.end(), from.begin(), from.end());
     from.clear();
   }
-  std::vector<int> group(count), root_to_group(count, -1);
+  split_shared_faces(label, faces, host, uf, accepted, refused, points, cos_coplanar,
+                     cfg.min_face_pixels);
+  const int total = static_cast<int>(faces.size());
+  std::vector<int> group(total), root_to_group(total, -1);
   int groups = 0;
-  for (int f = 0; f < count; ++f) {
+  for (int f = 0; f < total; ++f) {
     const int r = uf.find(host[f]);
     if (root_to_group[r] < 0) root_to_group[r] = groups++;
     group[f] = root_to_group[r];
