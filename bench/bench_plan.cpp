@@ -6,6 +6,7 @@
 //                             [threads (default all)] [batch (default: the planner's)]
 #include <cstdio>
 #include <cstdlib>
+#include <numeric>
 #include <string>
 
 #include "camera/camera.hpp"
@@ -76,7 +77,7 @@ int main(int argc, char** argv) {
                   row.name, cands, sum.segmentation / n, sum.encoding / n, sum.scoring / n,
                   sum.total / n, (sum.encoding + sum.scoring) / std::max(1.0, scored));
     }
-    // As if every box were a segment (n^2 candidates: 36 for 6, 110 for 10): the network scores
+    // As if every box were a segment (n^2 candidates: 36 for 6, 100 for 10): the network scores
     // `objects` masks (the pile's segment masks, repeated where fewer were found) in every
     // ordered pair plus no support; segmentation and the rest as measured by the plans.
     planner::PlannerConfig pc;
@@ -84,18 +85,19 @@ int main(int argc, char** argv) {
     const planner::Planner planner(planner::network_scorer(model, "cpu", batch, true), pc);
     const auto scorer = planner::network_scorer(model, "cpu", batch, true);
     planner::Timing sum;
-    int pairs_per_scene = 0;
+    std::vector<int> ids(objects);
+    std::iota(ids.begin(), ids.end(), 0);
+    std::vector<std::pair<int, int>> pairs;  // mask indices, -1 = no support
+    for (const planner::CandidatePair& c :
+         planner::enumerate_candidates(ids, planner::Mode::kSafest))
+      pairs.emplace_back(c.extract, c.support.value_or(-1));
+    const int pairs_per_scene = static_cast<int>(pairs.size());
     for (std::size_t i = 0; i <= inputs.size(); ++i) {  // i = 0: warm-up
       const planner::PlanInput& in = inputs[i == 0 ? 0 : i - 1];
       const planner::Plan plan = planner.plan(in);
       std::vector<cv::Mat> masks;
       for (int k = 0; k < objects; ++k)
         masks.push_back(plan.segments[k % plan.segments.size()].mask);
-      std::vector<std::pair<int, int>> pairs;
-      for (int e = 0; e < objects; ++e)
-        for (int s = -1; s < objects; ++s)
-          if (s != e) pairs.emplace_back(e, s);
-      pairs_per_scene = static_cast<int>(pairs.size());
       planner::Timing t;
       scorer->score(in.depth, masks, pairs, t);
       if (i == 0) continue;

@@ -127,16 +127,13 @@ InferenceNet::SceneTerms InferenceNet::scene_terms(const DepthFeatures& f) const
   return t;
 }
 
-namespace {
-template <typename Conv>
-torch::Tensor mask_term(const std::vector<Conv>& encoder, const torch::Tensor& up,
-                        const torch::Tensor& masks) {
+torch::Tensor InferenceNet::mask_term(const std::vector<Conv>& encoder, const torch::Tensor& up,
+                                      const torch::Tensor& masks) {
   torch::NoGradGuard no_grad;
   torch::Tensor x = channels_last(masks);
   for (const Conv& conv : encoder) x = max_pool(conv(x));
   return torch::conv_transpose2d(x, up, {}, 2);
 }
-}  // namespace
 
 torch::Tensor InferenceNet::extract_term(const torch::Tensor& masks) const {
   return mask_term(extract_encoder_, up0_extract_, masks);

@@ -56,6 +56,9 @@ class InferenceNet {
     torch::Tensor weight, bias;
     torch::Tensor operator()(const torch::Tensor& x) const;
   };
+  /// A mask encoder's output, through stage 0's transposed conv part `up`.
+  static torch::Tensor mask_term(const std::vector<Conv>& encoder, const torch::Tensor& up,
+                                 const torch::Tensor& masks);
   ModelConfig config_;
   torch::Device device_;
   std::vector<Conv> vgg_[5];  ///< per block, each block ends in a 2x2 max-pool

@@ -26,7 +26,6 @@ class NetworkScorer : public CandidateScorer {
  public:
   NetworkScorer(const std::string& path, const std::string& device, int batch, bool shared)
       : net_(loaded(path, model::parse_device(device))),
-        device_(net_.device()),
         batch_(batch),
         shared_(shared),
         name_(path) {
@@ -41,10 +40,10 @@ class NetworkScorer : public CandidateScorer {
     if (pairs.empty()) return out;
     c10::InferenceMode inference;
     const auto t0 = Clock::now();
-    const torch::Tensor depth3 = model::depth_input(depth, mc, "depth").to(device_);
+    const torch::Tensor depth3 = model::depth_input(depth, mc, "depth").to(net_.device());
     std::vector<torch::Tensor> m;
     for (const cv::Mat& mask : masks) m.push_back(model::mask_input(mask, mc, "mask"));
-    const torch::Tensor all = torch::cat(m).to(device_);
+    const torch::Tensor all = torch::cat(m).to(net_.device());
     timing.encoding += ms_since(t0);
     torch::Tensor probs;
     if (shared_) {
@@ -78,7 +77,6 @@ class NetworkScorer : public CandidateScorer {
   }
 
   model::InferenceNet net_;
-  torch::Device device_;
   int batch_;
   bool shared_;
   std::string name_;
@@ -197,10 +195,11 @@ Plan Planner::plan(const PlanInput& in) const {
     Candidate& c = cands[scored[k]];
     c.risk = risk_index(p_c[k], config_.threshold);
     c.mean_pc = mean_probability(p_c[k]);
-    if (config_.keep_probabilities && p_c[k].size() != in.depth.size())
-      cv::resize(p_c[k], c.p_collapse, in.depth.size(), 0, 0, cv::INTER_LINEAR);
-    else if (config_.keep_probabilities)
+    if (!config_.keep_probabilities) continue;  // kept at the depth image's size, for pictures
+    if (p_c[k].size() == in.depth.size())
       c.p_collapse = p_c[k];
+    else
+      cv::resize(p_c[k], c.p_collapse, in.depth.size(), 0, 0, cv::INTER_LINEAR);
   }
   std::vector<RankedCandidate> ranked;
   for (const Candidate& c : cands)
