@@ -75,6 +75,16 @@ TEST(Segmentation, FlushFrontsOfBoxesOfDifferentHeightsAreTwoSegments) {
       "flush fronts");
 }
 
+TEST(Segmentation, FaceCutInTwoByABoxInFrontIsOneObject) {
+  // A wide, deep, low box behind a narrow taller one: the front box hides the middle of the wide
+  // box's front face, which shows as two coplanar pieces, left and right; both meet the wide
+  // box's top face (seen around and behind the front box) at box edges, so the three faces are
+  // one object, not two.
+  expect_objects_segmented(
+      box_scene({{{0.2, 0.2, 0.05}, {0.0, 0.15, 0.025}}, {{0.06, 0.04, 0.07}, {0.0, 0.02, 0.035}}}),
+      "hidden middle");
+}
+
 struct Case {
   const char* set;
   int objects;

@@ -19,6 +19,7 @@
 #include <map>
 #include <numeric>
 #include <opencv2/imgproc.hpp>
+#include <set>
 #include <thread>
 
 #include "common/error.hpp"
@@ -207,6 +208,52 @@ void split_shared_faces(cv::Mat& label, std::vector<Face>& faces, std::vector<in
       done[shared] = true;
       done.push_back(true);
     }
+}
+
+/// Two parallel faces `ia`, `ib` are parts of one plane, cut apart by something in front of it:
+/// each lies on the other's plane (within `coplanar` m); along the shortest image line between
+/// them no pixel lies behind that plane (beyond `behind` m), so nowhere does the camera see past
+/// where the plane would continue; and something hides it: some pixel lies in front, or belongs
+/// to a face of another direction (a box's top face cut in two by a box lying across it; not
+/// two boxes' coplanar tops with only a crease between them). Pixels without depth count as
+/// seeing past.
+bool one_plane_behind_occluder(const std::vector<Face>& faces, int ia, int ib,
+                               const cv::Mat& face_of, const cv::Mat& points, double coplanar,
+                               double behind, double cos_parallel) {
+  const Face& a = faces[ia];
+  const Face& b = faces[ib];
+  if (std::abs((b.centroid - a.centroid).dot(a.normal)) > coplanar ||
+      std::abs((a.centroid - b.centroid).dot(b.normal)) > coplanar)
+    return false;
+  auto outline = [](const cv::Mat& mask) {
+    std::vector<std::vector<cv::Point>> contours;
+    cv::findContours(mask.clone(), contours, cv::RETR_EXTERNAL, cv::CHAIN_APPROX_NONE);
+    std::vector<cv::Point> all;
+    for (const auto& c : contours) all.insert(all.end(), c.begin(), c.end());
+    return all;
+  };
+  const std::vector<cv::Point> pa = outline(a.mask), pb = outline(b.mask);
+  if (pa.empty() || pb.empty()) return false;
+  cv::Point from = pa[0], to = pb[0];
+  double best = 1e18;
+  for (const cv::Point& x : pa)
+    for (const cv::Point& y : pb) {
+      const cv::Point d = x - y;
+      if (d.dot(d) < best) best = d.dot(d), from = x, to = y;
+    }
+  cv::LineIterator it(face_of, from, to, 8);
+  bool in_front = false;
+  for (int i = 0; i < it.count; ++i, ++it) {
+    const cv::Point q = it.pos();
+    const int f = face_of.at<int>(q);
+    if (f == ia || f == ib) continue;
+    const cv::Vec3f& p = points.at<cv::Vec3f>(q);
+    if (!std::isfinite(p[2])) return false;
+    const double d = (to_vec(p) - a.centroid).dot(a.normal);
+    if (d < -behind) return false;
+    in_front |= d > behind || (f >= 0 && faces[f].normal.dot(a.normal) < cos_parallel);
+  }
+  return in_front;
 }
 
 /// Pixels just outside the workspace (`band`) that continue a face's plane outward join that
@@ -694,13 +741,22 @@ std::vector<Segment> segment_depth(const cv::Mat& depth_mm, const CameraConfig& 
     }
   const double cos_merge = std::sin(cfg.box_edge_tolerance_deg * kDeg);
   const double cos_coplanar = std::cos(2 * cfg.smoothness_deg * kDeg);
-  std::vector<std::pair<int, std::pair<int, int>>> edges;  // (touching, faces) of box edges
+  struct Join {
+    int touching;
+    std::pair<int, int> faces;
+    bool flush;  ///< one plane split by region growing; else a box edge
+  };
+  std::vector<Join> joins;
+  std::set<std::pair<int, int>> flush_pairs;
   for (const auto& [pair, c] : contacts) {
     const Face& a = faces[pair.first];
     const Face& b = faces[pair.second];
     if (c.touching < 3 || c.on_both < 0.6 * c.touching) continue;
     if (a.normal.dot(b.normal) > cos_coplanar) {  // one plane split by region growing?
-      if (c.flush >= 0.5 * c.touching) uf.join(pair.first, pair.second);  // else two faces
+      if (c.flush >= 0.5 * c.touching) {          // else two faces
+        joins.push_back({c.touching, pair, true});
+        flush_pairs.insert(pair);
+      }
       continue;
     }
     if (std::abs(a.normal.dot(b.normal)) > cos_merge) continue;  // not a box's 90-degree edge
@@ -724,30 +780,60 @@ std::vector<Segment> segment_depth(const cv::Mat& depth_mm, const CameraConfig& 
     const Vec3 ca = sa * (1.0 / na), cb = sb * (1.0 / nb);
     const double tol = 0.001;
     if ((cb - ca).dot(a.normal) < tol && (ca - cb).dot(b.normal) < tol)
-      edges.push_back({c.touching, pair});
+      joins.push_back({c.touching, pair, false});
   }
-  // Box edges, longest first. A box shows at most one face per direction, so two groups whose
-  // faces include a parallel pair are two boxes (e.g. two boxes whose top faces are one plane).
-  std::sort(edges.begin(), edges.end(), [](const auto& x, const auto& y) {
-    return x.first != y.first ? x.first > y.first : x.second < y.second;
+  // Joins, longest contact first. A box's faces are parallel or perpendicular to each other,
+  // and it shows at most one face per direction: two groups are two boxes if joining them would
+  // put two faces at an oblique angle (beyond twice `box_edge_tolerance_deg` from 90 degrees)
+  // or two parallel faces (e.g. two boxes whose top faces are one plane) in one box, unless the
+  // two are one plane: flush, or cut in two by an occluder in front of it.
+  cv::Mat face_of(label.size(), CV_32SC1, cv::Scalar(-1));
+  for (int v = 0; v < label.rows; ++v)
+    for (int u = 0; u < label.cols; ++u) face_of.at<int>(v, u) = host_of(v, u);
+  std::map<std::pair<int, int>, bool> occluded_plane;
+  auto two_faces_one_direction = [&](int f, int g) {
+    if (faces[f].normal.dot(faces[g].normal) <= cos_coplanar) return false;
+    const auto key = std::pair{std::min(f, g), std::max(f, g)};
+    auto it = occluded_plane.find(key);
+    if (it == occluded_plane.end())
+      it = occluded_plane
+               .emplace(key, one_plane_behind_occluder(faces, f, g, face_of, points,
+                                                       cfg.planarity_mm / 1000.0,
+                                                       cfg.jump_mm / 1000.0, cos_coplanar))
+               .first;
+    return !it->second;
+  };
+  const double sin_oblique = std::sin(2 * cfg.box_edge_tolerance_deg * kDeg);
+  std::sort(joins.begin(), joins.end(), [](const Join& x, const Join& y) {
+    return x.touching != y.touching ? x.touching > y.touching
+           : x.flush != y.flush     ? x.flush
+                                    : x.faces < y.faces;
   });
   std::vector<std::vector<int>> members(count);
   for (int f = 0; f < count; ++f) members[uf.find(f)].push_back(f);
-  std::vector<std::pair<int, std::pair<int, int>>> accepted, refused;  // as `edges`
-  for (const auto& [n, pair] : edges) {
+  // Box edges taken and refused (two faces in one direction): (touching, faces).
+  std::vector<std::pair<int, std::pair<int, int>>> accepted, refused;
+  for (const auto& [n, pair, flush] : joins) {
     const int ra = uf.find(pair.first), rb = uf.find(pair.second);
     if (ra == rb) continue;
-    bool parallel = false;
+    bool parallel = false, oblique = false;
     for (int f : members[ra])
-      for (int g : members[rb])
-        if (host[f] == f && host[g] == g && faces[f].pixels && faces[g].pixels &&
-            faces[f].normal.dot(faces[g].normal) > cos_coplanar)
-          parallel = true;
-    if (parallel) {
-      refused.push_back({n, pair});
+      for (int g : members[rb]) {
+        if (host[f] != f || host[g] != g || !faces[f].pixels || !faces[g].pixels) continue;
+        const double dot = faces[f].normal.dot(faces[g].normal);
+        if (dot > cos_coplanar) {
+          if (!flush_pairs.count({std::min(f, g), std::max(f, g)}) && two_faces_one_direction(f, g))
+            parallel = true;
+        } else if (std::abs(dot) > sin_oblique && faces[f].pixels >= cfg.min_face_pixels &&
+                   faces[g].pixels >= cfg.min_face_pixels) {
+          oblique = true;
+        }
+      }
+    if (parallel || oblique) {
+      if (parallel && !flush) refused.push_back({n, pair});
       continue;
     }
-    accepted.push_back({n, pair});
+    if (!flush) accepted.push_back({n, pair});
     uf.join(ra, rb);
     const int r = uf.find(ra);
     std::vector<int>& into = members[r];
