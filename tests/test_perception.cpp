@@ -94,7 +94,7 @@ void PrintTo(const Case& c, std::ostream* os) { *os << c.set << "/" << c.objects
 class GeneratorScenes : public ::testing::TestWithParam<Case> {};
 
 // Rendered generator piles (20 per case; boxes up to 100 mm in front of the back wall, see the
-// README's segmentation section): no segment covers the shelf in any scene, and at least 85% of
+// README's segmentation section): no segment covers the shelf in any scene, and at least 90% of
 // the objects covering >= 1% of the image are matched by exactly one segment with IoU >= 0.8.
 TEST_P(GeneratorScenes, VisibleObjectsAreOneSegmentEach) {
   const Case c = GetParam();
@@ -123,7 +123,7 @@ TEST_P(GeneratorScenes, VisibleObjectsAreOneSegmentEach) {
     }
   }
   ASSERT_GT(objects, 60);
-  EXPECT_GE(matched, 0.85 * objects) << matched << " of " << objects << " objects";
+  EXPECT_GE(matched, 0.9 * objects) << matched << " of " << objects << " objects";
 }
 
 INSTANTIATE_TEST_SUITE_P(Piles, GeneratorScenes,
