@@ -4,8 +4,10 @@
 #include <opencv2/core.hpp>
 
 #include "camera/camera.hpp"
+#include "camera/noise.hpp"
 #include "common/atomic_file.hpp"
 #include "common/error.hpp"
+#include "common/rng.hpp"
 #include "dataset/labels.hpp"
 #include "perception/segmenter.hpp"
 #include "planner/feasibility.hpp"
@@ -88,14 +90,18 @@ TEST(Segmentation, FaceCutInTwoByABoxInFrontIsOneObject) {
 struct Case {
   const char* set;
   int objects;
+  bool noisy = false;  ///< the `default` depth noise model (dropouts along every depth edge)
 };
-void PrintTo(const Case& c, std::ostream* os) { *os << c.set << "/" << c.objects; }
+void PrintTo(const Case& c, std::ostream* os) {
+  *os << c.set << "/" << c.objects << (c.noisy ? "/noisy" : "");
+}
 
 class GeneratorScenes : public ::testing::TestWithParam<Case> {};
 
 // Rendered generator piles (20 per case; boxes up to 100 mm in front of the back wall, see the
 // README's segmentation section): no segment covers the shelf in any scene, and at least 90% of
-// the objects covering >= 1% of the image are matched by exactly one segment with IoU >= 0.8.
+// the objects covering >= 1% of the image (80% with the default depth noise) are matched by
+// exactly one segment with IoU >= 0.8.
 TEST_P(GeneratorScenes, VisibleObjectsAreOneSegmentEach) {
   const Case c = GetParam();
   const ObjectSet set = load_object_set(std::filesystem::path(SHELFPICK_SOURCE_DIR) /
@@ -109,7 +115,11 @@ TEST_P(GeneratorScenes, VisibleObjectsAreOneSegmentEach) {
     const Scene scene = sim::make_pile(set, Shelf{}, Material{}, p, PhysicsSettings{},
                                        sim::PileSettleConfig{}, seed)
                             .scene;
-    const Observation obs = render(scene, camera);
+    Observation obs = render(scene, camera);
+    if (c.noisy) {
+      Rng rng(seed);
+      obs.depth = apply_noise(obs.depth, parse_noise("default", "noise"), rng);
+    }
     const auto segs = perception::segment_depth(obs.depth, camera, {}, "pile");
     const cv::Mat shelf = obs.instance == kInstanceShelf;
     for (const auto& s : segs)
@@ -123,12 +133,14 @@ TEST_P(GeneratorScenes, VisibleObjectsAreOneSegmentEach) {
     }
   }
   ASSERT_GT(objects, 60);
-  EXPECT_GE(matched, 0.9 * objects) << matched << " of " << objects << " objects";
+  EXPECT_GE(matched, (c.noisy ? 0.8 : 0.9) * objects) << matched << " of " << objects << " objects";
 }
 
 INSTANTIATE_TEST_SUITE_P(Piles, GeneratorScenes,
                          ::testing::Values(Case{"various", 6}, Case{"various", 10}, Case{"same", 6},
-                                           Case{"same", 10}));
+                                           Case{"same", 10}, Case{"various", 6, true},
+                                           Case{"various", 10, true}, Case{"same", 6, true},
+                                           Case{"same", 10, true}));
 
 TEST(SegmentationInput, WrongSizeOrEmptyDepthIsAnError) {
   const CameraConfig camera;

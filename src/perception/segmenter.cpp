@@ -122,6 +122,39 @@ void fill_unlabelled(cv::Mat& label, const cv::Mat& points, const cv::Mat& insid
   }
 }
 
+/// Pixels without a return (a sensor's dropouts, which line every depth edge) up to `max_px`
+/// from an object's return, and nearer to it than to any other return (the shelf, the room, an
+/// unassigned pixel), take the object of the nearest object return: a band of dropouts between
+/// two objects is shared out from both sides, and a band between an object and the shelf only
+/// on the object's side.
+void fill_no_return(cv::Mat& object, const cv::Mat& points, double max_px) {
+  cv::Mat no_return(object.size(), CV_8UC1), not_object(object.size(), CV_8UC1),
+      not_other(object.size(), CV_8UC1);
+  for (int v = 0; v < object.rows; ++v)
+    for (int u = 0; u < object.cols; ++u) {
+      const bool ret = std::isfinite(points.at<cv::Vec3f>(v, u)[2]);
+      const bool obj = ret && object.at<int>(v, u) >= 0;
+      no_return.at<std::uint8_t>(v, u) = ret ? 0 : 255;
+      not_object.at<std::uint8_t>(v, u) = obj ? 0 : 255;
+      not_other.at<std::uint8_t>(v, u) = ret && !obj ? 0 : 255;
+    }
+  cv::Mat to_object, nearest, to_other;
+  cv::distanceTransform(not_object, to_object, nearest, cv::DIST_L2, cv::DIST_MASK_5,
+                        cv::DIST_LABEL_PIXEL);
+  cv::distanceTransform(not_other, to_other, cv::DIST_L2, cv::DIST_MASK_5);
+  std::vector<int> object_of(object.total() + 1, -1);  // label of an object return -> object
+  for (int v = 0; v < object.rows; ++v)
+    for (int u = 0; u < object.cols; ++u)
+      if (!not_object.at<std::uint8_t>(v, u))
+        object_of[nearest.at<int>(v, u)] = object.at<int>(v, u);
+  for (int v = 0; v < object.rows; ++v)
+    for (int u = 0; u < object.cols; ++u) {
+      const float d = to_object.at<float>(v, u);
+      if (no_return.at<std::uint8_t>(v, u) && d <= max_px && d < to_other.at<float>(v, u))
+        object.at<int>(v, u) = object_of[nearest.at<int>(v, u)];
+    }
+}
+
 /// Region growing makes one face of two boxes' flush faces (say their fronts); that face has
 /// box edges to a face of each box (their tops), and the second edge is refused (two parallel
 /// faces in one box). Such a face is split between the two boxes: each of its pixels goes to
@@ -557,11 +590,7 @@ std::vector<Segment> build_segments(const std::vector<Face>& faces, const std::v
   std::vector<Segment> out;
   for (int g = 0; g < groups; ++g) {
     Segment s;
-    // Small holes (pixels without depth: sensor dropouts) are closed, but never over another
-    // object's pixels.
-    cv::morphologyEx(object == g, s.mask, cv::MORPH_CLOSE,
-                     cv::getStructuringElement(cv::MORPH_ELLIPSE, {5, 5}));
-    s.mask &= (object == g) | (object < 0);
+    s.mask = object == g;
     for (std::size_t f = 0; f < faces.size(); ++f)
       if (group[f] == g && faces[f].pixels > 0 && host[f] == static_cast<int>(f))
         s.faces.push_back(faces[f]);  // hosted faces: in the mask, not a plane of their own
@@ -623,6 +652,7 @@ void SegmenterConfig::validate(const std::string& context) const {
   if (!(adjacency_mm > 0 && coplanar_mm > 0 && planarity_mm > 0))
     throw Error(context + ": adjacency_mm, coplanar_mm and planarity_mm must be > 0");
   if (!(recover_mm >= 0)) throw Error(context + ": recover_mm must be >= 0");
+  if (!(fill_no_return_px >= 0)) throw Error(context + ": fill_no_return_px must be >= 0");
   if (!(box_edge_tolerance_deg > 0 && box_edge_tolerance_deg < 45))
     throw Error(context + ": box_edge_tolerance_deg must be in (0, 45)");
   if (min_face_pixels < 1) throw Error(context + ": min_face_pixels must be >= 1");
@@ -822,7 +852,8 @@ std::vector<Segment> segment_depth(const cv::Mat& depth_mm, const CameraConfig& 
         if (host[f] != f || host[g] != g || !faces[f].pixels || !faces[g].pixels) continue;
         const double dot = faces[f].normal.dot(faces[g].normal);
         if (dot > cos_coplanar) {
-          if (!flush_pairs.count({std::min(f, g), std::max(f, g)}) && two_faces_one_direction(f, g))
+          if (!flush && !flush_pairs.count({std::min(f, g), std::max(f, g)}) &&
+              two_faces_one_direction(f, g))
             parallel = true;
         } else if (std::abs(dot) > sin_oblique && faces[f].pixels >= cfg.min_face_pixels &&
                    faces[g].pixels >= cfg.min_face_pixels) {
@@ -866,6 +897,7 @@ std::vector<Segment> segment_depth(const cv::Mat& depth_mm, const CameraConfig& 
     recover_band(label, object, faces, host, points, band, camera_pose(camera), cfg.workspace,
                  cfg.planarity_mm / 1000.0, cfg.adjacency_mm / 1000.0, 16);
   }
+  if (cfg.fill_no_return_px > 0) fill_no_return(object, points, cfg.fill_no_return_px);
   return build_segments(faces, host, group, object, groups, points, camera, cfg);
 }
 

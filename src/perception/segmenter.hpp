@@ -50,6 +50,11 @@ struct SegmenterConfig {
   /// it. Keep it below the workspace's margins (4 mm), so that the shelf itself (and the line
   /// where a box meets it, which lies on both) is never reached. 0 = off.
   double recover_mm = 3.0;
+  /// Pixels without a return (a sensor's dropouts, e.g. along depth edges) up to this far from
+  /// an object's pixels, and nearer to them than to any other return, join that object. Kept
+  /// short of a band's middle so that a dropout band between a box and the shelf stays the
+  /// shelf's on its side. 0 = off.
+  double fill_no_return_px = 1.5;
   int threads = 0;  ///< workers for the neighbour search and normals (0 = all cores)
   void validate(const std::string& context) const;
 };

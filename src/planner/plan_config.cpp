@@ -42,6 +42,7 @@ PlannerConfig planner_config_from_json(const Json& j, const std::string& context
     g.planarity_mm = s.number("planarity_mm", g.planarity_mm);
     g.min_segment_pixels = static_cast<int>(s.integer("min_segment_pixels", g.min_segment_pixels));
     g.recover_mm = s.number("recover_mm", g.recover_mm);
+    g.fill_no_return_px = s.number("fill_no_return_px", g.fill_no_return_px);
     s.finish();
   }
   if (r.has("feasibility")) {
@@ -85,7 +86,8 @@ Json to_json(const PlannerConfig& c) {
             {"coplanar_mm", g.coplanar_mm},
             {"planarity_mm", g.planarity_mm},
             {"min_segment_pixels", g.min_segment_pixels},
-            {"recover_mm", g.recover_mm}}},
+            {"recover_mm", g.recover_mm},
+            {"fill_no_return_px", g.fill_no_return_px}}},
           {"feasibility",
            {{"suction_diameter_m", q.suction_diameter},
             {"rod_diameter_m", q.rod_diameter},
