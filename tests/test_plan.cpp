@@ -309,6 +309,9 @@ TEST(PlanCli, BadInputs) {
   std::ofstream(f.dir / "typo.json") << R"({"feasibility": {"suction_diameter": 0.02}})";
   expect_error(plan("--depth " + depth + " --config " + (f.dir / "typo.json").string()),
                "suction_diameter");
+  std::ofstream(f.dir / "negative.json") << R"({"segmentation": {"fill_no_return_px": -1}})";
+  expect_error(plan("--depth " + depth + " --config " + (f.dir / "negative.json").string()),
+               "fill_no_return_px");
   // Bad inputs exit with 1 (errors), not 4 (no safe action) or a crash.
   EXPECT_EQ(plan("--depth " + (f.dir / "zero.png").string()).code, 1);
 }

@@ -833,6 +833,11 @@ std::vector<Segment> segment_depth(const cv::Mat& depth_mm, const CameraConfig& 
                .first;
     return !it->second;
   };
+  auto on_one_plane = [&](int f, int g) {  // parallel faces, each on the other's plane
+    const double tol = cfg.planarity_mm / 1000.0;
+    return std::abs((faces[g].centroid - faces[f].centroid).dot(faces[f].normal)) <= tol &&
+           std::abs((faces[f].centroid - faces[g].centroid).dot(faces[g].normal)) <= tol;
+  };
   const double sin_oblique = std::sin(2 * cfg.box_edge_tolerance_deg * kDeg);
   std::sort(joins.begin(), joins.end(), [](const Join& x, const Join& y) {
     return x.touching != y.touching ? x.touching > y.touching
@@ -852,9 +857,8 @@ std::vector<Segment> segment_depth(const cv::Mat& depth_mm, const CameraConfig& 
         if (host[f] != f || host[g] != g || !faces[f].pixels || !faces[g].pixels) continue;
         const double dot = faces[f].normal.dot(faces[g].normal);
         if (dot > cos_coplanar) {
-          if (!flush && !flush_pairs.count({std::min(f, g), std::max(f, g)}) &&
-              two_faces_one_direction(f, g))
-            parallel = true;
+          if (flush_pairs.count({std::min(f, g), std::max(f, g)})) continue;
+          if (flush ? !on_one_plane(f, g) : two_faces_one_direction(f, g)) parallel = true;
         } else if (std::abs(dot) > sin_oblique && faces[f].pixels >= cfg.min_face_pixels &&
                    faces[g].pixels >= cfg.min_face_pixels) {
           oblique = true;
