@@ -816,7 +816,9 @@ std::vector<Segment> segment_depth(const cv::Mat& depth_mm, const CameraConfig& 
   // and it shows at most one face per direction: two groups are two boxes if joining them would
   // put two faces at an oblique angle (beyond twice `box_edge_tolerance_deg` from 90 degrees)
   // or two parallel faces (e.g. two boxes whose top faces are one plane) in one box, unless the
-  // two are one plane: flush, or cut in two by an occluder in front of it.
+  // two are one plane: flush, or cut in two by an occluder in front of it. A flush join (one
+  // face grown as pieces, as under depth noise) is refused only for parallel faces that are not
+  // on one plane.
   cv::Mat face_of(label.size(), CV_32SC1, cv::Scalar(-1));
   for (int v = 0; v < label.rows; ++v)
     for (int u = 0; u < label.cols; ++u) face_of.at<int>(v, u) = host_of(v, u);
