@@ -243,6 +243,12 @@ void split_shared_faces(cv::Mat& label, std::vector<Face>& faces, std::vector<in
     }
 }
 
+/// Parallel faces each lying on the other's plane, within `tol` m.
+bool on_one_plane(const Face& a, const Face& b, double tol) {
+  return std::abs((b.centroid - a.centroid).dot(a.normal)) <= tol &&
+         std::abs((a.centroid - b.centroid).dot(b.normal)) <= tol;
+}
+
 /// Two parallel faces `ia`, `ib` are parts of one plane, cut apart by something in front of it:
 /// each lies on the other's plane (within `coplanar` m); along the shortest image line between
 /// them no pixel lies behind that plane (beyond `behind` m), so nowhere does the camera see past
@@ -255,9 +261,7 @@ bool one_plane_behind_occluder(const std::vector<Face>& faces, int ia, int ib,
                                double behind, double cos_parallel) {
   const Face& a = faces[ia];
   const Face& b = faces[ib];
-  if (std::abs((b.centroid - a.centroid).dot(a.normal)) > coplanar ||
-      std::abs((a.centroid - b.centroid).dot(b.normal)) > coplanar)
-    return false;
+  if (!on_one_plane(a, b, coplanar)) return false;
   auto outline = [](const cv::Mat& mask) {
     std::vector<std::vector<cv::Point>> contours;
     cv::findContours(mask.clone(), contours, cv::RETR_EXTERNAL, cv::CHAIN_APPROX_NONE);
@@ -823,8 +827,7 @@ std::vector<Segment> segment_depth(const cv::Mat& depth_mm, const CameraConfig& 
   for (int v = 0; v < label.rows; ++v)
     for (int u = 0; u < label.cols; ++u) face_of.at<int>(v, u) = host_of(v, u);
   std::map<std::pair<int, int>, bool> occluded_plane;
-  auto two_faces_one_direction = [&](int f, int g) {
-    if (faces[f].normal.dot(faces[g].normal) <= cos_coplanar) return false;
+  auto two_faces_one_direction = [&](int f, int g) {  // f, g parallel
     const auto key = std::pair{std::min(f, g), std::max(f, g)};
     auto it = occluded_plane.find(key);
     if (it == occluded_plane.end())
@@ -834,11 +837,6 @@ std::vector<Segment> segment_depth(const cv::Mat& depth_mm, const CameraConfig& 
                                                        cfg.jump_mm / 1000.0, cos_coplanar))
                .first;
     return !it->second;
-  };
-  auto on_one_plane = [&](int f, int g) {  // parallel faces, each on the other's plane
-    const double tol = cfg.planarity_mm / 1000.0;
-    return std::abs((faces[g].centroid - faces[f].centroid).dot(faces[f].normal)) <= tol &&
-           std::abs((faces[f].centroid - faces[g].centroid).dot(faces[g].normal)) <= tol;
   };
   const double sin_oblique = std::sin(2 * cfg.box_edge_tolerance_deg * kDeg);
   std::sort(joins.begin(), joins.end(), [](const Join& x, const Join& y) {
@@ -860,7 +858,9 @@ std::vector<Segment> segment_depth(const cv::Mat& depth_mm, const CameraConfig& 
         const double dot = faces[f].normal.dot(faces[g].normal);
         if (dot > cos_coplanar) {
           if (flush_pairs.count({std::min(f, g), std::max(f, g)})) continue;
-          if (flush ? !on_one_plane(f, g) : two_faces_one_direction(f, g)) parallel = true;
+          if (flush ? !on_one_plane(faces[f], faces[g], cfg.planarity_mm / 1000.0)
+                    : two_faces_one_direction(f, g))
+            parallel = true;
         } else if (std::abs(dot) > sin_oblique && faces[f].pixels >= cfg.min_face_pixels &&
                    faces[g].pixels >= cfg.min_face_pixels) {
           oblique = true;
