@@ -4,6 +4,7 @@
 #include <fstream>
 
 #include "common/atomic_file.hpp"
+#include "common/error.hpp"
 #include "test_util.hpp"
 
 namespace shelfpick {
@@ -51,6 +52,20 @@ TEST(BadInput, ZeroOrNegativeSize) {
   const auto g = write(dir, "set2.json", R"({"name":"z","boxes":[{"size":[100,0,20]}]})");
   expect_error(cli("scene --objects " + g.string() + " --out " + (dir / "s.json").string()),
                "must be > 0");
+}
+
+TEST(BadInput, CountsBelowTheirMinimumAreUsageErrors) {
+  const auto dir = test::fresh_dir("bad_counts");
+  for (const std::string& args :
+       {"scene --objects " + kVarious + " --out x.json --num-objects 0",
+        "generate --objects " + kVarious + " --out " + dir.string() + " --scenes 0",
+        "generate --objects " + kVarious + " --out " + dir.string() + " --workers -1",
+        "demo --seed -5 --out " + dir.string()}) {
+    const test::CliResult r = cli(args);
+    EXPECT_EQ(r.code, 2) << args;
+    EXPECT_NE(r.out.find("must be an integer >="), std::string::npos) << r.out;
+  }
+  EXPECT_FALSE(fs::exists(dir));
 }
 
 TEST(BadInput, MoreObjectsThanFit) {
@@ -136,6 +151,70 @@ TEST_F(SimulateBadInput, MissingOrMalformedScene) {
   expect_error(cli("simulate --scene " + bad.string() + " --extract 0"), "size_m");
   const auto other = write(dir_, "other.json", R"({"hello":1})");
   expect_error(cli("simulate --scene " + other.string() + " --extract 0"), "not a shelfpick scene");
+}
+
+// Two 100 mm cubes: the first with its centre at height z1 (m), the second at x2, z2.
+std::string two_cubes(double x2, double z2, double z1 = 0.05) {
+  auto cube = [](int id, double x, double z) {
+    return R"({"id":)" + std::to_string(id) + R"(,"size_m":[0.1,0.1,0.1],"position_m":[)" +
+           std::to_string(x) + ",0.15," + std::to_string(z) + R"(],"quaternion_wxyz":[1,0,0,0]})";
+  };
+  return R"({"format":"shelfpick-scene","version":1,"objects":[)" + cube(0, 0, z1) + "," +
+         cube(1, x2, z2) + "]}";
+}
+
+TEST_F(SimulateBadInput, ImpossibleScene) {
+  // Stacked cubes: a possible scene (the top one falls when the bottom one is pulled out).
+  const auto stacked = write(dir_, "stacked.json", two_cubes(0, 0.15));
+  const test::CliResult ok = cli("simulate --scene " + stacked.string() + " --extract 0");
+  EXPECT_EQ(ok.code, 0) << ok.out;
+  EXPECT_NE(ok.out.find("verdict: collapse of 1"), std::string::npos) << ok.out;
+  // The same cubes 50 mm into each other, one sunk 20 mm into the floor, one outside the shelf.
+  const auto overlap = write(dir_, "overlap.json", two_cubes(0.05, 0.05));
+  expect_error(cli("simulate --scene " + overlap.string() + " --extract 0"),
+               "object 0 overlaps object 1");
+  const auto sunk = write(dir_, "sunk.json", two_cubes(0, 0.13, 0.03));
+  expect_error(cli("simulate --scene " + sunk.string() + " --extract 1"),
+               "object 0 overlaps the shelf");
+  const auto outside = write(dir_, "outside.json", two_cubes(0.5, 0.05));
+  expect_error(cli("simulate --scene " + outside.string() + " --extract 0"),
+               "lies outside the shelf interior");
+}
+
+// A command writing several files writes all or none: an unwritable last output leaves no
+// first output (and no temporary file) behind.
+TEST_F(SimulateBadInput, RenderWritesAllOutputsOrNone) {
+  const std::string scene = (dir_ / "scene.json").string();
+  const fs::path depth = dir_ / "depth.png";
+  const std::string unwritable = scene + "/instance.png";  // under a file: even root fails
+  expect_error(
+      cli("render --scene " + scene + " --depth " + depth.string() + " --instance " + unwritable),
+      unwritable);
+  EXPECT_FALSE(fs::exists(depth));
+  EXPECT_FALSE(fs::exists(depth.string() + ".tmp"));
+  const test::CliResult ok = cli("render --scene " + scene + " --depth " + depth.string() +
+                                 " --instance " + (dir_ / "instance.png").string());
+  EXPECT_EQ(ok.code, 0) << ok.out;
+  EXPECT_TRUE(fs::exists(depth) && fs::exists(dir_ / "instance.png"));
+}
+
+TEST(FileBatch, UncommittedFilesNeverAppear) {
+  const fs::path dir = test::fresh_dir("file_batch");
+  fs::create_directories(dir);
+  {
+    FileBatch files;
+    files.add(dir / "a.txt", "a");
+    EXPECT_THROW(files.add(dir / "missing_folder" / "b.txt", "b"), Error);
+  }  // destroyed without commit
+  EXPECT_TRUE(fs::is_empty(dir));
+  FileBatch files;
+  files.add(dir / "a.txt", "a");
+  files.add(dir / "b.txt", "b");
+  EXPECT_FALSE(fs::exists(dir / "a.txt"));
+  files.commit();
+  EXPECT_EQ(read_file(dir / "a.txt"), "a");
+  EXPECT_EQ(read_file(dir / "b.txt"), "b");
+  EXPECT_EQ(std::distance(fs::directory_iterator(dir), fs::directory_iterator()), 2);
 }
 
 TEST(BadInput, ExportOfMissingDataset) {

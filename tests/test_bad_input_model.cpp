@@ -87,6 +87,8 @@ TEST(BadInputModel, ImpossibleHyperParameters) {
   expect_error(cli(base + " --lr -0.001"), "--lr");
   expect_error(cli(base + " --batch 0"), "--batch");
   expect_error(cli(base + " --input-size 100"), "multiple of 32");
+  expect_error(cli(base + " --input-size -64"), "multiple of 32");  // once ignored
+  expect_error(cli(base + " --width -1"), "width");                 // once ignored
   expect_error(cli(base + " --epochs 0"), "--epochs");
   expect_error(cli(base + " --noise dropout=2"), "--noise");
   expect_error(cli(base + " --device tpu"), "--device");

@@ -306,6 +306,11 @@ TEST(PlanCli, BadInputs) {
   expect_error(plan("--depth " + depth + " --mask " + (f.dir / "mask_small.png").string()),
                "mask_small.png");
   expect_error(plan("--depth " + depth + " --threshold 1.5"), "threshold");
+  // Values that an earlier version read as "not given" (and silently ignored).
+  expect_error(plan("--depth " + depth + " --threshold -0.5"), "threshold");
+  expect_error(plan("--depth " + depth + " --max-risk -1"), "max r_c");
+  expect_error(plan("--depth " + depth + " --batch 0"), "batch");
+  expect_error(plan("--depth " + depth + " --suction-mm -1"), "--suction-mm");
   std::ofstream(f.dir / "typo.json") << R"({"feasibility": {"suction_diameter": 0.02}})";
   expect_error(plan("--depth " + depth + " --config " + (f.dir / "typo.json").string()),
                "suction_diameter");

@@ -32,7 +32,8 @@ Command add_demo(CLI::App& root) {
       "demo", "new random pile -> plan with the shipped model -> extract in simulation -> report");
   app->add_option("--model", a->model, "model file (default: the shipped lite-various)");
   app->add_option("--objects", a->objects, "object set (default: various)");
-  app->add_option("--seed", a->seed, "pile seed (default: from the clock; printed)");
+  app->add_option("--seed", a->seed, "pile seed (default: from the clock; printed)")
+      ->check(at_least(0));
   app->add_option("--noise", a->noise, "depth noise of the observation (default: default)");
   app->add_option("--out", a->out, "report folder (default: demo-report)");
   app->add_option("--threads", a->threads, "CPU threads (0 = all)");

@@ -20,7 +20,7 @@ Command add_evaluate(CLI::App& root) {
   app->add_option("--samples", a->c.samples, "random subset of this many samples (0 = all)");
   app->add_option("--seed", a->c.seed, "seed of the subset");
   app->add_option("--out", a->out, "folder for overlay images");
-  app->add_option("--images", a->c.images, "number of overlay images (8)");
+  app->add_option("--images", a->c.images, "number of overlay images (8)")->check(at_least(0));
   app->add_option("--json", a->json, "also write the result as JSON to this file");
   app->add_option("--device", a->c.device, "cpu, cuda or cuda:N");
   app->add_option("--threads", a->c.threads, "CPU threads (0 = all)");

@@ -17,7 +17,7 @@ Command add_export(CLI::App& root) {
   app->add_option("--data", a->data, "dataset folder")->required();
   app->add_option("--out", a->out, "output folder")->required();
   app->add_option("--first", a->first, "first sample index");
-  app->add_option("--count", a->count, "number of samples")->check(CLI::PositiveNumber);
+  app->add_option("--count", a->count, "number of samples")->check(at_least(1));
   return {app, [a] {
             const Dataset data(a->data);
             const std::size_t n = export_samples(data, a->out, a->first, a->count);

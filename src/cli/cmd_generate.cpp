@@ -95,15 +95,14 @@ Command add_generate(CLI::App& root) {
   app->add_option("--objects", a->objects, "object-set JSON (configs/objects/*.json)")->required();
   app->add_option("--out", a->out, "output folder (created; an existing one is resumed)")
       ->required();
-  app->add_option("--scenes", a->scenes, "number of scenes (piles)")->check(CLI::PositiveNumber);
+  app->add_option("--scenes", a->scenes, "number of scenes (piles)")->check(at_least(1));
   app->add_option("--seed", a->seed, "random seed");
   app->add_option("--workers", a->workers, "worker threads (default: all cores)")
-      ->check(CLI::NonNegativeNumber);
-  app->add_option("--shard", a->shard, "this job's shard index K (0-based)")
-      ->check(CLI::NonNegativeNumber);
-  app->add_option("--num-shards", a->num_shards, "number of shards N")->check(CLI::PositiveNumber);
+      ->check(at_least(0));
+  app->add_option("--shard", a->shard, "this job's shard index K (0-based)")->check(at_least(0));
+  app->add_option("--num-shards", a->num_shards, "number of shards N")->check(at_least(1));
   app->add_option("--num-objects", a->num_objects, "objects per pile (default 6)")
-      ->check(CLI::PositiveNumber);
+      ->check(at_least(1));
   app->add_option(
       "--noise", a->noise,
       "also write depth_noisy.png: none, default or gaussian=MM,dropout=P,scale=S,edge=PX");

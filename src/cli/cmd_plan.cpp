@@ -4,6 +4,7 @@
 #include <cstdio>
 #include <iostream>
 #include <memory>
+#include <optional>
 
 #include "cli/commands.hpp"
 #include "common/atomic_file.hpp"
@@ -32,10 +33,11 @@ Command add_plan(CLI::App& root) {
   struct Args {
     std::string model = SHELFPICK_DEFAULT_MODEL, depth, depth_range, camera, mask, config;
     std::string mode = "safest", target_pixel, out, images, device = "cpu";
-    int target = -1, threads = 0;
+    int threads = 0;
     bool timing = false, always_support = false, feasible_only = false;
-    double threshold = -1, max_risk = -1, suction_mm = -1;
-    int batch = 0;
+    // Given or not: every given value goes through validation (no value means "not given").
+    std::optional<int> target, batch;
+    std::optional<double> threshold, max_risk, suction_mm;
   };
   auto a = std::make_shared<Args>();
   CLI::App* app = root.add_subcommand("plan", "choose the safest (extract, support) action");
@@ -73,18 +75,18 @@ Command add_plan(CLI::App& root) {
         planner::PlannerConfig pc;
         if (!a->config.empty()) pc = planner::planner_config_from_file(a->config);
         pc.mode = a->mode == "target" ? planner::Mode::kTarget : planner::Mode::kSafest;
-        if (a->target >= 0) pc.target = a->target;
+        if (a->target) pc.target = *a->target;
         if (!a->target_pixel.empty()) pc.target_pixel = parse_pixel(a->target_pixel);
         if (a->always_support) pc.no_support = false;
         if (a->feasible_only) pc.score_infeasible = false;
-        if (a->suction_mm != -1) {
-          if (!(a->suction_mm > 0))
-            throw Error("--suction-mm: must be > 0, got " + std::to_string(a->suction_mm));
-          pc.feasibility.suction_diameter = a->suction_mm / 1000;
+        if (a->suction_mm) {
+          if (!(*a->suction_mm > 0))
+            throw Error("--suction-mm: must be > 0, got " + std::to_string(*a->suction_mm));
+          pc.feasibility.suction_diameter = *a->suction_mm / 1000;
         }
-        if (a->threshold >= 0) pc.threshold = a->threshold;
-        if (a->max_risk >= 0) pc.max_risk = a->max_risk;
-        if (a->batch != 0) pc.batch = a->batch;
+        if (a->threshold) pc.threshold = *a->threshold;
+        if (a->max_risk) pc.max_risk = *a->max_risk;
+        if (a->batch) pc.batch = *a->batch;
         pc.segmenter.threads = a->threads;
         pc.validate("plan");
         model::set_threads(a->threads);
@@ -106,12 +108,12 @@ Command add_plan(CLI::App& root) {
         plan.timing.load = load_ms;
         plan.timing.total += load_ms;
         const Json j = planner::plan_to_json(plan, in, pc, {a->model, a->timing});
-        if (!a->images.empty()) planner::write_plan_pictures(a->images, plan, in, pc.threshold);
-        if (a->out.empty()) {
-          std::cout << j.dump(2) << "\n";
-        } else {
-          write_file_atomic(a->out, j.dump(2) + "\n");
-        }
+        FileBatch files;  // the plan file and the pictures appear together or not at all
+        if (!a->out.empty()) files.add(a->out, j.dump(2) + "\n");
+        if (!a->images.empty())
+          planner::add_plan_pictures(files, a->images, plan, in, pc.threshold);
+        files.commit();
+        if (a->out.empty()) std::cout << j.dump(2) << "\n";
         // A one-line summary for people (stderr when the JSON goes to stdout).
         FILE* human = a->out.empty() ? stderr : stdout;
         if (const planner::Candidate* c = plan.chosen_candidate()) {

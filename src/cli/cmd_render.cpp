@@ -41,11 +41,13 @@ Command add_render(CLI::App& root) {
             if (!a->depth_range.empty())
               depth = perception::depth_to_8bit(
                   depth, perception::parse_depth_range(a->depth_range, "--depth-range"));
-            write_png_atomic(a->depth, depth);
+            FileBatch files;  // all of them or none
+            files.add_png(a->depth, depth);
             if (!a->camera_json.empty())
-              write_file_atomic(a->camera_json, to_json(c.camera).dump(2) + "\n");
-            if (!a->instance.empty()) write_png_atomic(a->instance, obs.instance);
-            if (!a->preview.empty()) write_png_atomic(a->preview, instance_preview(obs.instance));
+              files.add(a->camera_json, to_json(c.camera).dump(2) + "\n");
+            if (!a->instance.empty()) files.add_png(a->instance, obs.instance);
+            if (!a->preview.empty()) files.add_png(a->preview, instance_preview(obs.instance));
+            files.commit();
             std::printf("rendered %d x %d to %s\n", obs.intrinsics.width, obs.intrinsics.height,
                         a->depth.c_str());
             return 0;

@@ -22,7 +22,7 @@ Command add_scene(CLI::App& root) {
   app->add_option("--out", a->out, "scene JSON to write")->required();
   app->add_option("--seed", a->seed, "random seed of the pile");
   app->add_option("--num-objects", a->num_objects, "objects in the pile (default 6)")
-      ->check(CLI::PositiveNumber);
+      ->check(at_least(1));
   app->add_option("--mjcf", a->mjcf, "also write the scene as MJCF XML for MuJoCo's viewer");
   a->settings.add(*app);
   return {app, [a] {
@@ -33,14 +33,14 @@ Command add_scene(CLI::App& root) {
             validate(c);
             const sim::PileResult pile = sim::make_pile(c.objects, c.shelf, c.material, c.pile,
                                                         c.physics, c.settle, a->seed);
-            save_scene(pile.scene, a->out);
+            FileBatch files;  // both or neither
+            files.add(a->out, to_json(pile.scene).dump(2) + "\n");
+            if (!a->mjcf.empty()) files.add(a->mjcf, to_mjcf(pile.scene, c.physics));
+            files.commit();
             std::printf("scene with %zu objects written to %s (%d piles rejected)\n",
                         pile.scene.objects.size(), a->out.c_str(),
                         pile.rejected_left + pile.rejected_unsettled);
-            if (!a->mjcf.empty()) {
-              write_file_atomic(a->mjcf, to_mjcf(pile.scene, c.physics));
-              std::printf("MJCF written to %s\n", a->mjcf.c_str());
-            }
+            if (!a->mjcf.empty()) std::printf("MJCF written to %s\n", a->mjcf.c_str());
             return 0;
           }};
 }

@@ -41,8 +41,20 @@ Command add_simulate(CLI::App& root) {
                             ")");
               support = a->support;
             }
-            if (!a->mjcf.empty()) write_file_atomic(a->mjcf, to_mjcf(scene, c.physics));
             sim::World world(scene, c.physics);
+            // Settled piles overlap by <= 0.21 mm (MuJoCo soft contacts, README "Scene files"); a
+            // deeper overlap is a scene that cannot exist, and the simulation would throw the boxes
+            // apart.
+            const sim::Overlap overlap = world.deepest_overlap();
+            if (overlap.depth > 0.002) {
+              char mm[32];
+              std::snprintf(mm, sizeof mm, "%.1f", overlap.depth * 1000);
+              throw Error(a->scene + ": object " + std::to_string(overlap.a) + " overlaps " +
+                          (overlap.b < 0 ? std::string("the shelf")
+                                         : "object " + std::to_string(overlap.b)) +
+                          " by " + mm + " mm (at most 2 mm allowed)");
+            }
+            if (!a->mjcf.empty()) write_file_atomic(a->mjcf, to_mjcf(scene, c.physics));
             const sim::ExtractionResult r = world.extract(a->extract, support, c.extraction);
             if (a->json) {
               Json motions = Json::array();

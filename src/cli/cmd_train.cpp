@@ -2,6 +2,7 @@
 
 #include <cstdio>
 #include <memory>
+#include <optional>
 
 #include "cli/commands.hpp"
 #include "common/error.hpp"
@@ -13,8 +14,8 @@ Command add_train(CLI::App& root) {
   struct Args {
     train::TrainConfig c;
     std::string data, run, preset = "lite", noise = "none";
-    double width = 0;
-    int input = 0;
+    std::optional<double> width;  // given: overrides the preset (and is validated)
+    std::optional<int> input;
     bool resume = false, no_flip = false, quiet = false;
   };
   auto a = std::make_shared<Args>();
@@ -53,9 +54,9 @@ Command add_train(CLI::App& root) {
             c.data = a->data;
             c.run = a->run;
             c.model = model::preset_config(a->preset);
-            if (a->width > 0) c.model.width = a->width, c.model.preset = "custom";
-            if (a->input > 0)
-              c.model.input_height = c.model.input_width = a->input, c.model.preset = "custom";
+            if (a->width) c.model.width = *a->width, c.model.preset = "custom";
+            if (a->input)
+              c.model.input_height = c.model.input_width = *a->input, c.model.preset = "custom";
             c.model.validate("--preset/--width/--input-size");
             c.flip = !a->no_flip;
             c.noise = parse_noise(a->noise, "--noise");

@@ -76,7 +76,8 @@ Command add_trial(CLI::App& root) {
   app->add_option("--noise", a->noise, "depth noise of the observation (default)");
   app->add_option("--suction-mm", a->suction_mm, "suction cup diameter (15)");
   app->add_option("--report", a->report, "folder for a Markdown report with pictures");
-  app->add_option("--examples", a->examples, "example trials with pictures in the report (3)");
+  app->add_option("--examples", a->examples, "example trials with pictures in the report (3)")
+      ->check(at_least(0));
   app->add_option("--json", a->json, "write the results as JSON");
   app->add_flag("--quiet", a->quiet, "no progress line");
   a->settings.add(*app);

@@ -31,6 +31,10 @@ Command add_trial(CLI::App& root);
 /// action (plan).
 constexpr int kExitNoSafeAction = 4;
 
+/// A CLI11 check that an option is an integer >= `min`, with a readable message
+/// ("must be an integer >= 1, got '0'").
+CLI::Validator at_least(long long min);
+
 /// Options shared by commands that need generator settings.
 struct SettingsOptions {
   std::string config_file;  ///< --config: settings JSON (sections of dataset.json)

@@ -1,6 +1,7 @@
 // shelfpick: one executable, one subcommand per pipeline job.
 #include <mujoco/mujoco.h>
 
+#include <cstdio>
 #include <iostream>
 #include <vector>
 
@@ -14,6 +15,18 @@ void SettingsOptions::add(CLI::App& app) {
   app.add_option("--config", config_file,
                  "settings JSON: any of the sections shelf, material, pile, physics, settle, "
                  "extraction, camera, labels (see README)");
+}
+
+CLI::Validator at_least(long long min) {
+  return CLI::Validator(
+      [min](std::string& text) {
+        long long value = 0;
+        char tail = 0;
+        if (std::sscanf(text.c_str(), "%lld%c", &value, &tail) != 1 || value < min)
+          return "must be an integer >= " + std::to_string(min) + ", got '" + text + "'";
+        return std::string();
+      },
+      "INT>=" + std::to_string(min));
 }
 
 GeneratorConfig SettingsOptions::load() const {
@@ -35,7 +48,7 @@ int main(int argc, char** argv) {
   std::vector<cli::Command> commands = {
       cli::add_generate(app), cli::add_scene(app), cli::add_simulate(app), cli::add_render(app),
       cli::add_export(app),   cli::add_merge(app), cli::add_train(app),    cli::add_evaluate(app),
-      cli::add_plan(app),     cli::add_demo(app),     cli::add_trial(app)};
+      cli::add_plan(app),     cli::add_demo(app),  cli::add_trial(app)};
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

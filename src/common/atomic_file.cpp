@@ -11,20 +11,71 @@
 namespace shelfpick {
 namespace fs = std::filesystem;
 
-void write_file_atomic(const fs::path& path, std::string_view bytes) {
-  const fs::path tmp = path.string() + ".tmp";
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    if (!out) throw Error(path.string() + ": cannot open for writing");
-    out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
-    out.flush();
-    if (!out) throw Error(path.string() + ": write failed (disk full?)");
-  }
-  std::error_code ec;
-  fs::rename(tmp, path, ec);
-  if (ec) {
+namespace {
+
+fs::path temporary_of(const fs::path& path) { return path.string() + ".tmp"; }
+
+void write_temporary(const fs::path& path, std::string_view bytes) {
+  const fs::path tmp = temporary_of(path);
+  std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+  if (!out) throw Error(path.string() + ": cannot open for writing");
+  out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+  out.flush();
+  if (!out) {
+    out.close();
+    std::error_code ec;
     fs::remove(tmp, ec);
+    throw Error(path.string() + ": write failed (disk full?)");
+  }
+}
+
+void move_into_place(const fs::path& path) {
+  std::error_code ec;
+  fs::rename(temporary_of(path), path, ec);
+  if (ec) {
+    fs::remove(temporary_of(path), ec);
     throw Error(path.string() + ": cannot move temporary file into place");
+  }
+}
+
+std::string encode_png(const fs::path& path, const cv::Mat& image) {
+  std::vector<uchar> buf;
+  if (image.empty() || !cv::imencode(".png", image, buf))
+    throw Error(path.string() + ": cannot encode image as PNG");
+  return std::string(reinterpret_cast<const char*>(buf.data()), buf.size());
+}
+
+}  // namespace
+
+void write_file_atomic(const fs::path& path, std::string_view bytes) {
+  write_temporary(path, bytes);
+  move_into_place(path);
+}
+
+FileBatch::~FileBatch() {
+  std::error_code ec;
+  for (const fs::path& p : paths_) fs::remove(temporary_of(p), ec);
+}
+
+void FileBatch::add(const fs::path& path, std::string_view bytes) {
+  write_temporary(path, bytes);
+  paths_.push_back(path);
+}
+
+void FileBatch::add_png(const fs::path& path, const cv::Mat& image) {
+  add(path, encode_png(path, image));
+}
+
+void FileBatch::commit() {
+  std::vector<fs::path> paths;
+  paths.swap(paths_);
+  for (std::size_t i = 0; i < paths.size(); ++i) {
+    try {
+      move_into_place(paths[i]);
+    } catch (...) {
+      paths_.assign(paths.begin() + static_cast<std::ptrdiff_t>(i) + 1, paths.end());
+      throw;
+    }
   }
 }
 
@@ -43,10 +94,7 @@ std::string read_file(const fs::path& path) {
 }
 
 void write_png_atomic(const fs::path& path, const cv::Mat& image) {
-  std::vector<uchar> buf;
-  if (image.empty() || !cv::imencode(".png", image, buf))
-    throw Error(path.string() + ": cannot encode image as PNG");
-  write_file_atomic(path, std::string_view(reinterpret_cast<const char*>(buf.data()), buf.size()));
+  write_file_atomic(path, encode_png(path, image));
 }
 
 cv::Mat read_png(const fs::path& path) {

@@ -4,12 +4,34 @@
 #include <filesystem>
 #include <string>
 #include <string_view>
+#include <vector>
+
+namespace cv {
+class Mat;
+}
 
 namespace shelfpick {
 
 /// Write `bytes` to `path` via a temporary file in the same folder and a rename.
 /// Throws shelfpick::Error naming the path on failure.
 void write_file_atomic(const std::filesystem::path& path, std::string_view bytes);
+
+/// Several files that appear together or not at all: each add() writes a temporary file
+/// (throwing Error naming the path if it cannot), commit() moves them all into place, and the
+/// temporaries of a batch never committed are removed.
+class FileBatch {
+ public:
+  FileBatch() = default;
+  FileBatch(const FileBatch&) = delete;
+  FileBatch& operator=(const FileBatch&) = delete;
+  ~FileBatch();
+  void add(const std::filesystem::path& path, std::string_view bytes);
+  void add_png(const std::filesystem::path& path, const cv::Mat& image);
+  void commit();
+
+ private:
+  std::vector<std::filesystem::path> paths_;
+};
 
 /// Create `dir` and its parents if missing; throws shelfpick::Error "<dir>: cannot create
 /// folder (<reason>)" on failure.
@@ -19,13 +41,6 @@ void create_folder(const std::filesystem::path& dir);
 std::string read_file(const std::filesystem::path& path);
 
 /// Encode an image as PNG (8- or 16-bit) and write it atomically.
-}  // namespace shelfpick
-
-namespace cv {
-class Mat;
-}
-
-namespace shelfpick {
 void write_png_atomic(const std::filesystem::path& path, const cv::Mat& image);
 /// Read a PNG keeping its bit depth; throws if missing or not decodable.
 cv::Mat read_png(const std::filesystem::path& path);

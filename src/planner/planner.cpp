@@ -101,9 +101,11 @@ void PlannerConfig::validate(const std::string& context) const {
     throw Error(context + ": target mode needs --target ID or --target-pixel U,V");
   if (mode == Mode::kSafest && (target || target_pixel))
     throw Error(context + ": --target/--target-pixel need --mode target");
-  if (!(feasibility.suction_diameter > 0 && feasibility.rod_diameter > 0 &&
-        feasibility.min_tool_distance >= 0))
-    throw Error(context + ": tool diameters must be > 0 and the tool distance >= 0");
+  if (!(feasibility.suction_diameter > 0))
+    throw Error(context +
+                ": the suction cup diameter (--suction-mm, suction_diameter_m) must be > 0");
+  if (!(feasibility.rod_diameter > 0 && feasibility.min_tool_distance >= 0))
+    throw Error(context + ": rod_diameter_m must be > 0 and min_tool_distance_m >= 0");
 }
 
 const perception::Segment& Plan::segment(int id) const {

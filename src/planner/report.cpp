@@ -198,12 +198,19 @@ cv::Mat candidates_grid(const cv::Mat& depth, const Plan& plan, const PlanInput&
   return grid;
 }
 
+void add_plan_pictures(FileBatch& files, const fs::path& dir, const Plan& plan, const PlanInput& in,
+                       double threshold) {
+  create_folder(dir);
+  files.add_png(dir / "segmentation.png", segmentation_picture(in.depth, plan));
+  files.add_png(dir / "chosen.png", chosen_picture(in.depth, plan, in, threshold));
+  files.add_png(dir / "candidates.png", candidates_grid(in.depth, plan, in, threshold));
+}
+
 void write_plan_pictures(const fs::path& dir, const Plan& plan, const PlanInput& in,
                          double threshold) {
-  create_folder(dir);
-  write_png_atomic(dir / "segmentation.png", segmentation_picture(in.depth, plan));
-  write_png_atomic(dir / "chosen.png", chosen_picture(in.depth, plan, in, threshold));
-  write_png_atomic(dir / "candidates.png", candidates_grid(in.depth, plan, in, threshold));
+  FileBatch files;
+  add_plan_pictures(files, dir, plan, in, threshold);
+  files.commit();
 }
 
 }  // namespace shelfpick::planner

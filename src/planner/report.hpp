@@ -6,6 +6,7 @@
 
 #include <opencv2/core.hpp>
 
+#include "common/atomic_file.hpp"
 #include "common/json_util.hpp"
 #include "planner/planner.hpp"
 
@@ -34,7 +35,11 @@ cv::Mat chosen_picture(const cv::Mat& depth_mm, const Plan& plan, const PlanInpu
 cv::Mat candidates_grid(const cv::Mat& depth_mm, const Plan& plan, const PlanInput& input,
                         double threshold);
 
-/// Writes segmentation.png, chosen.png and candidates.png into `dir` (created if missing).
+/// Adds segmentation.png, chosen.png and candidates.png in `dir` (created if missing) to a
+/// batch of files written together.
+void add_plan_pictures(FileBatch& files, const std::filesystem::path& dir, const Plan& plan,
+                       const PlanInput& input, double threshold);
+/// The same pictures, written at once.
 void write_plan_pictures(const std::filesystem::path& dir, const Plan& plan, const PlanInput& input,
                          double threshold);
 

@@ -1,5 +1,7 @@
 #include "scene/scene.hpp"
 
+#include <cstdio>
+
 #include "common/atomic_file.hpp"
 #include "common/error.hpp"
 
@@ -77,6 +79,15 @@ Scene scene_from_json(const Json& j, const std::string& context) {
     if (!(n2 > 0.98 && n2 < 1.02))
       throw Error(ctx + ": 'quaternion_wxyz' must be a unit quaternion");
     o.finish();
+    const Vec3& c = obj.pose.position;
+    if (!scene.shelf.contains(c.x, c.y, c.z)) {
+      char text[200];
+      std::snprintf(text, sizeof text,
+                    ": 'position_m' [%.3f, %.3f, %.3f] lies outside the shelf interior (x within "
+                    "+-%.3f, y 0..%.3f, z 0..%.3f m)",
+                    c.x, c.y, c.z, scene.shelf.width / 2, scene.shelf.depth, scene.shelf.height);
+      throw Error(ctx + text);
+    }
     scene.objects.push_back(obj);
   }
   r.finish();

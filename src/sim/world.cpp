@@ -50,6 +50,24 @@ void World::step(int n) {
 
 double World::time() const { return data_->time; }
 
+Overlap World::deepest_overlap() const {
+  auto object_of = [&](int geom) {
+    for (std::size_t i = 0; i < bodies_.size(); ++i)
+      if (bodies_[i].geom == geom) return static_cast<int>(i);
+    return -1;
+  };
+  Overlap worst;
+  for (int c = 0; c < data_->ncon; ++c) {
+    const mjContact& con = data_->contact[c];
+    if (-con.dist <= worst.depth) continue;
+    int a = object_of(con.geom1), b = object_of(con.geom2);
+    if (a < 0) std::swap(a, b);
+    if (a < 0) continue;  // shelf panels touching each other
+    worst = {a, b, -con.dist};
+  }
+  return worst;
+}
+
 Pose World::pose(int id) const {
   const double* q = data_->qpos + bodies_[id].qpos;
   return {{q[0], q[1], q[2]}, Quat{q[3], q[4], q[5], q[6]}.normalized()};

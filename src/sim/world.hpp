@@ -65,6 +65,13 @@ struct ExtractionResult {
   const Pose& support_final() const { return final_poses.at(support.value()); }
 };
 
+/// The deepest interpenetration in a state: two objects, or an object and the shelf.
+struct Overlap {
+  int a = -1;        ///< object id (-1: none found)
+  int b = -1;        ///< the other object's id, -1 for the shelf
+  double depth = 0;  ///< m
+};
+
 class World {
  public:
   World(const Scene& scene, const PhysicsSettings& physics);
@@ -76,6 +83,10 @@ class World {
   double time() const;
   /// Total MuJoCo steps taken by this world (for benchmarks).
   long long steps() const { return steps_; }
+
+  /// The deepest overlap among the current contacts (depth 0 when nothing overlaps). A scene
+  /// whose boxes overlap by more than MuJoCo's soft contacts allow is physically impossible.
+  Overlap deepest_overlap() const;
 
   /// Restart from the scene's poses with zero velocity.
   void reset();
