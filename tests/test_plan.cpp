@@ -317,6 +317,9 @@ TEST(PlanCli, BadInputs) {
   std::ofstream(f.dir / "negative.json") << R"({"segmentation": {"fill_no_return_px": -1}})";
   expect_error(plan("--depth " + depth + " --config " + (f.dir / "negative.json").string()),
                "fill_no_return_px");
+  std::ofstream(f.dir / "zero_split.json") << R"({"segmentation": {"split_rms_mm": 0}})";
+  expect_error(plan("--depth " + depth + " --config " + (f.dir / "zero_split.json").string()),
+               "split_rms_mm");
   // Bad inputs exit with 1 (errors), not 4 (no safe action) or a crash.
   EXPECT_EQ(plan("--depth " + (f.dir / "zero.png").string()).code, 1);
 }

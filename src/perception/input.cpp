@@ -80,6 +80,9 @@ SegmenterConfig settings_for_8bit(SegmenterConfig c, const DepthRange& r) {
     c.smooth_range_mm = std::max(5.0, 3 * step);
   }
   c.coplanar_mm = std::max(c.coplanar_mm, 1.5 * step);
+  // Quantised (>= 2 mm steps) and smoothed planes: split faces only above planarity_mm, as
+  // measured on the test photo (split_rms_mm's default was measured on 16-bit depth).
+  c.split_rms_mm = std::max(c.split_rms_mm, c.planarity_mm);
   return c;
 }
 

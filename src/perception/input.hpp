@@ -28,7 +28,8 @@ cv::Mat depth_to_8bit(const cv::Mat& depth_mm, const DepthRange& range);
 
 /// Segmentation settings for 8-bit depth, which comes in steps of (FAR - NEAR) / 254 mm:
 /// unless `config` already smooths, an edge-preserving mean of radius 3 px within 3 steps
-/// (at least 5 mm); coplanar_mm widened to at least 1.5 steps.
+/// (at least 5 mm); coplanar_mm widened to at least 1.5 steps; split_rms_mm raised to
+/// planarity_mm.
 SegmenterConfig settings_for_8bit(SegmenterConfig config, const DepthRange& range);
 
 /// A point cloud in the camera's optical frame (m) -> 16-bit depth image of the intrinsics'

@@ -473,7 +473,7 @@ int max_label(const cv::Mat& label) {
 void split_nonplanar_faces(cv::Mat& label, const cv::Mat& points, const SegmenterConfig& cfg) {
   const int count = max_label(label);
   int next = count;
-  const double tol = cfg.planarity_mm / 1000.0;
+  const double tol = cfg.split_rms_mm / 1000.0;
   for (int f = 0; f < count; ++f) {
     cv::Mat mask = label == f;
     Vec3 c, n;
@@ -653,8 +653,8 @@ void SegmenterConfig::validate(const std::string& context) const {
   if (min_cluster < 1 || min_segment_pixels < 1) throw Error(context + ": min sizes must be >= 1");
   if (threads < 0) throw Error(context + ": threads must be >= 0");
   if (!(jump_mm > 0)) throw Error(context + ": jump_mm must be > 0");
-  if (!(adjacency_mm > 0 && coplanar_mm > 0 && planarity_mm > 0))
-    throw Error(context + ": adjacency_mm, coplanar_mm and planarity_mm must be > 0");
+  if (!(adjacency_mm > 0 && coplanar_mm > 0 && planarity_mm > 0 && split_rms_mm > 0))
+    throw Error(context + ": adjacency_mm, coplanar_mm, planarity_mm and split_rms_mm must be > 0");
   if (!(recover_mm >= 0)) throw Error(context + ": recover_mm must be >= 0");
   if (!(fill_no_return_px >= 0)) throw Error(context + ": fill_no_return_px must be >= 0");
   if (!(box_edge_tolerance_deg > 0 && box_edge_tolerance_deg < 45))

@@ -42,7 +42,10 @@ struct SegmenterConfig {
   int max_gap_px = 3;            ///< faces touch across at most this many unlabelled pixels
   double box_edge_tolerance_deg = 8;  ///< faces of one box meet at a convex 90 +- this degree edge
   double coplanar_mm = 1.5;           ///< faces this close to each other's plane are one plane
-  double planarity_mm = 2.0;          ///< faces with a larger RMS plane residual are split (RANSAC)
+  double planarity_mm = 2.0;  ///< a face lies on another's plane within this (joins, strips)
+  /// Faces with a larger RMS plane residual are split into planes (RANSAC, inliers within
+  /// this): two stacked boxes whose flush fronts differ by a few degrees of yaw grow as one.
+  double split_rms_mm = 1.5;
   int min_segment_pixels = 150;       ///< smaller segments are dropped
   /// The workspace crop also cuts each box's strip within the margins (the bottom of a box on
   /// the floor, the back of a top face at the back wall): pixels up to this far outside the

@@ -40,6 +40,7 @@ PlannerConfig planner_config_from_json(const Json& j, const std::string& context
     g.box_edge_tolerance_deg = s.number("box_edge_tolerance_deg", g.box_edge_tolerance_deg);
     g.coplanar_mm = s.number("coplanar_mm", g.coplanar_mm);
     g.planarity_mm = s.number("planarity_mm", g.planarity_mm);
+    g.split_rms_mm = s.number("split_rms_mm", g.split_rms_mm);
     g.min_segment_pixels = static_cast<int>(s.integer("min_segment_pixels", g.min_segment_pixels));
     g.recover_mm = s.number("recover_mm", g.recover_mm);
     g.fill_no_return_px = s.number("fill_no_return_px", g.fill_no_return_px);
@@ -85,6 +86,7 @@ Json to_json(const PlannerConfig& c) {
             {"box_edge_tolerance_deg", g.box_edge_tolerance_deg},
             {"coplanar_mm", g.coplanar_mm},
             {"planarity_mm", g.planarity_mm},
+            {"split_rms_mm", g.split_rms_mm},
             {"min_segment_pixels", g.min_segment_pixels},
             {"recover_mm", g.recover_mm},
             {"fill_no_return_px", g.fill_no_return_px}}},
