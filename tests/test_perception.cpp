@@ -87,6 +87,17 @@ TEST(Segmentation, FaceCutInTwoByABoxInFrontIsOneObject) {
       "hidden middle");
 }
 
+TEST(Segmentation, SingleFaceCutInTwoByABoxInFrontIsOneObject) {
+  // The same without the top face: a box on the wide box, 20 mm further forward, hides its top,
+  // so the wide box shows only its front, cut in two by the box in front of its middle; no
+  // face joins the two pieces, which are one plane behind the occluder (IoU 0.48 without the
+  // rule).
+  expect_objects_segmented(box_scene({{{0.2, 0.1, 0.05}, {0.0, 0.2, 0.025}},
+                                      {{0.2, 0.14, 0.05}, {0.0, 0.2, 0.075}},
+                                      {{0.06, 0.04, 0.05}, {0.0, 0.12, 0.025}}}),
+                           "hidden middle, hidden top");
+}
+
 struct Case {
   const char* set;
   int objects;

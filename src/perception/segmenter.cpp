@@ -878,6 +878,30 @@ std::vector<Segment> segment_depth(const cv::Mat& depth_mm, const CameraConfig& 
     into.insert(into.end(), from.begin(), from.end());
     from.clear();
   }
+  // A box that shows a single face, cut in two by something in front of it (a box's front
+  // hidden in the middle, its top out of view): two objects of one face each, whose faces are
+  // one plane behind an occluder, are one object.
+  auto own_faces = [&](int root) {
+    std::vector<int> own;
+    for (int f : members[root])
+      if (host[f] == f && faces[f].pixels > 0) own.push_back(f);
+    return own;
+  };
+  for (int f = 0; f < count; ++f)
+    for (int g = f + 1; g < count; ++g) {
+      const int ra = uf.find(f), rb = uf.find(g);
+      if (ra == rb || host[f] != f || host[g] != g || faces[f].pixels < cfg.min_face_pixels ||
+          faces[g].pixels < cfg.min_face_pixels ||
+          faces[f].normal.dot(faces[g].normal) <= cos_coplanar || own_faces(ra).size() != 1 ||
+          own_faces(rb).size() != 1 || two_faces_one_direction(f, g))
+        continue;
+      uf.join(ra, rb);
+      const int r = uf.find(ra);
+      std::vector<int>& into = members[r];
+      std::vector<int>& from = members[r == ra ? rb : ra];
+      into.insert(into.end(), from.begin(), from.end());
+      from.clear();
+    }
   split_shared_faces(label, faces, host, uf, accepted, refused, points, cos_coplanar,
                      cfg.min_face_pixels);
   const int total = static_cast<int>(faces.size());
