@@ -81,7 +81,7 @@ Command add_plan(CLI::App& root) {
         if (a->feasible_only) pc.score_infeasible = false;
         if (a->suction_mm) {
           if (!(*a->suction_mm > 0))
-            throw Error("--suction-mm: must be > 0, got " + std::to_string(*a->suction_mm));
+            throw Error("--suction-mm: must be > 0, got " + number_text(*a->suction_mm));
           pc.feasibility.suction_diameter = *a->suction_mm / 1000;
         }
         if (a->threshold) pc.threshold = *a->threshold;

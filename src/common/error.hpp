@@ -1,6 +1,7 @@
 // Error type for every bad input: one line naming the input and what is wrong.
 #pragma once
 
+#include <cstdio>
 #include <stdexcept>
 #include <string>
 
@@ -12,5 +13,12 @@ class Error : public std::runtime_error {
  public:
   explicit Error(const std::string& message) : std::runtime_error(message) {}
 };
+
+/// A number for a message: shortest of %g (0.5, -1, 1e-05), not std::to_string's 6 decimals.
+inline std::string number_text(double value) {
+  char text[32];
+  std::snprintf(text, sizeof text, "%g", value);
+  return text;
+}
 
 }  // namespace shelfpick

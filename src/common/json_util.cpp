@@ -67,7 +67,7 @@ double JsonReader::positive(const std::string& key, double fallback, bool allow_
   const double v = number(key, fallback);
   if (!(allow_zero ? v >= 0 : v > 0))
     throw Error(where(key) + " must be " + (allow_zero ? ">= 0" : "> 0") + ", got " +
-                std::to_string(v));
+                number_text(v));
   return v;
 }
 

@@ -31,7 +31,7 @@ std::array<int, 5> ModelConfig::decoder_channels() const {
 
 void ModelConfig::validate(const std::string& context) const {
   if (!(width > 0 && width <= 4))
-    throw Error(context + ": width must be in (0, 4], got " + std::to_string(width));
+    throw Error(context + ": width must be in (0, 4], got " + number_text(width));
   if (input_height < 32 || input_width < 32 || input_height % 32 || input_width % 32)
     throw Error(context + ": input size must be a positive multiple of 32, got " +
                 std::to_string(input_width) + " x " + std::to_string(input_height));

@@ -93,9 +93,9 @@ std::unique_ptr<CandidateScorer> network_scorer(const std::string& model_path,
 void PlannerConfig::validate(const std::string& context) const {
   segmenter.validate(context);
   if (!(threshold > 0 && threshold < 1))
-    throw Error(context + ": threshold must be in (0, 1), got " + std::to_string(threshold));
+    throw Error(context + ": threshold must be in (0, 1), got " + number_text(threshold));
   if (!(max_risk >= 0 && max_risk <= 1))
-    throw Error(context + ": max r_c must be in [0, 1], got " + std::to_string(max_risk));
+    throw Error(context + ": max r_c must be in [0, 1], got " + number_text(max_risk));
   if (batch < 1) throw Error(context + ": batch must be >= 1");
   if (mode == Mode::kTarget && !target && !target_pixel)
     throw Error(context + ": target mode needs --target ID or --target-pixel U,V");
