@@ -26,7 +26,7 @@ CLI::Validator at_least(long long min) {
           return "must be an integer >= " + std::to_string(min) + ", got '" + text + "'";
         return std::string();
       },
-      "INT>=" + std::to_string(min));
+      ">=" + std::to_string(min));
 }
 
 GeneratorConfig SettingsOptions::load() const {
