@@ -34,7 +34,7 @@ Command add_scene(CLI::App& root) {
             const sim::PileResult pile = sim::make_pile(c.objects, c.shelf, c.material, c.pile,
                                                         c.physics, c.settle, a->seed);
             FileBatch files;  // both or neither
-            files.add(a->out, to_json(pile.scene).dump(2) + "\n");
+            files.add(a->out, scene_file_text(pile.scene));
             if (!a->mjcf.empty()) files.add(a->mjcf, to_mjcf(pile.scene, c.physics));
             files.commit();
             std::printf("scene with %zu objects written to %s (%d piles rejected)\n",

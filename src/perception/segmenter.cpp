@@ -846,6 +846,14 @@ std::vector<Segment> segment_depth(const cv::Mat& depth_mm, const CameraConfig& 
   });
   std::vector<std::vector<int>> members(count);
   for (int f = 0; f < count; ++f) members[uf.find(f)].push_back(f);
+  auto join_groups = [&](int ra, int rb) {  // two union-find roots, with their members
+    uf.join(ra, rb);
+    const int r = uf.find(ra);
+    std::vector<int>& into = members[r];
+    std::vector<int>& from = members[r == ra ? rb : ra];
+    into.insert(into.end(), from.begin(), from.end());
+    from.clear();
+  };
   // Box edges taken and refused (two faces in one direction): (touching, faces).
   std::vector<std::pair<int, std::pair<int, int>>> accepted, refused;
   for (const auto& [n, pair, flush] : joins) {
@@ -871,36 +879,25 @@ std::vector<Segment> segment_depth(const cv::Mat& depth_mm, const CameraConfig& 
       continue;
     }
     if (!flush) accepted.push_back({n, pair});
-    uf.join(ra, rb);
-    const int r = uf.find(ra);
-    std::vector<int>& into = members[r];
-    std::vector<int>& from = members[r == ra ? rb : ra];
-    into.insert(into.end(), from.begin(), from.end());
-    from.clear();
+    join_groups(ra, rb);
   }
   // A box that shows a single face, cut in two by something in front of it (a box's front
   // hidden in the middle, its top out of view): two objects of one face each, whose faces are
   // one plane behind an occluder, are one object.
-  auto own_faces = [&](int root) {
-    std::vector<int> own;
-    for (int f : members[root])
-      if (host[f] == f && faces[f].pixels > 0) own.push_back(f);
-    return own;
+  auto own_face_count = [&](int root) {  // faces with a plane of their own (not hosted)
+    int n = 0;
+    for (int f : members[root]) n += host[f] == f && faces[f].pixels > 0;
+    return n;
   };
   for (int f = 0; f < count; ++f)
     for (int g = f + 1; g < count; ++g) {
       const int ra = uf.find(f), rb = uf.find(g);
       if (ra == rb || host[f] != f || host[g] != g || faces[f].pixels < cfg.min_face_pixels ||
           faces[g].pixels < cfg.min_face_pixels ||
-          faces[f].normal.dot(faces[g].normal) <= cos_coplanar || own_faces(ra).size() != 1 ||
-          own_faces(rb).size() != 1 || two_faces_one_direction(f, g))
+          faces[f].normal.dot(faces[g].normal) <= cos_coplanar || own_face_count(ra) != 1 ||
+          own_face_count(rb) != 1 || two_faces_one_direction(f, g))
         continue;
-      uf.join(ra, rb);
-      const int r = uf.find(ra);
-      std::vector<int>& into = members[r];
-      std::vector<int>& from = members[r == ra ? rb : ra];
-      into.insert(into.end(), from.begin(), from.end());
-      from.clear();
+      join_groups(ra, rb);
     }
   split_shared_faces(label, faces, host, uf, accepted, refused, points, cos_coplanar,
                      cfg.min_face_pixels);

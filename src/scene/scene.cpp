@@ -98,8 +98,10 @@ Scene load_scene(const std::filesystem::path& path) {
   return scene_from_json(read_json_file(path), path.string());
 }
 
+std::string scene_file_text(const Scene& scene) { return to_json(scene).dump(2) + "\n"; }
+
 void save_scene(const Scene& scene, const std::filesystem::path& path) {
-  write_file_atomic(path, to_json(scene).dump(2) + "\n");
+  write_file_atomic(path, scene_file_text(scene));
 }
 
 void check_object_id(const Scene& scene, long long id, const std::string& context) {

@@ -30,6 +30,8 @@ struct Scene {
 Json to_json(const Scene& scene);
 Scene scene_from_json(const Json& j, const std::string& context);
 Scene load_scene(const std::filesystem::path& path);
+/// The text of a scene file (what save_scene writes).
+std::string scene_file_text(const Scene& scene);
 void save_scene(const Scene& scene, const std::filesystem::path& path);
 
 /// Throws Error naming `context` if an object id is out of range.
