@@ -101,18 +101,21 @@ TEST(Segmentation, SingleFaceCutInTwoByABoxInFrontIsOneObject) {
 struct Case {
   const char* set;
   int objects;
-  bool noisy = false;  ///< the `default` depth noise model (dropouts along every depth edge)
+  /// A depth noise model (`default`: dropouts along every depth edge, 0.5 mm at the boxes), or
+  /// none; the segmenter's default settings, which smooth from the measured noise.
+  const char* noise = nullptr;
+  double at_least = 0.94;  ///< fraction of the objects that must be one segment each
 };
 void PrintTo(const Case& c, std::ostream* os) {
-  *os << c.set << "/" << c.objects << (c.noisy ? "/noisy" : "");
+  *os << c.set << "/" << c.objects << "/" << (c.noise ? c.noise : "noise-free");
 }
 
 class GeneratorScenes : public ::testing::TestWithParam<Case> {};
 
 // Rendered generator piles (20 per case; boxes up to 100 mm in front of the back wall, see the
-// README's segmentation section): no segment covers the shelf in any scene, and at least 90% of
-// the objects covering >= 1% of the image (80% with the default depth noise) are matched by
-// exactly one segment with IoU >= 0.8.
+// README's segmentation section): no segment covers the shelf in any scene, and at least the
+// case's fraction of the objects covering >= 1% of the image are matched by exactly one segment
+// with IoU >= 0.8 (the issue asks for all; the bars sit a few objects below what is measured).
 TEST_P(GeneratorScenes, VisibleObjectsAreOneSegmentEach) {
   const Case c = GetParam();
   const ObjectSet set = load_object_set(std::filesystem::path(SHELFPICK_SOURCE_DIR) /
@@ -127,9 +130,9 @@ TEST_P(GeneratorScenes, VisibleObjectsAreOneSegmentEach) {
                                        sim::PileSettleConfig{}, seed)
                             .scene;
     Observation obs = render(scene, camera);
-    if (c.noisy) {
+    if (c.noise) {
       Rng rng(seed);
-      obs.depth = apply_noise(obs.depth, parse_noise("default", "noise"), rng);
+      obs.depth = apply_noise(obs.depth, parse_noise(c.noise, "noise"), rng);
     }
     const auto segs = perception::segment_depth(obs.depth, camera, {}, "pile");
     const cv::Mat shelf = obs.instance == kInstanceShelf;
@@ -144,14 +147,39 @@ TEST_P(GeneratorScenes, VisibleObjectsAreOneSegmentEach) {
     }
   }
   ASSERT_GT(objects, 60);
-  EXPECT_GE(matched, (c.noisy ? 0.8 : 0.9) * objects) << matched << " of " << objects << " objects";
+  EXPECT_GE(matched, c.at_least * objects) << matched << " of " << objects << " objects";
 }
 
-INSTANTIATE_TEST_SUITE_P(Piles, GeneratorScenes,
-                         ::testing::Values(Case{"various", 6}, Case{"various", 10}, Case{"same", 6},
-                                           Case{"same", 10}, Case{"various", 6, true},
-                                           Case{"various", 10, true}, Case{"same", 6, true},
-                                           Case{"same", 10, true}));
+// Noise at 3 mm (about 1.1 mm per pixel at the boxes, twice the default's) left 43% of the
+// objects one segment before the segmenter smoothed from the measured noise.
+constexpr const char* kNoisier = "gaussian=3,dropout=0.01,edge=1";
+INSTANTIATE_TEST_SUITE_P(
+    Piles, GeneratorScenes,
+    ::testing::Values(Case{"various", 6}, Case{"various", 10}, Case{"same", 6}, Case{"same", 10},
+                      Case{"various", 6, "default", 0.84}, Case{"various", 10, "default", 0.84},
+                      Case{"same", 6, "default", 0.84}, Case{"same", 10, "default", 0.84},
+                      Case{"various", 10, kNoisier, 0.75}, Case{"same", 10, kNoisier, 0.75}));
+
+// The noise estimate on planes with known noise: a tilted plane (its second differences are 0
+// up to the rounding to whole mm) with Gaussian noise of 1 and 2 mm.
+TEST(DepthNoise, EstimateRecoversTheNoiseOfAPlane) {
+  for (const double sigma : {1.0, 2.0}) {
+    Rng rng(7);
+    cv::Mat depth(192, 256, CV_16UC1);
+    for (int v = 0; v < depth.rows; ++v)
+      for (int u = 0; u < depth.cols; ++u)
+        depth.at<std::uint16_t>(v, u) =
+            static_cast<std::uint16_t>(std::lround(600 + 0.2 * u + 0.1 * v + sigma * rng.normal()));
+    EXPECT_NEAR(perception::estimate_depth_noise_mm(depth), sigma, 0.1 * sigma) << sigma;
+  }
+  EXPECT_EQ(perception::estimate_depth_noise_mm(cv::Mat(50, 60, CV_16UC1, cv::Scalar(700))), 0.0);
+  // The radius rule: the noise over (2r+1) at most 0.45 mm.
+  EXPECT_EQ(perception::auto_smooth_radius(0.3), 0);
+  EXPECT_EQ(perception::auto_smooth_radius(0.75), 1);  // 0.25 after a 3x3 mean
+  EXPECT_EQ(perception::auto_smooth_radius(1.3), 1);   // 0.43
+  EXPECT_EQ(perception::auto_smooth_radius(2.0), 2);   // 0.67 after 3x3, 0.4 after 5x5
+  EXPECT_EQ(perception::auto_smooth_radius(100.0), 5);
+}
 
 TEST(SegmentationInput, WrongSizeOrEmptyDepthIsAnError) {
   const CameraConfig camera;

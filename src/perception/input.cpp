@@ -75,7 +75,7 @@ cv::Mat depth_to_8bit(const cv::Mat& depth, const DepthRange& r) {
 
 SegmenterConfig settings_for_8bit(SegmenterConfig c, const DepthRange& r) {
   const double step = (r.far_mm - r.near_mm) / 254;
-  if (c.smooth_radius_px == 0) {
+  if (c.smooth_radius_px < 0) {  // auto: the 8-bit smoothing
     c.smooth_radius_px = 3;
     c.smooth_range_mm = std::max(5.0, 3 * step);
   }

@@ -27,7 +27,7 @@ cv::Mat depth_from_8bit(const cv::Mat& grey, const DepthRange& range);
 cv::Mat depth_to_8bit(const cv::Mat& depth_mm, const DepthRange& range);
 
 /// Segmentation settings for 8-bit depth, which comes in steps of (FAR - NEAR) / 254 mm:
-/// unless `config` already smooths, an edge-preserving mean of radius 3 px within 3 steps
+/// with `smooth_radius_px` auto (-1), an edge-preserving mean of radius 3 px within 3 steps
 /// (at least 5 mm); coplanar_mm widened to at least 1.5 steps; split_rms_mm raised to
 /// planarity_mm.
 SegmenterConfig settings_for_8bit(SegmenterConfig config, const DepthRange& range);

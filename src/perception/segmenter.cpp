@@ -661,9 +661,51 @@ void SegmenterConfig::validate(const std::string& context) const {
     throw Error(context + ": box_edge_tolerance_deg must be in (0, 45)");
   if (min_face_pixels < 1) throw Error(context + ": min_face_pixels must be >= 1");
   if (max_gap_px < 1 || max_gap_px > 20) throw Error(context + ": max_gap_px must be in 1..20");
-  if (smooth_radius_px < 0 || smooth_radius_px > 10 || !(smooth_range_mm > 0))
-    throw Error(context + ": smooth_radius_px must be in 0..10 and smooth_range_mm > 0");
+  if (smooth_radius_px < -1 || smooth_radius_px > 10 || !(smooth_range_mm > 0))
+    throw Error(context +
+                ": smooth_radius_px must be -1 (auto) or in 0..10 and smooth_range_mm > 0");
 }
+
+double estimate_depth_noise_mm(const cv::Mat& depth_mm) {
+  CV_Assert(depth_mm.type() == CV_16UC1);
+  constexpr double kClip = 12.0;
+  double sum = 0;
+  long n = 0;
+  auto add = [&](int a, int b, int c) {
+    if (!a || !b || !c) return;
+    const double d2 = double(a) - 2.0 * b + c;
+    if (std::abs(d2) > kClip) return;
+    sum += d2 * d2, ++n;
+  };
+  for (int v = 0; v < depth_mm.rows; ++v)
+    for (int u = 0; u < depth_mm.cols; ++u) {
+      const int d = depth_mm.at<std::uint16_t>(v, u);
+      if (u > 0 && u + 1 < depth_mm.cols)
+        add(depth_mm.at<std::uint16_t>(v, u - 1), d, depth_mm.at<std::uint16_t>(v, u + 1));
+      if (v > 0 && v + 1 < depth_mm.rows)
+        add(depth_mm.at<std::uint16_t>(v - 1, u), d, depth_mm.at<std::uint16_t>(v + 1, u));
+    }
+  return n ? std::sqrt(sum / n / 6.0) : 0.0;
+}
+
+int auto_smooth_radius(double noise_mm) {
+  constexpr double kTarget = 0.45;
+  int r = 0;
+  while (r < 5 && noise_mm / (2 * r + 1) > kTarget) ++r;
+  return r;
+}
+
+namespace {
+/// The depth the segmenter works on: smoothed as `cfg` says (auto: from the measured noise,
+/// averaging only neighbours within 2 noise deviations, so that faces a few mm apart in depth,
+/// as flush-looking neighbours often are, stay apart).
+cv::Mat smoothed(const cv::Mat& depth_mm, const SegmenterConfig& cfg) {
+  if (cfg.smooth_radius_px >= 0)
+    return smooth_depth(depth_mm, cfg.smooth_radius_px, cfg.smooth_range_mm);
+  const double noise = estimate_depth_noise_mm(depth_mm);
+  return smooth_depth(depth_mm, auto_smooth_radius(noise), 2 * noise);
+}
+}  // namespace
 
 cv::Mat smooth_depth(const cv::Mat& depth_mm, int radius, double range_mm) {
   cv::Mat out(depth_mm.size(), CV_32FC1);
@@ -713,7 +755,7 @@ std::vector<Segment> segment_depth(const cv::Mat& depth_mm, const CameraConfig& 
                                    const SegmenterConfig& cfg, const std::string& what) {
   cfg.validate("segmentation");
   check_depth(depth_mm, camera.intrinsics, what);
-  const cv::Mat depth = smooth_depth(depth_mm, cfg.smooth_radius_px, cfg.smooth_range_mm);
+  const cv::Mat depth = smoothed(depth_mm, cfg);
   const cv::Mat points = depth_to_points(depth, camera.intrinsics);
   const cv::Mat inside = inside_workspace(points, camera, cfg.workspace);
   cv::Mat label = grow_faces(depth, points, inside, cfg);
@@ -937,7 +979,7 @@ std::vector<Segment> segments_from_mask(const cv::Mat& depth_mm, const cv::Mat& 
     throw Error(what + ": instance mask must be an 8-bit single-channel image");
   if (instance.size() != depth_mm.size())
     throw Error(what + ": instance mask size differs from the depth image");
-  const cv::Mat depth = smooth_depth(depth_mm, cfg.smooth_radius_px, cfg.smooth_range_mm);
+  const cv::Mat depth = smoothed(depth_mm, cfg);
   const cv::Mat points = depth_to_points(depth, camera.intrinsics);
   const cv::Mat inside = inside_workspace(points, camera, cfg.workspace);
   const cv::Mat label = grow_faces(depth, points, inside, cfg);

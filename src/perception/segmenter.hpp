@@ -29,9 +29,11 @@ Workspace shelf_workspace(const Shelf& shelf, double margin = 0.004, double fron
 
 struct SegmenterConfig {
   Workspace workspace = shelf_workspace(Shelf{});
-  int smooth_radius_px =
-      0;  ///< depth smoothing window radius (0 = off; plan turns it on for 8-bit input) ...
-  double smooth_range_mm = 5.0;  ///< ... averaging only neighbours this close in depth
+  /// Depth smoothing window radius: 0 = off, -1 = from the image's measured depth noise
+  /// (`auto_smooth_radius`, averaging neighbours within twice the noise; plan uses 3 for 8-bit
+  /// input) ...
+  int smooth_radius_px = -1;
+  double smooth_range_mm = 5.0;  ///< ... with a radius set, averaging only neighbours this close
   double smoothness_deg = 5.0;   ///< region growing: max. angle between neighbouring normals
   double curvature = 0.05;       ///< region growing: max. curvature of a seed point
   int neighbours = 16;           ///< region growing: k nearest neighbours
@@ -46,7 +48,7 @@ struct SegmenterConfig {
   /// Faces with a larger RMS plane residual are split into planes (RANSAC, inliers within
   /// this): two stacked boxes whose flush fronts differ by a few degrees of yaw grow as one.
   double split_rms_mm = 1.5;
-  int min_segment_pixels = 150;       ///< smaller segments are dropped
+  int min_segment_pixels = 150;  ///< smaller segments are dropped
   /// The workspace crop also cuts each box's strip within the margins (the bottom of a box on
   /// the floor, the back of a top face at the back wall): pixels up to this far outside the
   /// workspace that continue a face's plane outward (within planarity_mm) are given back to
@@ -83,6 +85,18 @@ struct Segment {
 /// Valid depth pixels (16-bit or float mm) -> points in the camera frame (NaN where there is
 /// no return).
 cv::Mat depth_to_points(const cv::Mat& depth_mm, const Intrinsics& k);
+
+/// Per-pixel depth noise of a depth image (16-bit mm), mm: the RMS of the second differences
+/// of neighbouring valid pixels along rows and columns (on a plane about 0, a pixel's noise
+/// enters 6 times its variance), leaving out those above 12 mm (depth steps and creases).
+/// 0 when there are no such triples. A noise-free 16-bit render gives about 0.3 (rounding to
+/// whole mm).
+double estimate_depth_noise_mm(const cv::Mat& depth_mm);
+
+/// The smoothing radius for a measured depth noise: the smallest r whose window mean
+/// ((2r+1)^2 pixels, noise / (2r+1)) brings the noise to 0.45 mm or below, at most 5; 0 up to
+/// 0.45 mm (no smoothing for noise-free 16-bit depth).
+int auto_smooth_radius(double noise_mm);
 
 /// Edge-preserving smoothing against sensor noise and 8-bit quantisation: each valid pixel
 /// becomes the mean of the valid pixels in its (2r+1)^2 window within `range_mm` of it.
