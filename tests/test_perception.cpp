@@ -158,7 +158,7 @@ INSTANTIATE_TEST_SUITE_P(
     ::testing::Values(Case{"various", 6}, Case{"various", 10}, Case{"same", 6}, Case{"same", 10},
                       Case{"various", 6, "default", 0.84}, Case{"various", 10, "default", 0.84},
                       Case{"same", 6, "default", 0.84}, Case{"same", 10, "default", 0.84},
-                      Case{"various", 10, kNoisier, 0.75}, Case{"same", 10, kNoisier, 0.75}));
+                      Case{"various", 10, kNoisier, 0.8}, Case{"same", 10, kNoisier, 0.8}));
 
 // The noise estimate on planes with known noise: a tilted plane (its second differences are 0
 // up to the rounding to whole mm) with Gaussian noise of 1 and 2 mm.

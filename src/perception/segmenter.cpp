@@ -697,13 +697,13 @@ int auto_smooth_radius(double noise_mm) {
 
 namespace {
 /// The depth the segmenter works on: smoothed as `cfg` says (auto: from the measured noise,
-/// averaging only neighbours within 2 noise deviations, so that faces a few mm apart in depth,
+/// averaging only neighbours within 2.5 noise deviations, so that faces a few mm apart in depth,
 /// as flush-looking neighbours often are, stay apart).
 cv::Mat smoothed(const cv::Mat& depth_mm, const SegmenterConfig& cfg) {
   if (cfg.smooth_radius_px >= 0)
     return smooth_depth(depth_mm, cfg.smooth_radius_px, cfg.smooth_range_mm);
   const double noise = estimate_depth_noise_mm(depth_mm);
-  return smooth_depth(depth_mm, auto_smooth_radius(noise), 2 * noise);
+  return smooth_depth(depth_mm, auto_smooth_radius(noise), 2.5 * noise);
 }
 }  // namespace
 

@@ -30,7 +30,7 @@ Workspace shelf_workspace(const Shelf& shelf, double margin = 0.004, double fron
 struct SegmenterConfig {
   Workspace workspace = shelf_workspace(Shelf{});
   /// Depth smoothing window radius: 0 = off, -1 = from the image's measured depth noise
-  /// (`auto_smooth_radius`, averaging neighbours within twice the noise; plan uses 3 for 8-bit
+  /// (`auto_smooth_radius`, averaging neighbours within 2.5 times the noise; plan uses 3 for 8-bit
   /// input) ...
   int smooth_radius_px = -1;
   double smooth_range_mm = 5.0;  ///< ... with a radius set, averaging only neighbours this close
