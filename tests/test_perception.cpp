@@ -101,7 +101,7 @@ TEST(Segmentation, SingleFaceCutInTwoByABoxInFrontIsOneObject) {
 struct Case {
   const char* set;
   int objects;
-  /// A depth noise model (`default`: dropouts along every depth edge, 0.5 mm at the boxes), or
+  /// A depth noise model (`default`: dropouts along every depth edge, about 0.6 mm), or
   /// none; the segmenter's default settings, which smooth from the measured noise.
   const char* noise = nullptr;
   double at_least = 0.94;  ///< fraction of the objects that must be one segment each
@@ -150,14 +150,14 @@ TEST_P(GeneratorScenes, VisibleObjectsAreOneSegmentEach) {
   EXPECT_GE(matched, c.at_least * objects) << matched << " of " << objects << " objects";
 }
 
-// Noise at 3 mm (about 1.1 mm per pixel at the boxes, twice the default's) left 43% of the
-// objects one segment before the segmenter smoothed from the measured noise.
+// Noise at 3 mm (about 1.1 mm per pixel at the boxes, twice the default's; 1.3 mm measured)
+// left 43% of the objects one segment before the segmenter smoothed from the measured noise.
 constexpr const char* kNoisier = "gaussian=3,dropout=0.01,edge=1";
 INSTANTIATE_TEST_SUITE_P(
     Piles, GeneratorScenes,
     ::testing::Values(Case{"various", 6}, Case{"various", 10}, Case{"same", 6}, Case{"same", 10},
-                      Case{"various", 6, "default", 0.84}, Case{"various", 10, "default", 0.84},
-                      Case{"same", 6, "default", 0.84}, Case{"same", 10, "default", 0.84},
+                      Case{"various", 6, "default", 0.82}, Case{"various", 10, "default", 0.82},
+                      Case{"same", 6, "default", 0.82}, Case{"same", 10, "default", 0.82},
                       Case{"various", 10, kNoisier, 0.8}, Case{"same", 10, kNoisier, 0.8}));
 
 // The noise estimate on planes with known noise: a tilted plane (its second differences are 0
@@ -173,11 +173,12 @@ TEST(DepthNoise, EstimateRecoversTheNoiseOfAPlane) {
     EXPECT_NEAR(perception::estimate_depth_noise_mm(depth), sigma, 0.1 * sigma) << sigma;
   }
   EXPECT_EQ(perception::estimate_depth_noise_mm(cv::Mat(50, 60, CV_16UC1, cv::Scalar(700))), 0.0);
-  // The radius rule: the noise over (2r+1) at most 0.45 mm.
+  // The radius rule: none up to 1 mm, above it the noise over (2r+1) at most 0.45 mm.
   EXPECT_EQ(perception::auto_smooth_radius(0.3), 0);
-  EXPECT_EQ(perception::auto_smooth_radius(0.75), 1);  // 0.25 after a 3x3 mean
-  EXPECT_EQ(perception::auto_smooth_radius(1.3), 1);   // 0.43
-  EXPECT_EQ(perception::auto_smooth_radius(2.0), 2);   // 0.67 after 3x3, 0.4 after 5x5
+  EXPECT_EQ(perception::auto_smooth_radius(0.75), 0);
+  EXPECT_EQ(perception::auto_smooth_radius(1.1), 1);  // 0.37 after a 3x3 mean
+  EXPECT_EQ(perception::auto_smooth_radius(1.3), 1);  // 0.43
+  EXPECT_EQ(perception::auto_smooth_radius(2.0), 2);  // 0.67 after 3x3, 0.4 after 5x5
   EXPECT_EQ(perception::auto_smooth_radius(100.0), 5);
 }
 

@@ -320,6 +320,9 @@ TEST(PlanCli, BadInputs) {
   std::ofstream(f.dir / "zero_split.json") << R"({"segmentation": {"split_rms_mm": 0}})";
   expect_error(plan("--depth " + depth + " --config " + (f.dir / "zero_split.json").string()),
                "split_rms_mm");
+  std::ofstream(f.dir / "smooth.json") << R"({"segmentation": {"smooth_radius_px": -2}})";
+  expect_error(plan("--depth " + depth + " --config " + (f.dir / "smooth.json").string()),
+               "smooth_radius_px must be -1 (auto)");
   // Bad inputs exit with 1 (errors), not 4 (no safe action) or a crash.
   EXPECT_EQ(plan("--depth " + (f.dir / "zero.png").string()).code, 1);
 }

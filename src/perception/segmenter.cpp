@@ -689,7 +689,8 @@ double estimate_depth_noise_mm(const cv::Mat& depth_mm) {
 }
 
 int auto_smooth_radius(double noise_mm) {
-  constexpr double kTarget = 0.45;
+  constexpr double kStart = 1.0, kTarget = 0.45;
+  if (noise_mm <= kStart) return 0;
   int r = 0;
   while (r < 5 && noise_mm / (2 * r + 1) > kTarget) ++r;
   return r;

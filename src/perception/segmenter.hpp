@@ -93,9 +93,10 @@ cv::Mat depth_to_points(const cv::Mat& depth_mm, const Intrinsics& k);
 /// whole mm).
 double estimate_depth_noise_mm(const cv::Mat& depth_mm);
 
-/// The smoothing radius for a measured depth noise: the smallest r whose window mean
-/// ((2r+1)^2 pixels, noise / (2r+1)) brings the noise to 0.45 mm or below, at most 5; 0 up to
-/// 0.45 mm (no smoothing for noise-free 16-bit depth).
+/// The smoothing radius for a measured depth noise: 0 up to 1 mm (noise-free 16-bit depth, and
+/// the simulator's `default` noise, 0.75 mm, where smoothing merged more flush neighbours and
+/// lost trials: see the README); above, the smallest r whose window mean ((2r+1)^2 pixels,
+/// noise / (2r+1)) brings the noise to 0.45 mm or below, at most 5.
 int auto_smooth_radius(double noise_mm);
 
 /// Edge-preserving smoothing against sensor noise and 8-bit quantisation: each valid pixel
