@@ -2,6 +2,7 @@
 #include <gtest/gtest.h>
 
 #include <fstream>
+#include <opencv2/core.hpp>
 
 #include "common/atomic_file.hpp"
 #include "common/error.hpp"
@@ -201,11 +202,13 @@ TEST_F(SimulateBadInput, RenderWritesAllOutputsOrNone) {
 TEST(FileBatch, UncommittedFilesNeverAppear) {
   const fs::path dir = test::fresh_dir("file_batch");
   fs::create_directories(dir);
+  const fs::path blocker = test::fresh_dir("file_batch_blocker");  // a regular file
+  write_file_atomic(blocker, "x");
   {
     FileBatch files;
     files.add(dir / "a.txt", "a");
-    EXPECT_THROW(files.add(dir / "missing_folder" / "b.txt", "b"), Error);
-  }  // destroyed without commit
+    EXPECT_THROW(files.add(blocker / "b.txt", "b"), Error);  // under a file: even root fails
+  }                                                          // destroyed without commit
   EXPECT_TRUE(fs::is_empty(dir));
   FileBatch files;
   files.add(dir / "a.txt", "a");
@@ -215,6 +218,23 @@ TEST(FileBatch, UncommittedFilesNeverAppear) {
   EXPECT_EQ(read_file(dir / "a.txt"), "a");
   EXPECT_EQ(read_file(dir / "b.txt"), "b");
   EXPECT_EQ(std::distance(fs::directory_iterator(dir), fs::directory_iterator()), 2);
+}
+
+// Outputs go into missing folders as into existing ones (`plan --out`, `render --depth`, as
+// `trial --json` and `demo --out`); a folder that cannot be made is an error naming it.
+TEST(OutputFiles, MissingFoldersAreCreated) {
+  const fs::path dir = test::fresh_dir("output_folders");
+  write_file_atomic(dir / "a" / "b" / "c.txt", "c");
+  EXPECT_EQ(read_file(dir / "a" / "b" / "c.txt"), "c");
+  write_png_atomic(dir / "png" / "d.png", cv::Mat(4, 5, CV_16UC1, cv::Scalar(700)));
+  EXPECT_EQ(read_png(dir / "png" / "d.png").cols, 5);
+  const fs::path file = dir / "a" / "b" / "c.txt";
+  try {
+    write_file_atomic(file / "sub" / "e.txt", "e");
+    ADD_FAILURE() << "no error for a folder under a regular file";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find((file / "sub").string()), std::string::npos) << e.what();
+  }
 }
 
 TEST(BadInput, ExportOfMissingDataset) {

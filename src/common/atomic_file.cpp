@@ -16,6 +16,7 @@ namespace {
 fs::path temporary_of(const fs::path& path) { return path.string() + ".tmp"; }
 
 void write_temporary(const fs::path& path, std::string_view bytes) {
+  if (path.has_parent_path() && !fs::exists(path.parent_path())) create_folder(path.parent_path());
   const fs::path tmp = temporary_of(path);
   std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
   if (!out) throw Error(path.string() + ": cannot open for writing");

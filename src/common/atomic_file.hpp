@@ -12,12 +12,14 @@ class Mat;
 
 namespace shelfpick {
 
-/// Write `bytes` to `path` via a temporary file in the same folder and a rename.
-/// Throws shelfpick::Error naming the path on failure.
+/// Write `bytes` to `path` via a temporary file in the same folder and a rename; a missing
+/// folder (and its parents) is created first, as for every output of the tool.
+/// Throws shelfpick::Error naming the path (or the folder that cannot be created) on failure.
 void write_file_atomic(const std::filesystem::path& path, std::string_view bytes);
 
 /// Several files that appear together or not at all: each add() writes a temporary file
-/// (throwing Error naming the path if it cannot), commit() moves them all into place, and the
+/// (creating a missing folder; throwing Error naming the path if it cannot), commit() moves them
+/// all into place, and the
 /// temporaries of a batch never committed are removed.
 class FileBatch {
  public:
