@@ -13,8 +13,10 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "camera/camera.hpp"
+#include "camera/noise.hpp"
 #include "common/atomic_file.hpp"
 #include "common/json_util.hpp"
+#include "common/rng.hpp"
 #include "model/model_file.hpp"
 #include "model/net.hpp"
 #include "perception/input.hpp"
@@ -173,6 +175,21 @@ TEST(PlanCli, JsonValidatesAgainstTheSchemaAndPicturesAreWritten) {
                          " " + schema)
                             .c_str()),
             0);
+  // The measured depth noise and the smoothing applied: a render rounded to whole mm (noise
+  // 1/sqrt(12) mm before the second differences) is not smoothed; with 3 mm noise (1.1-1.3 mm
+  // at these boxes) a 3 x 3 window is.
+  EXPECT_LT(j["image"]["depth_noise_mm"].get<double>(), 0.5);
+  EXPECT_EQ(j["image"]["smooth_radius_px"], 0);
+  Rng rng(5);
+  write_png_atomic(f.dir / "noisy.png",
+                   apply_noise(f.obs.depth, parse_noise("gaussian=3", "noise"), rng));
+  const auto noisy =
+      cli("plan --model " + model.string() + " --depth " + (f.dir / "noisy.png").string() +
+          " --out " + (f.dir / "noisy.json").string());
+  ASSERT_TRUE(noisy.code == 0 || noisy.code == 4) << noisy.out;
+  const Json jn = read_json_file(f.dir / "noisy.json");
+  EXPECT_GT(jn["image"]["depth_noise_mm"].get<double>(), 1.0);
+  EXPECT_EQ(jn["image"]["smooth_radius_px"], 1);
   // --feasible-only: infeasible candidates have no r_c (null, still valid); feasible ones keep
   // theirs.
   const auto fo = cli(base + " --feasible-only --out " + (f.dir / "feasible.json").string());

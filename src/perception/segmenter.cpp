@@ -696,15 +696,24 @@ int auto_smooth_radius(double noise_mm) {
   return r;
 }
 
+Smoothing smoothing_for(const cv::Mat& depth_mm, const SegmenterConfig& cfg) {
+  Smoothing s;
+  s.noise_mm = estimate_depth_noise_mm(depth_mm);
+  if (cfg.smooth_radius_px >= 0) {
+    s.radius_px = cfg.smooth_radius_px, s.range_mm = cfg.smooth_range_mm;
+  } else {
+    // From the measured noise, averaging only neighbours within 2.5 noise deviations, so that
+    // faces a few mm apart in depth, as flush-looking neighbours often are, stay apart.
+    s.radius_px = auto_smooth_radius(s.noise_mm), s.range_mm = 2.5 * s.noise_mm;
+  }
+  return s;
+}
+
 namespace {
-/// The depth the segmenter works on: smoothed as `cfg` says (auto: from the measured noise,
-/// averaging only neighbours within 2.5 noise deviations, so that faces a few mm apart in depth,
-/// as flush-looking neighbours often are, stay apart).
+/// The depth the segmenter works on: smoothed as `cfg` says.
 cv::Mat smoothed(const cv::Mat& depth_mm, const SegmenterConfig& cfg) {
-  if (cfg.smooth_radius_px >= 0)
-    return smooth_depth(depth_mm, cfg.smooth_radius_px, cfg.smooth_range_mm);
-  const double noise = estimate_depth_noise_mm(depth_mm);
-  return smooth_depth(depth_mm, auto_smooth_radius(noise), 2.5 * noise);
+  const Smoothing s = smoothing_for(depth_mm, cfg);
+  return smooth_depth(depth_mm, s.radius_px, s.range_mm);
 }
 }  // namespace
 

@@ -99,6 +99,14 @@ double estimate_depth_noise_mm(const cv::Mat& depth_mm);
 /// noise / (2r+1)) brings the noise to 0.45 mm or below, at most 5.
 int auto_smooth_radius(double noise_mm);
 
+/// The smoothing `segment_depth` and `segments_from_mask` apply to a depth image under `config`.
+struct Smoothing {
+  double noise_mm = 0;  ///< estimate_depth_noise_mm of the image
+  int radius_px = 0;    ///< 0 = none
+  double range_mm = 0;  ///< neighbours averaged are within this depth of the pixel
+};
+Smoothing smoothing_for(const cv::Mat& depth_mm, const SegmenterConfig& config);
+
 /// Edge-preserving smoothing against sensor noise and 8-bit quantisation: each valid pixel
 /// becomes the mean of the valid pixels in its (2r+1)^2 window within `range_mm` of it.
 /// Returns CV_32FC1 mm (0 = no data).

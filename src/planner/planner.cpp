@@ -132,6 +132,7 @@ Plan Planner::plan(const PlanInput& in) const {
                                            "depth image");
   plan.timing.segmentation = ms_since(ts);
   if (plan.segments.empty()) throw Error("depth image: no object found in the workspace");
+  plan.smoothing = perception::smoothing_for(in.depth, config_.segmenter);
   std::vector<int> ids;
   for (const auto& s : plan.segments) ids.push_back(s.id);
 

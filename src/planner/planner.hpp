@@ -85,7 +85,8 @@ struct Plan {
   std::vector<Candidate> candidates;  ///< ranked, safest first
   std::optional<std::size_t> chosen;  ///< index into candidates
   std::string no_action_reason;
-  std::optional<int> target;  ///< target mode: the target segment
+  std::optional<int> target;        ///< target mode: the target segment
+  perception::Smoothing smoothing;  ///< the depth noise measured and the smoothing applied
   Timing timing;
   const Candidate* chosen_candidate() const { return chosen ? &candidates[*chosen] : nullptr; }
   const perception::Segment& segment(int id) const;

@@ -77,7 +77,10 @@ Json plan_to_json(const Plan& plan, const PlanInput& in, const PlannerConfig& co
   j["threshold"] = config.threshold;
   j["max_risk"] = config.max_risk;
   j["score_infeasible"] = config.score_infeasible;
-  j["image"] = {{"width", in.depth.cols}, {"height", in.depth.rows}};
+  j["image"] = {{"width", in.depth.cols},
+                {"height", in.depth.rows},
+                {"depth_noise_mm", plan.smoothing.noise_mm},
+                {"smooth_radius_px", plan.smoothing.radius_px}};
   j["shelf_frame"] = pose != nullptr;
   const Candidate* chosen = plan.chosen_candidate();
   j["status"] = chosen ? "action" : "no_safe_action";
