@@ -173,6 +173,8 @@ TEST(DepthNoise, EstimateRecoversTheNoiseOfAPlane) {
     EXPECT_NEAR(perception::estimate_depth_noise_mm(depth), sigma, 0.1 * sigma) << sigma;
   }
   EXPECT_EQ(perception::estimate_depth_noise_mm(cv::Mat(50, 60, CV_16UC1, cv::Scalar(700))), 0.0);
+  EXPECT_THROW(perception::estimate_depth_noise_mm(cv::Mat(50, 60, CV_32FC1, cv::Scalar(0.7))),
+               Error);
   // The radius rule: none up to 1 mm, above it the noise over (2r+1) at most 0.45 mm.
   EXPECT_EQ(perception::auto_smooth_radius(0.3), 0);
   EXPECT_EQ(perception::auto_smooth_radius(0.75), 0);

@@ -19,8 +19,7 @@ void write_file_atomic(const std::filesystem::path& path, std::string_view bytes
 
 /// Several files that appear together or not at all: each add() writes a temporary file
 /// (creating a missing folder; throwing Error naming the path if it cannot), commit() moves them
-/// all into place, and the
-/// temporaries of a batch never committed are removed.
+/// all into place, and the temporaries of a batch never committed are removed.
 class FileBatch {
  public:
   FileBatch() = default;

@@ -667,7 +667,8 @@ void SegmenterConfig::validate(const std::string& context) const {
 }
 
 double estimate_depth_noise_mm(const cv::Mat& depth_mm) {
-  CV_Assert(depth_mm.type() == CV_16UC1);
+  if (depth_mm.type() != CV_16UC1)
+    throw Error("depth noise estimate: depth must be a 16-bit single-channel image (mm)");
   constexpr double kClip = 12.0;
   double sum = 0;
   long n = 0;
