@@ -328,17 +328,17 @@ TEST(PlanCli, BadInputs) {
   expect_error(plan("--depth " + depth + " --max-risk -1"), "max r_c");
   expect_error(plan("--depth " + depth + " --batch 0"), "batch");
   expect_error(plan("--depth " + depth + " --suction-mm -1"), "--suction-mm");
-  std::ofstream(f.dir / "typo.json") << R"({"feasibility": {"suction_diameter": 0.02}})";
-  expect_error(plan("--depth " + depth + " --config " + (f.dir / "typo.json").string()),
-               "suction_diameter");
-  std::ofstream(f.dir / "negative.json") << R"({"segmentation": {"fill_no_return_px": -1}})";
-  expect_error(plan("--depth " + depth + " --config " + (f.dir / "negative.json").string()),
+  // Planner settings files that must be refused, with the words the error must contain.
+  auto bad_settings = [&](const std::string& name, const std::string& json,
+                          const std::string& mentions) {
+    std::ofstream(f.dir / name) << json;
+    expect_error(plan("--depth " + depth + " --config " + (f.dir / name).string()), mentions);
+  };
+  bad_settings("typo.json", R"({"feasibility": {"suction_diameter": 0.02}})", "suction_diameter");
+  bad_settings("negative.json", R"({"segmentation": {"fill_no_return_px": -1}})",
                "fill_no_return_px");
-  std::ofstream(f.dir / "zero_split.json") << R"({"segmentation": {"split_rms_mm": 0}})";
-  expect_error(plan("--depth " + depth + " --config " + (f.dir / "zero_split.json").string()),
-               "split_rms_mm");
-  std::ofstream(f.dir / "smooth.json") << R"({"segmentation": {"smooth_radius_px": -2}})";
-  expect_error(plan("--depth " + depth + " --config " + (f.dir / "smooth.json").string()),
+  bad_settings("zero_split.json", R"({"segmentation": {"split_rms_mm": 0}})", "split_rms_mm");
+  bad_settings("smooth.json", R"({"segmentation": {"smooth_radius_px": -2}})",
                "smooth_radius_px must be -1 (auto)");
   // Bad inputs exit with 1 (errors), not 4 (no safe action) or a crash.
   EXPECT_EQ(plan("--depth " + (f.dir / "zero.png").string()).code, 1);

@@ -711,9 +711,10 @@ Smoothing smoothing_for(const cv::Mat& depth_mm, const SegmenterConfig& cfg) {
 }
 
 namespace {
-/// The depth the segmenter works on: smoothed as `cfg` says.
-cv::Mat smoothed(const cv::Mat& depth_mm, const SegmenterConfig& cfg) {
+/// The depth the segmenter works on: smoothed as `cfg` says (reported in `applied` if given).
+cv::Mat smoothed(const cv::Mat& depth_mm, const SegmenterConfig& cfg, Smoothing* applied) {
   const Smoothing s = smoothing_for(depth_mm, cfg);
+  if (applied) *applied = s;
   return smooth_depth(depth_mm, s.radius_px, s.range_mm);
 }
 }  // namespace
@@ -763,10 +764,11 @@ cv::Mat depth_to_points(const cv::Mat& depth_mm, const Intrinsics& k) {
 }
 
 std::vector<Segment> segment_depth(const cv::Mat& depth_mm, const CameraConfig& camera,
-                                   const SegmenterConfig& cfg, const std::string& what) {
+                                   const SegmenterConfig& cfg, const std::string& what,
+                                   Smoothing* applied) {
   cfg.validate("segmentation");
   check_depth(depth_mm, camera.intrinsics, what);
-  const cv::Mat depth = smoothed(depth_mm, cfg);
+  const cv::Mat depth = smoothed(depth_mm, cfg, applied);
   const cv::Mat points = depth_to_points(depth, camera.intrinsics);
   const cv::Mat inside = inside_workspace(points, camera, cfg.workspace);
   cv::Mat label = grow_faces(depth, points, inside, cfg);
@@ -983,14 +985,14 @@ std::vector<Segment> segment_depth(const cv::Mat& depth_mm, const CameraConfig& 
 
 std::vector<Segment> segments_from_mask(const cv::Mat& depth_mm, const cv::Mat& instance,
                                         const CameraConfig& camera, const SegmenterConfig& cfg,
-                                        const std::string& what) {
+                                        const std::string& what, Smoothing* applied) {
   cfg.validate("segmentation");
   check_depth(depth_mm, camera.intrinsics, what);
   if (instance.empty() || instance.type() != CV_8UC1)
     throw Error(what + ": instance mask must be an 8-bit single-channel image");
   if (instance.size() != depth_mm.size())
     throw Error(what + ": instance mask size differs from the depth image");
-  const cv::Mat depth = smoothed(depth_mm, cfg);
+  const cv::Mat depth = smoothed(depth_mm, cfg, applied);
   const cv::Mat points = depth_to_points(depth, camera.intrinsics);
   const cv::Mat inside = inside_workspace(points, camera, cfg.workspace);
   const cv::Mat label = grow_faces(depth, points, inside, cfg);

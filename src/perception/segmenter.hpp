@@ -113,15 +113,17 @@ Smoothing smoothing_for(const cv::Mat& depth_mm, const SegmenterConfig& config);
 cv::Mat smooth_depth(const cv::Mat& depth_mm, int radius, double range_mm);
 
 /// Segments of a depth image (16-bit mm, size of the intrinsics). Throws Error(`what`: ...)
-/// for a wrong size or type, or an image without any valid depth.
+/// for a wrong size or type, or an image without any valid depth. `applied`, if given, receives
+/// the measured noise and the smoothing used.
 std::vector<Segment> segment_depth(const cv::Mat& depth_mm, const CameraConfig& camera,
-                                   const SegmenterConfig& config, const std::string& what);
+                                   const SegmenterConfig& config, const std::string& what,
+                                   Smoothing* applied = nullptr);
 
 /// Segments from an external instance mask (0 none, k = object k): the same face analysis,
 /// without region growing. Labels are renumbered 0.. in the order of their values.
 std::vector<Segment> segments_from_mask(const cv::Mat& depth_mm, const cv::Mat& instance,
                                         const CameraConfig& camera, const SegmenterConfig& config,
-                                        const std::string& what);
+                                        const std::string& what, Smoothing* applied = nullptr);
 
 }  // namespace shelfpick::perception
 

@@ -127,12 +127,12 @@ Plan Planner::plan(const PlanInput& in) const {
   const auto ts = Clock::now();
   plan.segments =
       in.instance.empty()
-          ? perception::segment_depth(in.depth, in.camera, config_.segmenter, "depth image")
+          ? perception::segment_depth(in.depth, in.camera, config_.segmenter, "depth image",
+                                      &plan.smoothing)
           : perception::segments_from_mask(in.depth, in.instance, in.camera, config_.segmenter,
-                                           "depth image");
+                                           "depth image", &plan.smoothing);
   plan.timing.segmentation = ms_since(ts);
   if (plan.segments.empty()) throw Error("depth image: no object found in the workspace");
-  plan.smoothing = perception::smoothing_for(in.depth, config_.segmenter);
   std::vector<int> ids;
   for (const auto& s : plan.segments) ids.push_back(s.id);
 

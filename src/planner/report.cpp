@@ -203,7 +203,6 @@ cv::Mat candidates_grid(const cv::Mat& depth, const Plan& plan, const PlanInput&
 
 void add_plan_pictures(FileBatch& files, const fs::path& dir, const Plan& plan, const PlanInput& in,
                        double threshold) {
-  create_folder(dir);
   files.add_png(dir / "segmentation.png", segmentation_picture(in.depth, plan));
   files.add_png(dir / "chosen.png", chosen_picture(in.depth, plan, in, threshold));
   files.add_png(dir / "candidates.png", candidates_grid(in.depth, plan, in, threshold));

@@ -35,8 +35,8 @@ cv::Mat chosen_picture(const cv::Mat& depth_mm, const Plan& plan, const PlanInpu
 cv::Mat candidates_grid(const cv::Mat& depth_mm, const Plan& plan, const PlanInput& input,
                         double threshold);
 
-/// Adds segmentation.png, chosen.png and candidates.png in `dir` (created if missing) to a
-/// batch of files written together.
+/// Adds segmentation.png, chosen.png and candidates.png in `dir` (created if missing, as by
+/// every FileBatch) to a batch of files written together.
 void add_plan_pictures(FileBatch& files, const std::filesystem::path& dir, const Plan& plan,
                        const PlanInput& input, double threshold);
 /// The same pictures, written at once.
