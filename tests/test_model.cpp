@@ -43,6 +43,16 @@ CollapseNet net_with_moved_statistics() {
   return net;
 }
 
+// The set-up of the inference-path comparisons: seeded, one thread, batch-norm statistics
+// moved away from their initial values (so folding them is tested), in eval mode.
+CollapseNet eval_net_for_comparison(std::uint64_t seed) {
+  torch::manual_seed(seed);
+  torch::set_num_threads(1);
+  CollapseNet net = net_with_moved_statistics();
+  net->eval();
+  return net;
+}
+
 std::int64_t vgg_params(CollapseNet& net) {
   std::int64_t n = 0;
   for (const auto& p : net->vgg()->parameters()) n += p.numel();
@@ -204,15 +214,12 @@ TEST(Model, LoadingAMismatchedArchitectureFails) {
 }
 
 TEST(Model, SharedEncoderScoringEqualsPlainForward) {
-  torch::manual_seed(11);
-  torch::set_num_threads(1);
-  CollapseNet net = net_with_moved_statistics();
+  CollapseNet net = eval_net_for_comparison(11);
   const auto depth = torch::randn({1, 3, 64, 64});
   const int n = 7;
   const auto e = (torch::rand({n, 1, 64, 64}) > 0.7).to(torch::kFloat32);
   auto s = (torch::rand({n, 1, 64, 64}) > 0.8).to(torch::kFloat32);
   s[3].zero_();  // "no support"
-  net->eval();
   const auto shared = model::score_candidates(model::InferenceNet(*net), depth, e, s, 3);
   torch::NoGradGuard ng;
   for (int i = 0; i < n; ++i) {
@@ -224,13 +231,10 @@ TEST(Model, SharedEncoderScoringEqualsPlainForward) {
 TEST(Model, PredictEqualsSoftmaxOfForward) {
   // The inference form (folded batch norms, channels-last, matrix-product transposed
   // convolutions) on a batch of two different scenes, at a non-square size.
-  torch::manual_seed(13);
-  torch::set_num_threads(1);
-  CollapseNet net = net_with_moved_statistics();
+  CollapseNet net = eval_net_for_comparison(13);
   const auto depth = torch::randn({2, 3, 64, 96});
   const auto e = (torch::rand({2, 1, 64, 96}) > 0.7).to(torch::kFloat32);
   const auto s = (torch::rand({2, 1, 64, 96}) > 0.8).to(torch::kFloat32);
-  net->eval();
   const auto fast = model::InferenceNet(*net).predict(depth, e, s);
   torch::NoGradGuard ng;
   const auto plain = torch::softmax(net->forward(depth, e, s), 1);
@@ -242,13 +246,10 @@ TEST(Model, PredictEqualsSoftmaxOfForward) {
 
 TEST(Model, PairScoringFromSegmentMasksEqualsPlainForward) {
   // Masks given once per segment, candidates index them (repeats, no support = -1).
-  torch::manual_seed(12);
-  torch::set_num_threads(1);
-  CollapseNet net = net_with_moved_statistics();
+  CollapseNet net = eval_net_for_comparison(12);
   const auto depth = torch::randn({1, 3, 64, 64});
   const auto masks = (torch::rand({3, 1, 64, 64}) > 0.7).to(torch::kFloat32);
   const std::vector<std::pair<int, int>> pairs = {{0, 1}, {0, 2}, {1, 0}, {2, -1}, {0, -1}};
-  net->eval();
   const auto p_c = model::score_pairs(model::InferenceNet(*net), depth, masks, pairs, 2, true);
   ASSERT_EQ(p_c.size(0), 5);
   torch::NoGradGuard ng;
