@@ -31,6 +31,7 @@ add_library(shelfpick_core STATIC
   src/scene/scene.cpp
   src/scene/spawn.cpp
   src/scene/mjcf.cpp
+  src/scene/box_geometry.cpp
   src/sim/model.cpp
   src/sim/world.cpp
   src/sim/pile.cpp
@@ -117,8 +118,11 @@ if(SHELFPICK_BUILD_TESTS)
   enable_testing()
   find_package(GTest REQUIRED)
   include(GoogleTest)
+  # The physics tests link only the core library, so they build without LibTorch and PCL.
+  add_executable(shelfpick_physics_tests tests/test_physics.cpp)
+  target_link_libraries(shelfpick_physics_tests PRIVATE shelfpick_core GTest::gtest_main)
+  gtest_discover_tests(shelfpick_physics_tests DISCOVERY_TIMEOUT 60)
   add_executable(shelfpick_tests
-    tests/test_physics.cpp
     tests/test_scene.cpp
     tests/test_camera.cpp
     tests/test_dataset.cpp

@@ -1,12 +1,22 @@
-// Physics against situations whose answer is known.
+// Physics against situations whose answer is known. Each extraction case runs twice: as built
+// (boxes placed in exact contact, no overlap) and as settled by the generator's settle (with
+// the micrometre overlaps MuJoCo's soft contacts leave). The comment above each case says what
+// mechanics decides. mu = 0.9 everywhere, so a box resting on another can be dragged by at most
+// mu times its own weight (plus what rests on it), and a box on the floor holds still against
+// any horizontal force below mu times everything it carries.
 #include <gtest/gtest.h>
+#include <mujoco/mujoco.h>
 
+#include <algorithm>
+
+#include "scene/box_geometry.hpp"
 #include "scene/mjcf.hpp"
 #include "sim/pile.hpp"
 
 namespace shelfpick {
 namespace {
 
+/// A box of w x d x h (m) with its centre at (x, y, z), axis-aligned.
 SceneObject box(double x, double y, double z, double w, double d, double h) {
   return {"box", {w, d, h}, {{x, y, z}, Quat{}}};
 }
@@ -17,10 +27,12 @@ Scene make_scene(std::vector<SceneObject> objects) {
   return s;
 }
 
-/// Let the scene come to rest, then return it with the settled poses.
+/// Let the scene come to rest with the generator's settle criteria (sim::PileSettleConfig),
+/// then return it with the settled poses.
 Scene settled(const Scene& s) {
+  const sim::PileSettleConfig pile;
   sim::World w(s, PhysicsSettings{});
-  const sim::SettleReport r = w.settle({0.002, 0.02, 0.3}, 5.0);
+  const sim::SettleReport r = w.settle(pile.rest, pile.max_time);
   EXPECT_TRUE(r.at_rest);
   EXPECT_FALSE(r.left_shelf);
   return w.snapshot();
@@ -30,18 +42,244 @@ bool collapsed(const sim::ExtractionResult& r, int id) {
   return std::find(r.collapsed.begin(), r.collapsed.end(), id) != r.collapsed.end();
 }
 
-// Bridge: A lies across B and C standing side by side with a gap between them.
-Scene bridge() {
-  return settled(make_scene({box(0, 0.15, 0.08 + 0.01, 0.20, 0.08, 0.02),  // A (0)
-                             box(-0.05, 0.15, 0.04, 0.08, 0.10, 0.08),     // B (1)
-                             box(0.05, 0.15, 0.04, 0.08, 0.10, 0.08)}));   // C (2)
+const sim::ObjectMotion& motion(const sim::ExtractionResult& r, int id) {
+  for (const auto& m : r.motions)
+    if (m.id == id) return m;
+  throw std::runtime_error("no motion for object " + std::to_string(id));
 }
 
-// Stack: a box on top of a single box.
-Scene stack() {
-  return settled(make_scene({box(0, 0.12, 0.015, 0.10, 0.10, 0.03),           // lower (0)
-                             box(0, 0.12, 0.03 + 0.01, 0.10, 0.10, 0.02)}));  // upper (1)
+/// Object `id` stayed where it was: within `mm` and 1 degree.
+void expect_still(const sim::ExtractionResult& r, int id, double mm = 1.0) {
+  const auto& m = motion(r, id);
+  EXPECT_LT(m.translation, mm / 1000) << "object " << id << " moved " << m.translation * 1000
+                                      << " mm";
+  EXPECT_LT(m.rotation, M_PI / 180) << "object " << id << " turned "
+                                    << m.rotation * 180 / M_PI << " deg";
+  EXPECT_FALSE(m.collapsed);
 }
+
+void expect_out(const sim::ExtractionResult& r) {
+  EXPECT_TRUE(r.target_removed);
+  EXPECT_EQ(r.blocked, sim::Blocked::no);
+}
+
+sim::ExtractionResult extract(const Scene& s, int target, std::optional<int> support = {}) {
+  sim::World w(s, PhysicsSettings{});
+  return w.extract(target, support, sim::ExtractionConfig{});
+}
+
+// The scenes. Heights are exact sums, so "as built" boxes touch without overlapping.
+
+// Lone box on the floor.
+Scene lone() { return make_scene({box(0.02, 0.2, 0.015, 0.10, 0.10, 0.03)}); }
+
+// Stack of two: lower (0), upper (1).
+Scene stack2() {
+  return make_scene({box(0, 0.2, 0.015, 0.10, 0.10, 0.03),           // lower (0)
+                     box(0, 0.2, 0.03 + 0.01, 0.10, 0.10, 0.02)});   // upper (1)
+}
+
+// Stack of three: bottom (0), middle (1), top (2), smaller upwards.
+Scene stack3() {
+  return make_scene({box(0, 0.2, 0.015, 0.12, 0.12, 0.03),                // bottom (0)
+                     box(0, 0.2, 0.03 + 0.0125, 0.10, 0.10, 0.025),       // middle (1)
+                     box(0, 0.2, 0.055 + 0.01, 0.08, 0.08, 0.02)});       // top (2)
+}
+
+// Bridge: A lies across the pillars B and C, which stand with a gap between them.
+Scene bridge() {
+  return make_scene({box(0, 0.2, 0.08 + 0.01, 0.20, 0.08, 0.02),  // A (0)
+                     box(-0.05, 0.2, 0.04, 0.08, 0.10, 0.08),      // B (1)
+                     box(0.05, 0.2, 0.04, 0.08, 0.10, 0.08)});     // C (2)
+}
+
+// Leaning: a board (1), 10 x 80 x 120 mm, stands on the floor tilted 15 degrees to the right,
+// its top edge against the left face of a tall box T (0).
+Scene leaning() {
+  const double t = 15 * M_PI / 180, w = 0.01, h = 0.12;
+  const double face = 0.03 - 0.04;  // T's left face
+  SceneObject board = box(face - std::cos(t) * w / 2 - std::sin(t) * h / 2, 0.2,
+                          std::sin(t) * w / 2 + std::cos(t) * h / 2, w, 0.08, h);
+  board.pose.orientation = Quat::from_axis_angle({0, 1, 0}, t);  // top towards +x
+  return make_scene({box(0.03, 0.2, 0.075, 0.08, 0.10, 0.15), board});
+}
+
+// Side by side: A (0) and B (1) touch along their side faces.
+Scene side_by_side() {
+  return make_scene({box(-0.05, 0.2, 0.015, 0.10, 0.10, 0.03),
+                     box(0.05, 0.2, 0.015, 0.10, 0.10, 0.03)});
+}
+
+// Resting only on the support: E (0) and S (1) side by side, A (2) on S only.
+Scene on_support_beside() {
+  return make_scene({box(-0.05, 0.2, 0.015, 0.10, 0.10, 0.03),
+                     box(0.05, 0.2, 0.015, 0.10, 0.10, 0.03),
+                     box(0.05, 0.2, 0.03 + 0.01, 0.08, 0.08, 0.02)});
+}
+
+// A held plate S (1), 60 x 40 x 80 mm, stands on the floor right in front of E (0).
+Scene plate_in_front() {
+  return make_scene({box(0, 0.23, 0.015, 0.10, 0.10, 0.03),
+                     box(0.01, 0.23 - 0.05 - 0.02, 0.04, 0.06, 0.04, 0.08)});
+}
+
+class KnownAnswer : public ::testing::TestWithParam<bool> {
+ protected:
+  /// The scene as built, or as the generator's settle leaves it.
+  Scene prepare(const Scene& s) const { return GetParam() ? settled(s) : s; }
+};
+
+// Pulled alone, a box comes out straight and level: the cup drags it along the floor.
+TEST_P(KnownAnswer, LoneBoxComesOutStraight) {
+  const Scene s = prepare(lone());
+  sim::World w(s, PhysicsSettings{});
+  const auto r = w.extract(0, std::nullopt, sim::ExtractionConfig{});
+  expect_out(r);
+  EXPECT_TRUE(r.collapse_free());
+  const Pose& a = s.objects[0].pose;
+  const Pose& b = r.target_final();
+  EXPECT_NEAR(b.position.x, a.position.x, 0.0005);
+  EXPECT_NEAR(b.position.z, a.position.z, 0.001);
+  EXPECT_LT(rotation_between(a.orientation, b.orientation), M_PI / 180);
+  SceneObject moved = s.objects[0];
+  moved.pose = b;
+  for (const Vec3& c : box_corners(moved)) EXPECT_LT(c.y, 0.0);
+}
+
+// Pull the bottom of two: nothing holds the upper box, static friction carries it along with
+// the lower one, off its place (it leaves the shelf or drops).
+TEST_P(KnownAnswer, StackPullBottomTopFalls) {
+  const auto r = extract(prepare(stack2()), 0);
+  expect_out(r);
+  EXPECT_TRUE(collapsed(r, 1));
+  const auto& m = motion(r, 1);
+  EXPECT_TRUE(m.left_shelf || m.translation > 0.025);
+}
+
+// Pull the bottom of two while the rod holds the top: the top is fixed in the world.
+TEST_P(KnownAnswer, StackPullBottomHoldingTopNothingMoves) {
+  const auto r = extract(prepare(stack2()), 0, 1);
+  expect_out(r);
+  EXPECT_TRUE(r.collapse_free());
+  expect_still(r, 1, 0.01);
+}
+
+// Pull the top of two: the lower box feels at most mu * W_top from above, the floor can hold
+// it with mu * (W_top + W_lower); it stays.
+TEST_P(KnownAnswer, StackPullTopBottomStays) {
+  const auto r = extract(prepare(stack2()), 1);
+  expect_out(r);
+  EXPECT_TRUE(r.collapse_free());
+  expect_still(r, 0);
+}
+
+// Pull the top of three: each box below feels at most mu * W_top, the contact below it can
+// supply more; both stay.
+TEST_P(KnownAnswer, StackOfThreePullTopOthersStay) {
+  const auto r = extract(prepare(stack3()), 2);
+  expect_out(r);
+  EXPECT_TRUE(r.collapse_free());
+  expect_still(r, 0);
+  expect_still(r, 1);
+}
+
+// Pull the middle of three holding the top: the top is fixed; the bottom feels at most
+// mu * W_middle, the floor holds it with mu * (W_middle + W_bottom).
+TEST_P(KnownAnswer, StackOfThreePullMiddleHoldingTop) {
+  const auto r = extract(prepare(stack3()), 1, 2);
+  expect_out(r);
+  EXPECT_TRUE(r.collapse_free());
+  expect_still(r, 0);
+  expect_still(r, 2, 0.01);
+}
+
+// Pull the bottom of three holding the middle: the top rests only on the held middle box.
+TEST_P(KnownAnswer, StackOfThreePullBottomHoldingMiddleTopStays) {
+  const auto r = extract(prepare(stack3()), 0, 1);
+  expect_out(r);
+  EXPECT_TRUE(r.collapse_free());
+  expect_still(r, 2, 0.1);
+}
+
+// Pull a pillar: the bridge loses half its support and tips down on that side.
+TEST_P(KnownAnswer, BridgePullPillarBridgeFalls) {
+  const auto r = extract(prepare(bridge()), 1);
+  expect_out(r);
+  EXPECT_TRUE(collapsed(r, 0));
+}
+
+// Pull a pillar holding the bridge: the bridge is fixed, the other pillar untouched.
+TEST_P(KnownAnswer, BridgePullPillarHoldingBridge) {
+  const auto r = extract(prepare(bridge()), 1, 0);
+  expect_out(r);
+  EXPECT_TRUE(r.collapse_free());
+  expect_still(r, 0, 0.01);
+  expect_still(r, 2);
+}
+
+// Pull the bridge off: each pillar feels at most mu * W_A / 2 and the floor holds it with
+// mu * (W_A / 2 + W_pillar); both stay.
+TEST_P(KnownAnswer, BridgePullBridgePillarsStay) {
+  const auto r = extract(prepare(bridge()), 0);
+  expect_out(r);
+  EXPECT_TRUE(r.collapse_free());
+  expect_still(r, 1);
+  expect_still(r, 2);
+}
+
+// Pull the box a board leans on: the board's top loses its only support and it falls over.
+TEST_P(KnownAnswer, LeaningBoardFallsWhenItsSupportIsPulled) {
+  const auto r = extract(prepare(leaning()), 0);
+  expect_out(r);
+  EXPECT_TRUE(collapsed(r, 1));
+  EXPECT_GT(motion(r, 1).rotation, 30 * M_PI / 180);
+}
+
+// Pull the leaning board: it pushes on the tall box with about W_board * tan(15 deg) / 2, far
+// below the tall box's floor friction mu * W_T; the tall box stays.
+TEST_P(KnownAnswer, LeaningBoardPulledTallBoxStays) {
+  const auto r = extract(prepare(leaning()), 1);
+  expect_out(r);
+  EXPECT_TRUE(r.collapse_free());
+  expect_still(r, 0);
+}
+
+// Side by side, nothing presses the two together: no normal force, no friction; the neighbour
+// stays.
+TEST_P(KnownAnswer, SideBySideNeighbourStays) {
+  const auto r = extract(prepare(side_by_side()), 0);
+  expect_out(r);
+  EXPECT_TRUE(r.collapse_free());
+  expect_still(r, 1);
+}
+
+// A box resting only on the held support: the support is fixed in the world and the target
+// slides past it, so the box on it does not move at all.
+TEST_P(KnownAnswer, BoxOnHeldSupportDoesNotMove) {
+  const auto r = extract(prepare(on_support_beside()), 0, 1);
+  expect_out(r);
+  EXPECT_TRUE(r.collapse_free());
+  expect_still(r, 1, 0.001);
+  expect_still(r, 2, 0.01);
+}
+
+// A held plate in front of the target: the target can only come out through it. Blocked: the
+// target stays, nothing moves.
+TEST_P(KnownAnswer, HeldSupportInThePullPathBlocks) {
+  const Scene s = prepare(plate_in_front());
+  const auto r = extract(s, 0, 1);
+  EXPECT_EQ(r.blocked, sim::Blocked::by_support);
+  EXPECT_FALSE(r.target_removed);
+  EXPECT_STREQ(r.verdict(), "blocked");
+  expect_still(r, 1, 0.001);
+  // Not held, the plate is pushed out of the way by the target: it collapses.
+  const auto free = extract(s, 0);
+  expect_out(free);
+  EXPECT_TRUE(collapsed(free, 1));
+}
+
+INSTANTIATE_TEST_SUITE_P(Physics, KnownAnswer, ::testing::Values(false, true),
+                         [](const auto& info) { return info.param ? "Settled" : "AsBuilt"; });
 
 TEST(Physics, BoxOnFloorDriftsLessThanHalfMillimetreIn2s) {
   const Scene s = make_scene({box(0.02, 0.14, 0.01, 0.10, 0.10, 0.02)});
@@ -52,14 +290,17 @@ TEST(Physics, BoxOnFloorDriftsLessThanHalfMillimetreIn2s) {
   EXPECT_LT(drift, 0.0005);
 }
 
+ObjectSet test_set() {
+  return {"t",
+          {{"A", {0.13, 0.08, 0.04}},
+           {"B", {0.085, 0.16, 0.027}},
+           {"C", {0.1, 0.1, 0.02}},
+           {"D", {0.095, 0.12, 0.03}}}};
+}
+
 TEST(Physics, SettledPileOfSixStaysAtRest) {
-  const ObjectSet set{"t",
-                      {{"A", {0.13, 0.08, 0.04}},
-                       {"B", {0.085, 0.16, 0.027}},
-                       {"C", {0.1, 0.1, 0.02}},
-                       {"D", {0.095, 0.12, 0.03}}}};
   for (std::uint64_t seed : {11u, 12u, 13u}) {
-    const sim::PileResult pile = sim::make_pile(set, Shelf{}, Material{}, PileConfig{},
+    const sim::PileResult pile = sim::make_pile(test_set(), Shelf{}, Material{}, PileConfig{},
                                                 PhysicsSettings{}, sim::PileSettleConfig{}, seed);
     ASSERT_EQ(pile.scene.objects.size(), 6u);
     sim::World w(pile.scene, PhysicsSettings{});
@@ -73,60 +314,48 @@ TEST(Physics, SettledPileOfSixStaysAtRest) {
   }
 }
 
-TEST(Physics, BridgeCollapsesWhenOneLegIsPulledWithoutSupport) {
-  const Scene s = bridge();
-  // The settled bridge is still a bridge: A above both legs.
-  ASSERT_GT(s.objects[0].pose.position.z, 0.085);
+// World::step writes mj_step's position stage out to check contacts; without a contact to
+// drop it must be mj_step exactly.
+TEST(Physics, StepEqualsMujocoStepBitForBit) {
+  const sim::PileResult pile = sim::make_pile(test_set(), Shelf{}, Material{}, PileConfig{},
+                                              PhysicsSettings{}, sim::PileSettleConfig{}, 11);
+  Scene s = pile.scene;
+  for (auto& o : s.objects) o.pose.position.z += 0.01;  // let them fall and collide again
   sim::World w(s, PhysicsSettings{});
-  const sim::ExtractionResult r = w.extract(1, std::nullopt, sim::ExtractionConfig{});
-  EXPECT_TRUE(r.target_removed);
-  EXPECT_TRUE(collapsed(r, 0));
+  const sim::ModelPtr m = sim::compile_mjcf(to_mjcf(s, PhysicsSettings{}));
+  const sim::DataPtr d = sim::make_data(*m);
+  mj_forward(m.get(), d.get());  // as World's reset does
+  for (int k = 0; k < 300; ++k) {
+    w.step();
+    mj_step(m.get(), d.get());
+  }
+  ASSERT_EQ(w.phantom_contacts(), 0);
+  for (std::size_t i = 0; i < s.objects.size(); ++i) {
+    const Pose p = w.pose(static_cast<int>(i));
+    const double* q = d->qpos + 7 * i;
+    EXPECT_EQ(p.position.x, q[0]);
+    EXPECT_EQ(p.position.y, q[1]);
+    EXPECT_EQ(p.position.z, q[2]);
+  }
 }
 
-TEST(Physics, BridgeHoldsWhenTheTopIsSupported) {
-  const Scene s = bridge();
-  sim::World w(s, PhysicsSettings{});
-  const sim::ExtractionResult r = w.extract(1, 0, sim::ExtractionConfig{});
-  EXPECT_TRUE(r.target_removed);
-  EXPECT_TRUE(r.collapse_free()) << "collapsed: " << r.collapsed.size();
-  for (const auto& m : r.motions) EXPECT_LT(m.translation, 0.002) << "object " << m.id;
-}
-
-TEST(Physics, StackTopFallsWithoutSupport) {
-  const Scene s = stack();
-  sim::World w(s, PhysicsSettings{});
-  const sim::ExtractionResult r = w.extract(0, std::nullopt, sim::ExtractionConfig{});
-  EXPECT_TRUE(collapsed(r, 1));
-  // It dropped at least by the height of the lower box, or left the shelf.
-  const auto& m = r.motions.at(0);
-  EXPECT_TRUE(m.left_shelf || m.translation > 0.025);
-}
-
-TEST(Physics, StackNothingCollapsesWithTopSupported) {
-  const Scene s = stack();
-  sim::World w(s, PhysicsSettings{});
-  const sim::ExtractionResult r = w.extract(0, 1, sim::ExtractionConfig{});
-  EXPECT_TRUE(r.collapse_free());
-}
-
-TEST(Physics, TargetEndsOutsideShelfAndSupportDoesNotMove) {
-  const Scene s = bridge();
-  sim::World w(s, PhysicsSettings{});
-  const sim::ExtractionResult r = w.extract(1, 0, sim::ExtractionConfig{});
-  SceneObject moved = s.objects[1];
-  moved.pose = r.target_final();
-  for (const Vec3& c : box_corners(moved)) EXPECT_LT(c.y, 0.0);
-  // Pulled straight out: no sideways or vertical motion, no rotation.
-  EXPECT_NEAR(r.target_final().position.x, s.objects[1].pose.position.x, 1e-9);
-  EXPECT_NEAR(r.target_final().position.z, s.objects[1].pose.position.z, 1e-9);
-  EXPECT_LT(rotation_between(r.target_final().orientation, s.objects[1].pose.orientation), 1e-9);
-  const Pose& before = s.objects[0].pose;
-  EXPECT_LT((r.support_final().position - before.position).norm(), 1e-6);
-  EXPECT_LT(rotation_between(r.support_final().orientation, before.orientation), 1e-6);
+// A box that leaves the shelf lands on the room floor below it instead of falling forever.
+TEST(Physics, BoxPushedOffTheFrontStopsOnTheRoomFloor) {
+  const Scene s = make_scene({box(0, 0.06, 0.015, 0.10, 0.10, 0.03),
+                              box(0, 0.06, 0.03 + 0.01, 0.10, 0.10, 0.02)});
+  const auto r = extract(s, 0);
+  ASSERT_EQ(r.motions.size(), 1u);
+  EXPECT_TRUE(r.motions[0].left_shelf);
+  EXPECT_TRUE(r.motions[0].collapsed);
+  // It fell 0.3 m (PhysicsSettings::room_floor_depth) plus its height above the shelf floor,
+  // not more.
+  const double drop = s.objects[1].pose.position.z - r.final_poses[1].position.z;
+  EXPECT_GT(drop, 0.3);
+  EXPECT_LT(drop, 0.3 + 0.05);
 }
 
 TEST(Physics, ExtractionIsRepeatableAndLeavesTheWorldUnchanged) {
-  const Scene s = bridge();
+  const Scene s = settled(bridge());
   sim::World w(s, PhysicsSettings{});
   const auto a = w.extract(1, std::nullopt, sim::ExtractionConfig{});
   const auto b = w.extract(2, 0, sim::ExtractionConfig{});
@@ -135,17 +364,36 @@ TEST(Physics, ExtractionIsRepeatableAndLeavesTheWorldUnchanged) {
   for (std::size_t i = 0; i < a.motions.size(); ++i)
     EXPECT_EQ(a.motions[i].translation, c.motions[i].translation);
   EXPECT_EQ(a.collapsed, c.collapsed);
-  (void)b;
+  EXPECT_TRUE(b.target_removed);
 }
 
-TEST(Physics, ObjectPushedOffTheFrontCountsAsLeftShelf) {
-  // A box standing at the very front edge on top of the target is dragged off the shelf.
-  const Scene s = settled(make_scene(
-      {box(0, 0.06, 0.015, 0.10, 0.10, 0.03), box(0, 0.06, 0.03 + 0.01, 0.10, 0.10, 0.02)}));
-  sim::World w(s, PhysicsSettings{});
-  const auto r = w.extract(0, std::nullopt, sim::ExtractionConfig{});
-  ASSERT_EQ(r.motions.size(), 1u);
-  EXPECT_TRUE(r.motions[0].collapsed);
+// The cup's force limit: set below the floor friction of the lone box (mu * W = 0.9 * 0.3 g *
+// 9.81 m/s^2 = 2.6 mN), the cup cannot drag it and lets go; the target stays in the shelf.
+TEST(Physics, CupLetsGoAboveItsForceLimit) {
+  sim::World w(lone(), PhysicsSettings{});
+  sim::ExtractionConfig c;
+  c.cup_max_force = 0.001;  // N
+  const auto r = w.extract(0, std::nullopt, c);
+  EXPECT_EQ(r.blocked, sim::Blocked::grip_lost);
+  EXPECT_FALSE(r.target_removed);
+  EXPECT_GT(r.cup_peak_force, 0.001);
+}
+
+// Box geometry: overlaps of axis-aligned boxes are known in closed form.
+TEST(BoxGeometry, PenetrationOfAlignedAndTiltedBoxes) {
+  const OrientedBox a = oriented_box(box(0, 0, 0, 0.1, 0.1, 0.1));
+  EXPECT_NEAR(penetration_depth(a, oriented_box(box(0.09, 0, 0, 0.1, 0.1, 0.1))), 0.01, 1e-12);
+  EXPECT_NEAR(penetration_depth(a, oriented_box(box(0.12, 0, 0, 0.1, 0.1, 0.1))), -0.02, 1e-12);
+  // A cube turned 45 degrees about z, its edge 1 mm into a's +x face: the deepest point is
+  // the edge, 0.001 deep along x.
+  SceneObject turned = box(0.05 + 0.05 * std::sqrt(2.0) - 0.001, 0, 0, 0.1, 0.1, 0.1);
+  turned.pose.orientation = Quat::from_axis_angle({0, 0, 1}, M_PI / 4);
+  EXPECT_NEAR(penetration_depth(a, oriented_box(turned)), 0.001, 1e-9);
+  // Swept: a box 50 mm behind a plate of 20 mm goes through it when moved 100 mm.
+  const OrientedBox plate = oriented_box(box(0, -0.085, 0, 0.1, 0.02, 0.1));
+  // (when it holds the plate in its middle, the plate must move 60 mm along y to get out)
+  EXPECT_NEAR(swept_penetration(a, plate, {0, -1, 0}, 0.1), 0.06, 1e-9);
+  EXPECT_LT(swept_penetration(a, plate, {0, -1, 0}, 0.02), 0.0);
 }
 
 }  // namespace

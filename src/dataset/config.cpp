@@ -30,7 +30,7 @@ void fields(PhysicsSettings& p, V&& v) {
       v("noslip_iterations", p.noslip_iterations), v("contact_timeconst_s", p.contact_timeconst),
       v("contact_dampratio", p.contact_dampratio), v("solimp_dmin", p.solimp_dmin),
       v("solimp_dmax", p.solimp_dmax), v("solimp_width_m", p.solimp_width),
-      v("gravity_m_s2", p.gravity);
+      v("gravity_m_s2", p.gravity), v("room_floor_depth_m", p.room_floor_depth);
 }
 template <class V>
 void fields(sim::RestCriteria& r, V&& v) {
@@ -48,7 +48,9 @@ void fields(sim::ExtractionConfig& e, V&& v) {
       v("rest_angular_speed_rad_s", e.rest.angular_speed), v("rest_hold_time_s", e.rest.hold_time),
       v("collapse_translation_m", e.collapse_translation),
       v("collapse_rotation_deg", e.collapse_rotation_deg),
-      v("kinematic_mass_factor", e.kinematic_mass_factor);
+      v("cup_sag_m", e.cup_sag), v("cup_lateral_hz", e.cup_lateral_hz),
+      v("cup_max_force_n", e.cup_max_force),
+      v("block_depth_m", e.block_depth), v("arm_inertia_factor", e.arm_inertia_factor);
 }
 
 struct Writer {
@@ -150,6 +152,7 @@ void validate(const GeneratorConfig& c) {
   require(p.solimp_dmin > 0 && p.solimp_dmin <= p.solimp_dmax && p.solimp_dmax < 1,
           "physics.solimp_dmin/dmax must satisfy 0 < dmin <= dmax < 1");
   require(p.gravity > 0, "physics.gravity_m_s2 must be > 0");
+  require(p.room_floor_depth > 0, "physics.room_floor_depth_m must be > 0");
   require(c.settle.max_time > 0 && c.settle.max_attempts > 0,
           "settle.max_time_s and settle.max_attempts must be > 0");
   const auto& e = c.extraction;
@@ -158,7 +161,12 @@ void validate(const GeneratorConfig& c) {
           "extraction times and clearance must be >= 0");
   require(e.collapse_translation > 0 && e.collapse_rotation_deg > 0,
           "extraction collapse thresholds must be > 0");
-  require(e.kinematic_mass_factor >= 1, "extraction.kinematic_mass_factor must be >= 1");
+  require(e.arm_inertia_factor >= 1, "extraction.arm_inertia_factor must be >= 1");
+  require(e.cup_sag > 0 && e.cup_max_force > 0,
+          "extraction.cup_sag_m and cup_max_force_n must be > 0");
+  require(e.cup_lateral_hz > 0 && e.cup_lateral_hz * p.timestep <= 0.05,
+          "extraction.cup_lateral_hz must be > 0 and at most 0.05 / timestep_s (stability)");
+  require(e.block_depth >= 0, "extraction.block_depth_m must be >= 0");
   require(c.min_visible_fraction > 0 && c.min_visible_fraction < 1,
           "labels.min_visible_fraction must be in (0, 1)");
   require(c.scenes >= 1, "the number of scenes must be >= 1");

@@ -60,21 +60,33 @@ std::string to_mjcf(const Scene& scene, const PhysicsSettings& p) {
       << vec(panel.centre.x, panel.centre.y, panel.centre.z) << "\" size=\""
       << vec(panel.half_size.x, panel.half_size.y, panel.half_size.z) << "\"" << shelf_attr
       << "/>\n";
+  // The room floor below the shelf: boxes that leave the shelf stop there.
+  x << "    <geom name=\"room_floor\" type=\"plane\" pos=\"0 0 " << num(-p.room_floor_depth)
+    << "\" size=\"2 2 0.1\"" << shelf_attr << "/>\n";
   for (std::size_t i = 0; i < scene.objects.size(); ++i) {
     const auto& o = scene.objects[i];
     const auto& q = o.pose.orientation;
+    const auto& c = o.pose.position;
     const std::string name = object_name(static_cast<int>(i));
-    x << "    <body name=\"" << name << "\" pos=\""
-      << vec(o.pose.position.x, o.pose.position.y, o.pose.position.z) << "\" quat=\"" << num(q.w)
-      << " " << vec(q.x, q.y, q.z) << "\">\n"
-      << "      <freejoint name=\"" << name << "\"/>\n"
-      << "      <geom name=\"" << name << "\" size=\""
-      << vec(o.size.x / 2, o.size.y / 2, o.size.z / 2) << "\" density=\"" << num(m.density)
-      << "\" contype=\"" << kObjectBits << "\" conaffinity=\"" << kObjectBits << "\" rgba=\""
-      << kColours[i % (sizeof kColours / sizeof *kColours)] << "\"/>\n"
+    // Three world-aligned slides (qpos = the centre in the shelf frame, through `ref`) and a
+    // ball joint (identity at the scene's pose; the geom carries the orientation): the same
+    // motion as a free joint, with dofs that the extraction can make rigid one by one.
+    x << "    <body name=\"" << name << "\" pos=\"" << vec(c.x, c.y, c.z) << "\">\n"
+      << "      <joint name=\"" << name << "_x\" type=\"slide\" axis=\"1 0 0\" ref=\"" << num(c.x)
+      << "\"/>\n"
+      << "      <joint name=\"" << name << "_y\" type=\"slide\" axis=\"0 1 0\" ref=\"" << num(c.y)
+      << "\"/>\n"
+      << "      <joint name=\"" << name << "_z\" type=\"slide\" axis=\"0 0 1\" ref=\"" << num(c.z)
+      << "\"/>\n"
+      << "      <joint name=\"" << name << "_rot\" type=\"ball\"/>\n"
+      << "      <geom name=\"" << name << "\" quat=\"" << num(q.w) << " " << vec(q.x, q.y, q.z)
+      << "\" size=\"" << vec(o.size.x / 2, o.size.y / 2, o.size.z / 2) << "\" density=\""
+      << num(m.density) << "\" contype=\"" << kObjectBits << "\" conaffinity=\"" << kObjectBits
+      << "\" rgba=\"" << kColours[i % (sizeof kColours / sizeof *kColours)] << "\"/>\n"
       << "    </body>\n";
   }
-  x << "  </worldbody>\n</mujoco>\n";
+  x << "  </worldbody>\n";
+  x << "</mujoco>\n";
   return x.str();
 }
 

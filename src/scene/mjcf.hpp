@@ -12,9 +12,11 @@ namespace shelfpick {
 /// Geom and body names used in the MJCF, so other stages can look them up.
 std::string object_name(int id);  ///< "obj<id>"
 
-/// Collision bits: shelf geoms use kShelfBits; objects kObjectBits. An object whose
-/// contype/conaffinity is set to kKinematicBits collides with objects but not with the shelf.
-constexpr int kShelfBits = 1, kObjectBits = 3, kKinematicBits = 2;
+/// Collision bits (contype = conaffinity; two geoms collide when their bits share one):
+/// shelf and room floor kShelfBits; objects kObjectBits. During an extraction the held support
+/// gets kSupportBits (objects only: not the shelf, not the target) and the target kTargetBits
+/// (shelf and objects, not the support).
+constexpr int kShelfBits = 1, kObjectBits = 3, kSupportBits = 2, kTargetBits = 5;
 
 std::string to_mjcf(const Scene& scene, const PhysicsSettings& physics);
 

@@ -17,6 +17,9 @@ struct PhysicsSettings {
   double contact_dampratio = -1;
   double solimp_dmin = 0.95, solimp_dmax = 0.99, solimp_width = 0.001;
   double gravity = 9.81;  ///< m/s^2, along -z
+  /// The room floor (a plane) lies this far below the shelf floor's top surface, m: a box that
+  /// leaves the shelf stops there instead of falling forever.
+  double room_floor_depth = 0.3;
 };
 
 /// Damping ratio of a mass-spring-damper whose coefficient of restitution is `restitution`:

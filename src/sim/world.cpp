@@ -4,9 +4,27 @@
 #include <cmath>
 
 #include "common/error.hpp"
+#include "scene/box_geometry.hpp"
 #include "scene/mjcf.hpp"
 
 namespace shelfpick::sim {
+
+const char* to_string(Blocked b) {
+  switch (b) {
+    case Blocked::no:
+      return "no";
+    case Blocked::by_support:
+      return "support in the pull path";
+    case Blocked::grip_lost:
+      return "suction cup let go";
+  }
+  return "?";
+}
+
+const char* ExtractionResult::verdict() const {
+  if (blocked != Blocked::no) return "blocked";
+  return collapse_free() ? "collapse-free" : "collapse";
+}
 
 World::World(const Scene& scene, const PhysicsSettings& physics)
     : scene_(scene), model_(compile_mjcf(to_mjcf(scene, physics))), data_(make_data(*model_)) {
@@ -16,31 +34,83 @@ World::World(const Scene& scene, const PhysicsSettings& physics)
     Body b;
     b.body = mj_name2id(m, mjOBJ_BODY, name.c_str());
     b.geom = mj_name2id(m, mjOBJ_GEOM, name.c_str());
-    const int joint = mj_name2id(m, mjOBJ_JOINT, name.c_str());
-    if (b.body < 0 || b.geom < 0 || joint < 0) throw Error("internal: MJCF lacks " + name);
+    const int joint = mj_name2id(m, mjOBJ_JOINT, (name + "_x").c_str());
+    b.z_joint = mj_name2id(m, mjOBJ_JOINT, (name + "_z").c_str());
+    b.x_joint = joint;
+    if (b.body < 0 || b.geom < 0 || joint < 0 || b.z_joint < 0)
+      throw Error("internal: MJCF lacks " + name);
     b.qpos = m->jnt_qposadr[joint];
     b.dof = m->jnt_dofadr[joint];
+    b.geom_quat = scene.objects[i].pose.orientation;
     bodies_.push_back(b);
   }
-  mass0_.assign(m->body_mass, m->body_mass + m->nbody);
-  inertia0_.assign(m->body_inertia, m->body_inertia + 3 * m->nbody);
   reset();
 }
 
 void World::reset() {
-  // mj_resetData clears applied forces; keep those of kinematic bodies (gravity compensation).
-  std::vector<double> applied(data_->xfrc_applied, data_->xfrc_applied + 6 * model_->nbody);
   mj_resetData(model_.get(), data_.get());
-  std::copy(applied.begin(), applied.end(), data_->xfrc_applied);
   mj_forward(model_.get(), data_.get());
 }
 
+int World::drop_phantom_contacts() {
+  const mjModel* m = model_.get();
+  mjData* d = data_.get();
+  auto box_of = [&](int g) {
+    OrientedBox b;
+    const mjtNum* p = d->geom_xpos + 3 * g;
+    const mjtNum* r = d->geom_xmat + 9 * g;  // row-major; column k is the geom's axis k
+    const mjtNum* s = m->geom_size + 3 * g;
+    b.centre = {p[0], p[1], p[2]};
+    for (int k = 0; k < 3; ++k) b.axes[k] = {r[k], r[3 + k], r[6 + k]};
+    b.half = {s[0], s[1], s[2]};
+    return b;
+  };
+  // A contact point cannot lie deeper than the two boxes overlap along every face normal.
+  // 1 mm of slack: real overlaps here are below 0.3 mm, the phantoms a box's width (>= 20 mm).
+  constexpr double kSlack = 0.001;
+  int kept = 0, dropped = 0;
+  for (int c = 0; c < d->ncon; ++c) {
+    const mjContact& con = d->contact[c];
+    bool phantom = false;
+    if (m->geom_type[con.geom1] == mjGEOM_BOX && m->geom_type[con.geom2] == mjGEOM_BOX)
+      phantom = -con.dist > face_penetration_bound(box_of(con.geom1), box_of(con.geom2)) + kSlack;
+    if (phantom) {
+      ++dropped;
+      continue;
+    }
+    if (kept != c) d->contact[kept] = con;
+    ++kept;
+  }
+  d->ncon = kept;
+  return dropped;
+}
+
 void World::step(int n) {
+  const mjModel* m = model_.get();
+  mjData* d = data_.get();
   for (int i = 0; i < n; ++i) {
-    mj_step(model_.get(), data_.get());
+    // mj_step of MuJoCo 2.2.2 (mj_checkPos/Vel, mj_forward, mj_checkAcc, mj_Euler), with the
+    // position stage written out so that the contacts can be checked between collision
+    // detection and the constraint set-up. A test checks it equals mj_step bit for bit.
+    mj_checkPos(m, d);
+    mj_checkVel(m, d);
+    mj_kinematics(m, d);
+    mj_comPos(m, d);
+    mj_camlight(m, d);
+    mj_tendon(m, d);
+    mj_transmission(m, d);
+    mj_crb(m, d);
+    mj_factorM(m, d);
+    mj_collision(m, d);
+    phantoms_ += drop_phantom_contacts();
+    mj_makeConstraint(m, d);
+    mj_projectConstraint(m, d);
+    mj_forwardSkip(m, d, mjSTAGE_POS, 0);
+    mj_checkAcc(m, d);
+    mj_Euler(m, d);
     // MuJoCo resets the state when accelerations blow up; report it instead of going on.
-    if (data_->warning[mjWARN_BADQACC].number > 0) {
-      data_->warning[mjWARN_BADQACC].number = 0;
+    if (d->warning[mjWARN_BADQACC].number > 0) {
+      d->warning[mjWARN_BADQACC].number = 0;
       throw UnstableSimulation("MuJoCo: the simulation became unstable (seed " +
                                std::to_string(scene_.seed) + ")");
     }
@@ -70,7 +140,8 @@ Overlap World::deepest_overlap() const {
 
 Pose World::pose(int id) const {
   const double* q = data_->qpos + bodies_[id].qpos;
-  return {{q[0], q[1], q[2]}, Quat{q[3], q[4], q[5], q[6]}.normalized()};
+  const Quat ball = Quat{q[3], q[4], q[5], q[6]}.normalized();
+  return {{q[0], q[1], q[2]}, (ball * bodies_[id].geom_quat).normalized()};
 }
 
 Scene World::snapshot() const {
@@ -122,24 +193,69 @@ SettleReport World::settle(const RestCriteria& rest, double max_time) {
 
 void World::hold(int id, const Pose& pose, const Vec3& velocity) {
   double* q = data_->qpos + bodies_[id].qpos;
+  const Quat ball = (pose.orientation * bodies_[id].geom_quat.conjugate()).normalized();
   q[0] = pose.position.x, q[1] = pose.position.y, q[2] = pose.position.z;
-  q[3] = pose.orientation.w, q[4] = pose.orientation.x, q[5] = pose.orientation.y,
-  q[6] = pose.orientation.z;
+  q[3] = ball.w, q[4] = ball.x, q[5] = ball.y, q[6] = ball.z;
   double* v = data_->qvel + bodies_[id].dof;
-  v[0] = velocity.x, v[1] = velocity.y, v[2] = velocity.z, v[3] = v[4] = v[5] = 0;
+  v[0] = velocity.x, v[1] = velocity.y, v[2] = velocity.z;
+  v[3] = v[4] = v[5] = 0;
 }
 
-void World::set_kinematic(int id, bool on, double mass_factor) {
+void World::set_rigid(int id, std::array<bool, 4> dofs, double factor) {
   mjModel* m = model_.get();
   const Body& b = bodies_[id];
-  const double f = on ? mass_factor : 1.0;
-  m->body_mass[b.body] = mass0_[b.body] * f;
-  for (int k = 0; k < 3; ++k) m->body_inertia[3 * b.body + k] = inertia0_[3 * b.body + k] * f;
-  m->geom_contype[b.geom] = m->geom_conaffinity[b.geom] = on ? kKinematicBits : kObjectBits;
-  // Cancel gravity on a kinematic body: its (large) weight must not press on what is below.
-  double* force = data_->xfrc_applied + 6 * b.body;
-  for (int k = 0; k < 6; ++k) force[k] = 0;
-  if (on) force[2] = m->body_mass[b.body] * -m->opt.gravity[2];
+  const double* inertia = m->body_inertia + 3 * b.body;
+  const double rot = factor * std::max({inertia[0], inertia[1], inertia[2]});
+  for (int k = 0; k < 3; ++k) {
+    m->dof_armature[b.dof + k] = dofs[k] ? factor * m->body_mass[b.body] : 0;
+    m->dof_armature[b.dof + 3 + k] = dofs[3] ? rot : 0;
+  }
+}
+
+void World::apply_inertia() {
+  // MuJoCo 2.2.2 bakes dof armature into constants at compile time (dof_M0, invweight0):
+  // recompute them. The solver's scale (stat.meaninertia) stays that of the plain pile, so
+  // the arms' large armature does not loosen its tolerance for every other contact.
+  // mj_setConst computes at qpos0 in the data: keep the state as it was.
+  const mjModel* m = model_.get();
+  mjData* d = data_.get();
+  const std::vector<mjtNum> qpos(d->qpos, d->qpos + m->nq), qvel(d->qvel, d->qvel + m->nv),
+      warm(d->qacc_warmstart, d->qacc_warmstart + m->nv);
+  const mjtNum time = d->time;
+  const mjStatistic stat = model_->stat;
+  mj_setConst(model_.get(), d);
+  model_->stat = stat;
+  std::copy(qpos.begin(), qpos.end(), d->qpos);
+  std::copy(qvel.begin(), qvel.end(), d->qvel);
+  std::copy(warm.begin(), warm.end(), d->qacc_warmstart);
+  d->time = time;
+  mj_forward(m, d);
+}
+
+void World::set_target(int id, bool on, const ExtractionConfig& c) {
+  mjModel* m = model_.get();
+  const Body& b = bodies_[id];
+  // The arm drives y and the orientation. x hangs on the cup's lateral compliance (a damped
+  // spring to the start, mass-scaled: cup_lateral_hz). z is free upward and stops cup_sag
+  // below the start (a one-sided joint limit: the cup catches the target, never presses it
+  // down).
+  set_rigid(id, {false, on, false, on}, c.arm_inertia_factor);
+  const double w = 2 * M_PI * c.cup_lateral_hz, mass = m->body_mass[b.body];
+  m->jnt_stiffness[b.x_joint] = on ? mass * w * w : 0;
+  m->dof_damping[b.dof] = on ? 2 * mass * w : 0;
+  m->qpos_spring[b.qpos] = scene_.objects[id].pose.position.x;
+  m->jnt_limited[b.z_joint] = on ? 1 : 0;
+  const double z0 = scene_.objects[id].pose.position.z;
+  m->jnt_range[2 * b.z_joint] = z0 - c.cup_sag;
+  m->jnt_range[2 * b.z_joint + 1] = z0 + 10;
+  m->jnt_solref[mjNREF * b.z_joint] = 2 * m->opt.timestep;
+  m->jnt_solref[mjNREF * b.z_joint + 1] = 1;
+  m->geom_contype[b.geom] = m->geom_conaffinity[b.geom] = on ? kTargetBits : kObjectBits;
+}
+
+double World::horizontal_constraint_force(int id) const {
+  const double* f = data_->qfrc_constraint + bodies_[id].dof;
+  return std::hypot(f[0], f[1]);
 }
 
 ExtractionResult World::extract(int target, std::optional<int> support, const ExtractionConfig& c) {
@@ -149,33 +265,78 @@ ExtractionResult World::extract(int target, std::optional<int> support, const Ex
     throw Error("extraction: support id out of range or equal to the target");
   if (!(c.pull_speed > 0)) throw Error("extraction: pull_speed must be > 0");
 
-  mjModel* m = model_.get();
-  // Make E and S kinematic for this extraction; the guard restores the model afterwards,
-  // also when the simulation throws.
-  struct Restore {
-    World& w;
-    int target;
-    std::optional<int> support;
-    ~Restore() {
-      w.set_kinematic(target, false, 1);
-      if (support) w.set_kinematic(*support, false, 1);
-      mj_setConst(w.model_.get(), w.data_.get());
-      w.reset();
-    }
-  } restore{*this, target, support};
-  set_kinematic(target, true, c.kinematic_mass_factor);
-  if (support) set_kinematic(*support, true, c.kinematic_mass_factor);
-  mj_setConst(m, data_.get());
-  reset();
-
+  ExtractionResult r;
+  r.target = target;
+  r.support = support;
   const Pose start = scene_.objects[target].pose;
   const Pose support_pose = support ? scene_.objects[*support].pose : Pose{};
   double rear = -1e9;
   for (const Vec3& p : box_corners(scene_.objects[target])) rear = std::max(rear, p.y);
   const double distance = rear + c.clearance;  // travel until the rear is in front of y = 0
+  auto record = [&](bool moved) {  // final poses and motions of every object but the target
+    for (int i = 0; i < n; ++i) r.final_poses.push_back(pose(i));
+    const double max_rot = c.collapse_rotation_deg * M_PI / 180;
+    for (int i = 0; i < n; ++i) {
+      if (i == target) continue;
+      const Pose before = scene_.objects[i].pose, after = pose(i);
+      ObjectMotion mo;
+      mo.id = i;
+      mo.translation = (after.position - before.position).norm();
+      mo.rotation = rotation_between(before.orientation, after.orientation);
+      mo.left_shelf = moved && !inside_shelf(i);
+      mo.collapsed =
+          mo.left_shelf || mo.translation > c.collapse_translation || mo.rotation > max_rot;
+      if (mo.collapsed) r.collapsed.push_back(i);
+      r.motions.push_back(mo);
+    }
+  };
+
+  // A held support in the pull path: the target cannot come out. Geometry decides it exactly,
+  // before any simulation (the rod holds the support, the cup cannot push through it).
+  if (support) {
+    const double depth = swept_penetration(oriented_box(scene_.objects[target]),
+                                           oriented_box(scene_.objects[*support]), {0, -1, 0},
+                                           distance);
+    if (depth > c.block_depth) {
+      reset();
+      r.blocked = Blocked::by_support;
+      record(false);
+      return r;
+    }
+  }
+
+  mjModel* m = model_.get();
+  // The guard restores the model afterwards, also when the simulation throws.
+  struct Restore {
+    World& w;
+    int target;
+    std::optional<int> support;
+    const ExtractionConfig& c;
+    ~Restore() {
+      w.set_target(target, false, c);
+      if (support) {
+        w.set_rigid(*support, {false, false, false, false}, 0);
+        const Body& b = w.bodies_[*support];
+        w.model_->geom_contype[b.geom] = w.model_->geom_conaffinity[b.geom] = kObjectBits;
+      }
+      w.apply_inertia();
+      w.reset();
+    }
+  } restore{*this, target, support, c};
+  set_target(target, true, c);
+  if (support) {
+    // The rod holds the support fixed in the world: rigid in every dof, its pose set before
+    // every step; it touches the other objects, not the shelf and not the target.
+    set_rigid(*support, {true, true, true, true}, c.arm_inertia_factor);
+    const Body& b = bodies_[*support];
+    m->geom_contype[b.geom] = m->geom_conaffinity[b.geom] = kSupportBits;
+  }
+  apply_inertia();
+  reset();
+  const long long phantoms0 = phantoms_;
+
   const double ramp = std::max(c.ramp_time, 0.0);
   const double pull_time = distance / c.pull_speed + ramp / 2;
-
   auto offset = [&](double t) {  // distance travelled at time t (trapezoidal speed profile)
     if (t <= 0) return 0.0;
     if (t < ramp) return c.pull_speed * t * t / (2 * ramp);
@@ -185,63 +346,74 @@ ExtractionResult World::extract(int target, std::optional<int> support, const Ex
     if (t >= pull_time) return 0.0;
     return t < ramp ? c.pull_speed * t / ramp : c.pull_speed;
   };
-  auto hold_all = [&](double t) {
-    Pose p = start;
-    p.position.y -= offset(t);
-    hold(target, p, {0, -speed(t), 0});
-    if (support) hold(*support, support_pose, {0, 0, 0});
+  bool gripped = true;
+  // The arms before every step: the cup sets the target's x, y and orientation (z is its
+  // own), the rod the support's whole pose.
+  auto arms = [&](double t) {
+    if (gripped) {
+      Pose p = pose(target);
+      p.position.y = start.position.y - offset(t);
+      p.orientation = start.orientation;
+      const double* v = data_->qvel + bodies_[target].dof;
+      hold(target, p, {v[0], -speed(t), v[2]});
+    }
+    if (support) hold(*support, support_pose);
   };
 
   // Pull phase.
   while (data_->time < pull_time) {
-    hold_all(data_->time);
+    arms(data_->time);
     step();
+    r.cup_peak_force = std::max(r.cup_peak_force, horizontal_constraint_force(target));
+    if (r.cup_peak_force > c.cup_max_force) {
+      set_target(target, false, c);  // the cup lets go: the target is an ordinary box again
+      apply_inertia();
+      gripped = false;
+      r.blocked = Blocked::grip_lost;
+      break;
+    }
   }
-  hold_all(pull_time);
-  // The target is out: it no longer touches anything.
-  m->geom_contype[bodies_[target].geom] = m->geom_conaffinity[bodies_[target].geom] = 0;
+  // The target is out: it no longer touches anything, and the cup holds it still.
+  const bool out = gripped;
+  if (out) {
+    arms(pull_time);
+    set_rigid(target, {true, true, true, true}, c.arm_inertia_factor);
+    apply_inertia();
+    m->jnt_limited[bodies_[target].z_joint] = 0;
+    m->geom_contype[bodies_[target].geom] = m->geom_conaffinity[bodies_[target].geom] = 0;
+  }
+  const Pose held = pose(target);
+  auto hold_after = [&] {
+    if (out) hold(target, held);
+    if (support) hold(*support, support_pose);
+  };
 
   // Settling phase, ending early once every object still in the shelf is at rest.
   const double settle_start = data_->time;
   double calm_since = data_->time;
   while (data_->time - settle_start < c.settle_time) {
-    hold_all(pull_time);
+    hold_after();
     step();
     bool calm = true;
     for (int i = 0; i < n && calm; ++i) {
-      if (i == target || (support && i == *support) || !inside_shelf(i)) continue;
+      // Boxes that left the shelf count too: they land on the room floor.
+      if (i == target || (support && i == *support)) continue;
       calm = linear_speed(i) < c.rest.linear_speed && angular_speed(i) < c.rest.angular_speed;
     }
     if (!calm) calm_since = data_->time;
     if (data_->time - calm_since >= c.rest.hold_time) break;
   }
-  hold_all(pull_time);
+  hold_after();
   mj_forward(m, data_.get());
 
-  ExtractionResult r;
-  r.target = target;
-  r.support = support;
   r.sim_time = data_->time;
-  for (int i = 0; i < n; ++i) r.final_poses.push_back(pose(i));
-  double front = -1e9;
+  r.phantom_contacts = static_cast<int>(phantoms_ - phantoms0);
+  double rear_end = -1e9;
   SceneObject moved = scene_.objects[target];
-  moved.pose = r.target_final();
-  for (const Vec3& p : box_corners(moved)) front = std::max(front, p.y);
-  r.target_removed = front < 0;
-  const double max_rot = c.collapse_rotation_deg * M_PI / 180;
-  for (int i = 0; i < n; ++i) {
-    if (i == target) continue;
-    const Pose before = scene_.objects[i].pose, after = pose(i);
-    ObjectMotion mo;
-    mo.id = i;
-    mo.translation = (after.position - before.position).norm();
-    mo.rotation = rotation_between(before.orientation, after.orientation);
-    mo.left_shelf = !inside_shelf(i);
-    mo.collapsed =
-        mo.left_shelf || mo.translation > c.collapse_translation || mo.rotation > max_rot;
-    if (mo.collapsed) r.collapsed.push_back(i);
-    r.motions.push_back(mo);
-  }
+  moved.pose = pose(target);
+  for (const Vec3& p : box_corners(moved)) rear_end = std::max(rear_end, p.y);
+  r.target_removed = out && rear_end < 0;
+  record(true);
   return r;
 }
 

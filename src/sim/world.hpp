@@ -1,6 +1,7 @@
 // A scene loaded into MuJoCo: settling, stepping and the extraction of one object.
 #pragma once
 
+#include <array>
 #include <optional>
 #include <stdexcept>
 #include <vector>
@@ -30,16 +31,40 @@ struct SettleReport {
   double time = 0;          ///< simulated s
 };
 
+/// How the robot's two arms act during an extraction (README "Physics": "Extraction").
 struct ExtractionConfig {
-  double pull_speed = 0.2;   ///< m/s, target's speed toward the camera (-y)
+  double pull_speed = 0.2;   ///< m/s, the suction cup's speed toward the camera (-y)
   double ramp_time = 0.05;   ///< s to accelerate to pull_speed (constant acceleration)
   double clearance = 0.01;   ///< m the target's rearmost point ends in front of the shelf
   double settle_time = 1.0;  ///< max s the others may settle after the target has left
   RestCriteria rest{0.002, 0.02, 0.2};  ///< settling ends early once everything is at rest
   double collapse_translation = 0.010;  ///< m
   double collapse_rotation_deg = 10;    ///< degrees
-  double kinematic_mass_factor = 1e4;   ///< E and S get this much mass during the pull
+  /// The suction cup drives the target's y and orientation and lets it rise freely; it
+  /// carries the target's weight only once the target has sunk this far (m) below its start
+  /// (its support gone), so the target presses on what is below with its own weight only.
+  double cup_sag = 0.0005;
+  /// Sideways (x) the cup is a damped spring to the target's start: this natural frequency (Hz,
+  /// critically damped; the stiffness scales with the target's mass).
+  double cup_lateral_hz = 10;
+  /// The cup lets go when the horizontal force it needs exceeds this (N); the target stays.
+  double cup_max_force = 1.0;
+  /// A held support that the target, swept along the pull, would enter deeper than this (m)
+  /// blocks the pull: the target does not come out (verdict "blocked", nothing simulated).
+  double block_depth = 0.001;
+  /// What the arms drive (the target's y and orientation; every dof of the held support)
+  /// gets this many times the body's mass or inertia as armature (inertia without weight), so
+  /// that no contact moves it within a step; its pose is then set before every step.
+  double arm_inertia_factor = 1e4;
 };
+
+/// Why a target did not come out.
+enum class Blocked {
+  no,
+  by_support,  ///< the held support lies in the pull path (found geometrically, not simulated)
+  grip_lost,   ///< the pull needed more than the cup's force limit; the cup let go
+};
+const char* to_string(Blocked b);
 
 /// Motion of one object between the pose before the extraction and after settling.
 struct ObjectMotion {
@@ -53,12 +78,17 @@ struct ObjectMotion {
 struct ExtractionResult {
   int target = -1;
   std::optional<int> support;
-  bool target_removed = false;        ///< target ended entirely in front of the shelf
+  bool target_removed = false;    ///< target ended entirely in front of the shelf
+  Blocked blocked = Blocked::no;  ///< the pull could not be done (target_removed false)
+  double cup_peak_force = 0;      ///< N, the largest horizontal force the cup had to apply
   std::vector<ObjectMotion> motions;  ///< every object except the target, by id
   std::vector<int> collapsed;         ///< ids of collapsed objects (sorted)
   std::vector<Pose> final_poses;      ///< every object's pose at the end, by id
   double sim_time = 0;                ///< simulated s
+  int phantom_contacts = 0;           ///< impossible contacts dropped (World::phantom_contacts)
   bool collapse_free() const { return collapsed.empty(); }
+  /// "blocked", "collapse" or "collapse-free".
+  const char* verdict() const;
   /// The target's pose at the end of the pull.
   const Pose& target_final() const { return final_poses.at(target); }
   /// The support's pose at the end (call only with a support).
@@ -83,6 +113,10 @@ class World {
   double time() const;
   /// Total MuJoCo steps taken by this world (for benchmarks).
   long long steps() const { return steps_; }
+  /// Box-box contacts dropped so far because they were deeper than the two boxes can overlap
+  /// (MuJoCo 2.2.2's box-box collider can report a face-to-face contact as deep as a box is
+  /// wide; README "Physics").
+  long long phantom_contacts() const { return phantoms_; }
 
   /// The deepest overlap among the current contacts (depth 0 when nothing overlaps). A scene
   /// whose boxes overlap by more than MuJoCo's soft contacts allow is physically impossible.
@@ -90,6 +124,7 @@ class World {
 
   /// Restart from the scene's poses with zero velocity.
   void reset();
+  /// MuJoCo's mj_step, with every impossible box-box contact dropped before the solver.
   void step(int n = 1);
   /// Simulate until every object is at rest or `max_time` (s) has passed.
   SettleReport settle(const RestCriteria& rest, double max_time);
@@ -101,20 +136,26 @@ class World {
 
  private:
   struct Body {
-    int body = -1, geom = -1, qpos = -1, dof = -1;
+    int body = -1, geom = -1, qpos = -1, dof = -1, x_joint = -1, z_joint = -1;
+    Quat geom_quat;  ///< the scene's orientation, carried by the geom (ball joint at identity)
   };
   bool inside_shelf(int id) const;
   double linear_speed(int id) const;
   double angular_speed(int id) const;
-  void hold(int id, const Pose& pose, const Vec3& velocity);
-  void set_kinematic(int id, bool on, double mass_factor);
+  /// Set a body's pose (those of its dofs in `dofs`: x, y, z, rotation) and zero their speeds.
+  void hold(int id, const Pose& pose, const Vec3& velocity = {});
+  /// Give the dofs in `dofs` (x, y, z, rotation) armature `factor` times mass or inertia.
+  void set_rigid(int id, std::array<bool, 4> dofs, double factor);
+  void set_target(int id, bool on, const ExtractionConfig& c);
+  void apply_inertia();
+  double horizontal_constraint_force(int id) const;
+  int drop_phantom_contacts();
 
   Scene scene_;
   ModelPtr model_;
   DataPtr data_;
   std::vector<Body> bodies_;
-  std::vector<double> mass0_, inertia0_;
-  long long steps_ = 0;
+  long long steps_ = 0, phantoms_ = 0;
 };
 
 }  // namespace shelfpick::sim
