@@ -105,6 +105,8 @@ target_compile_definitions(shelfpick PRIVATE
 if(SHELFPICK_BUILD_BENCH)
   add_executable(shelfpick_bench_generate bench/bench_generate.cpp)
   target_link_libraries(shelfpick_bench_generate PRIVATE shelfpick_core)
+  add_executable(shelfpick_bench_labels bench/bench_labels.cpp)
+  target_link_libraries(shelfpick_bench_labels PRIVATE shelfpick_core)
   add_executable(shelfpick_bench_model bench/bench_model.cpp)
   target_link_libraries(shelfpick_bench_model PRIVATE shelfpick_ml)
   add_executable(shelfpick_bench_plan bench/bench_plan.cpp)

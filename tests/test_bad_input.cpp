@@ -6,6 +6,7 @@
 
 #include "common/atomic_file.hpp"
 #include "common/error.hpp"
+#include "common/json_util.hpp"
 #include "test_util.hpp"
 
 namespace shelfpick {
@@ -180,6 +181,39 @@ TEST_F(SimulateBadInput, ImpossibleScene) {
   const auto outside = write(dir_, "outside.json", two_cubes(0.5, 0.05));
   expect_error(cli("simulate --scene " + outside.string() + " --extract 0"),
                "lies outside the shelf interior");
+}
+
+// Every section of --config is applied by every command that simulates; one it cannot apply
+// is an error. simulate takes material, physics and extraction (the scene fixes the rest).
+TEST_F(SimulateBadInput, ConfigSectionsApplyOrAreRefused) {
+  const auto stacked = write(dir_, "stacked.json", two_cubes(0, 0.15));
+  const auto pile = write(dir_, "pile.json", R"({"pile":{"num_objects":4}})");
+  expect_error(cli("simulate --scene " + stacked.string() + " --extract 1 --config " +
+                   pile.string()),
+               "section 'pile' does not apply to simulate");
+  const auto extraction = write(dir_, "extraction.json", R"({"extraction":{}})");
+  expect_error(cli("scene --objects " + kVarious + " --out " + (dir_ / "s.json").string() +
+                   " --config " + extraction.string()),
+               "section 'extraction' does not apply to scene");
+  // Material is applied: pulling the lower cube, the upper one rides out with it at the
+  // default friction (mu = 0.9 holds it on the lower cube's top); at mu = 0.01 friction can
+  // accelerate it at 0.1 m/s^2 against the lower cube's 4 m/s^2, so the lower cube slides out
+  // from under it and it drops 100 mm to the floor, inside the shelf.
+  const auto slippery = write(dir_, "slippery.json", R"({"material":{"static_friction":0.01}})");
+  const test::CliResult a = cli("simulate --json --scene " + stacked.string() + " --extract 0");
+  const test::CliResult b = cli("simulate --json --scene " + stacked.string() +
+                                " --extract 0 --config " + slippery.string());
+  ASSERT_EQ(a.code, 0) << a.out;
+  ASSERT_EQ(b.code, 0) << b.out;
+  const Json ja = Json::parse(a.out), jb = Json::parse(b.out);
+  EXPECT_TRUE(ja["motions"][0]["left_shelf"].get<bool>()) << a.out;
+  EXPECT_FALSE(jb["motions"][0]["left_shelf"].get<bool>()) << b.out;
+  EXPECT_GT(jb["motions"][0]["translation_mm"].get<double>(), 95) << b.out;
+  // An invalid value is refused by simulate too (it was only checked by generate).
+  const auto bad = write(dir_, "bad.json", R"({"extraction":{"cup_sag_m":-1}})");
+  expect_error(cli("simulate --scene " + stacked.string() + " --extract 0 --config " +
+                   bad.string()),
+               "cup_sag_m");
 }
 
 // A command writing several files writes all or none: an unwritable last output leaves no

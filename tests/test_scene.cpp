@@ -101,7 +101,8 @@ TEST(Mjcf, CompilesWithTheSceneGeometry) {
   const Scene s = sample_scene();
   const sim::ModelPtr m = sim::compile_mjcf(to_mjcf(s, PhysicsSettings{}));
   EXPECT_EQ(m->nbody, 1 + static_cast<int>(s.objects.size()));
-  EXPECT_EQ(m->ngeom, 4 + static_cast<int>(s.objects.size()));
+  // 4 shelf panels, the room floor, one geom per object.
+  EXPECT_EQ(m->ngeom, 5 + static_cast<int>(s.objects.size()));
   EXPECT_DOUBLE_EQ(m->opt.timestep, PhysicsSettings{}.timestep);
   for (std::size_t i = 0; i < s.objects.size(); ++i) {
     const int b = mj_name2id(m.get(), mjOBJ_BODY, object_name(static_cast<int>(i)).c_str());

@@ -37,8 +37,8 @@ struct GenerateArgs {
   bool quiet = false;
 };
 
-int run_generate(const GenerateArgs& a) {
-  GeneratorConfig c = a.settings.load();
+int run_generate(GenerateArgs& a) {
+  GeneratorConfig c = a.settings.load("generate", all_settings_sections());
   c.objects = load_object_set(a.objects);
   c.scenes = a.scenes;
   c.seed = a.seed;
@@ -65,17 +65,20 @@ int run_generate(const GenerateArgs& a) {
   const GenerateSummary s = generate_dataset(c, a.out, opt);
   if (tty) std::fprintf(stderr, "\n");
 
-  const double free_frac = s.samples > 0 ? double(s.collapse_free) / s.samples : 0;
+  const long long labelled = s.samples - s.blocked;
+  const double free_frac = labelled > 0 ? double(s.collapse_free) / labelled : 0;
   std::printf("dataset      %s\n", s.folder.string().c_str());
   std::printf("object set   %s, %d objects per pile, seed %llu, shard %d/%d\n",
               c.objects.name.c_str(), c.pile.num_objects, (unsigned long long)c.seed, c.shard,
               c.num_shards);
   std::printf("scenes       %d of %d (%d new, %d from an earlier run)\n", s.scenes, s.scenes_total,
               s.scenes_new, s.scenes_before);
-  std::printf("samples      %lld (collapse-free %.1f%%)\n", s.samples, 100 * free_frac);
+  std::printf("samples      %lld (collapse-free %.1f%% of %lld labelled; %lld blocked)\n",
+              s.samples, 100 * free_frac, labelled, s.blocked);
   std::printf("rejected     %lld piles (%lld left the shelf, %lld never at rest)\n",
               s.rejected_left + s.rejected_unsettled, s.rejected_left, s.rejected_unsettled);
-  std::printf("unstable     %lld extractions dropped\n", s.unstable);
+  std::printf("unstable     %lld extractions dropped (%lld phantom contacts removed)\n",
+              s.unstable, s.phantom_contacts);
   std::printf("wall time    %s, %.1f samples/s\n", duration(s.wall_s).c_str(),
               s.wall_s > 0 ? s.samples_new / s.wall_s : 0.0);
   std::printf("files        %s/manifest.jsonl, %s/scenes.jsonl, %s/scenes/\n",

@@ -30,13 +30,15 @@ Command add_render(CLI::App& root) {
                   "also write the camera (intrinsics and pose) as JSON for plan --camera");
   a->settings.add(*app);
   return {app, [a] {
-            const GeneratorConfig c = a->settings.load();
+            const GeneratorConfig c = a->settings.load("render", {"camera", "noise"});
             const Scene scene = load_scene(a->scene);
             const Observation obs = render(scene, c.camera);
             cv::Mat depth = obs.depth;
-            if (!a->noise.empty()) {
+            const NoiseModel noise =
+                a->noise.empty() ? c.noise : parse_noise(a->noise, "--noise");  // --noise wins
+            if (noise.enabled()) {
               Rng rng(a->seed);
-              depth = apply_noise(depth, parse_noise(a->noise, "--noise"), rng);
+              depth = apply_noise(depth, noise, rng);
             }
             if (!a->depth_range.empty())
               depth = perception::depth_to_8bit(

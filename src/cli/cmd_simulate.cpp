@@ -30,8 +30,11 @@ Command add_simulate(CLI::App& root) {
   app->add_flag("--json", a->json, "print the result as JSON");
   a->settings.add(*app);
   return {app, [a] {
-            const GeneratorConfig c = a->settings.load();
-            const Scene scene = load_scene(a->scene);
+            // The scene file fixes the shelf and the boxes; material, physics and extraction apply.
+            const GeneratorConfig c =
+                a->settings.load("simulate", {"material", "physics", "extraction"});
+            Scene scene = load_scene(a->scene);
+            if (a->settings.gives("material")) scene.material = c.material;
             check_object_id(scene, a->extract, "--extract");
             std::optional<int> support;
             if (a->support_given->count() > 0) {
@@ -66,9 +69,14 @@ Command add_simulate(CLI::App& root) {
                                    {"collapsed", m.collapsed}});
               std::cout << Json{{"extract", r.target},
                                 {"support", support ? Json(*support) : Json(nullptr)},
+                                {"verdict", r.verdict()},
+                                {"blocked", r.blocked == sim::Blocked::no
+                                                ? Json(nullptr)
+                                                : Json(sim::to_string(r.blocked))},
                                 {"target_removed", r.target_removed},
                                 {"collapsed", r.collapsed},
                                 {"collapse_free", r.collapse_free()},
+                                {"cup_peak_force_n", r.cup_peak_force},
                                 {"motions", motions}}
                                .dump(2)
                         << "\n";
@@ -82,7 +90,10 @@ Command add_simulate(CLI::App& root) {
               std::printf("  %2d  %14.2f  %12.2f  %10s  %9s\n", m.id, m.translation * 1000,
                           m.rotation * 180 / M_PI, m.left_shelf ? "yes" : "no",
                           m.collapsed ? "YES" : "no");
-            if (r.collapse_free()) {
+            if (r.blocked != sim::Blocked::no) {
+              std::printf("verdict: blocked (%s): the target does not come out\n",
+                          sim::to_string(r.blocked));
+            } else if (r.collapse_free()) {
               std::printf("verdict: collapse-free\n");
             } else {
               std::printf("verdict: collapse of");

@@ -87,7 +87,8 @@ Command add_trial(CLI::App& root) {
         if (a->count < 1) throw Error("--count: must be >= 1, got " + std::to_string(a->count));
         if (a->workers < 0) throw Error("--workers: must be >= 0");
         trial::TrialConfig tc;
-        tc.world = a->settings.load();
+        tc.world = a->settings.load(
+            "trial", {"shelf", "material", "pile", "physics", "settle", "extraction", "camera", "labels"});
         tc.world.objects = load_object_set(a->objects);
         tc.world.pile.num_objects = a->count;
         validate(tc.world);

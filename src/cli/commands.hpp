@@ -4,6 +4,8 @@
 
 #include <CLI/CLI.hpp>
 #include <functional>
+#include <set>
+#include <vector>
 #include <string>
 
 #include "dataset/config.hpp"
@@ -39,8 +41,14 @@ CLI::Validator at_least(long long min);
 struct SettingsOptions {
   std::string config_file;  ///< --config: settings JSON (sections of dataset.json)
   void add(CLI::App& app);
-  /// Defaults, then the --config file.
-  GeneratorConfig load() const;
+  /// Defaults, then the --config file, every value checked. A section that `command` cannot
+  /// apply (not in `applicable`) is an error naming the file, the section and the command.
+  GeneratorConfig load(const std::string& command, const std::vector<std::string>& applicable);
+  /// Whether the --config file gives this section (after load).
+  bool gives(const std::string& section) const { return given.count(section) > 0; }
+  std::set<std::string> given;
 };
+/// Every section of a settings file.
+const std::vector<std::string>& all_settings_sections();
 
 }  // namespace shelfpick::cli

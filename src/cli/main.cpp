@@ -1,6 +1,7 @@
 // shelfpick: one executable, one subcommand per pipeline job.
 #include <mujoco/mujoco.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <iostream>
 #include <vector>
@@ -29,9 +30,32 @@ CLI::Validator at_least(long long min) {
       ">=" + std::to_string(min));
 }
 
-GeneratorConfig SettingsOptions::load() const {
+const std::vector<std::string>& all_settings_sections() {
+  static const std::vector<std::string> all = {"shelf",      "material", "pile",
+                                               "physics",    "settle",   "extraction",
+                                               "camera",     "labels",   "noise"};
+  return all;
+}
+
+GeneratorConfig SettingsOptions::load(const std::string& command,
+                                      const std::vector<std::string>& applicable) {
   GeneratorConfig c;
-  if (!config_file.empty()) apply_settings(c, read_json_file(config_file), config_file);
+  if (config_file.empty()) return c;
+  const Json j = read_json_file(config_file);
+  if (j.is_object())
+    for (const auto& item : j.items()) {
+      const bool known = std::count(all_settings_sections().begin(),
+                                    all_settings_sections().end(), item.key()) > 0;
+      if (known && !std::count(applicable.begin(), applicable.end(), item.key())) {
+        std::string list;
+        for (const auto& a : applicable) list += (list.empty() ? "" : ", ") + a;
+        throw Error(config_file + ": section '" + item.key() + "' does not apply to " +
+                    command + " (it applies: " + list + ")");
+      }
+      if (known) given.insert(item.key());
+    }
+  apply_settings(c, j, config_file);
+  validate_settings(c);
   return c;
 }
 

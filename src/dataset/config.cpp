@@ -133,6 +133,15 @@ void apply_settings(GeneratorConfig& c, const Json& settings, const std::string&
 }
 
 void validate(const GeneratorConfig& c) {
+  validate_settings(c);
+  require(c.scenes >= 1, "the number of scenes must be >= 1");
+  require(c.num_shards >= 1 && c.shard >= 0 && c.shard < c.num_shards,
+          "--shard must be in [0, --num-shards)");
+  require(c.num_shards <= c.scenes, "--num-shards must not exceed the number of scenes");
+  check_pile_fits(c.objects, c.shelf, c.pile, "object set '" + c.objects.name + "'");
+}
+
+void validate_settings(const GeneratorConfig& c) {
   const auto& s = c.shelf;
   require(s.width > 0 && s.depth > 0 && s.height > 0 && s.wall > 0, "shelf sizes must be > 0 m");
   const auto& m = c.material;
@@ -169,12 +178,7 @@ void validate(const GeneratorConfig& c) {
   require(e.block_depth >= 0, "extraction.block_depth_m must be >= 0");
   require(c.min_visible_fraction > 0 && c.min_visible_fraction < 1,
           "labels.min_visible_fraction must be in (0, 1)");
-  require(c.scenes >= 1, "the number of scenes must be >= 1");
-  require(c.num_shards >= 1 && c.shard >= 0 && c.shard < c.num_shards,
-          "--shard must be in [0, --num-shards)");
-  require(c.num_shards <= c.scenes, "--num-shards must not exceed the number of scenes");
   validate(c.camera, "config: camera");
-  check_pile_fits(c.objects, c.shelf, c.pile, "object set '" + c.objects.name + "'");
 }
 
 std::pair<int, int> shard_range(const GeneratorConfig& c) {

@@ -42,6 +42,9 @@ void apply_settings(GeneratorConfig& config, const Json& settings, const std::st
 
 /// Check every value; throws Error naming the field.
 void validate(const GeneratorConfig& config);
+/// The settings sections alone (every value in range), without the object set, scene count
+/// and shards: what a command that only simulates or renders needs.
+void validate_settings(const GeneratorConfig& config);
 
 /// Range [begin, end) of scene indices of this shard.
 std::pair<int, int> shard_range(const GeneratorConfig& config);

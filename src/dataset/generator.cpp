@@ -74,6 +74,11 @@ SceneResult simulate_scene(const GeneratorConfig& c, int index) {
     sr.support = s;
     sr.collapsed = r.collapsed;
     sr.target_removed = r.target_removed;
+    sr.blocked = r.blocked != sim::Blocked::no;
+    if (sr.blocked) {
+      sr.blocked_reason = sim::to_string(r.blocked);
+      ++rec.blocked;
+    }
     sr.motions = r.motions;
     sr.object_set = c.objects.name;
     sr.seed = seed;
@@ -83,6 +88,7 @@ SceneResult simulate_scene(const GeneratorConfig& c, int index) {
     out.samples.push_back(std::move(sr));
   }
   rec.samples = static_cast<int>(out.samples.size());
+  rec.phantom_contacts = world.phantom_contacts();
   out.steps += world.steps();
   return out;
 }
@@ -190,6 +196,8 @@ GenerateSummary generate_dataset(const GeneratorConfig& c, const fs::path& folde
     sum.rejected_left += r.rejected_left;
     sum.rejected_unsettled += r.rejected_unsettled;
     sum.unstable += r.unstable;
+    sum.blocked += r.blocked;
+    sum.phantom_contacts += r.phantom_contacts;
   }
   std::vector<std::string> kept;
   const std::vector<std::string> manifest_lines = complete_lines(manifest_path, &partial_manifest);
@@ -199,7 +207,7 @@ GenerateSummary generate_dataset(const GeneratorConfig& c, const fs::path& folde
         manifest_path.string());
     if (!done.count(r.scene)) continue;
     kept.push_back(manifest_lines[i]);
-    sum.collapse_free += r.collapse_free();
+    sum.collapse_free += !r.blocked && r.collapse_free();
   }
   if (partial_manifest || kept.size() != manifest_lines.size() || !fs::exists(manifest_path))
     write_file_atomic(manifest_path, join_lines(kept));
@@ -274,7 +282,7 @@ GenerateSummary generate_dataset(const GeneratorConfig& c, const fs::path& folde
     std::string lines;
     for (const auto& s : r.samples) {
       lines += to_json(s).dump() + "\n";
-      sum.collapse_free += s.collapse_free();
+      sum.collapse_free += !s.blocked && s.collapse_free();
     }
     manifest.append(lines);
     scenes.append(to_json(r.record).dump() + "\n");
@@ -284,6 +292,8 @@ GenerateSummary generate_dataset(const GeneratorConfig& c, const fs::path& folde
     sum.rejected_left += r.record.rejected_left;
     sum.rejected_unsettled += r.record.rejected_unsettled;
     sum.unstable += r.record.unstable;
+    sum.blocked += r.record.blocked;
+    sum.phantom_contacts += r.record.phantom_contacts;
     ++sum.scenes_new;
     ++next_commit;
     if (opt.progress) {

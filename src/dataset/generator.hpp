@@ -46,6 +46,8 @@ struct GenerateSummary {
   int scenes = 0, scenes_before = 0, scenes_new = 0, scenes_total = 0;
   long long samples = 0, collapse_free = 0, samples_new = 0;
   long long rejected_left = 0, rejected_unsettled = 0, unstable = 0;
+  long long blocked = 0;           ///< samples with the verdict "blocked" (counted in samples)
+  long long phantom_contacts = 0;  ///< impossible box-box contacts dropped by the simulator
   double wall_s = 0;
   long long steps_new = 0;  ///< MuJoCo steps of the scenes made in this run
   bool complete = false;

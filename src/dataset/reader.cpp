@@ -32,7 +32,11 @@ Dataset::Dataset(const fs::path& folder) : folder_(folder) {
   if (!config_.is_object() || config_.value("format", "") != "shelfpick-dataset")
     throw Error((folder / "dataset.json").string() + ": not a shelfpick dataset config");
   for_lines(folder / "manifest.jsonl", [&](const Json& j, const std::string& where) {
-    samples_.push_back(sample_from_json(j, where));
+    SampleRecord r = sample_from_json(j, where);
+    if (r.blocked)
+      ++blocked_;  // no collapse label: the pull was never done
+    else
+      samples_.push_back(std::move(r));
   });
   for_lines(folder / "scenes.jsonl", [&](const Json& j, const std::string& where) {
     scenes_.push_back(scene_record_from_json(j, where));

@@ -33,7 +33,10 @@ class Dataset {
   /// file when something is missing or malformed.
   explicit Dataset(const std::filesystem::path& folder);
 
+  /// The labelled samples: every manifest line but the blocked ones (verdict "blocked").
   std::size_t size() const { return samples_.size(); }
+  /// Manifest lines left out because the pull was blocked.
+  std::size_t blocked() const { return blocked_; }
   const SampleRecord& record(std::size_t i) const;
   const std::vector<SampleRecord>& records() const { return samples_; }
   /// Sample i with its images (labels derived from the instance map on load).
@@ -53,6 +56,7 @@ class Dataset {
   Json config_;
   std::vector<SampleRecord> samples_;
   std::vector<SceneRecord> scenes_;
+  std::size_t blocked_ = 0;
 };
 
 }  // namespace shelfpick

@@ -26,6 +26,8 @@ Json to_json(const SampleRecord& r) {
           {"support", r.support ? Json(*r.support) : Json(nullptr)},
           {"collapsed", r.collapsed},
           {"collapse_free", r.collapse_free()},
+          {"verdict", r.verdict()},
+          {"blocked", r.blocked ? Json(r.blocked_reason) : Json(nullptr)},
           {"target_removed", r.target_removed},
           {"motions", motions},
           {"object_set", r.object_set},
@@ -54,6 +56,11 @@ SampleRecord sample_from_json(const Json& j, const std::string& context) {
   if (!r.raw("support").is_null()) s.support = static_cast<int>(r.integer("support"));
   s.collapsed = int_list(r, "collapsed");
   r.boolean("collapse_free", true);
+  r.string("verdict", "");
+  if (r.has("blocked") && !r.raw("blocked").is_null()) {
+    s.blocked = true;
+    s.blocked_reason = r.string("blocked");
+  }
   s.target_removed = r.boolean("target_removed", true);
   for (const Json& m : r.array("motions")) {
     const JsonReader mr(m, context + ": motions");
@@ -82,6 +89,8 @@ Json to_json(const SceneRecord& r) {
           {"visible", r.visible},
           {"samples", r.samples},
           {"unstable", r.unstable},
+          {"blocked", r.blocked},
+          {"phantom_contacts", r.phantom_contacts},
           {"rejected_left", r.rejected_left},
           {"rejected_unsettled", r.rejected_unsettled},
           {"folder", r.folder}};
@@ -96,6 +105,8 @@ SceneRecord scene_record_from_json(const Json& j, const std::string& context) {
   s.visible = int_list(r, "visible");
   s.samples = static_cast<int>(r.integer("samples"));
   s.unstable = static_cast<int>(r.integer("unstable", 0));
+  s.blocked = static_cast<int>(r.integer("blocked", 0));
+  s.phantom_contacts = r.integer("phantom_contacts", 0);
   s.rejected_left = static_cast<int>(r.integer("rejected_left", 0));
   s.rejected_unsettled = static_cast<int>(r.integer("rejected_unsettled", 0));
   s.folder = r.string("folder");

@@ -17,11 +17,19 @@ struct SampleRecord {
   std::optional<int> support;
   std::vector<int> collapsed;
   bool target_removed = true;
+  /// The pull could not be done (a held support in the pull path, or the cup let go): such a
+  /// sample carries no collapse label and the reader leaves it out (README "Dataset folder").
+  bool blocked = false;
+  std::string blocked_reason;              ///< sim::to_string(Blocked) when blocked
   std::vector<sim::ObjectMotion> motions;  ///< every object but the target
   std::string object_set;
   std::uint64_t seed = 0;                   ///< the scene's seed
   std::string depth, instance, scene_file;  ///< paths relative to the dataset folder
   bool collapse_free() const { return collapsed.empty(); }
+  /// "blocked", "collapse" or "collapse-free".
+  const char* verdict() const {
+    return blocked ? "blocked" : collapse_free() ? "collapse-free" : "collapse";
+  }
 };
 
 struct SceneRecord {
@@ -31,6 +39,8 @@ struct SceneRecord {
   std::vector<int> visible;    ///< ids that were E/S candidates
   int samples = 0;             ///< lines of this scene in manifest.jsonl
   int unstable = 0;            ///< candidate extractions dropped: the physics blew up
+  int blocked = 0;             ///< samples of this scene with the verdict "blocked"
+  long long phantom_contacts = 0;  ///< impossible box-box contacts dropped (World::step)
   int rejected_left = 0;       ///< piles rejected: an object left the shelf
   int rejected_unsettled = 0;  ///< piles rejected: never came to rest
   std::string folder;          ///< relative to the dataset folder

@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <cstdint>
 #include <opencv2/imgproc.hpp>
 
 namespace shelfpick::planner {
@@ -85,6 +86,35 @@ std::optional<ToolPoint> support_point(const perception::Segment& support,
   }
   if (support.faces.empty()) return std::nullopt;
   return tool_on_face(support.faces[support.front_face], camera.intrinsics, "front", true);
+}
+
+SegmentExtent segment_extent(const perception::Segment& segment, const cv::Mat& points,
+                             const CameraConfig& camera) {
+  const CameraPose pose = camera_pose(camera);
+  SegmentExtent e;
+  for (int v = 0; v < segment.mask.rows; ++v)
+    for (int u = 0; u < segment.mask.cols; ++u) {
+      if (!segment.mask.at<std::uint8_t>(v, u)) continue;
+      const cv::Vec3f& c = points.at<cv::Vec3f>(v, u);
+      if (!std::isfinite(c[2])) continue;
+      const Vec3 p = pose.to_shelf({c[0], c[1], c[2]});
+      e.points.push_back(p);
+      e.x_min = std::min(e.x_min, p.x), e.x_max = std::max(e.x_max, p.x);
+      e.z_min = std::min(e.z_min, p.z), e.z_max = std::max(e.z_max, p.z);
+      e.y_front = std::min(e.y_front, p.y);
+    }
+  return e;
+}
+
+bool support_in_pull_path(const SegmentExtent& target, const SegmentExtent& support,
+                          const FeasibilityConfig& config) {
+  const double m = config.block_margin;
+  int inside = 0;
+  for (const Vec3& p : support.points)
+    if (p.y < target.y_front - m && p.x > target.x_min + m && p.x < target.x_max - m &&
+        p.z > target.z_min + m && p.z < target.z_max - m)
+      if (++inside >= config.block_min_points) return true;
+  return false;
 }
 
 std::string infeasibility(const std::optional<ToolPoint>& suction,

@@ -16,7 +16,26 @@ struct FeasibilityConfig {
   perception::Workspace tool_workspace = perception::shelf_workspace(Shelf{}, 0.0, 0.10, 0.0);
   double min_tool_distance = 0.05;    ///< m between the suction and support points
   double top_face_max_tilt_deg = 30;  ///< a face within this of horizontal counts as a top face
+  /// A support with at least `block_min_points` points in front of the target's front and
+  /// inside its outline (shrunk by `block_margin`, m) across and in height stands in the pull
+  /// path: the held support would stop the target (the simulator's verdict "blocked").
+  double block_margin = 0.005;
+  int block_min_points = 30;
 };
+
+/// Where a segment's points lie in the shelf frame.
+struct SegmentExtent {
+  double x_min = 1e9, x_max = -1e9, z_min = 1e9, z_max = -1e9;
+  double y_front = 1e9;     ///< the nearest point to the open front (smallest y)
+  std::vector<Vec3> points;  ///< shelf frame, m
+};
+/// `points` are depth_to_points of the depth image (camera frame).
+SegmentExtent segment_extent(const perception::Segment& segment, const cv::Mat& points,
+                             const CameraConfig& camera);
+
+/// Whether the support stands in the target's pull path (see FeasibilityConfig::block_margin).
+bool support_in_pull_path(const SegmentExtent& target, const SegmentExtent& support,
+                          const FeasibilityConfig& config);
 
 struct ToolPoint {
   Vec3 point;      ///< camera frame, m

@@ -160,9 +160,12 @@ Plan Planner::plan(const PlanInput& in) const {
   // Tool points and feasibility (geometry only, before scoring).
   // Each segment's suction and support points (computed once, used by many candidates).
   std::map<int, std::optional<ToolPoint>> suction_of, support_of;
+  std::map<int, SegmentExtent> extent_of;
+  const cv::Mat points = perception::depth_to_points(in.depth, in.camera.intrinsics);
   for (const auto& s : plan.segments) {
     suction_of[s.id] = suction_point(s, in.camera.intrinsics);
     support_of[s.id] = support_point(s, in.camera, config_.feasibility);
+    extent_of[s.id] = segment_extent(s, points, in.camera);
   }
   std::vector<Candidate> cands;
   for (const CandidatePair& pair : pairs) {
@@ -172,6 +175,10 @@ Plan Planner::plan(const PlanInput& in) const {
     if (pair.support) c.support = support_of[*pair.support];
     c.infeasible_reason = infeasibility(c.suction, c.support, pair.support.has_value(), in.camera,
                                         config_.feasibility);
+    if (c.infeasible_reason.empty() && pair.support &&
+        support_in_pull_path(extent_of.at(pair.extract), extent_of.at(*pair.support),
+                             config_.feasibility))
+      c.infeasible_reason = "support stands in the target's pull path";
     c.feasible = c.infeasible_reason.empty();
     c.scored = c.feasible || config_.score_infeasible;
     cands.push_back(std::move(c));
