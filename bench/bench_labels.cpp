@@ -75,9 +75,8 @@ int main(int argc, char** argv) {
   for (const char* set : {"same", "various"}) {
     const ObjectSet objects = load_object_set(dir + set + ".json");
     for (int i = 0; i < piles_per_set; ++i)
-      piles.push_back(sim::make_pile(objects, Shelf{}, Material{}, PileConfig{},
-                                     PhysicsSettings{}, sim::PileSettleConfig{},
-                                     seed0 + static_cast<std::uint64_t>(i))
+      piles.push_back(sim::make_pile(objects, Shelf{}, Material{}, PileConfig{}, PhysicsSettings{},
+                                     sim::PileSettleConfig{}, seed0 + static_cast<std::uint64_t>(i))
                           .scene);
   }
   const std::vector<Variant> variants = {
@@ -93,9 +92,10 @@ int main(int argc, char** argv) {
       {"cup 20 Hz",
        [](Scene&, PhysicsSettings&, sim::ExtractionConfig& e) { e.cup_lateral_hz = 20; }},
   };
-  std::printf("label stability: %zu piles (%d same, %d various, 6 boxes, seeds %llu..), every "
-              "candidate\n",
-              piles.size(), piles_per_set, piles_per_set, static_cast<unsigned long long>(seed0));
+  std::printf(
+      "label stability: %zu piles (%d same, %d various, 6 boxes, seeds %llu..), every "
+      "candidate\n",
+      piles.size(), piles_per_set, piles_per_set, static_cast<unsigned long long>(seed0));
   std::vector<std::vector<std::vector<Outcome>>> results(
       variants.size(), std::vector<std::vector<Outcome>>(piles.size()));
   std::atomic<std::size_t> next{0};
@@ -119,9 +119,10 @@ int main(int argc, char** argv) {
       unstable += o.unstable;
       phantoms += o.phantoms;
     }
-  std::printf("  default: %lld extractions, %lld collapse-free, %lld blocked, %lld unstable, "
-              "%lld phantom contacts dropped (%.1f extractions/s on 2 threads, all variants)\n",
-              total, free, blocked, unstable, phantoms, jobs * double(total) / piles.size() / wall);
+  std::printf(
+      "  default: %lld extractions, %lld collapse-free, %lld blocked, %lld unstable, "
+      "%lld phantom contacts dropped (%.1f extractions/s on 2 threads, all variants)\n",
+      total, free, blocked, unstable, phantoms, jobs * double(total) / piles.size() / wall);
   for (std::size_t v = 1; v < variants.size(); ++v) {
     long long flips = 0, set_changes = 0;
     for (std::size_t p = 0; p < piles.size(); ++p)

@@ -4,7 +4,7 @@
 # Usage: scripts/trial_table.sh [TRIALS (200)] [WORKERS (all cores)] [OUT (runs/trials)]
 # OUT/report/report.md collects every cell (table, bar chart, example trials).
 # POLICIES=REGEX limits the columns (e.g. POLICIES='random|oracle'); runs whose JSON exists in
-# OUT are not repeated.
+# OUT are not repeated. SEED=N starts every cell's piles at seed N (default: trial's 1000000).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 trials=${1:-200}
@@ -44,7 +44,7 @@ for c in "${conditions[@]}"; do
     key=$(echo "$name ${p%%|*}" | tr -c 'a-z0-9\n' '_')
     if [ ! -f "$out/$key.json" ]; then
       # shellcheck disable=SC2086
-      $bin trial ${c#*|} ${p#*|} --trials "$trials" --workers "$workers" --quiet \
+      $bin trial ${c#*|} ${p#*|} --trials "$trials" --workers "$workers" --quiet ${SEED:+--seed $SEED} \
         --json "$out/$key.json" --report "$out/report" > "$out/$key.txt"
     fi
     rate=$(sed -n 's/.*"success_rate": \([0-9.e-]*\).*/\1/p' "$out/$key.json")

@@ -188,9 +188,9 @@ TEST_F(SimulateBadInput, ImpossibleScene) {
 TEST_F(SimulateBadInput, ConfigSectionsApplyOrAreRefused) {
   const auto stacked = write(dir_, "stacked.json", two_cubes(0, 0.15));
   const auto pile = write(dir_, "pile.json", R"({"pile":{"num_objects":4}})");
-  expect_error(cli("simulate --scene " + stacked.string() + " --extract 1 --config " +
-                   pile.string()),
-               "section 'pile' does not apply to simulate");
+  expect_error(
+      cli("simulate --scene " + stacked.string() + " --extract 1 --config " + pile.string()),
+      "section 'pile' does not apply to simulate");
   const auto extraction = write(dir_, "extraction.json", R"({"extraction":{}})");
   expect_error(cli("scene --objects " + kVarious + " --out " + (dir_ / "s.json").string() +
                    " --config " + extraction.string()),
@@ -211,9 +211,9 @@ TEST_F(SimulateBadInput, ConfigSectionsApplyOrAreRefused) {
   EXPECT_GT(jb["motions"][0]["translation_mm"].get<double>(), 95) << b.out;
   // An invalid value is refused by simulate too (it was only checked by generate).
   const auto bad = write(dir_, "bad.json", R"({"extraction":{"cup_sag_m":-1}})");
-  expect_error(cli("simulate --scene " + stacked.string() + " --extract 0 --config " +
-                   bad.string()),
-               "cup_sag_m");
+  expect_error(
+      cli("simulate --scene " + stacked.string() + " --extract 0 --config " + bad.string()),
+      "cup_sag_m");
 }
 
 // A command writing several files writes all or none: an unwritable last output leaves no

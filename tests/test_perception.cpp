@@ -158,10 +158,10 @@ INSTANTIATE_TEST_SUITE_P(
     // same/10: 99 of 108 with the piles settled by the slide-and-ball bodies (issue 16); the
     // piles of the free-joint bodies measured 379/389 over all four noise-free cases.
     ::testing::Values(Case{"various", 6}, Case{"various", 10}, Case{"same", 6},
-                      Case{"same", 10, nullptr, 0.90},
-                      Case{"various", 6, "default", 0.82}, Case{"various", 10, "default", 0.82},
-                      Case{"same", 6, "default", 0.82}, Case{"same", 10, "default", 0.82},
-                      Case{"various", 10, kNoisier, 0.8}, Case{"same", 10, kNoisier, 0.8}));
+                      Case{"same", 10, nullptr, 0.90}, Case{"various", 6, "default", 0.82},
+                      Case{"various", 10, "default", 0.82}, Case{"same", 6, "default", 0.82},
+                      Case{"same", 10, "default", 0.82}, Case{"various", 10, kNoisier, 0.8},
+                      Case{"same", 10, kNoisier, 0.8}));
 
 // The noise estimate on planes with known noise: a tilted plane (its second differences are 0
 // up to the rounding to whole mm) with Gaussian noise of 1 and 2 mm.

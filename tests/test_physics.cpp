@@ -51,10 +51,10 @@ const sim::ObjectMotion& motion(const sim::ExtractionResult& r, int id) {
 /// Object `id` stayed where it was: within `mm` and 1 degree.
 void expect_still(const sim::ExtractionResult& r, int id, double mm = 1.0) {
   const auto& m = motion(r, id);
-  EXPECT_LT(m.translation, mm / 1000) << "object " << id << " moved " << m.translation * 1000
-                                      << " mm";
-  EXPECT_LT(m.rotation, M_PI / 180) << "object " << id << " turned "
-                                    << m.rotation * 180 / M_PI << " deg";
+  EXPECT_LT(m.translation, mm / 1000)
+      << "object " << id << " moved " << m.translation * 1000 << " mm";
+  EXPECT_LT(m.rotation, M_PI / 180)
+      << "object " << id << " turned " << m.rotation * 180 / M_PI << " deg";
   EXPECT_FALSE(m.collapsed);
 }
 
@@ -75,22 +75,22 @@ Scene lone() { return make_scene({box(0.02, 0.2, 0.015, 0.10, 0.10, 0.03)}); }
 
 // Stack of two: lower (0), upper (1).
 Scene stack2() {
-  return make_scene({box(0, 0.2, 0.015, 0.10, 0.10, 0.03),           // lower (0)
-                     box(0, 0.2, 0.03 + 0.01, 0.10, 0.10, 0.02)});   // upper (1)
+  return make_scene({box(0, 0.2, 0.015, 0.10, 0.10, 0.03),          // lower (0)
+                     box(0, 0.2, 0.03 + 0.01, 0.10, 0.10, 0.02)});  // upper (1)
 }
 
 // Stack of three: bottom (0), middle (1), top (2), smaller upwards.
 Scene stack3() {
-  return make_scene({box(0, 0.2, 0.015, 0.12, 0.12, 0.03),                // bottom (0)
-                     box(0, 0.2, 0.03 + 0.0125, 0.10, 0.10, 0.025),       // middle (1)
-                     box(0, 0.2, 0.055 + 0.01, 0.08, 0.08, 0.02)});       // top (2)
+  return make_scene({box(0, 0.2, 0.015, 0.12, 0.12, 0.03),           // bottom (0)
+                     box(0, 0.2, 0.03 + 0.0125, 0.10, 0.10, 0.025),  // middle (1)
+                     box(0, 0.2, 0.055 + 0.01, 0.08, 0.08, 0.02)});  // top (2)
 }
 
 // Bridge: A lies across the pillars B and C, which stand with a gap between them.
 Scene bridge() {
   return make_scene({box(0, 0.2, 0.08 + 0.01, 0.20, 0.08, 0.02),  // A (0)
-                     box(-0.05, 0.2, 0.04, 0.08, 0.10, 0.08),      // B (1)
-                     box(0.05, 0.2, 0.04, 0.08, 0.10, 0.08)});     // C (2)
+                     box(-0.05, 0.2, 0.04, 0.08, 0.10, 0.08),     // B (1)
+                     box(0.05, 0.2, 0.04, 0.08, 0.10, 0.08)});    // C (2)
 }
 
 // Leaning: a board (1), 10 x 80 x 120 mm, stands on the floor tilted 15 degrees to the right,
@@ -106,8 +106,8 @@ Scene leaning() {
 
 // Side by side: A (0) and B (1) touch along their side faces.
 Scene side_by_side() {
-  return make_scene({box(-0.05, 0.2, 0.015, 0.10, 0.10, 0.03),
-                     box(0.05, 0.2, 0.015, 0.10, 0.10, 0.03)});
+  return make_scene(
+      {box(-0.05, 0.2, 0.015, 0.10, 0.10, 0.03), box(0.05, 0.2, 0.015, 0.10, 0.10, 0.03)});
 }
 
 // Resting only on the support: E (0) and S (1) side by side, A (2) on S only.
@@ -341,8 +341,8 @@ TEST(Physics, StepEqualsMujocoStepBitForBit) {
 
 // A box that leaves the shelf lands on the room floor below it instead of falling forever.
 TEST(Physics, BoxPushedOffTheFrontStopsOnTheRoomFloor) {
-  const Scene s = make_scene({box(0, 0.06, 0.015, 0.10, 0.10, 0.03),
-                              box(0, 0.06, 0.03 + 0.01, 0.10, 0.10, 0.02)});
+  const Scene s = make_scene(
+      {box(0, 0.06, 0.015, 0.10, 0.10, 0.03), box(0, 0.06, 0.03 + 0.01, 0.10, 0.10, 0.02)});
   const auto r = extract(s, 0);
   ASSERT_EQ(r.motions.size(), 1u);
   EXPECT_TRUE(r.motions[0].left_shelf);

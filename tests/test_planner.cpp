@@ -1,7 +1,10 @@
 // Candidate enumeration and the choice of the action, with stub risk values.
 #include <gtest/gtest.h>
 
+#include "camera/camera.hpp"
 #include "common/error.hpp"
+#include "perception/segmenter.hpp"
+#include "planner/feasibility.hpp"
 #include "planner/selection.hpp"
 
 namespace shelfpick::planner {
@@ -81,6 +84,38 @@ TEST(Choice, NoSafeAction) {
   EXPECT_FALSE(b.chosen);
   EXPECT_NE(b.no_action_reason.find("maximum"), std::string::npos);
   EXPECT_EQ(b.order.size(), 2u);
+}
+
+SceneObject box(double x, double y, double z, double w, double d, double h) {
+  return {"box", {w, d, h}, {{x, y, z}, Quat{}}};
+}
+
+/// Whether, seen by the default camera, object 1 stands in object 0's pull path (the segments
+/// taken from the rendered instance map, so only the rule is tested).
+bool blocks(const std::vector<SceneObject>& objects) {
+  Scene scene;
+  scene.objects = objects;
+  const CameraConfig camera;
+  const Observation obs = render(scene, camera);
+  cv::Mat labels = obs.instance.clone();
+  labels.setTo(0, obs.instance == kInstanceShelf);
+  const auto segs = perception::segments_from_mask(obs.depth, labels, camera, {}, "test scene");
+  EXPECT_EQ(segs.size(), 2u);
+  if (segs.size() != 2) return false;
+  const cv::Mat points = perception::depth_to_points(obs.depth, camera.intrinsics);
+  return support_in_pull_path(segment_extent(segs[0], points, camera),
+                              segment_extent(segs[1], points, camera), FeasibilityConfig{});
+}
+
+// The planner's geometric form of the simulator's "blocked" verdict: a held support standing
+// in front of the target, inside its outline, stops it; beside it or on top of it does not.
+TEST(Feasibility, SupportInThePullPathIsSeenInTheDepthImage) {
+  const SceneObject target = box(0, 0.23, 0.03, 0.10, 0.10, 0.06);
+  // A block 40 x 20 x 30 mm on the floor right in front of the target's front face.
+  EXPECT_TRUE(blocks({target, box(0.01, 0.17, 0.015, 0.04, 0.02, 0.03)}));
+  // The same block beside the target, and a box lying on top of it, are not in the way.
+  EXPECT_FALSE(blocks({target, box(0.08, 0.17, 0.015, 0.04, 0.02, 0.03)}));
+  EXPECT_FALSE(blocks({target, box(0, 0.23, 0.07, 0.08, 0.08, 0.02)}));
 }
 
 }  // namespace

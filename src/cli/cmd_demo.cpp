@@ -44,8 +44,8 @@ Command add_demo(CLI::App& root) {
             const auto t0 = std::chrono::steady_clock::now();
             model::set_threads(a->threads);
             trial::TrialConfig tc;
-            tc.world = a->settings.load(
-            "demo", {"shelf", "material", "pile", "physics", "settle", "extraction", "camera", "labels"});
+            tc.world = a->settings.load("demo", {"shelf", "material", "pile", "physics", "settle",
+                                                 "extraction", "camera", "labels"});
             tc.world.objects = load_object_set(a->objects);
             tc.noise = parse_noise(a->noise, "--noise");
             const std::uint64_t seed =

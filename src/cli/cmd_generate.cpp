@@ -77,8 +77,8 @@ int run_generate(GenerateArgs& a) {
               s.samples, 100 * free_frac, labelled, s.blocked);
   std::printf("rejected     %lld piles (%lld left the shelf, %lld never at rest)\n",
               s.rejected_left + s.rejected_unsettled, s.rejected_left, s.rejected_unsettled);
-  std::printf("unstable     %lld extractions dropped (%lld phantom contacts removed)\n",
-              s.unstable, s.phantom_contacts);
+  std::printf("unstable     %lld extractions dropped (%lld phantom contacts removed)\n", s.unstable,
+              s.phantom_contacts);
   std::printf("wall time    %s, %.1f samples/s\n", duration(s.wall_s).c_str(),
               s.wall_s > 0 ? s.samples_new / s.wall_s : 0.0);
   std::printf("files        %s/manifest.jsonl, %s/scenes.jsonl, %s/scenes/\n",

@@ -26,7 +26,8 @@ Command add_scene(CLI::App& root) {
   app->add_option("--mjcf", a->mjcf, "also write the scene as MJCF XML for MuJoCo's viewer");
   a->settings.add(*app);
   return {app, [a] {
-            GeneratorConfig c = a->settings.load("scene", {"shelf", "material", "pile", "physics", "settle"});
+            GeneratorConfig c =
+                a->settings.load("scene", {"shelf", "material", "pile", "physics", "settle"});
             c.objects = load_object_set(a->objects);
             if (a->num_objects > 0) c.pile.num_objects = a->num_objects;
             c.scenes = 1;

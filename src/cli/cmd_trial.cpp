@@ -29,6 +29,7 @@ struct Summary {
   int trials = 0, successes = 0, acted = 0, any_free = 0, oracle_known = 0;
   std::map<int, int> collapsed;          // number of collapsed objects -> trials
   std::map<std::string, int> no_action;  // reason -> trials
+  std::map<std::string, int> blocked;    // why the target did not come out -> trials
   double decision_ms = 0;
 };
 
@@ -87,8 +88,8 @@ Command add_trial(CLI::App& root) {
         if (a->count < 1) throw Error("--count: must be >= 1, got " + std::to_string(a->count));
         if (a->workers < 0) throw Error("--workers: must be >= 0");
         trial::TrialConfig tc;
-        tc.world = a->settings.load(
-            "trial", {"shelf", "material", "pile", "physics", "settle", "extraction", "camera", "labels"});
+        tc.world = a->settings.load("trial", {"shelf", "material", "pile", "physics", "settle",
+                                              "extraction", "camera", "labels"});
         tc.world.objects = load_object_set(a->objects);
         tc.world.pile.num_objects = a->count;
         validate(tc.world);
@@ -158,6 +159,8 @@ Command add_trial(CLI::App& root) {
           if (t.result) {
             ++s.acted;
             s.collapsed[static_cast<int>(t.result->collapsed.size())]++;
+            if (t.result->blocked != sim::Blocked::no)
+              s.blocked[sim::to_string(t.result->blocked)]++;
           } else {
             std::string r = t.decision.reason;
             if (r.rfind("no safe action", 0) == 0) r = "no safe action";
@@ -178,6 +181,8 @@ Command add_trial(CLI::App& root) {
         std::printf("collapsed     ");
         for (const auto& [n, k] : s.collapsed) std::printf("%d objects: %d  ", n, k);
         std::printf("(%d executed)\n", s.acted);
+        for (const auto& [r, k] : s.blocked)
+          std::printf("blocked       %d: %s (the target did not come out)\n", k, r.c_str());
         for (const auto& [r, k] : s.no_action) std::printf("no action     %d: %s\n", k, r.c_str());
         std::printf(
             "decision      %.1f ms mean (%.2f decisions/s per worker), wall %.1f s with %d "
@@ -207,6 +212,9 @@ Command add_trial(CLI::App& root) {
         Json na = Json::object();
         for (const auto& [r, k] : s.no_action) na[r] = k;
         j["no_action"] = na;
+        Json bl = Json::object();
+        for (const auto& [r, k] : s.blocked) bl[r] = k;
+        j["blocked"] = bl;
         if (s.oracle_known)
           j["scenes_with_collapse_free_candidate"] = double(s.any_free) / s.oracle_known;
         if (!a->json.empty()) write_file_atomic(a->json, j.dump(2) + "\n");
@@ -297,7 +305,11 @@ Command add_trial(CLI::App& root) {
             if (t.result) {
               examples += "Extract object " + std::to_string(t.result->target) + ", support " +
                           (t.result->support ? std::to_string(*t.result->support) : "none") +
-                          "; collapsed: " + std::to_string(t.result->collapsed.size()) + ".\n\n";
+                          "; collapsed: " + std::to_string(t.result->collapsed.size()) +
+                          (t.result->blocked != sim::Blocked::no
+                               ? std::string("; blocked: ") + sim::to_string(t.result->blocked)
+                               : std::string()) +
+                          ".\n\n";
             } else {
               examples += "No action: " + t.decision.reason + ".\n\n";
             }

@@ -5,8 +5,8 @@
 #include <CLI/CLI.hpp>
 #include <functional>
 #include <set>
-#include <vector>
 #include <string>
+#include <vector>
 
 #include "dataset/config.hpp"
 

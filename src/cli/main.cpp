@@ -31,9 +31,8 @@ CLI::Validator at_least(long long min) {
 }
 
 const std::vector<std::string>& all_settings_sections() {
-  static const std::vector<std::string> all = {"shelf",      "material", "pile",
-                                               "physics",    "settle",   "extraction",
-                                               "camera",     "labels",   "noise"};
+  static const std::vector<std::string> all = {
+      "shelf", "material", "pile", "physics", "settle", "extraction", "camera", "labels", "noise"};
   return all;
 }
 
@@ -44,13 +43,13 @@ GeneratorConfig SettingsOptions::load(const std::string& command,
   const Json j = read_json_file(config_file);
   if (j.is_object())
     for (const auto& item : j.items()) {
-      const bool known = std::count(all_settings_sections().begin(),
-                                    all_settings_sections().end(), item.key()) > 0;
+      const bool known = std::count(all_settings_sections().begin(), all_settings_sections().end(),
+                                    item.key()) > 0;
       if (known && !std::count(applicable.begin(), applicable.end(), item.key())) {
         std::string list;
         for (const auto& a : applicable) list += (list.empty() ? "" : ", ") + a;
-        throw Error(config_file + ": section '" + item.key() + "' does not apply to " +
-                    command + " (it applies: " + list + ")");
+        throw Error(config_file + ": section '" + item.key() + "' does not apply to " + command +
+                    " (it applies: " + list + ")");
       }
       if (known) given.insert(item.key());
     }

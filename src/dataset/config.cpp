@@ -47,9 +47,8 @@ void fields(sim::ExtractionConfig& e, V&& v) {
       v("settle_time_s", e.settle_time), v("rest_linear_speed_m_s", e.rest.linear_speed),
       v("rest_angular_speed_rad_s", e.rest.angular_speed), v("rest_hold_time_s", e.rest.hold_time),
       v("collapse_translation_m", e.collapse_translation),
-      v("collapse_rotation_deg", e.collapse_rotation_deg),
-      v("cup_sag_m", e.cup_sag), v("cup_lateral_hz", e.cup_lateral_hz),
-      v("cup_max_force_n", e.cup_max_force),
+      v("collapse_rotation_deg", e.collapse_rotation_deg), v("cup_sag_m", e.cup_sag),
+      v("cup_lateral_hz", e.cup_lateral_hz), v("cup_max_force_n", e.cup_max_force),
       v("block_depth_m", e.block_depth), v("arm_inertia_factor", e.arm_inertia_factor);
 }
 

@@ -36,14 +36,14 @@ struct SceneRecord {
   int scene = 0;
   std::uint64_t seed = 0;
   int objects = 0;
-  std::vector<int> visible;    ///< ids that were E/S candidates
-  int samples = 0;             ///< lines of this scene in manifest.jsonl
-  int unstable = 0;            ///< candidate extractions dropped: the physics blew up
-  int blocked = 0;             ///< samples of this scene with the verdict "blocked"
+  std::vector<int> visible;        ///< ids that were E/S candidates
+  int samples = 0;                 ///< lines of this scene in manifest.jsonl
+  int unstable = 0;                ///< candidate extractions dropped: the physics blew up
+  int blocked = 0;                 ///< samples of this scene with the verdict "blocked"
   long long phantom_contacts = 0;  ///< impossible box-box contacts dropped (World::step)
-  int rejected_left = 0;       ///< piles rejected: an object left the shelf
-  int rejected_unsettled = 0;  ///< piles rejected: never came to rest
-  std::string folder;          ///< relative to the dataset folder
+  int rejected_left = 0;           ///< piles rejected: an object left the shelf
+  int rejected_unsettled = 0;      ///< piles rejected: never came to rest
+  std::string folder;              ///< relative to the dataset folder
 };
 
 Json to_json(const SampleRecord& r);

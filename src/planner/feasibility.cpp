@@ -1,8 +1,8 @@
 #include "planner/feasibility.hpp"
 
 #include <cmath>
-#include <cstdio>
 #include <cstdint>
+#include <cstdio>
 #include <opencv2/imgproc.hpp>
 
 namespace shelfpick::planner {

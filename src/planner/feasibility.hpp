@@ -26,7 +26,7 @@ struct FeasibilityConfig {
 /// Where a segment's points lie in the shelf frame.
 struct SegmentExtent {
   double x_min = 1e9, x_max = -1e9, z_min = 1e9, z_max = -1e9;
-  double y_front = 1e9;     ///< the nearest point to the open front (smallest y)
+  double y_front = 1e9;      ///< the nearest point to the open front (smallest y)
   std::vector<Vec3> points;  ///< shelf frame, m
 };
 /// `points` are depth_to_points of the depth image (camera frame).

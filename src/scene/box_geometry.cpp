@@ -47,8 +47,8 @@ double penetration_depth(const OrientedBox& a, const OrientedBox& b) {
   return best;
 }
 
-double swept_penetration(const OrientedBox& moving, const OrientedBox& fixed,
-                         const Vec3& direction, double distance, double step) {
+double swept_penetration(const OrientedBox& moving, const OrientedBox& fixed, const Vec3& direction,
+                         double distance, double step) {
   const Vec3 d = direction.normalized();
   const int n = std::max(1, static_cast<int>(std::ceil(distance / step)));
   double deepest = -std::numeric_limits<double>::infinity();

@@ -13,7 +13,7 @@ namespace shelfpick {
 struct OrientedBox {
   Vec3 centre;
   std::array<Vec3, 3> axes{{{1, 0, 0}, {0, 1, 0}, {0, 0, 1}}};  ///< unit, right-handed
-  Vec3 half;                                                     ///< half extents along axes
+  Vec3 half;                                                    ///< half extents along axes
 };
 
 OrientedBox oriented_box(const SceneObject& object);
@@ -33,7 +33,7 @@ double face_penetration_bound(const OrientedBox& a, const OrientedBox& b);
 
 /// The deepest penetration_depth of `moving` into `fixed` while `moving` is translated by
 /// s * direction for s in [0, distance] (sampled every `step` m, both ends included).
-double swept_penetration(const OrientedBox& moving, const OrientedBox& fixed,
-                         const Vec3& direction, double distance, double step = 0.001);
+double swept_penetration(const OrientedBox& moving, const OrientedBox& fixed, const Vec3& direction,
+                         double distance, double step = 0.001);
 
 }  // namespace shelfpick

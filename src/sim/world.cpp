@@ -294,9 +294,9 @@ ExtractionResult World::extract(int target, std::optional<int> support, const Ex
   // A held support in the pull path: the target cannot come out. Geometry decides it exactly,
   // before any simulation (the rod holds the support, the cup cannot push through it).
   if (support) {
-    const double depth = swept_penetration(oriented_box(scene_.objects[target]),
-                                           oriented_box(scene_.objects[*support]), {0, -1, 0},
-                                           distance);
+    const double depth =
+        swept_penetration(oriented_box(scene_.objects[target]),
+                          oriented_box(scene_.objects[*support]), {0, -1, 0}, distance);
     if (depth > c.block_depth) {
       reset();
       r.blocked = Blocked::by_support;

@@ -78,9 +78,9 @@ struct ObjectMotion {
 struct ExtractionResult {
   int target = -1;
   std::optional<int> support;
-  bool target_removed = false;    ///< target ended entirely in front of the shelf
-  Blocked blocked = Blocked::no;  ///< the pull could not be done (target_removed false)
-  double cup_peak_force = 0;      ///< N, the largest horizontal force the cup had to apply
+  bool target_removed = false;        ///< target ended entirely in front of the shelf
+  Blocked blocked = Blocked::no;      ///< the pull could not be done (target_removed false)
+  double cup_peak_force = 0;          ///< N, the largest horizontal force the cup had to apply
   std::vector<ObjectMotion> motions;  ///< every object except the target, by id
   std::vector<int> collapsed;         ///< ids of collapsed objects (sorted)
   std::vector<Pose> final_poses;      ///< every object's pose at the end, by id
