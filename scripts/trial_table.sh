@@ -5,6 +5,7 @@
 # OUT/report/report.md collects every cell (table, bar chart, example trials).
 # POLICIES=REGEX limits the columns (e.g. POLICIES='random|oracle'); runs whose JSON exists in
 # OUT are not repeated. SEED=N starts every cell's piles at seed N (default: trial's 1000000).
+# CONDITIONS=REGEX limits the rows (e.g. CONDITIONS='10 same').
 set -euo pipefail
 cd "$(dirname "$0")/.."
 trials=${1:-200}
@@ -27,6 +28,11 @@ policies=(
   "heuristic|--policy heuristic"
   "oracle|--policy oracle"
 )
+selected=()
+for c in "${conditions[@]}"; do
+  if [[ -z "${CONDITIONS:-}" || "${c%%|*}" =~ ${CONDITIONS} ]]; then selected+=("$c"); fi
+done
+conditions=("${selected[@]}")
 start=$(date +%s)
 header="| condition |"
 rule="|---|"

@@ -6,6 +6,7 @@
 #include "perception/segmenter.hpp"
 #include "planner/feasibility.hpp"
 #include "planner/selection.hpp"
+#include "sim/world.hpp"
 
 namespace shelfpick::planner {
 namespace {
@@ -103,8 +104,9 @@ bool blocks(const std::vector<SceneObject>& objects) {
   EXPECT_EQ(segs.size(), 2u);
   if (segs.size() != 2) return false;
   const cv::Mat points = perception::depth_to_points(obs.depth, camera.intrinsics);
-  return support_in_pull_path(segment_extent(segs[0], points, camera),
-                              segment_extent(segs[1], points, camera), FeasibilityConfig{});
+  const FeasibilityConfig config;
+  return support_in_pull_path(segment_extent(segs[0], points, camera, config),
+                              segment_extent(segs[1], points, camera, config), config);
 }
 
 // The planner's geometric form of the simulator's "blocked" verdict: a held support standing
@@ -116,6 +118,35 @@ TEST(Feasibility, SupportInThePullPathIsSeenInTheDepthImage) {
   // The same block beside the target, and a box lying on top of it, are not in the way.
   EXPECT_FALSE(blocks({target, box(0.08, 0.17, 0.015, 0.04, 0.02, 0.03)}));
   EXPECT_FALSE(blocks({target, box(0, 0.23, 0.07, 0.08, 0.08, 0.02)}));
+}
+
+/// A 100 x 100 x 20 mm target pitched `deg` (its top rising toward the back), its front bottom
+/// edge on the floor, and a 80 x 40 x 20 mm box lying on the front half of its top.
+std::vector<SceneObject> pitched_with_box_on_top(double deg) {
+  const double a = deg * M_PI / 180;
+  const Quat q = Quat::from_axis_angle({1, 0, 0}, a);
+  SceneObject e = box(0, 0.2, 0.01 * std::cos(a) + 0.05 * std::sin(a), 0.10, 0.10, 0.02);
+  e.pose.orientation = q;
+  SceneObject s = box(0, 0, 0, 0.08, 0.04, 0.02);
+  s.pose.position = e.pose.position + q.rotate({0, -0.02, 0.02});
+  s.pose.orientation = q;
+  return {e, s};
+}
+
+// Held on a top face that rises toward the back, the support is wedged by the pull: the
+// simulator's swept test says blocked (before simulating anything), and so does the planner
+// from the depth image; on a level top face neither does.
+TEST(Feasibility, SupportOnATopRisingTowardTheBackBlocks) {
+  for (double deg : {0.0, 3.0}) {
+    const auto objects = pitched_with_box_on_top(deg);
+    Scene scene;
+    scene.objects = objects;
+    sim::World world(scene, PhysicsSettings{});
+    const bool sim_blocked =
+        world.extract(0, 1, sim::ExtractionConfig{}).blocked == sim::Blocked::by_support;
+    EXPECT_EQ(sim_blocked, deg > 0) << deg << " deg";
+    EXPECT_EQ(blocks(objects), deg > 0) << deg << " deg";
+  }
 }
 
 }  // namespace

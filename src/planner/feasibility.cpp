@@ -89,9 +89,20 @@ std::optional<ToolPoint> support_point(const perception::Segment& support,
 }
 
 SegmentExtent segment_extent(const perception::Segment& segment, const cv::Mat& points,
-                             const CameraConfig& camera) {
+                             const CameraConfig& camera, const FeasibilityConfig& config) {
   const CameraPose pose = camera_pose(camera);
   SegmentExtent e;
+  int top = -1;
+  double best = std::cos(config.top_face_max_tilt_deg * kDeg);
+  for (std::size_t f = 0; f < segment.faces.size(); ++f) {
+    const double up = pose.direction_to_shelf(segment.faces[f].normal).z;
+    if (up >= best) best = up, top = static_cast<int>(f);
+  }
+  if (top >= 0) {
+    e.has_top = true;
+    e.top_point = pose.to_shelf(segment.faces[top].centroid);
+    e.top_normal = pose.direction_to_shelf(segment.faces[top].normal).normalized();
+  }
   for (int v = 0; v < segment.mask.rows; ++v)
     for (int u = 0; u < segment.mask.cols; ++u) {
       if (!segment.mask.at<std::uint8_t>(v, u)) continue;
@@ -102,6 +113,8 @@ SegmentExtent segment_extent(const perception::Segment& segment, const cv::Mat& 
       e.x_min = std::min(e.x_min, p.x), e.x_max = std::max(e.x_max, p.x);
       e.z_min = std::min(e.z_min, p.z), e.z_max = std::max(e.z_max, p.z);
       e.y_front = std::min(e.y_front, p.y);
+      if (top >= 0 && segment.faces[top].mask.at<std::uint8_t>(v, u))
+        e.top_y_max = std::max(e.top_y_max, p.y);
     }
   return e;
 }
@@ -109,11 +122,29 @@ SegmentExtent segment_extent(const perception::Segment& segment, const cv::Mat& 
 bool support_in_pull_path(const SegmentExtent& target, const SegmentExtent& support,
                           const FeasibilityConfig& config) {
   const double m = config.block_margin;
+  // (a) In front of the target, inside its outline.
   int inside = 0;
   for (const Vec3& p : support.points)
     if (p.y < target.y_front - m && p.x > target.x_min + m && p.x < target.x_max - m &&
         p.z > target.z_min + m && p.z < target.z_max - m)
       if (++inside >= config.block_min_points) return true;
+  // (b) On a top face that rises toward the back: pulled forward, the target's higher part
+  // comes under the held support.
+  if (!target.has_top || target.top_normal.z <= 0) return false;
+  const Vec3& n = target.top_normal;
+  const double slope = -n.y / n.z;  // height gained per metre toward the back
+  if (slope <= 0) return false;
+  int wedged = 0;
+  for (const Vec3& p : support.points) {
+    if (p.x <= target.x_min + m || p.x >= target.x_max - m || p.y > target.top_y_max) continue;
+    const double plane_z =
+        target.top_point.z -
+        (n.x * (p.x - target.top_point.x) + n.y * (p.y - target.top_point.y)) / n.z;
+    const double above = p.z - plane_z;
+    if (above < -m || above > config.block_contact) continue;
+    if (slope * (target.top_y_max - p.y) > config.block_rise && ++wedged >= config.block_min_wedge_points)
+      return true;
+  }
   return false;
 }
 

@@ -16,22 +16,31 @@ struct FeasibilityConfig {
   perception::Workspace tool_workspace = perception::shelf_workspace(Shelf{}, 0.0, 0.10, 0.0);
   double min_tool_distance = 0.05;    ///< m between the suction and support points
   double top_face_max_tilt_deg = 30;  ///< a face within this of horizontal counts as a top face
-  /// A support with at least `block_min_points` points in front of the target's front and
-  /// inside its outline (shrunk by `block_margin`, m) across and in height stands in the pull
-  /// path: the held support would stop the target (the simulator's verdict "blocked").
+  /// The held support stops the target (the simulator's verdict "blocked") when at least
+  /// `block_min_points` (for (b) `block_min_wedge_points`) of its points lie (a) in front of the target's front and inside its
+  /// outline shrunk by `block_margin` (m) across and in height, or (b) on the target's top
+  /// face (within `block_margin` below to `block_contact` above its plane) while that face
+  /// rises toward the back by more than `block_rise` (m) between them and its far end: the
+  /// target would be pulled up into the held support.
   double block_margin = 0.005;
+  double block_contact = 0.010;
+  double block_rise = 0.001;
   int block_min_points = 30;
+  int block_min_wedge_points = 5;  ///< for (b): the contact on a top face is a thin strip
 };
 
 /// Where a segment's points lie in the shelf frame.
 struct SegmentExtent {
   double x_min = 1e9, x_max = -1e9, z_min = 1e9, z_max = -1e9;
-  double y_front = 1e9;      ///< the nearest point to the open front (smallest y)
-  std::vector<Vec3> points;  ///< shelf frame, m
+  double y_front = 1e9;        ///< the nearest point to the open front (smallest y)
+  std::vector<Vec3> points;    ///< shelf frame, m
+  bool has_top = false;        ///< a face within top_face_max_tilt_deg of horizontal
+  Vec3 top_point, top_normal;  ///< its plane (shelf frame; normal upward)
+  double top_y_max = -1e9;     ///< the far end of its points
 };
 /// `points` are depth_to_points of the depth image (camera frame).
 SegmentExtent segment_extent(const perception::Segment& segment, const cv::Mat& points,
-                             const CameraConfig& camera);
+                             const CameraConfig& camera, const FeasibilityConfig& config);
 
 /// Whether the support stands in the target's pull path (see FeasibilityConfig::block_margin).
 bool support_in_pull_path(const SegmentExtent& target, const SegmentExtent& support,

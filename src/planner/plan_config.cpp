@@ -53,6 +53,12 @@ PlannerConfig planner_config_from_json(const Json& j, const std::string& context
     q.rod_diameter = f.number("rod_diameter_m", q.rod_diameter);
     q.min_tool_distance = f.number("min_tool_distance_m", q.min_tool_distance);
     q.top_face_max_tilt_deg = f.number("top_face_max_tilt_deg", q.top_face_max_tilt_deg);
+    q.block_margin = f.number("block_margin_m", q.block_margin);
+    q.block_contact = f.number("block_contact_m", q.block_contact);
+    q.block_rise = f.number("block_rise_m", q.block_rise);
+    q.block_min_points = static_cast<int>(f.integer("block_min_points", q.block_min_points));
+    q.block_min_wedge_points =
+        static_cast<int>(f.integer("block_min_wedge_points", q.block_min_wedge_points));
     read_box(f, "tool_workspace", q.tool_workspace);
     f.finish();
   }
@@ -95,6 +101,11 @@ Json to_json(const PlannerConfig& c) {
             {"rod_diameter_m", q.rod_diameter},
             {"min_tool_distance_m", q.min_tool_distance},
             {"top_face_max_tilt_deg", q.top_face_max_tilt_deg},
+            {"block_margin_m", q.block_margin},
+            {"block_contact_m", q.block_contact},
+            {"block_rise_m", q.block_rise},
+            {"block_min_points", q.block_min_points},
+            {"block_min_wedge_points", q.block_min_wedge_points},
             {"tool_workspace", box_json(q.tool_workspace)}}},
           {"threshold", c.threshold},
           {"max_risk", c.max_risk},

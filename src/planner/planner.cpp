@@ -106,6 +106,12 @@ void PlannerConfig::validate(const std::string& context) const {
                 ": the suction cup diameter (--suction-mm, suction_diameter_m) must be > 0");
   if (!(feasibility.rod_diameter > 0 && feasibility.min_tool_distance >= 0))
     throw Error(context + ": rod_diameter_m must be > 0 and min_tool_distance_m >= 0");
+  if (!(feasibility.block_margin >= 0 && feasibility.block_contact >= 0 &&
+        feasibility.block_rise >= 0 && feasibility.block_min_points >= 1 &&
+        feasibility.block_min_wedge_points >= 1))
+    throw Error(context +
+                ": block_margin_m, block_contact_m and block_rise_m must be >= 0, "
+                "block_min_points and block_min_wedge_points >= 1");
 }
 
 const perception::Segment& Plan::segment(int id) const {
@@ -165,7 +171,7 @@ Plan Planner::plan(const PlanInput& in) const {
   for (const auto& s : plan.segments) {
     suction_of[s.id] = suction_point(s, in.camera.intrinsics);
     support_of[s.id] = support_point(s, in.camera, config_.feasibility);
-    extent_of[s.id] = segment_extent(s, points, in.camera);
+    extent_of[s.id] = segment_extent(s, points, in.camera, config_.feasibility);
   }
   std::vector<Candidate> cands;
   for (const CandidatePair& pair : pairs) {
