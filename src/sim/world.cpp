@@ -347,8 +347,8 @@ ExtractionResult World::extract(int target, std::optional<int> support, const Ex
     return t < ramp ? c.pull_speed * t / ramp : c.pull_speed;
   };
   bool gripped = true;
-  // The arms before every step: the cup sets the target's x, y and orientation (z is its
-  // own), the rod the support's whole pose.
+  // The arms before every step: the cup sets the target's y and orientation (x hangs on the
+  // cup's spring, z is its own), the rod the support's whole pose.
   auto arms = [&](double t) {
     if (gripped) {
       Pose p = pose(target);
@@ -388,7 +388,7 @@ ExtractionResult World::extract(int target, std::optional<int> support, const Ex
     if (support) hold(*support, support_pose);
   };
 
-  // Settling phase, ending early once every object still in the shelf is at rest.
+  // Settling phase, ending early once every other object is at rest.
   const double settle_start = data_->time;
   double calm_since = data_->time;
   while (data_->time - settle_start < c.settle_time) {
