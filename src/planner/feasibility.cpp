@@ -63,6 +63,18 @@ std::optional<ToolPoint> tool_on_face(const perception::Face& face, const Intrin
   return t;
 }
 
+/// The segment's face nearest to horizontal within top_face_max_tilt_deg (-1: none).
+int top_face(const perception::Segment& segment, const CameraPose& pose,
+             const FeasibilityConfig& config) {
+  int top = -1;
+  double best = std::cos(config.top_face_max_tilt_deg * kDeg);
+  for (std::size_t f = 0; f < segment.faces.size(); ++f) {
+    const double up = pose.direction_to_shelf(segment.faces[f].normal).z;
+    if (up >= best) best = up, top = static_cast<int>(f);
+  }
+  return top;
+}
+
 }  // namespace
 
 std::optional<ToolPoint> suction_point(const perception::Segment& target, const Intrinsics& k) {
@@ -73,13 +85,7 @@ std::optional<ToolPoint> suction_point(const perception::Segment& target, const 
 std::optional<ToolPoint> support_point(const perception::Segment& support,
                                        const CameraConfig& camera,
                                        const FeasibilityConfig& config) {
-  const CameraPose pose = camera_pose(camera);
-  int top = -1;
-  double best = std::cos(config.top_face_max_tilt_deg * kDeg);
-  for (std::size_t f = 0; f < support.faces.size(); ++f) {
-    const double up = pose.direction_to_shelf(support.faces[f].normal).z;
-    if (up >= best) best = up, top = static_cast<int>(f);
-  }
+  const int top = top_face(support, camera_pose(camera), config);
   if (top >= 0) {
     auto t = tool_on_face(support.faces[top], camera.intrinsics, "top", true);
     if (t && t->clear_diameter >= config.rod_diameter) return t;
@@ -92,12 +98,7 @@ SegmentExtent segment_extent(const perception::Segment& segment, const cv::Mat& 
                              const CameraConfig& camera, const FeasibilityConfig& config) {
   const CameraPose pose = camera_pose(camera);
   SegmentExtent e;
-  int top = -1;
-  double best = std::cos(config.top_face_max_tilt_deg * kDeg);
-  for (std::size_t f = 0; f < segment.faces.size(); ++f) {
-    const double up = pose.direction_to_shelf(segment.faces[f].normal).z;
-    if (up >= best) best = up, top = static_cast<int>(f);
-  }
+  const int top = top_face(segment, pose, config);
   if (top >= 0) {
     e.has_top = true;
     e.top_point = pose.to_shelf(segment.faces[top].centroid);
@@ -142,7 +143,8 @@ bool support_in_pull_path(const SegmentExtent& target, const SegmentExtent& supp
         (n.x * (p.x - target.top_point.x) + n.y * (p.y - target.top_point.y)) / n.z;
     const double above = p.z - plane_z;
     if (above < -m || above > config.block_contact) continue;
-    if (slope * (target.top_y_max - p.y) > config.block_rise && ++wedged >= config.block_min_wedge_points)
+    if (slope * (target.top_y_max - p.y) > config.block_rise &&
+        ++wedged >= config.block_min_wedge_points)
       return true;
   }
   return false;

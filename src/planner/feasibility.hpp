@@ -17,11 +17,11 @@ struct FeasibilityConfig {
   double min_tool_distance = 0.05;    ///< m between the suction and support points
   double top_face_max_tilt_deg = 30;  ///< a face within this of horizontal counts as a top face
   /// The held support stops the target (the simulator's verdict "blocked") when at least
-  /// `block_min_points` (for (b) `block_min_wedge_points`) of its points lie (a) in front of the target's front and inside its
-  /// outline shrunk by `block_margin` (m) across and in height, or (b) on the target's top
-  /// face (within `block_margin` below to `block_contact` above its plane) while that face
-  /// rises toward the back by more than `block_rise` (m) between them and its far end: the
-  /// target would be pulled up into the held support.
+  /// `block_min_points` (for (b) `block_min_wedge_points`) of its points lie (a) in front of the
+  /// target's front and inside its outline shrunk by `block_margin` (m) across and in height, or
+  /// (b) on the target's top face (within `block_margin` below to `block_contact` above its plane)
+  /// while that face rises toward the back by more than `block_rise` (m) between them and its far
+  /// end: the target would be pulled up into the held support.
   double block_margin = 0.005;
   double block_contact = 0.010;
   double block_rise = 0.001;

@@ -85,8 +85,7 @@ std::string to_mjcf(const Scene& scene, const PhysicsSettings& p) {
       << "\" rgba=\"" << kColours[i % (sizeof kColours / sizeof *kColours)] << "\"/>\n"
       << "    </body>\n";
   }
-  x << "  </worldbody>\n";
-  x << "</mujoco>\n";
+  x << "  </worldbody>\n</mujoco>\n";
   return x.str();
 }
 

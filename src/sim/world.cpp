@@ -270,9 +270,14 @@ ExtractionResult World::extract(int target, std::optional<int> support, const Ex
   r.support = support;
   const Pose start = scene_.objects[target].pose;
   const Pose support_pose = support ? scene_.objects[*support].pose : Pose{};
-  double rear = -1e9;
-  for (const Vec3& p : box_corners(scene_.objects[target])) rear = std::max(rear, p.y);
-  const double distance = rear + c.clearance;  // travel until the rear is in front of y = 0
+  auto rear_at = [&](const Pose& p) {  // the target's rearmost y at pose p
+    SceneObject moved = scene_.objects[target];
+    moved.pose = p;
+    double y = -1e9;
+    for (const Vec3& corner : box_corners(moved)) y = std::max(y, corner.y);
+    return y;
+  };
+  const double distance = rear_at(start) + c.clearance;  // until the rear is in front of y = 0
   auto record = [&](bool moved) {  // final poses and motions of every object but the target
     for (int i = 0; i < n; ++i) r.final_poses.push_back(pose(i));
     const double max_rot = c.collapse_rotation_deg * M_PI / 180;
@@ -408,11 +413,7 @@ ExtractionResult World::extract(int target, std::optional<int> support, const Ex
 
   r.sim_time = data_->time;
   r.phantom_contacts = static_cast<int>(phantoms_ - phantoms0);
-  double rear_end = -1e9;
-  SceneObject moved = scene_.objects[target];
-  moved.pose = pose(target);
-  for (const Vec3& p : box_corners(moved)) rear_end = std::max(rear_end, p.y);
-  r.target_removed = out && rear_end < 0;
+  r.target_removed = out && rear_at(pose(target)) < 0;
   record(true);
   return r;
 }

@@ -142,7 +142,7 @@ class World {
   bool inside_shelf(int id) const;
   double linear_speed(int id) const;
   double angular_speed(int id) const;
-  /// Set a body's pose (those of its dofs in `dofs`: x, y, z, rotation) and zero their speeds.
+  /// Set a body's pose and its linear velocity; its angular velocity becomes zero.
   void hold(int id, const Pose& pose, const Vec3& velocity = {});
   /// Give the dofs in `dofs` (x, y, z, rotation) armature `factor` times mass or inertia.
   void set_rigid(int id, std::array<bool, 4> dofs, double factor);
