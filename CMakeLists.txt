@@ -58,6 +58,7 @@ add_library(shelfpick_ml STATIC
   src/model/inference.cpp
   src/model/model_file.cpp
   src/model/input.cpp
+  src/model/precision.cpp
   src/train/metrics.cpp
   src/train/data.cpp
   src/train/plot.cpp

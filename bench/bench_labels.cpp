@@ -6,17 +6,22 @@
 //   arm x10      arm_inertia_factor 1e4 -> 1e5 (the arms are rigid either way)
 //   iterations   the solver's 50 -> 100 iterations
 //   cup 20 Hz    the cup's lateral compliance 10 -> 20 Hz
+//   full pull    stop_when_clear off: the whole pull is simulated (the speed-up's check);
+//                its simulation time against the default's is printed too
 // A verdict is one of collapse-free / collapse / blocked; a flip is a change of verdict, a
 // set change a change of which boxes collapsed. Also counted: MuJoCo blow-ups ("unstable")
 // and the phantom box-box contacts dropped. Two threads.
-// Usage: shelfpick_bench_labels [piles per set = 15] [first seed = 500]
+// Usage: shelfpick_bench_labels [piles per set = 15] [first seed = 500] [pile style = flat]
 #include <atomic>
 #include <chrono>
 #include <cstdio>
 #include <functional>
+#include <mutex>
 #include <string>
 #include <thread>
 #include <vector>
+
+#include <algorithm>
 
 #include "scene/object_set.hpp"
 #include "sim/pile.hpp"
@@ -70,12 +75,14 @@ std::vector<Outcome> run_pile(const Scene& pile, const Variant& v) {
 int main(int argc, char** argv) {
   const int piles_per_set = argc > 1 ? std::stoi(argv[1]) : 15;
   const std::uint64_t seed0 = argc > 2 ? std::stoull(argv[2]) : 500;
+  PileConfig pile_config;
+  if (argc > 3) pile_config.style = argv[3];
   const std::string dir = std::string(SHELFPICK_SOURCE_DIR) + "/configs/objects/";
   std::vector<Scene> piles;
   for (const char* set : {"same", "various"}) {
     const ObjectSet objects = load_object_set(dir + set + ".json");
     for (int i = 0; i < piles_per_set; ++i)
-      piles.push_back(sim::make_pile(objects, Shelf{}, Material{}, PileConfig{}, PhysicsSettings{},
+      piles.push_back(sim::make_pile(objects, Shelf{}, Material{}, pile_config, PhysicsSettings{},
                                      sim::PileSettleConfig{}, seed0 + static_cast<std::uint64_t>(i))
                           .scene);
   }
@@ -91,20 +98,31 @@ int main(int argc, char** argv) {
        [](Scene&, PhysicsSettings& p, sim::ExtractionConfig&) { p.iterations = 100; }},
       {"cup 20 Hz",
        [](Scene&, PhysicsSettings&, sim::ExtractionConfig& e) { e.cup_lateral_hz = 20; }},
+      {"full pull",
+       [](Scene&, PhysicsSettings&, sim::ExtractionConfig& e) { e.stop_when_clear = 0; }},
   };
   std::printf(
-      "label stability: %zu piles (%d same, %d various, 6 boxes, seeds %llu..), every "
-      "candidate\n",
-      piles.size(), piles_per_set, piles_per_set, static_cast<unsigned long long>(seed0));
+      "label stability: %zu piles (%d same, %d various, 6 boxes, style %s, seeds %llu..), "
+      "every candidate\n",
+      piles.size(), piles_per_set, piles_per_set, pile_config.style.c_str(),
+      static_cast<unsigned long long>(seed0));
   std::vector<std::vector<std::vector<Outcome>>> results(
       variants.size(), std::vector<std::vector<Outcome>>(piles.size()));
   std::atomic<std::size_t> next{0};
   const std::size_t jobs = variants.size() * piles.size();
   const auto t0 = std::chrono::steady_clock::now();
+  std::vector<double> busy(variants.size(), 0.0);  // thread seconds per variant
+  std::mutex mu;
   auto work = [&] {
-    for (std::size_t j; (j = next++) < jobs;)
+    for (std::size_t j; (j = next++) < jobs;) {
+      const auto s0 = std::chrono::steady_clock::now();
       results[j / piles.size()][j % piles.size()] =
           run_pile(piles[j % piles.size()], variants[j / piles.size()]);
+      const double s =
+          std::chrono::duration<double>(std::chrono::steady_clock::now() - s0).count();
+      std::lock_guard<std::mutex> lock(mu);
+      busy[j / piles.size()] += s;
+    }
   };
   std::thread a(work), b(work);
   a.join();
@@ -131,8 +149,11 @@ int main(int argc, char** argv) {
         flips += x.verdict != y.verdict;
         set_changes += x.collapsed != y.collapsed;
       }
-    std::printf("  %-15s %lld of %lld verdicts flip (%.2f %%), %lld collapsed sets change\n",
-                variants[v].name, flips, total, 100.0 * flips / total, set_changes);
+    std::printf(
+        "  %-15s %lld of %lld verdicts flip (%.2f %%), %lld collapsed sets change, "
+        "%.2f x the default's time\n",
+        variants[v].name, flips, total, 100.0 * flips / total, set_changes,
+        busy[v] / std::max(busy[0], 1e-9));
   }
   return 0;
 }

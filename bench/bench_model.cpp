@@ -3,8 +3,11 @@
 // batch norms folded, channels-last, see model/inference.hpp), for lite and paper, and
 // shared-encoder scoring of the 36 candidates of a 6-object scene (every ordered (E, S) pair of
 // 6 segment masks, plus (E, no support) for each) against 36 plain predict() passes.
+// Each figure in fp32 and in bf16 autocast (model/precision.hpp; the CPU's native bf16 is
+// reported: without it oneDNN emulates bf16 and it is slower).
 // Usage: shelfpick_bench_model [seconds-per-figure (default 10)] [threads (default all)]
 //                              [preset: lite or paper (default both)]
+//                              [precisions: fp32, bf16 or fp32,bf16 (default both)]
 #include <torch/torch.h>
 
 #include <chrono>
@@ -16,6 +19,7 @@
 #include "model/inference.hpp"
 #include "model/input.hpp"
 #include "model/net.hpp"
+#include "model/precision.hpp"
 
 using namespace shelfpick::model;
 using Clock = std::chrono::steady_clock;
@@ -45,11 +49,17 @@ int main(int argc, char** argv) {
   const std::string blas = blas_library();
   std::printf("LibTorch %s, %d threads, %.0f s per figure, BLAS %s\n", TORCH_VERSION,
               torch::get_num_threads(), seconds, blas.empty() ? "(none found)" : blas.c_str());
-  std::printf("%-6s %10s %5s %12s %12s %12s %12s %12s %6s\n", "preset", "params", "batch",
-              "train img/s", "fwd img/s", "infer img/s", "36 plain ms", "36 shared ms", "ratio");
+  std::printf("native bf16 on this CPU: %s\n", cpu_has_bf16() ? "yes" : "no (emulated)");
+  std::printf("%-6s %4s %10s %5s %12s %12s %12s %12s %12s %6s\n", "preset", "prec", "params",
+              "batch", "train img/s", "fwd img/s", "infer img/s", "36 plain ms", "36 shared ms",
+              "ratio");
   const std::string only = argc > 3 ? argv[3] : "";
-  for (const char* preset : {"lite", "paper"}) {
+  const std::string precisions = argc > 4 ? argv[4] : "fp32,bf16";
+  for (const char* preset : {"lite", "paper"})
+  for (const Precision precision : {Precision::fp32, Precision::bf16}) {
     if (!only.empty() && only != preset) continue;
+    if (precisions.find(to_string(precision)) == std::string::npos) continue;
+    const PrecisionGuard autocast(precision, torch::kCPU);
     torch::manual_seed(1);
     const ModelConfig c = preset_config(preset);
     CollapseNet net(c);
@@ -62,7 +72,8 @@ int main(int argc, char** argv) {
       torch::optim::Adam opt(net->parameters(), torch::optim::AdamOptions(1e-4));
       net->train();
       const double train = rate(seconds, batch, [&] {
-        const auto loss = torch::nn::functional::cross_entropy(net->forward(depth, e, s), label);
+        const auto loss = torch::nn::functional::cross_entropy(
+            net->forward(depth, e, s).to(torch::kFloat32), label);
         opt.zero_grad();
         loss.backward();
         opt.step();
@@ -89,11 +100,13 @@ int main(int argc, char** argv) {
                 fast.predict(d1, masks[e].unsqueeze(0), s < 0 ? none : masks[s].unsqueeze(0));
             });
         shared_ms = 1000 / rate(seconds, 1, [&] { score_pairs(fast, d1, masks, pairs, 12); });
-        std::printf("%-6s %10lld %5d %12.2f %12.2f %12.2f %12.1f %12.1f %6.2f\n", preset,
+        std::printf("%-6s %4s %10lld %5d %12.2f %12.2f %12.2f %12.1f %12.1f %6.2f\n", preset,
+                    to_string(precision),
                     static_cast<long long>(parameter_count(*net)), batch, train, forward, infer,
                     plain_ms, shared_ms, plain_ms / shared_ms);
       } else {
-        std::printf("%-6s %10lld %5d %12.2f %12.2f %12.2f %12s %12s %6s\n", preset,
+        std::printf("%-6s %4s %10lld %5d %12.2f %12.2f %12.2f %12s %12s %6s\n", preset,
+                    to_string(precision),
                     static_cast<long long>(parameter_count(*net)), batch, train, forward, infer,
                     "-", "-", "-");
       }

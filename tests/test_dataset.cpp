@@ -1,6 +1,8 @@
 #include <gtest/gtest.h>
 
 #include <fstream>
+#include <map>
+#include <set>
 
 #include "common/atomic_file.hpp"
 #include "common/error.hpp"
@@ -154,6 +156,56 @@ TEST(Dataset, CandidatePairsCountsAndOrder) {
   EXPECT_EQ(*p[1].second, 5);
   EXPECT_TRUE(candidate_pairs({}).empty());
   EXPECT_EQ(candidate_pairs({4}).size(), 1u);
+}
+
+TEST(Dataset, PickCandidatesTakesKDistinctWithOneWithoutSupport) {
+  const auto all = candidate_pairs({1, 2, 3, 4});  // 16 candidates, 4 without support
+  Rng r0(1);
+  EXPECT_EQ(pick_candidates(all, 0, r0), all);
+  EXPECT_EQ(pick_candidates(all, 16, r0), all);
+  std::set<std::pair<int, int>> seen;
+  for (std::uint64_t seed = 0; seed < 200; ++seed) {
+    Rng a(seed), b(seed);
+    const auto p = pick_candidates(all, 4, a);
+    EXPECT_EQ(p, pick_candidates(all, 4, b));  // seeded
+    ASSERT_EQ(p.size(), 4u);
+    int bare = 0;
+    std::size_t at = 0;
+    std::set<std::pair<int, int>> mine;
+    for (const auto& c : p) {
+      bare += !c.second.has_value();
+      const std::pair<int, int> key{c.first, c.second.value_or(-1)};
+      mine.insert(key);
+      seen.insert(key);
+      while (at < all.size() && all[at] != c) ++at;  // a subsequence of the input
+      EXPECT_LT(at, all.size());
+    }
+    EXPECT_EQ(mine.size(), 4u);  // distinct
+    EXPECT_GE(bare, 1);
+  }
+  EXPECT_EQ(seen.size(), all.size());  // every candidate can be drawn
+}
+
+TEST(Dataset, SamplesPerSceneLimitsTheCandidatesAndRecordsTheStyle) {
+  const auto dir = test::fresh_dir("per_scene");
+  GeneratorConfig c = small_config(3);
+  c.samples_per_scene = 3;
+  c.pile.style = "upright";
+  generate_dataset(c, dir, workers(2));
+  const Dataset data(dir);
+  EXPECT_EQ(data.config().at("labels").at("samples_per_scene"), 3);
+  EXPECT_EQ(data.config().at("pile").at("style"), "upright");
+  std::map<int, int> bare;
+  for (const SampleRecord& r : data.records()) bare[r.scene] += !r.support.has_value();
+  for (const SceneRecord& s : data.scenes()) {
+    const std::size_t k = s.visible.size();
+    EXPECT_EQ(static_cast<std::size_t>(s.samples + s.unstable), std::min<std::size_t>(3, k * k));
+    EXPECT_EQ(s.style, "upright");
+    if (s.unstable == 0 && s.blocked == 0) {
+      EXPECT_GE(bare[s.scene], 1);
+    }
+    EXPECT_EQ(load_scene(dir / s.folder / "scene.json").style, "upright");
+  }
 }
 
 }  // namespace

@@ -5,7 +5,11 @@
 
 #include <unistd.h>
 
+#include <algorithm>
+#include <cmath>
 #include <fstream>
+#include <map>
+#include <set>
 #include <sstream>
 
 #include "common/atomic_file.hpp"
@@ -15,7 +19,9 @@
 #include "model/input.hpp"
 #include "model/model_file.hpp"
 #include "model/net.hpp"
+#include "model/precision.hpp"
 #include "test_util.hpp"
+#include "train/data.hpp"
 #include "train/metrics.hpp"
 #include "train/trainer.hpp"
 
@@ -308,28 +314,35 @@ TEST(Metrics, PredictClassesAppliesTheThreshold) {
   EXPECT_EQ(train::predict_classes(logits, 0.5).item<int>(), 0);
 }
 
-/// A tiny generated dataset (2 scenes of 3 boxes, 64 x 64 images), made once per process.
-fs::path tiny_dataset() {
-  static const fs::path dir = [] {
+/// A tiny generated dataset (3 scenes of 3 boxes, 64 x 64 images), made once per process;
+/// `second` gives another one (other seed, the same set) for multi-dataset training.
+fs::path tiny_dataset(bool second = false) {
+  auto make = [](std::uint64_t seed, const std::string& name) {
     // Per process: ctest runs tests in parallel, each in its own process.
-    const auto d = test::fresh_dir("model_tiny_data_" + std::to_string(::getpid()));
+    const auto d = test::fresh_dir(name + std::to_string(::getpid()));
     GeneratorConfig c;
     c.objects = load_object_set(fs::path(SHELFPICK_SOURCE_DIR) / "configs/objects/various.json");
     c.pile.num_objects = 3;
     c.camera = camera_from_json({{"width", 64}, {"height", 64}}, "camera");
     c.scenes = 3;
-    c.seed = 9;
+    c.seed = seed;
     GenerateOptions o;
     o.workers = 2;
     generate_dataset(c, d, o);
     return d;
-  }();
+  };
+  if (second) {
+    static const fs::path dir = make(10, "model_tiny_data_b_");
+    return dir;
+  }
+  static const fs::path dir = make(9, "model_tiny_data_");
   return dir;
 }
 
 train::TrainConfig tiny_train(const fs::path& run) {
   train::TrainConfig t;
-  t.data = tiny_dataset();
+  t.data = {{tiny_dataset(), 1}};
+  t.precision = "fp32";
   t.run = run;
   t.model = tiny_config(32, 32);
   t.epochs = 2;
@@ -376,6 +389,128 @@ TEST(Training, RefusesToOverwriteARunAndChecksResumeSettings) {
   other.lr = 5e-4;
   EXPECT_THROW(train::train(other, true), Error);
   EXPECT_EQ(read_file(run / "checkpoint.pt"), before);
+}
+
+TEST(TrainingData, ABoundedCacheGivesTheSameBatchesAsAnUnboundedOne) {
+  const auto m = tiny_config(32, 32);
+  const std::vector<train::DataSource> both = {{tiny_dataset(), 1}, {tiny_dataset(true), 1}};
+  const train::SampleCache big(both, m), small(both, m, 1);  // 1 byte: one scene at a time
+  ASSERT_EQ(big.size(), small.size());
+  std::vector<std::size_t> all(big.size());
+  for (std::size_t i = 0; i < all.size(); ++i) all[i] = all.size() - 1 - i;
+  for (int pass = 0; pass < 2; ++pass) {
+    const train::Batch a = big.batch(all, {}, 5), b = small.batch(all, {}, 5);
+    EXPECT_TRUE(torch::equal(a.depth, b.depth));
+    EXPECT_TRUE(torch::equal(a.label, b.label));
+    EXPECT_TRUE(torch::equal(a.support, b.support));
+  }
+  EXPECT_EQ(small.peak_scenes(), 1u);
+  EXPECT_EQ(big.loads(), 6u);     // 2 datasets x 3 scenes, each read once
+  EXPECT_GT(small.loads(), 6u);   // re-read after eviction
+  EXPECT_EQ(small.source_of(0), 0u);
+  EXPECT_EQ(small.source_of(small.size() - 1), 1u);
+}
+
+TEST(TrainingData, SplitByPileKeepsEveryPileOnOneSideInEachDataset) {
+  const std::vector<train::DataSource> both = {{tiny_dataset(), 1}, {tiny_dataset(true), 1}};
+  const train::SampleCache c(both, tiny_config(32, 32));
+  const train::Split s = train::split_by_scene(c, 0.34, 1);
+  std::set<std::pair<std::size_t, int>> tr, va;
+  for (std::size_t i : s.train) tr.insert({c.source_of(i), c.record(i).scene});
+  for (std::size_t i : s.val) va.insert({c.source_of(i), c.record(i).scene});
+  for (const auto& p : va) EXPECT_FALSE(tr.count(p));
+  EXPECT_EQ(s.train.size() + s.val.size(), c.size());
+  std::set<std::size_t> val_sources;
+  for (const auto& p : va) val_sources.insert(p.first);
+  EXPECT_EQ(val_sources.size(), 2u);  // each dataset gives validation piles (1 of 3 each)
+  EXPECT_EQ(va.size(), 2u);
+}
+
+TEST(TrainingData, WeightsSetEachDatasetsShareOfAnEpoch) {
+  const std::vector<train::DataSource> mix = {{tiny_dataset(), 1}, {tiny_dataset(true), 3}};
+  const train::SampleCache c(mix, tiny_config(32, 32));
+  std::vector<std::size_t> all(c.size());
+  std::size_t n0 = 0;
+  for (std::size_t i = 0; i < all.size(); ++i) all[i] = i, n0 += c.source_of(i) == 0;
+  const std::size_t n1 = c.size() - n0;
+  const auto order = train::epoch_order(c, all, 4000, 7);
+  ASSERT_EQ(order.size(), 4000u);
+  std::size_t from1 = 0;
+  std::map<std::size_t, int> times;
+  for (std::size_t i : order) from1 += c.source_of(i) == 1, ++times[i];
+  // Expected share of dataset 1: 3 n1 / (n0 + 3 n1).
+  EXPECT_NEAR(double(from1) / 4000, 3.0 * n1 / (n0 + 3.0 * n1), 1e-3);
+  // Shuffled passes: within a dataset no sample is drawn twice more often than another.
+  for (std::size_t i = 0; i < c.size(); ++i) {
+    const std::size_t same = c.source_of(i) == 0 ? n0 : n1;
+    const double expect = (c.source_of(i) == 0 ? 4000.0 - from1 : double(from1)) / same;
+    EXPECT_LE(std::abs(times[i] - expect), 1.0) << i;
+  }
+  // Equal weights: every training sample once, as with one dataset.
+  const std::vector<train::DataSource> even = {{tiny_dataset(), 2}, {tiny_dataset(true), 2}};
+  const train::SampleCache e(even, tiny_config(32, 32));
+  auto once = train::epoch_order(e, all, 0, 7);
+  std::sort(once.begin(), once.end());
+  EXPECT_EQ(once, all);
+}
+
+TEST(TrainingData, DataFlagTakesAnOptionalWeight) {
+  const auto a = train::parse_data_source("data/corpus-flat", "--data");
+  EXPECT_EQ(a.folder, "data/corpus-flat");
+  EXPECT_EQ(a.weight, 1);
+  const auto b = train::parse_data_source("data/books:2.5", "--data");
+  EXPECT_EQ(b.folder, "data/books");
+  EXPECT_EQ(b.weight, 2.5);
+  EXPECT_EQ(train::parse_data_source("c:/x", "--data").folder, "c:/x");  // not a number
+  EXPECT_THROW(train::parse_data_source("data/x:0", "--data"), Error);
+  EXPECT_THROW(train::parse_data_source("data/x:-1", "--data"), Error);
+}
+
+TEST(Precision, AutoPicksBf16ExactlyWhereTheCpuSaysItHasIt) {
+  // Independent of the cpuid code: the kernel's flags for this CPU.
+  const std::string info = read_file("/proc/cpuinfo");
+  const bool listed = info.find(" avx512_bf16") != std::string::npos ||
+                      info.find(" amx_bf16") != std::string::npos;
+  EXPECT_EQ(model::cpu_has_bf16(), listed);
+  const auto a = model::choose_precision("auto", torch::kCPU);
+  EXPECT_EQ(a.precision, listed ? model::Precision::bf16 : model::Precision::fp32);
+  EXPECT_NE(a.reason.find("auto"), std::string::npos);
+  EXPECT_EQ(model::choose_precision("fp32", torch::kCPU).precision, model::Precision::fp32);
+  EXPECT_EQ(model::choose_precision("bf16", torch::kCPU).precision, model::Precision::bf16);
+  EXPECT_THROW(model::choose_precision("fp16", torch::kCPU), Error);
+}
+
+TEST(Precision, TheGuardRunsConvolutionsInBf16AndRestoresFp32) {
+  const auto x = torch::randn({1, 3, 8, 8}), w = torch::randn({4, 3, 3, 3});
+  {
+    const model::PrecisionGuard g(model::Precision::bf16, torch::kCPU);
+    EXPECT_EQ(torch::conv2d(x, w).scalar_type(), torch::kBFloat16);
+    const model::PrecisionGuard inner(model::Precision::fp32, torch::kCPU);  // no change
+    EXPECT_EQ(torch::conv2d(x, w).scalar_type(), torch::kBFloat16);
+  }
+  EXPECT_EQ(torch::conv2d(x, w).scalar_type(), torch::kFloat32);
+  const auto ref = torch::conv2d(x, w);
+  torch::Tensor low;
+  {
+    const model::PrecisionGuard g(model::Precision::bf16, torch::kCPU);
+    low = torch::conv2d(x, w).to(torch::kFloat32);
+  }
+  // bf16 keeps 8 significant bits: relative error of a 27-term dot product well under 5 %.
+  EXPECT_LT((low - ref).abs().max().item<double>(), 0.05 * ref.abs().max().item<double>());
+}
+
+TEST(Training, Bf16TrainingKeepsFp32WeightsAndLearns) {
+  const auto run = test::fresh_dir("train_bf16");
+  train::TrainConfig t = tiny_train(run);
+  t.precision = "bf16";
+  t.epochs = 3;
+  const auto r = train::train(t, false);
+  ASSERT_EQ(r.history.size(), 3u);
+  EXPECT_NE(r.precision.find("bf16"), std::string::npos);
+  for (const auto& e : r.history) EXPECT_TRUE(std::isfinite(e.train_loss));
+  EXPECT_LT(r.history[2].train_loss, r.history[0].train_loss);  // lr 1e-3 on 3 scenes
+  CollapseNet net = model::load_model(run / "last.model");
+  for (const auto& p : net->parameters()) EXPECT_EQ(p.scalar_type(), torch::kFloat32);
 }
 
 TEST(Model, VggWeightImportLandsEveryTensorInItsLayer) {

@@ -22,7 +22,7 @@ Command add_demo(CLI::App& root) {
     SettingsOptions settings;
     std::string model = SHELFPICK_DEFAULT_MODEL;
     std::string objects = SHELFPICK_SOURCE_DIR "/configs/objects/various.json";
-    std::string out = "demo-report", noise = "default";
+    std::string out = "demo-report", noise = "default", precision = "auto";
     std::int64_t seed = -1;
     int threads = 0;
     double suction_mm = 15;
@@ -37,6 +37,8 @@ Command add_demo(CLI::App& root) {
   app->add_option("--noise", a->noise, "depth noise of the observation (default: default)");
   app->add_option("--out", a->out, "report folder (default: demo-report)");
   app->add_option("--threads", a->threads, "CPU threads (0 = all)");
+  app->add_option("--precision", a->precision,
+                  "network passes: auto (bf16 where the CPU has native bf16), fp32 or bf16");
   app->add_option("--suction-mm", a->suction_mm,
                   "suction cup diameter (default 15: fits the 20 mm fronts of every shipped set)");
   a->settings.add(*app);
@@ -56,7 +58,10 @@ Command add_demo(CLI::App& root) {
             planner::PlannerConfig pc;
             pc.feasibility.suction_diameter = a->suction_mm / 1000;
             pc.segmenter.threads = a->threads;
-            const auto policy = trial::make_policy("network", a->model, pc);
+            const model::PrecisionChoice precision =
+                model::choose_precision(a->precision, torch::Device(torch::kCPU));
+            const auto policy = trial::make_policy("network", a->model, pc, precision.precision);
+            std::printf("precision %s\n", precision.reason.c_str());
             std::printf("demo: pile of %d %s boxes, seed %llu (repeat with --seed %llu)\n",
                         tc.world.pile.num_objects, tc.world.objects.name.c_str(),
                         static_cast<unsigned long long>(seed),

@@ -24,6 +24,8 @@ Command add_evaluate(CLI::App& root) {
   app->add_option("--json", a->json, "also write the result as JSON to this file");
   app->add_option("--device", a->c.device, "cpu, cuda or cuda:N");
   app->add_option("--threads", a->c.threads, "CPU threads (0 = all)");
+  app->add_option("--precision", a->c.precision,
+                  "auto (bf16 where the CPU has native bf16, or CUDA), fp32 or bf16");
   return {app, [a] {
             train::EvalConfig c = a->c;
             c.model = a->model, c.data = a->data, c.out = a->out;

@@ -32,7 +32,9 @@ std::string duration(double s) {
 struct GenerateArgs {
   SettingsOptions settings;
   std::string objects, out, noise;
-  int scenes = 10, workers = 0, shard = 0, num_shards = 1, num_objects = 0;
+  int scenes = 10, workers = 0, shard = 0, num_shards = 1, num_objects = 0, min_objects = -1;
+  int samples_per_scene = -1;
+  std::string style;
   std::uint64_t seed = 1;
   bool quiet = false;
 };
@@ -45,6 +47,9 @@ int run_generate(GenerateArgs& a) {
   c.shard = a.shard;
   c.num_shards = a.num_shards;
   if (a.num_objects > 0) c.pile.num_objects = a.num_objects;
+  if (a.min_objects >= 0) c.pile.min_objects = a.min_objects;
+  if (!a.style.empty()) c.pile.style = a.style;
+  if (a.samples_per_scene >= 0) c.samples_per_scene = a.samples_per_scene;
   if (!a.noise.empty()) c.noise = parse_noise(a.noise, "--noise");
 
   GenerateOptions opt;
@@ -68,9 +73,13 @@ int run_generate(GenerateArgs& a) {
   const long long labelled = s.samples - s.blocked;
   const double free_frac = labelled > 0 ? double(s.collapse_free) / labelled : 0;
   std::printf("dataset      %s\n", s.folder.string().c_str());
-  std::printf("object set   %s, %d objects per pile, seed %llu, shard %d/%d\n",
-              c.objects.name.c_str(), c.pile.num_objects, (unsigned long long)c.seed, c.shard,
-              c.num_shards);
+  const std::string count =
+      c.pile.min_objects > 0 && c.pile.min_objects < c.pile.num_objects
+          ? std::to_string(c.pile.min_objects) + "-" + std::to_string(c.pile.num_objects)
+          : std::to_string(c.pile.num_objects);
+  std::printf("object set   %s, %s objects per pile (style %s), seed %llu, shard %d/%d\n",
+              c.objects.name.c_str(), count.c_str(), c.pile.style.c_str(),
+              (unsigned long long)c.seed, c.shard, c.num_shards);
   std::printf("scenes       %d of %d (%d new, %d from an earlier run)\n", s.scenes, s.scenes_total,
               s.scenes_new, s.scenes_before);
   std::printf("samples      %lld (collapse-free %.1f%% of %lld labelled; %lld blocked)\n",
@@ -104,8 +113,16 @@ Command add_generate(CLI::App& root) {
       ->check(at_least(0));
   app->add_option("--shard", a->shard, "this job's shard index K (0-based)")->check(at_least(0));
   app->add_option("--num-shards", a->num_shards, "number of shards N")->check(at_least(1));
-  app->add_option("--num-objects", a->num_objects, "objects per pile (default 6)")
+  app->add_option("--num-objects", a->num_objects, "objects per pile, or the most (default 6)")
       ->check(at_least(1));
+  app->add_option("--min-objects", a->min_objects,
+                  "fewest objects per pile: counts drawn in [min, --num-objects] (0: exactly)")
+      ->check(at_least(0));
+  app->add_option("--pile-style", a->style,
+                  "flat, spread, upright, leaning, books or mixed (docs/piles.md)");
+  app->add_option("--samples-per-scene", a->samples_per_scene,
+                  "candidates simulated per pile, one without support among them (0 = all)")
+      ->check(at_least(0));
   app->add_option(
       "--noise", a->noise,
       "also write depth_noisy.png: none, default or gaussian=MM,dropout=P,scale=S,edge=PX");

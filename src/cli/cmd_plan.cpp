@@ -32,7 +32,7 @@ cv::Point parse_pixel(const std::string& text) {
 Command add_plan(CLI::App& root) {
   struct Args {
     std::string model = SHELFPICK_DEFAULT_MODEL, depth, depth_range, camera, mask, config;
-    std::string mode = "safest", target_pixel, out, images, device = "cpu";
+    std::string mode = "safest", target_pixel, out, images, device = "cpu", precision = "auto";
     int threads = 0;
     bool timing = false, always_support = false, feasible_only = false;
     // Given or not: every given value goes through validation (no value means "not given").
@@ -67,6 +67,8 @@ Command add_plan(CLI::App& root) {
   app->add_flag("--timing", a->timing, "report milliseconds per stage");
   app->add_option("--device", a->device, "cpu, cuda or cuda:N");
   app->add_option("--threads", a->threads, "CPU threads (0 = all)");
+  app->add_option("--precision", a->precision,
+                  "auto (bf16 where the CPU has native bf16, or CUDA), fp32 or bf16");
   app->add_option("--batch", a->batch, "candidates per network batch (16)");
   return {
       app, [a] {
@@ -101,7 +103,10 @@ Command add_plan(CLI::App& root) {
         in.depth = perception::load_depth(a->depth, range, in.camera.intrinsics);
         if (!a->mask.empty())
           in.instance = perception::load_instance_mask(a->mask, in.depth.size());
-        planner::Planner planner(planner::network_scorer(a->model, a->device, pc.batch), pc);
+        const model::PrecisionChoice precision =
+            model::choose_precision(a->precision, model::parse_device(a->device));
+        planner::Planner planner(
+            planner::network_scorer(a->model, a->device, pc.batch, true, precision.precision), pc);
         const double load_ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
 
         planner::Plan plan = planner.plan(in);
@@ -130,6 +135,7 @@ Command add_plan(CLI::App& root) {
                        "timing ms: load %.1f  segmentation %.1f  encoding %.1f  scoring %.1f  "
                        "total %.1f\n",
                        t.load, t.segmentation, t.encoding, t.scoring, t.total);
+          std::fprintf(human, "precision %s\n", precision.reason.c_str());
         }
         return plan.chosen ? 0 : kExitNoSafeAction;
       }};

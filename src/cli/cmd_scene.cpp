@@ -12,7 +12,7 @@ namespace shelfpick::cli {
 Command add_scene(CLI::App& root) {
   struct Args {
     SettingsOptions settings;
-    std::string objects, out, mjcf;
+    std::string objects, out, mjcf, style;
     std::uint64_t seed = 1;
     int num_objects = 0;
   };
@@ -23,6 +23,8 @@ Command add_scene(CLI::App& root) {
   app->add_option("--seed", a->seed, "random seed of the pile");
   app->add_option("--num-objects", a->num_objects, "objects in the pile (default 6)")
       ->check(at_least(1));
+  app->add_option("--pile-style", a->style,
+                  "flat, spread, upright, leaning, books or mixed (docs/piles.md)");
   app->add_option("--mjcf", a->mjcf, "also write the scene as MJCF XML for MuJoCo's viewer");
   a->settings.add(*app);
   return {app, [a] {
@@ -30,6 +32,7 @@ Command add_scene(CLI::App& root) {
                 a->settings.load("scene", {"shelf", "material", "pile", "physics", "settle"});
             c.objects = load_object_set(a->objects);
             if (a->num_objects > 0) c.pile.num_objects = a->num_objects;
+            if (!a->style.empty()) c.pile.style = a->style;
             c.scenes = 1;
             validate(c);
             const sim::PileResult pile = sim::make_pile(c.objects, c.shelf, c.material, c.pile,

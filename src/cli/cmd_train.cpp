@@ -13,14 +13,21 @@ namespace shelfpick::cli {
 Command add_train(CLI::App& root) {
   struct Args {
     train::TrainConfig c;
-    std::string data, run, preset = "lite", noise = "none";
+    std::vector<std::string> data;
+    std::string run, preset = "lite", noise = "none";
     std::optional<double> width;  // given: overrides the preset (and is validated)
     std::optional<int> input;
     bool resume = false, no_flip = false, quiet = false;
   };
   auto a = std::make_shared<Args>();
   CLI::App* app = root.add_subcommand("train", "train the collapse-prediction network");
-  app->add_option("--data", a->data, "generated dataset folder")->required();
+  app->add_option("--data", a->data,
+                  "generated dataset folder, DIR or DIR:WEIGHT; repeat to train on several "
+                  "(a weight-W dataset's samples are drawn W times as often)")
+      ->required();
+  app->add_option("--precision", a->c.precision,
+                  "auto (bf16 where the CPU has native bf16, or CUDA), fp32 or bf16");
+  app->add_option("--cache-mb", a->c.cache_mb, "scene images held in memory at most (256 MiB)");
   app->add_option("--run", a->run, "run folder (checkpoint, best.model, metrics.csv, curves.png)")
       ->required();
   app->add_option("--preset", a->preset, "architecture: lite (128 x 128, width 1/4) or paper");
@@ -51,7 +58,7 @@ Command add_train(CLI::App& root) {
   app->add_flag("--quiet", a->quiet, "no progress line");
   return {app, [a] {
             train::TrainConfig c = a->c;
-            c.data = a->data;
+            for (const auto& d : a->data) c.data.push_back(train::parse_data_source(d, "--data"));
             c.run = a->run;
             c.model = model::preset_config(a->preset);
             if (a->width) c.model.width = *a->width, c.model.preset = "custom";
@@ -69,6 +76,9 @@ Command add_train(CLI::App& root) {
             };
             const train::TrainResult r = train::train(c, a->resume, progress);
             if (tty) std::fprintf(stderr, "\n");
+            std::printf("precision %s\n", r.precision.c_str());
+            std::printf("samples   %zu training, %zu validation (%zu piles held out)\n",
+                        r.train_samples, r.val_samples, r.val_piles);
             for (const auto& e : r.history)
               std::printf(
                   "epoch %3d  lr %.0e  train loss %.4f  val loss %.4f  C precision %.3f  "

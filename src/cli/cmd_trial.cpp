@@ -57,7 +57,7 @@ Command add_trial(CLI::App& root) {
   struct Args {
     SettingsOptions settings;
     std::string model = SHELFPICK_DEFAULT_MODEL, objects, policy = "network", mode = "safest";
-    std::string noise = "default", report, json;
+    std::string noise = "default", report, json, style, precision = "auto";
     int count = 6, trials = 200, workers = 0, examples = 3;
     std::uint64_t seed = 1000000;
     double suction_mm = 15;
@@ -69,6 +69,10 @@ Command add_trial(CLI::App& root) {
   app->add_option("--objects", a->objects, "object set JSON")->required();
   app->add_option("--count", a->count, "objects per pile (6)");
   app->add_option("--trials", a->trials, "number of trials (200)");
+  app->add_option("--precision", a->precision,
+                  "network passes: auto (bf16 where the CPU has native bf16), fp32 or bf16");
+  app->add_option("--pile-style", a->style,
+                  "flat, spread, upright, leaning, books or mixed (docs/piles.md)");
   app->add_option("--policy", a->policy, "network, random, nosupport, heuristic or oracle");
   app->add_option("--mode", a->mode, "safest (policy picks E and S) or target (E drawn)")
       ->check(CLI::IsMember({"safest", "target"}));
@@ -92,6 +96,7 @@ Command add_trial(CLI::App& root) {
                                               "extraction", "camera", "labels"});
         tc.world.objects = load_object_set(a->objects);
         tc.world.pile.num_objects = a->count;
+        if (!a->style.empty()) tc.world.pile.style = a->style;
         validate(tc.world);
         tc.noise = parse_noise(a->noise, "--noise");
         tc.mode = a->mode == "target" ? planner::Mode::kTarget : planner::Mode::kSafest;
@@ -99,6 +104,8 @@ Command add_trial(CLI::App& root) {
         pc.feasibility.suction_diameter = a->suction_mm / 1000;
         pc.segmenter.threads = 1;  // parallelism is across trials
         pc.validate("trial");
+        const model::PrecisionChoice precision =
+            model::choose_precision(a->precision, torch::Device(torch::kCPU));
         const int workers = std::max(
             1, std::min(a->trials, a->workers > 0
                                        ? a->workers
@@ -107,7 +114,7 @@ Command add_trial(CLI::App& root) {
         // One policy per worker (each its own network); made up front so errors surface here.
         std::vector<std::unique_ptr<trial::Policy>> policies;
         for (int w = 0; w < workers; ++w)
-          policies.push_back(trial::make_policy(a->policy, a->model, pc));
+          policies.push_back(trial::make_policy(a->policy, a->model, pc, precision.precision));
 
         std::vector<std::optional<trial::TrialOutcome>> outcomes(a->trials);
         std::vector<std::string> errors(a->trials);
@@ -172,10 +179,14 @@ Command add_trial(CLI::App& root) {
         const double rate = double(s.successes) / s.trials;
         const double mean_ms = s.decision_ms / s.trials;
         std::printf(
-            "trial: policy %s, mode %s, %d %s objects per pile, %d trials (seeds %llu..%llu)\n",
-            a->policy.c_str(), a->mode.c_str(), a->count, tc.world.objects.name.c_str(), s.trials,
+            "trial: policy %s, mode %s, %d %s objects per pile (style %s), %d trials (seeds "
+            "%llu..%llu)\n",
+            a->policy.c_str(), a->mode.c_str(), a->count, tc.world.objects.name.c_str(),
+            tc.world.pile.style.c_str(), s.trials,
             static_cast<unsigned long long>(a->seed),
             static_cast<unsigned long long>(a->seed + a->trials - 1));
+        if (a->policy == "network" || a->policy == "nosupport")
+          std::printf("precision     %s\n", precision.reason.c_str());
         std::printf("success       %d/%d = %s (95%% Wilson %s - %s)\n", s.successes, s.trials,
                     percent(rate).c_str(), percent(lo).c_str(), percent(hi).c_str());
         std::printf("collapsed     ");
@@ -197,6 +208,8 @@ Command add_trial(CLI::App& root) {
                   {"mode", a->mode},
                   {"objects", tc.world.objects.name},
                   {"count", a->count},
+                  {"style", tc.world.pile.style},
+                  {"precision", model::to_string(precision.precision)},
                   {"model", a->model},
                   {"seed", a->seed},
                   {"trials", s.trials},
@@ -225,6 +238,7 @@ Command add_trial(CLI::App& root) {
           const fs::path dir = a->report;
           create_folder(dir);
           std::string condition = std::to_string(a->count) + " " + tc.world.objects.name;
+          if (tc.world.pile.style != "flat") condition += " " + tc.world.pile.style;
           if (a->mode == "target") condition += ", target";
           std::string column = a->policy;
           if (a->policy == "network" || a->policy == "nosupport")

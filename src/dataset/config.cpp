@@ -18,10 +18,13 @@ void fields(Material& m, V&& v) {
 }
 template <class V>
 void fields(PileConfig& p, V&& v) {
-  v("num_objects", p.num_objects), v("yaw_range_deg", p.yaw_range_deg),
+  v("style", p.style), v("num_objects", p.num_objects), v("min_objects", p.min_objects),
+      v("yaw_range_deg", p.yaw_range_deg),
       v("tilt_range_deg", p.tilt_range_deg), v("wall_margin_m", p.wall_margin),
       v("drop_gap_m", p.drop_gap), v("max_overlap", p.max_overlap),
-      v("placement_tries", p.placement_tries), v("depth_spread_m", p.depth_spread);
+      v("placement_tries", p.placement_tries), v("depth_spread_m", p.depth_spread),
+      v("lean_min_deg", p.lean_min_deg), v("lean_max_deg", p.lean_max_deg),
+      v("upright_middle_fraction", p.upright_middle_fraction);
 }
 template <class V>
 void fields(PhysicsSettings& p, V&& v) {
@@ -49,7 +52,8 @@ void fields(sim::ExtractionConfig& e, V&& v) {
       v("collapse_translation_m", e.collapse_translation),
       v("collapse_rotation_deg", e.collapse_rotation_deg), v("cup_sag_m", e.cup_sag),
       v("cup_lateral_hz", e.cup_lateral_hz), v("cup_max_force_n", e.cup_max_force),
-      v("block_depth_m", e.block_depth), v("arm_inertia_factor", e.arm_inertia_factor);
+      v("block_depth_m", e.block_depth), v("arm_inertia_factor", e.arm_inertia_factor),
+      v("stop_when_clear", e.stop_when_clear), v("clear_margin_m", e.clear_margin);
 }
 
 struct Writer {
@@ -98,7 +102,9 @@ Json settings_to_json(const GeneratorConfig& c0) {
           {"settle", section_json(c.settle)},
           {"extraction", section_json(c.extraction)},
           {"camera", to_json(c.camera)},
-          {"labels", {{"min_visible_fraction", c.min_visible_fraction}}},
+          {"labels",
+           {{"min_visible_fraction", c.min_visible_fraction},
+            {"samples_per_scene", c.samples_per_scene}}},
           {"noise", to_string(c.noise)}};
 }
 
@@ -126,6 +132,8 @@ void apply_settings(GeneratorConfig& c, const Json& settings, const std::string&
     c.camera = camera_from_json(r.object("camera"), context + ".camera", c.camera);
   const JsonReader labels = r.child("labels");
   c.min_visible_fraction = labels.number("min_visible_fraction", c.min_visible_fraction);
+  c.samples_per_scene =
+      static_cast<int>(labels.integer("samples_per_scene", c.samples_per_scene));
   labels.finish();
   if (r.has("noise")) c.noise = parse_noise(r.string("noise"), context + ".noise");
   r.finish();
@@ -175,8 +183,12 @@ void validate_settings(const GeneratorConfig& c) {
   require(e.cup_lateral_hz > 0 && e.cup_lateral_hz * p.timestep <= 0.05,
           "extraction.cup_lateral_hz must be > 0 and at most 0.05 / timestep_s (stability)");
   require(e.block_depth >= 0, "extraction.block_depth_m must be >= 0");
+  require(e.stop_when_clear == 0 || e.stop_when_clear == 1,
+          "extraction.stop_when_clear must be 0 or 1");
+  require(e.clear_margin >= 0, "extraction.clear_margin_m must be >= 0");
   require(c.min_visible_fraction > 0 && c.min_visible_fraction < 1,
           "labels.min_visible_fraction must be in (0, 1)");
+  require(c.samples_per_scene >= 0, "labels.samples_per_scene (--samples-per-scene) must be >= 0");
   validate(c.camera, "config: camera");
 }
 

@@ -25,6 +25,9 @@ struct GeneratorConfig {
   sim::ExtractionConfig extraction;
   CameraConfig camera;
   double min_visible_fraction = 0.005;  ///< of the image's pixels, for E and S candidates
+  /// Candidates simulated per pile (0 = every one): one without support for a random visible
+  /// target, the rest drawn without replacement from all others (seeded per scene).
+  int samples_per_scene = 0;
   NoiseModel noise;                     ///< extra noisy depth for inspection (off by default)
   std::uint64_t seed = 1;
   int scenes = 10;

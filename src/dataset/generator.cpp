@@ -28,6 +28,26 @@ std::vector<std::pair<int, std::optional<int>>> candidate_pairs(const std::vecto
   return pairs;
 }
 
+std::vector<std::pair<int, std::optional<int>>> pick_candidates(
+    std::vector<std::pair<int, std::optional<int>>> pairs, int k, Rng& rng) {
+  if (k <= 0 || static_cast<std::size_t>(k) >= pairs.size()) return pairs;
+  std::vector<std::size_t> bare, order;
+  for (std::size_t i = 0; i < pairs.size(); ++i) (pairs[i].second ? order : bare).push_back(i);
+  if (bare.empty()) throw Error("pick_candidates: no candidate without support");
+  const std::size_t first = bare[rng.below(bare.size())];
+  order.clear();
+  for (std::size_t i = 0; i < pairs.size(); ++i)
+    if (i != first) order.push_back(i);
+  for (std::size_t i = 0; i + 1 < order.size(); ++i)  // partial Fisher-Yates
+    std::swap(order[i], order[i + rng.below(order.size() - i)]);
+  std::vector<std::size_t> chosen{first};
+  chosen.insert(chosen.end(), order.begin(), order.begin() + (k - 1));
+  std::sort(chosen.begin(), chosen.end());  // keep candidate_pairs' order
+  std::vector<std::pair<int, std::optional<int>>> out;
+  for (std::size_t i : chosen) out.push_back(pairs[i]);
+  return out;
+}
+
 std::vector<int> visible_objects(const Observation& view, int num_objects, double min_fraction) {
   const std::vector<int> pixels = visible_pixels(view.instance, num_objects);
   const double need = min_fraction * view.instance.total();
@@ -54,13 +74,16 @@ SceneResult simulate_scene(const GeneratorConfig& c, int index) {
   rec.scene = index;
   rec.seed = seed;
   rec.objects = n;
+  rec.style = out.scene.style;
   rec.visible = visible_objects(out.view, n, c.min_visible_fraction);
   rec.rejected_left = pile.rejected_left;
   rec.rejected_unsettled = pile.rejected_unsettled;
   rec.folder = scene_folder(index);
 
   sim::World world(out.scene, c.physics);
-  for (const auto& [e, s] : candidate_pairs(rec.visible)) {
+  Rng pick(derive_seed(seed, 0x7069636Bull));  // "pick"
+  for (const auto& [e, s] : pick_candidates(candidate_pairs(rec.visible), c.samples_per_scene,
+                                            pick)) {
     sim::ExtractionResult r;
     try {
       r = world.extract(e, s, c.extraction);

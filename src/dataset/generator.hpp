@@ -6,6 +6,7 @@
 #include <functional>
 
 #include "camera/camera.hpp"
+#include "common/rng.hpp"
 #include "dataset/config.hpp"
 #include "dataset/records.hpp"
 
@@ -23,6 +24,11 @@ struct SceneResult {
 
 /// Candidates of a view: every visible E with no support, then with each other visible S.
 std::vector<std::pair<int, std::optional<int>>> candidate_pairs(const std::vector<int>& visible);
+
+/// K of the candidates (all when k <= 0 or k >= their number): one without support for a
+/// random target, then k - 1 drawn without replacement from the rest; in the input's order.
+std::vector<std::pair<int, std::optional<int>>> pick_candidates(
+    std::vector<std::pair<int, std::optional<int>>> pairs, int k, Rng& rng);
 
 /// Ids of objects that cover at least `min_fraction` of the image.
 std::vector<int> visible_objects(const Observation& view, int num_objects, double min_fraction);

@@ -86,6 +86,7 @@ Json to_json(const SceneRecord& r) {
   return {{"scene", r.scene},
           {"seed", r.seed},
           {"objects", r.objects},
+          {"style", r.style},
           {"visible", r.visible},
           {"samples", r.samples},
           {"unstable", r.unstable},
@@ -102,6 +103,7 @@ SceneRecord scene_record_from_json(const Json& j, const std::string& context) {
   s.scene = static_cast<int>(r.integer("scene"));
   s.seed = r.unsigned_integer("seed");
   s.objects = static_cast<int>(r.integer("objects"));
+  s.style = r.string("style", "");
   s.visible = int_list(r, "visible");
   s.samples = static_cast<int>(r.integer("samples"));
   s.unstable = static_cast<int>(r.integer("unstable", 0));

@@ -36,6 +36,7 @@ struct SceneRecord {
   int scene = 0;
   std::uint64_t seed = 0;
   int objects = 0;
+  std::string style;               ///< pile style of this scene (PileConfig::style)
   std::vector<int> visible;        ///< ids that were E/S candidates
   int samples = 0;                 ///< lines of this scene in manifest.jsonl
   int unstable = 0;                ///< candidate extractions dropped: the physics blew up

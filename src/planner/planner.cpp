@@ -24,10 +24,12 @@ double ms_since(Clock::time_point t0) {
 
 class NetworkScorer : public CandidateScorer {
  public:
-  NetworkScorer(const std::string& path, const std::string& device, int batch, bool shared)
+  NetworkScorer(const std::string& path, const std::string& device, int batch, bool shared,
+                model::Precision precision)
       : net_(loaded(path, model::parse_device(device))),
         batch_(batch),
         shared_(shared),
+        precision_(precision),
         name_(path) {
     if (batch < 1) throw Error("scoring batch must be >= 1, got " + std::to_string(batch));
   }
@@ -39,6 +41,7 @@ class NetworkScorer : public CandidateScorer {
     std::vector<cv::Mat> out;
     if (pairs.empty()) return out;
     c10::InferenceMode inference;
+    const model::PrecisionGuard autocast(precision_, net_.device());
     const auto t0 = Clock::now();
     const torch::Tensor depth3 = model::depth_input(depth, mc, "depth").to(net_.device());
     std::vector<torch::Tensor> m;
@@ -49,7 +52,7 @@ class NetworkScorer : public CandidateScorer {
     if (shared_) {
       probs = model::score_pairs(net_, depth3, all, pairs, batch_, true, &timing.encoding,
                                  &timing.scoring)
-                  .to(torch::kCPU);
+                  .to(torch::kCPU, torch::kFloat32);
     } else {
       const auto t1 = Clock::now();
       const torch::Tensor none = torch::zeros_like(all[0]).unsqueeze(0);
@@ -58,7 +61,7 @@ class NetworkScorer : public CandidateScorer {
         parts.push_back(
             net_.predict(depth3, all[e].unsqueeze(0), s < 0 ? none : all[s].unsqueeze(0))
                 .select(1, 3));
-      probs = torch::cat(parts).to(torch::kCPU);
+      probs = torch::cat(parts).to(torch::kCPU, torch::kFloat32);
       timing.scoring += ms_since(t1);
     }
     for (std::int64_t i = 0; i < probs.size(0); ++i)
@@ -79,6 +82,7 @@ class NetworkScorer : public CandidateScorer {
   model::InferenceNet net_;
   int batch_;
   bool shared_;
+  model::Precision precision_;
   std::string name_;
 };
 
@@ -86,8 +90,8 @@ class NetworkScorer : public CandidateScorer {
 
 std::unique_ptr<CandidateScorer> network_scorer(const std::string& model_path,
                                                 const std::string& device, int batch,
-                                                bool shared_encoder) {
-  return std::make_unique<NetworkScorer>(model_path, device, batch, shared_encoder);
+                                                bool shared_encoder, model::Precision precision) {
+  return std::make_unique<NetworkScorer>(model_path, device, batch, shared_encoder, precision);
 }
 
 void PlannerConfig::validate(const std::string& context) const {

@@ -11,6 +11,7 @@
 #include <opencv2/core.hpp>
 
 #include "camera/camera.hpp"
+#include "model/precision.hpp"
 #include "perception/segmenter.hpp"
 #include "planner/feasibility.hpp"
 #include "planner/selection.hpp"
@@ -65,9 +66,10 @@ class CandidateScorer {
 
 /// The collapse-prediction network (shared-encoder batches, or one forward pass per candidate
 /// when `shared_encoder` is false, for comparison).
-std::unique_ptr<CandidateScorer> network_scorer(const std::string& model_path,
-                                                const std::string& device = "cpu", int batch = 16,
-                                                bool shared_encoder = true);
+/// `precision`: bf16 runs the passes under autocast (model/precision.hpp).
+std::unique_ptr<CandidateScorer> network_scorer(
+    const std::string& model_path, const std::string& device = "cpu", int batch = 16,
+    bool shared_encoder = true, model::Precision precision = model::Precision::fp32);
 
 struct Candidate {
   CandidatePair pair;

@@ -32,6 +32,7 @@ Json to_json(const Scene& scene) {
         {"density_kg_m3", m.density}}},
       {"object_set", scene.object_set},
       {"seed", scene.seed},
+      {"style", scene.style},
       {"objects", objects}};
 }
 
@@ -56,6 +57,7 @@ Scene scene_from_json(const Json& j, const std::string& context) {
   if (scene.material.restitution >= 1) throw Error(m.where("restitution") + " must be < 1");
   scene.object_set = r.string("object_set", "");
   if (r.has("seed")) scene.seed = r.unsigned_integer("seed");
+  scene.style = r.string("style", "");
   const Json& objects = r.array("objects");
   for (std::size_t i = 0; i < objects.size(); ++i) {
     const std::string ctx = context + ": objects[" + std::to_string(i) + "]";

@@ -22,6 +22,7 @@ struct Scene {
   Shelf shelf;
   Material material;
   std::string object_set;            ///< name of the object set the boxes came from
+  std::string style;                 ///< pile style it was spawned with ("" if unknown)
   std::uint64_t seed = 0;            ///< seed of the pile (informational)
   std::vector<SceneObject> objects;  ///< object id = index in this vector
 };

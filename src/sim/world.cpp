@@ -365,8 +365,38 @@ ExtractionResult World::extract(int target, std::optional<int> support, const Ex
     if (support) hold(*support, support_pose);
   };
 
+  // Foremost point of every other object (they may move: checked against the current pose).
+  auto clear_of_others = [&] {
+    const double rear = rear_at(pose(target));
+    for (int i = 0; i < n; ++i) {
+      if (i == target) continue;
+      SceneObject o = scene_.objects[i];
+      o.pose = pose(i);
+      for (const Vec3& corner : box_corners(o))
+        if (corner.y < rear + c.clear_margin) return false;
+    }
+    const int g = bodies_[target].geom;
+    for (int k = 0; k < data_->ncon; ++k) {  // the shelf below it does not count
+      const mjContact& con = data_->contact[k];
+      if (con.geom1 != g && con.geom2 != g) continue;
+      const int other = con.geom1 == g ? con.geom2 : con.geom1;
+      for (int i = 0; i < n; ++i)
+        if (i != target && bodies_[i].geom == other) return false;
+    }
+    return true;
+  };
+
   // Pull phase.
   while (data_->time < pull_time) {
+    // Not before the ramp has ended: from then on the cup's force against the floor's sliding
+    // friction is steady, so its force limit has been tested (a lone box still loses grip).
+    if (c.stop_when_clear && gripped && data_->time > ramp && clear_of_others()) {
+      Pose p = pose(target);  // the cup takes it the rest of the way at once
+      p.position.y = start.position.y - distance;
+      p.orientation = start.orientation;
+      hold(target, p, {0, 0, 0});
+      break;
+    }
     arms(data_->time);
     step();
     r.cup_peak_force = std::max(r.cup_peak_force, horizontal_constraint_force(target));

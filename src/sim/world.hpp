@@ -56,6 +56,14 @@ struct ExtractionConfig {
   /// gets this many times the body's mass or inertia as armature (inertia without weight), so
   /// that no contact moves it within a step; its pose is then set before every step.
   double arm_inertia_factor = 1e4;
+  /// 1: end the pull once the speed ramp is over and the target lies wholly in front of every
+  /// other object (its rearmost point `clear_margin` m in front of their foremost points) and
+  /// touches none: from there it moves only toward the camera and can meet nothing, and the
+  /// cup's force (sliding on the floor) stays as it is, so the rest of the pull cannot change
+  /// the outcome; the target is taken out at once (docs/physics.md has the measured flips).
+  /// 0: always pull the whole way.
+  int stop_when_clear = 1;
+  double clear_margin = 0.005;
 };
 
 /// Why a target did not come out.

@@ -1,6 +1,8 @@
 #include "train/data.hpp"
 
 #include <algorithm>
+#include <cmath>
+#include <functional>
 #include <opencv2/core.hpp>
 #include <set>
 
@@ -11,26 +13,109 @@
 
 namespace shelfpick::train {
 
-SampleCache::SampleCache(const Dataset& dataset, const model::ModelConfig& config)
-    : config_(config), records_(dataset.records()) {
-  if (records_.empty()) throw Error(dataset.folder().string() + ": the dataset has no samples");
-  for (std::size_t i = 0; i < dataset.scenes().size(); ++i) {
-    SceneView v = dataset.scene(i);
-    scenes_[v.record.scene] = {v.depth, model::resize_nearest(v.instance, config_)};
+DataSource parse_data_source(const std::string& text, const std::string& flag) {
+  DataSource s{text, 1};
+  const std::size_t colon = text.rfind(':');
+  if (colon != std::string::npos && colon + 1 < text.size()) {
+    const std::string w = text.substr(colon + 1);
+    char* end = nullptr;
+    const double v = std::strtod(w.c_str(), &end);
+    if (end && *end == '\0') {  // "DIR:NUMBER"
+      if (!(v > 0) || !std::isfinite(v))
+        throw Error(flag + " " + text + ": the weight must be a number > 0, got '" + w + "'");
+      s.folder = text.substr(0, colon);
+      s.weight = v;
+    }
   }
-  for (const auto& r : records_)
-    if (!scenes_.count(r.scene))
-      throw Error(dataset.folder().string() + ": a sample refers to scene " +
-                  std::to_string(r.scene) + ", which scenes.jsonl does not list");
+  if (s.folder.empty()) throw Error(flag + ": empty dataset folder");
+  return s;
 }
 
-const SampleCache::SceneImages& SampleCache::scene_of(std::size_t i) const {
-  return scenes_.at(records_.at(i).scene);
+SampleCache::SampleCache(const std::vector<DataSource>& sources, const model::ModelConfig& config,
+                         std::size_t cache_bytes)
+    : config_(config), capacity_bytes_(cache_bytes) {
+  if (sources.empty()) throw Error("training data: no dataset given");
+  for (const auto& s : sources) {
+    datasets_.emplace_back(s.folder);
+    weights_.push_back(s.weight);
+  }
+  open();
+}
+
+SampleCache::SampleCache(const Dataset& dataset, const model::ModelConfig& config,
+                         std::size_t cache_bytes)
+    : config_(config), datasets_{dataset}, weights_{1.0}, capacity_bytes_(cache_bytes) {
+  open();
+}
+
+void SampleCache::open() {
+  scene_pos_.resize(datasets_.size());
+  for (std::size_t d = 0; d < datasets_.size(); ++d) {
+    const Dataset& ds = datasets_[d];
+    if (ds.size() == 0) throw Error(ds.folder().string() + ": the dataset has no samples");
+    for (std::size_t i = 0; i < ds.scenes().size(); ++i) scene_pos_[d][ds.scenes()[i].scene] = i;
+    for (std::size_t i = 0; i < ds.size(); ++i) {
+      if (!scene_pos_[d].count(ds.record(i).scene))
+        throw Error(ds.folder().string() + ": a sample refers to scene " +
+                    std::to_string(ds.record(i).scene) + ", which scenes.jsonl does not list");
+      index_.push_back({static_cast<std::uint32_t>(d), static_cast<std::uint32_t>(i)});
+    }
+  }
+}
+
+const SampleRecord& SampleCache::record(std::size_t i) const {
+  const Entry& e = index_.at(i);
+  return datasets_[e.source].record(e.record);
+}
+
+std::size_t SampleCache::loads() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  return loads_;
+}
+
+std::size_t SampleCache::peak_scenes() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  return peak_;
+}
+
+std::shared_ptr<const SampleCache::SceneImages> SampleCache::scene_of(std::size_t i) const {
+  const Entry& e = index_.at(i);
+  const int scene = datasets_[e.source].record(e.record).scene;
+  const Key key = (Key(e.source) << 32) | static_cast<std::uint32_t>(scene);
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    const auto it = cached_.find(key);
+    if (it != cached_.end()) {
+      lru_.splice(lru_.begin(), lru_, it->second);
+      return it->second->second;
+    }
+  }
+  // Read outside the lock (decoding is the slow part); a rare double read is harmless.
+  SceneView v = datasets_[e.source].scene(scene_pos_[e.source].at(scene));
+  auto images = std::make_shared<SceneImages>(
+      SceneImages{v.depth, model::resize_nearest(v.instance, config_)});
+  const std::size_t bytes =
+      images->depth.total() * images->depth.elemSize() + images->instance.total();
+  std::lock_guard<std::mutex> lock(mu_);
+  ++loads_;
+  if (!cached_.count(key)) {
+    lru_.emplace_front(key, images);
+    cached_[key] = lru_.begin();
+    held_bytes_ += bytes;
+    while (held_bytes_ > capacity_bytes_ && lru_.size() > 1) {
+      const auto& last = lru_.back().second;
+      held_bytes_ -= last->depth.total() * last->depth.elemSize() + last->instance.total();
+      cached_.erase(lru_.back().first);
+      lru_.pop_back();
+    }
+    peak_ = std::max(peak_, lru_.size());
+  }
+  return images;
 }
 
 cv::Mat SampleCache::label(std::size_t i) const {
-  const SampleRecord& r = records_.at(i);
-  return make_label(scene_of(i).instance, r.extract, r.support, r.collapsed);
+  const SampleRecord& r = record(i);
+  return make_label(scene_of(i)->instance, r.extract, r.support, r.collapsed);
 }
 
 Batch SampleCache::batch(const std::vector<std::size_t>& indices, const Augmentation& aug,
@@ -38,11 +123,11 @@ Batch SampleCache::batch(const std::vector<std::size_t>& indices, const Augmenta
   std::vector<torch::Tensor> depth, extract, support, label;
   for (std::size_t k = 0; k < indices.size(); ++k) {
     const std::size_t i = indices[k];
-    const SampleRecord& r = records_.at(i);
-    const SceneImages& s = scene_of(i);
+    const SampleRecord& r = record(i);
+    const std::shared_ptr<const SceneImages> s = scene_of(i);
     Rng rng(derive_seed(seed, k));
-    cv::Mat d = aug.noise.enabled() ? apply_noise(s.depth, aug.noise, rng) : s.depth;
-    cv::Mat inst = s.instance;
+    cv::Mat d = aug.noise.enabled() ? apply_noise(s->depth, aug.noise, rng) : s->depth;
+    cv::Mat inst = s->instance;
     if (aug.flip && rng.uniform() < 0.5) {
       cv::Mat fd, fi;
       cv::flip(d, fd, 1);
@@ -59,20 +144,83 @@ Batch SampleCache::batch(const std::vector<std::size_t>& indices, const Augmenta
   return {torch::cat(depth), torch::cat(extract), torch::cat(support), torch::cat(label)};
 }
 
+namespace {
+
+/// Splits (source, scene) piles; `source` may be all zeros (one dataset).
+Split split_piles(std::size_t n, const std::function<std::size_t(std::size_t)>& source,
+                  const std::function<int(std::size_t)>& scene, double val_fraction,
+                  std::uint64_t seed) {
+  std::map<std::size_t, std::set<int>> ids;
+  for (std::size_t i = 0; i < n; ++i) ids[source(i)].insert(scene(i));
+  std::set<std::pair<std::size_t, int>> val;
+  for (const auto& [src, set] : ids) {
+    std::vector<int> scenes(set.begin(), set.end());
+    Rng rng(src == 0 ? derive_seed(seed, 0x5157) : derive_seed(seed, 0x5157, src));
+    for (std::size_t i = scenes.size(); i > 1; --i) std::swap(scenes[i - 1], scenes[rng.below(i)]);
+    std::size_t n_val = static_cast<std::size_t>(std::lround(val_fraction * scenes.size()));
+    if (val_fraction > 0 && n_val == 0 && scenes.size() >= 2) n_val = 1;
+    for (std::size_t k = 0; k < n_val; ++k) val.insert({src, scenes[k]});
+  }
+  Split s;
+  for (std::size_t i = 0; i < n; ++i)
+    (val.count({source(i), scene(i)}) ? s.val : s.train).push_back(i);
+  return s;
+}
+
+}  // namespace
+
 Split split_by_scene(const std::vector<SampleRecord>& records, double val_fraction,
                      std::uint64_t seed) {
-  std::set<int> ids;
-  for (const auto& r : records) ids.insert(r.scene);
-  std::vector<int> scenes(ids.begin(), ids.end());
-  Rng rng(derive_seed(seed, 0x5157));
-  for (std::size_t i = scenes.size(); i > 1; --i) std::swap(scenes[i - 1], scenes[rng.below(i)]);
-  std::size_t n_val = static_cast<std::size_t>(std::lround(val_fraction * scenes.size()));
-  if (val_fraction > 0 && n_val == 0 && scenes.size() >= 2) n_val = 1;
-  const std::set<int> val(scenes.begin(), scenes.begin() + static_cast<long>(n_val));
-  Split s;
-  for (std::size_t i = 0; i < records.size(); ++i)
-    (val.count(records[i].scene) ? s.val : s.train).push_back(i);
-  return s;
+  return split_piles(
+      records.size(), [](std::size_t) { return std::size_t(0); },
+      [&](std::size_t i) { return records[i].scene; }, val_fraction, seed);
+}
+
+Split split_by_scene(const SampleCache& samples, double val_fraction, std::uint64_t seed) {
+  return split_piles(
+      samples.size(), [&](std::size_t i) { return samples.source_of(i); },
+      [&](std::size_t i) { return samples.record(i).scene; }, val_fraction, seed);
+}
+
+std::vector<std::size_t> epoch_order(const SampleCache& samples,
+                                     const std::vector<std::size_t>& train, std::size_t count,
+                                     std::uint64_t seed) {
+  Rng rng(seed);
+  auto shuffle = [&rng](std::vector<std::size_t>& v) {
+    for (std::size_t i = v.size(); i > 1; --i) std::swap(v[i - 1], v[rng.below(i)]);
+  };
+  bool equal = true;
+  for (std::size_t d = 1; d < samples.sources(); ++d)
+    equal = equal && samples.weight(d) == samples.weight(0);
+  std::vector<std::size_t> order;
+  if (equal) {
+    order = train;
+    shuffle(order);
+    if (count > 0 && count < order.size()) order.resize(count);
+    return order;
+  }
+  if (count == 0) count = train.size();
+  std::vector<std::vector<std::size_t>> by_source(samples.sources());
+  for (std::size_t i : train) by_source[samples.source_of(i)].push_back(i);
+  double total = 0;
+  for (std::size_t d = 0; d < by_source.size(); ++d)
+    total += samples.weight(d) * double(by_source[d].size());
+  for (std::size_t d = 0; d < by_source.size(); ++d) {
+    if (by_source[d].empty()) continue;
+    const auto share = static_cast<std::size_t>(
+        std::llround(double(count) * samples.weight(d) * double(by_source[d].size()) / total));
+    std::vector<std::size_t> pass;
+    for (std::size_t k = 0; k < share; ++k) {
+      if (pass.empty()) {  // a new shuffled pass over this source
+        pass = by_source[d];
+        shuffle(pass);
+      }
+      order.push_back(pass.back());
+      pass.pop_back();
+    }
+  }
+  shuffle(order);
+  return order;
 }
 
 }  // namespace shelfpick::train

@@ -11,6 +11,7 @@
 #include "common/error.hpp"
 #include "common/rng.hpp"
 #include "dataset/labels.hpp"
+#include "model/precision.hpp"
 #include "dataset/reader.hpp"
 #include "model/input.hpp"
 #include "model/model_file.hpp"
@@ -61,6 +62,9 @@ EvalResult evaluate(const EvalConfig& c) {
 
   EvalResult result;
   result.model_preset = net->config().preset;
+  const model::PrecisionChoice precision = model::choose_precision(c.precision, device);
+  result.precision = precision.reason;
+  const model::PrecisionGuard autocast(precision.precision, device);
   const auto t0 = std::chrono::steady_clock::now();
   torch::NoGradGuard no_grad;
   int written = 0;
@@ -70,7 +74,8 @@ EvalResult evaluate(const EvalConfig& c) {
     const torch::Tensor logits =
         net->forward(model::depth_input(s.depth, net->config(), what).to(device),
                      model::mask_input(s.extract_mask, net->config(), what).to(device),
-                     model::mask_input(s.support_mask, net->config(), what).to(device));
+                     model::mask_input(s.support_mask, net->config(), what).to(device))
+            .to(torch::kFloat32);
     const torch::Tensor up = torch::nn::functional::interpolate(
         logits, torch::nn::functional::InterpolateFuncOptions()
                     .size(std::vector<std::int64_t>{s.label.rows, s.label.cols})
@@ -137,7 +142,8 @@ std::string format_table(const EvalResult& r) {
         static_cast<long long>(m.confusion()[t][2]), static_cast<long long>(m.confusion()[t][3]));
     o << line;
   }
-  std::snprintf(line, sizeof line, "%.1f images/s\n", r.images_per_s);
+  std::snprintf(line, sizeof line, "%.1f images/s, precision %s\n", r.images_per_s,
+                r.precision.c_str());
   o << line;
   return o.str();
 }
@@ -146,7 +152,7 @@ Json to_json(const EvalResult& r, const EvalConfig& c) {
   return {{"model", c.model.string()},      {"data", c.data.string()},
           {"threshold", c.threshold},       {"preset", r.model_preset},
           {"metrics", r.metrics.to_json()}, {"seconds", r.seconds},
-          {"images_per_s", r.images_per_s}};
+          {"images_per_s", r.images_per_s}, {"precision", r.precision}};
 }
 
 }  // namespace shelfpick::train

@@ -17,11 +17,13 @@ struct EvalConfig {
   int images = 8;             ///< how many overlays
   std::string device = "cpu";
   int threads = 0;
+  std::string precision = "auto";  ///< auto, fp32 or bf16 (model/precision.hpp)
 };
 
 struct EvalResult {
   CollapseMetrics metrics;
   std::string model_preset;
+  std::string precision;  ///< what ran, and why
   double seconds = 0;
   double images_per_s = 0;
 };

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <fstream>
 #include <opencv2/imgcodecs.hpp>
+#include <set>
 #include <sstream>
 
 #include "common/atomic_file.hpp"
@@ -12,6 +13,7 @@
 #include "dataset/reader.hpp"
 #include "model/input.hpp"
 #include "model/model_file.hpp"
+#include "model/precision.hpp"
 #include "train/data.hpp"
 #include "train/plot.hpp"
 
@@ -56,6 +58,7 @@ Json resume_key(const TrainConfig& c) {
   j.erase("run");
   j.erase("epochs");  // a finished run may be extended
   j.erase("threads");
+  j.erase("cache_mb");
   return j;
 }
 
@@ -99,12 +102,22 @@ void TrainConfig::validate() const {
   if (!(collapse_weight > 0)) throw Error("--collapse-weight: must be > 0");
   if (!(threshold > 0 && threshold < 1)) throw Error("--threshold: must be in (0, 1)");
   if (freeze_vgg < 0 || freeze_vgg > 31) throw Error("--freeze-vgg: must be in [0, 31]");
+  if (data.empty()) throw Error("--data: at least one dataset folder is needed");
+  for (const auto& d : data)
+    if (!(d.weight > 0)) throw Error("--data " + d.folder.string() + ": weight must be > 0");
+  if (cache_mb < 1) throw Error("--cache-mb: must be >= 1");
+  if (precision != "auto" && precision != "fp32" && precision != "bf16")
+    throw Error("--precision: must be auto, fp32 or bf16, got '" + precision + "'");
   if (freeze_vgg > 0 && vgg_weights.empty())
     throw Error("--freeze-vgg: needs --vgg-weights (frozen random layers would not learn)");
 }
 
 Json to_json(const TrainConfig& c) {
-  return {{"data", c.data.string()},
+  Json data = Json::array();
+  for (const auto& d : c.data) data.push_back({{"folder", d.folder.string()}, {"weight", d.weight}});
+  return {{"data", data},
+          {"precision", c.precision},
+          {"cache_mb", c.cache_mb},
           {"run", c.run.string()},
           {"model", model::to_json(c.model)},
           {"epochs", c.epochs},
@@ -180,11 +193,13 @@ TrainResult train(const TrainConfig& config, bool resume,
   model::set_threads(config.threads);
   torch::manual_seed(config.seed);
 
-  const Dataset dataset(config.data);
-  const SampleCache cache(dataset, config.model);
-  const Split split = split_by_scene(dataset.records(), config.val_fraction, config.seed);
+  const model::PrecisionChoice precision = model::choose_precision(config.precision, device);
+  const SampleCache cache(config.data, config.model, config.cache_mb << 20);
+  const Split split = split_by_scene(cache, config.val_fraction, config.seed);
   if (split.train.empty())
-    throw Error(config.data.string() + ": no training samples after the split");
+    throw Error(config.data.front().folder.string() + ": no training samples after the split");
+  std::set<std::pair<std::size_t, int>> val_piles;
+  for (std::size_t i : split.val) val_piles.insert({cache.source_of(i), cache.record(i).scene});
 
   model::CollapseNet net(config.model);
   if (!config.vgg_weights.empty()) model::load_vgg_weights(net, config.vgg_weights);
@@ -241,11 +256,9 @@ TrainResult train(const TrainConfig& config, bool resume,
     for (auto& group : opt.param_groups())
       static_cast<torch::optim::AdamOptions&>(group.options()).lr(lr);
 
-    std::vector<std::size_t> order = split.train;
-    Rng rng(derive_seed(config.seed, 0x0ade, static_cast<std::uint64_t>(epoch)));
-    for (std::size_t i = order.size(); i > 1; --i) std::swap(order[i - 1], order[rng.below(i)]);
-    if (config.samples_per_epoch > 0 && config.samples_per_epoch < order.size())
-      order.resize(config.samples_per_epoch);
+    const std::vector<std::size_t> order =
+        epoch_order(cache, split.train, config.samples_per_epoch,
+                    derive_seed(config.seed, 0x0ade, static_cast<std::uint64_t>(epoch)));
 
     net->train();
     const std::size_t steps = (order.size() + config.batch - 1) / config.batch;
@@ -255,8 +268,12 @@ TrainResult train(const TrainConfig& config, bool resume,
           order.begin() + static_cast<long>(step * config.batch),
           order.begin() + static_cast<long>(std::min(order.size(), (step + 1) * config.batch)));
       const Batch b = cache.batch(idx, aug, derive_seed(config.seed, epoch, step));
-      const torch::Tensor logits =
-          net->forward(b.depth.to(device), b.extract.to(device), b.support.to(device));
+      torch::Tensor logits;
+      {
+        const model::PrecisionGuard autocast(precision.precision, device);
+        logits = net->forward(b.depth.to(device), b.extract.to(device), b.support.to(device))
+                     .to(torch::kFloat32);
+      }
       const torch::Tensor loss = torch::nn::functional::cross_entropy(
           logits, b.label.to(device),
           torch::nn::functional::CrossEntropyFuncOptions().weight(weight));
@@ -293,8 +310,12 @@ TrainResult train(const TrainConfig& config, bool resume,
             split.val.begin() + static_cast<long>(s),
             split.val.begin() + static_cast<long>(std::min(split.val.size(), s + kEvalBatch)));
         const Batch b = cache.batch(idx, none, 0);
-        const torch::Tensor logits =
-            net->forward(b.depth.to(device), b.extract.to(device), b.support.to(device));
+        torch::Tensor logits;
+        {
+          const model::PrecisionGuard autocast(precision.precision, device);
+          logits = net->forward(b.depth.to(device), b.extract.to(device), b.support.to(device))
+                       .to(torch::kFloat32);
+        }
         const torch::Tensor label = b.label.to(device);
         val_sum += torch::nn::functional::cross_entropy(
                        logits, label,
@@ -326,7 +347,9 @@ TrainResult train(const TrainConfig& config, bool resume,
     ++epochs_run;
     if (stop_after_epochs > 0 && epochs_run >= stop_after_epochs) break;
   }
-  return {ck.history, ck.best_epoch};
+  TrainResult result{ck.history, ck.best_epoch, precision.reason, split.train.size(),
+                     split.val.size(), val_piles.size()};
+  return result;
 }
 
 }  // namespace shelfpick::train

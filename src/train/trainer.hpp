@@ -8,13 +8,14 @@
 
 #include "camera/noise.hpp"
 #include "model/net.hpp"
+#include "train/data.hpp"
 #include "train/metrics.hpp"
 
 namespace shelfpick::train {
 
 /// Defaults are the paper's recipe.
 struct TrainConfig {
-  std::filesystem::path data;  ///< generated dataset folder
+  std::vector<DataSource> data;  ///< generated dataset folders, with sampling weights
   std::filesystem::path run;   ///< run folder (checkpoint, best model, CSV, plot)
   model::ModelConfig model;    ///< architecture (preset lite by default)
   int epochs = 50;
@@ -33,6 +34,8 @@ struct TrainConfig {
   std::size_t samples_per_epoch = 0;  ///< 0 = every training sample each epoch
   std::string vgg_weights;            ///< optional TorchScript vgg16().features file
   int freeze_vgg = 0;                 ///< freeze this many VGG layers (torchvision indices)
+  std::string precision = "auto";     ///< auto, fp32 or bf16 (autocast, fp32 master weights)
+  std::size_t cache_mb = 256;         ///< scene images held in memory at most (MiB)
 
   /// Throws Error naming the flag if a value is impossible.
   void validate() const;
@@ -56,6 +59,8 @@ struct TrainProgress {
 struct TrainResult {
   std::vector<EpochResult> history;
   int best_epoch = 0;
+  std::string precision;  ///< what ran, and why (model::choose_precision)
+  std::size_t train_samples = 0, val_samples = 0, val_piles = 0;
 };
 
 /// Trains into `config.run`. A run folder that already holds a run is refused unless

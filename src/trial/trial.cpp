@@ -267,10 +267,13 @@ class OraclePolicy : public Policy {
 }  // namespace
 
 std::unique_ptr<Policy> make_policy(const std::string& name, const std::string& model,
-                                    const planner::PlannerConfig& pc) {
-  if (name == "network") return std::make_unique<NetworkPolicy>(planner::network_scorer(model), pc);
+                                    const planner::PlannerConfig& pc, model::Precision precision) {
+  if (name == "network")
+    return std::make_unique<NetworkPolicy>(
+        planner::network_scorer(model, "cpu", 16, true, precision), pc);
   if (name == "nosupport")
-    return std::make_unique<NoSupportPolicy>(planner::network_scorer(model), pc);
+    return std::make_unique<NoSupportPolicy>(
+        planner::network_scorer(model, "cpu", 16, true, precision), pc);
   if (name == "random") return std::make_unique<RandomPolicy>(std::make_unique<ZeroScorer>(), pc);
   if (name == "heuristic")
     return std::make_unique<HeuristicPolicy>(std::make_unique<ZeroScorer>(), pc);

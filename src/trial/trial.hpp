@@ -51,9 +51,10 @@ class Policy {
 };
 
 /// "network", "random", "nosupport", "heuristic" or "oracle"; the planner-based ones use
-/// `planner_config` and (network, nosupport) the model file.
+/// `planner_config` and (network, nosupport) the model file, run in `precision`.
 std::unique_ptr<Policy> make_policy(const std::string& name, const std::string& model,
-                                    const planner::PlannerConfig& planner_config);
+                                    const planner::PlannerConfig& planner_config,
+                                    model::Precision precision = model::Precision::fp32);
 extern const std::vector<std::string> kPolicies;
 
 struct TrialOutcome {
