@@ -19,10 +19,14 @@ conditions=(
   "5 novel|--objects configs/objects/novel.json --count 5"
   "10 same|--objects configs/objects/same.json --count 10 --config configs/piles/spread-100mm.json"
   "5 various, target|--objects configs/objects/various.json --count 5 --mode target"
+  "5 various upright|--objects configs/objects/various.json --count 5 --pile-style upright"
+  "5 various leaning|--objects configs/objects/various.json --count 5 --pile-style leaning"
 )
 policies=(
+  "network (default model)|--policy network --model models/default/best.model"
   "network (various model)|--policy network --model models/lite-various/best.model"
   "network (same model)|--policy network --model models/lite-same/best.model"
+  "nosupport (default model)|--policy nosupport --model models/default/best.model"
   "nosupport (various model)|--policy nosupport --model models/lite-various/best.model"
   "random|--policy random"
   "heuristic|--policy heuristic"

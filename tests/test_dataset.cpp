@@ -67,6 +67,11 @@ TEST(Dataset, ResumeAfterAStopEqualsAnUninterruptedRun) {
   EXPECT_TRUE(s2.complete);
   EXPECT_EQ(s2.scenes_before, 2);
   EXPECT_EQ(test::tree_digest(full), test::tree_digest(part));
+  // Once more on the complete folder: nothing to do, returns at once (it used to wait forever).
+  const GenerateSummary s3 = generate_dataset(c, part, workers(2));
+  EXPECT_TRUE(s3.complete);
+  EXPECT_EQ(s3.scenes_new, 0);
+  EXPECT_EQ(test::tree_digest(full), test::tree_digest(part));
 }
 
 TEST(Dataset, ShardsMergeIntoTheUnshardedDataset) {
@@ -184,6 +189,35 @@ TEST(Dataset, PickCandidatesTakesKDistinctWithOneWithoutSupport) {
     EXPECT_GE(bare, 1);
   }
   EXPECT_EQ(seen.size(), all.size());  // every candidate can be drawn
+}
+
+TEST(Dataset, BlockedSamplesAreLabelledAsFailuresWhenKept) {
+  // A 3 x 1 instance map: object 0, object 1, object 2.
+  cv::Mat inst(1, 3, CV_8UC1);
+  inst.at<std::uint8_t>(0, 0) = 1, inst.at<std::uint8_t>(0, 1) = 2, inst.at<std::uint8_t>(0, 2) = 3;
+  SampleRecord r;
+  r.extract = 0;
+  r.support = 1;
+  r.collapsed = {2};
+  cv::Mat ok = label_of(inst, r);
+  EXPECT_EQ(ok.at<std::uint8_t>(0, 0), kExtract);
+  EXPECT_EQ(ok.at<std::uint8_t>(0, 1), kSupport);
+  EXPECT_EQ(ok.at<std::uint8_t>(0, 2), kCollapse);
+  r.blocked = true;
+  r.collapsed = {};
+  cv::Mat bad = label_of(inst, r);  // the pull failed: E and S are the failure region
+  EXPECT_EQ(bad.at<std::uint8_t>(0, 0), kCollapse);
+  EXPECT_EQ(bad.at<std::uint8_t>(0, 1), kCollapse);
+  EXPECT_EQ(bad.at<std::uint8_t>(0, 2), kBackground);
+  // A dataset with blocked lines: left out by default, kept on request.
+  const auto dir = test::fresh_dir("blocked_kept");
+  GeneratorConfig c = small_config(4);
+  generate_dataset(c, dir, workers(2));
+  const Dataset plain(dir), all(dir, true);
+  EXPECT_EQ(all.size(), plain.size() + plain.blocked());
+  std::size_t blocked = 0;
+  for (const auto& rec : all.records()) blocked += rec.blocked;
+  EXPECT_EQ(blocked, plain.blocked());
 }
 
 TEST(Dataset, SamplesPerSceneLimitsTheCandidatesAndRecordsTheStyle) {

@@ -513,6 +513,26 @@ TEST(Training, Bf16TrainingKeepsFp32WeightsAndLearns) {
   for (const auto& p : net->parameters()) EXPECT_EQ(p.scalar_type(), torch::kFloat32);
 }
 
+TEST(Training, AWallClockBudgetStopsBeforeTheNextEpoch) {
+  const auto run = test::fresh_dir("train_budget");
+  train::TrainConfig t = tiny_train(run);
+  t.epochs = 5;
+  t.max_minutes = 1e-9;  // spent after the first epoch, which always runs
+  EXPECT_EQ(train::train(t, false).history.size(), 1u);
+  t.max_minutes = 0;  // extending the budget resumes the same run
+  EXPECT_EQ(train::train(t, true).history.size(), 5u);
+  // The late rate by time: from the first epoch after 1e-12 of a 1e6-minute budget (60 us).
+  const auto run2 = test::fresh_dir("train_budget_lr");
+  train::TrainConfig u = tiny_train(run2);
+  u.epochs = 2;
+  u.max_minutes = 1e6;
+  u.lr_drop_fraction = 1e-12;
+  const auto h = train::train(u, false).history;
+  ASSERT_EQ(h.size(), 2u);
+  EXPECT_EQ(h[0].lr, u.lr);
+  EXPECT_EQ(h[1].lr, u.lr_late);
+}
+
 TEST(Model, VggWeightImportLandsEveryTensorInItsLayer) {
   // A synthetic file in the documented format: a TorchScript module with children "0", "2",
   // ... "28" (torchvision's conv indices), each holding weight and bias.

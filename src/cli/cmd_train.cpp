@@ -28,6 +28,14 @@ Command add_train(CLI::App& root) {
   app->add_option("--precision", a->c.precision,
                   "auto (bf16 where the CPU has native bf16, or CUDA), fp32 or bf16");
   app->add_option("--cache-mb", a->c.cache_mb, "scene images held in memory at most (256 MiB)");
+  app->add_option("--max-minutes", a->c.max_minutes,
+                  "wall-clock budget: no epoch starts after this many minutes of training (0: "
+                  "none; counts resumed runs' epochs too)");
+  app->add_option("--blocked", a->c.blocked,
+                  "blocked pulls: failure (train on them, C on E and S) or skip (failure)");
+  app->add_option("--lr-drop-fraction", a->c.lr_drop_fraction,
+                  "with --max-minutes: --lr-late also from the first epoch after this fraction "
+                  "of the budget");
   app->add_option("--run", a->run, "run folder (checkpoint, best.model, metrics.csv, curves.png)")
       ->required();
   app->add_option("--preset", a->preset, "architecture: lite (128 x 128, width 1/4) or paper");

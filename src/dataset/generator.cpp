@@ -257,7 +257,7 @@ GenerateSummary generate_dataset(const GeneratorConfig& c, const fs::path& folde
   std::condition_variable cv;
   std::map<std::size_t, SceneResult> ready;  // by position in todo
   std::size_t next_claim = 0;
-  int running = workers;
+  int running = todo.empty() ? 0 : workers;  // threads started below (none: nothing to do)
   std::exception_ptr failure;
   bool abort = false;
   auto stopping = [&] { return abort || (opt.stop && opt.stop->load()); };

@@ -25,6 +25,14 @@ cv::Mat make_label(const cv::Mat& instance, int extract, std::optional<int> supp
   return label;
 }
 
+cv::Mat label_of(const cv::Mat& instance, const SampleRecord& r) {
+  if (!r.blocked) return make_label(instance, r.extract, r.support, r.collapsed);
+  cv::Mat label = cv::Mat::zeros(instance.size(), CV_8UC1);
+  label.setTo(kCollapse, instance == instance_value(r.extract));
+  if (r.support) label.setTo(kCollapse, instance == instance_value(*r.support));
+  return label;
+}
+
 cv::Mat depth_to_grey(const cv::Mat& depth_mm) {
   double lo = 0, hi = 0;
   cv::minMaxLoc(depth_mm, nullptr, &hi);

@@ -1,6 +1,8 @@
 // Masks and the 4-class label image of a sample, and coloured previews.
 #pragma once
 
+#include "dataset/records.hpp"
+
 #include <opencv2/core.hpp>
 #include <optional>
 #include <vector>
@@ -15,8 +17,14 @@ cv::Mat object_mask(const cv::Mat& instance, std::optional<int> id);
 
 /// Label image (CV_8UC1 of class ids) in the pixel space of the view before the extraction:
 /// E = target's pixels, S = support's pixels, C = pixels of every collapsed object, B = rest.
+/// (A blocked sample's label for training: see label_of.)
 cv::Mat make_label(const cv::Mat& instance, int extract, std::optional<int> support,
                    const std::vector<int>& collapsed);
+
+/// The label of a sample record: make_label's, or for a blocked pull (no collapse label: the
+/// target never came out) C on the target's and the support's pixels, so that a network
+/// trained on it gives such candidates a high risk (train --blocked failure).
+cv::Mat label_of(const cv::Mat& instance, const SampleRecord& record);
 
 /// Depth (16-bit mm) as an 8-bit grey image, near = bright, no return = black.
 cv::Mat depth_to_grey(const cv::Mat& depth_mm);

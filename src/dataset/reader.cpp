@@ -26,17 +26,15 @@ void for_lines(const fs::path& path, F f) {
 }
 }  // namespace
 
-Dataset::Dataset(const fs::path& folder) : folder_(folder) {
+Dataset::Dataset(const fs::path& folder, bool with_blocked) : folder_(folder) {
   if (!fs::is_directory(folder)) throw Error(folder.string() + ": dataset folder does not exist");
   config_ = read_json_file(folder / "dataset.json");
   if (!config_.is_object() || config_.value("format", "") != "shelfpick-dataset")
     throw Error((folder / "dataset.json").string() + ": not a shelfpick dataset config");
   for_lines(folder / "manifest.jsonl", [&](const Json& j, const std::string& where) {
     SampleRecord r = sample_from_json(j, where);
-    if (r.blocked)
-      ++blocked_;  // no collapse label: the pull was never done
-    else
-      samples_.push_back(std::move(r));
+    if (r.blocked) ++blocked_;  // no collapse label: the pull was never done
+    if (!r.blocked || with_blocked) samples_.push_back(std::move(r));
   });
   for_lines(folder / "scenes.jsonl", [&](const Json& j, const std::string& where) {
     scenes_.push_back(scene_record_from_json(j, where));
@@ -70,7 +68,7 @@ Sample Dataset::sample(std::size_t i) const {
   load_images(r.depth, r.instance, s.depth, instance);
   s.extract_mask = object_mask(instance, r.extract);
   s.support_mask = object_mask(instance, r.support);
-  s.label = make_label(instance, r.extract, r.support, r.collapsed);
+  s.label = label_of(instance, r);
   return s;
 }
 

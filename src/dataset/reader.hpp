@@ -31,11 +31,13 @@ class Dataset {
  public:
   /// Opens `folder` (dataset.json, manifest.jsonl, scenes.jsonl); throws Error naming the
   /// file when something is missing or malformed.
-  explicit Dataset(const std::filesystem::path& folder);
+  /// `with_blocked`: keep the blocked samples too (labelled by label_of; for training).
+  explicit Dataset(const std::filesystem::path& folder, bool with_blocked = false);
 
-  /// The labelled samples: every manifest line but the blocked ones (verdict "blocked").
+  /// The labelled samples: every manifest line but the blocked ones (verdict "blocked"),
+  /// unless opened with_blocked.
   std::size_t size() const { return samples_.size(); }
-  /// Manifest lines left out because the pull was blocked.
+  /// Manifest lines whose pull was blocked (left out unless opened with_blocked).
   std::size_t blocked() const { return blocked_; }
   const SampleRecord& record(std::size_t i) const;
   const std::vector<SampleRecord>& records() const { return samples_; }

@@ -32,11 +32,11 @@ DataSource parse_data_source(const std::string& text, const std::string& flag) {
 }
 
 SampleCache::SampleCache(const std::vector<DataSource>& sources, const model::ModelConfig& config,
-                         std::size_t cache_bytes)
+                         std::size_t cache_bytes, bool with_blocked)
     : config_(config), capacity_bytes_(cache_bytes) {
   if (sources.empty()) throw Error("training data: no dataset given");
   for (const auto& s : sources) {
-    datasets_.emplace_back(s.folder);
+    datasets_.emplace_back(s.folder, with_blocked);
     weights_.push_back(s.weight);
   }
   open();
@@ -115,7 +115,7 @@ std::shared_ptr<const SampleCache::SceneImages> SampleCache::scene_of(std::size_
 
 cv::Mat SampleCache::label(std::size_t i) const {
   const SampleRecord& r = record(i);
-  return make_label(scene_of(i)->instance, r.extract, r.support, r.collapsed);
+  return label_of(scene_of(i)->instance, r);
 }
 
 Batch SampleCache::batch(const std::vector<std::size_t>& indices, const Augmentation& aug,
@@ -138,7 +138,7 @@ Batch SampleCache::batch(const std::vector<std::size_t>& indices, const Augmenta
     depth.push_back(model::depth_input(d, config_, what));
     extract.push_back(model::mask_input(object_mask(inst, r.extract), config_, what));
     support.push_back(model::mask_input(object_mask(inst, r.support), config_, what));
-    cv::Mat l = make_label(inst, r.extract, r.support, r.collapsed);
+    cv::Mat l = label_of(inst, r);
     label.push_back(torch::from_blob(l.data, {1, l.rows, l.cols}, torch::kUInt8).to(torch::kLong));
   }
   return {torch::cat(depth), torch::cat(extract), torch::cat(support), torch::cat(label)};

@@ -45,8 +45,9 @@ class SampleCache {
  public:
   /// Opens every dataset (manifests and scene lists only; throws Error naming a bad file).
   /// At most `cache_bytes` of scene images are held at once (always at least one scene).
+  /// `with_blocked`: blocked samples are trained on, labelled by label_of.
   SampleCache(const std::vector<DataSource>& sources, const model::ModelConfig& config,
-              std::size_t cache_bytes = std::size_t(256) << 20);
+              std::size_t cache_bytes = std::size_t(256) << 20, bool with_blocked = false);
   /// One dataset, weight 1.
   SampleCache(const Dataset& dataset, const model::ModelConfig& config,
               std::size_t cache_bytes = std::size_t(256) << 20);

@@ -59,6 +59,8 @@ Json resume_key(const TrainConfig& c) {
   j.erase("epochs");  // a finished run may be extended
   j.erase("threads");
   j.erase("cache_mb");
+  j.erase("max_minutes");  // a budget may be extended like the epochs
+  j.erase("lr_drop_fraction");
   return j;
 }
 
@@ -106,6 +108,13 @@ void TrainConfig::validate() const {
   for (const auto& d : data)
     if (!(d.weight > 0)) throw Error("--data " + d.folder.string() + ": weight must be > 0");
   if (cache_mb < 1) throw Error("--cache-mb: must be >= 1");
+  if (!(max_minutes >= 0)) throw Error("--max-minutes: must be >= 0");
+  if (!(lr_drop_fraction >= 0 && lr_drop_fraction < 1))
+    throw Error("--lr-drop-fraction: must be in [0, 1)");
+  if (blocked != "failure" && blocked != "skip")
+    throw Error("--blocked: must be failure or skip, got '" + blocked + "'");
+  if (lr_drop_fraction > 0 && max_minutes == 0)
+    throw Error("--lr-drop-fraction: needs --max-minutes (a fraction of the budget)");
   if (precision != "auto" && precision != "fp32" && precision != "bf16")
     throw Error("--precision: must be auto, fp32 or bf16, got '" + precision + "'");
   if (freeze_vgg > 0 && vgg_weights.empty())
@@ -135,7 +144,10 @@ Json to_json(const TrainConfig& c) {
           {"threshold", c.threshold},
           {"samples_per_epoch", c.samples_per_epoch},
           {"vgg_weights", c.vgg_weights},
-          {"freeze_vgg", c.freeze_vgg}};
+          {"freeze_vgg", c.freeze_vgg},
+          {"max_minutes", c.max_minutes},
+          {"lr_drop_fraction", c.lr_drop_fraction},
+          {"blocked", c.blocked}};
 }
 
 torch::Tensor predict_classes(const torch::Tensor& logits, double threshold) {
@@ -194,7 +206,8 @@ TrainResult train(const TrainConfig& config, bool resume,
   torch::manual_seed(config.seed);
 
   const model::PrecisionChoice precision = model::choose_precision(config.precision, device);
-  const SampleCache cache(config.data, config.model, config.cache_mb << 20);
+  const SampleCache cache(config.data, config.model, config.cache_mb << 20,
+                          config.blocked == "failure");
   const Split split = split_by_scene(cache, config.val_fraction, config.seed);
   if (split.train.empty())
     throw Error(config.data.front().folder.string() + ": no training samples after the split");
@@ -250,9 +263,17 @@ TrainResult train(const TrainConfig& config, bool resume,
   const Augmentation aug{config.flip, config.noise};
   const Augmentation none{};
   int epochs_run = 0;
+  auto spent_s = [&] {
+    double s = 0;
+    for (const auto& e : ck.history) s += e.seconds;
+    return s;
+  };
   for (int epoch = ck.epochs_done; epoch < config.epochs; ++epoch) {
+    if (config.max_minutes > 0 && spent_s() >= 60 * config.max_minutes) break;
     const auto t0 = std::chrono::steady_clock::now();
-    const double lr = epoch < config.lr_drop_epoch ? config.lr : config.lr_late;
+    const bool late_by_time = config.lr_drop_fraction > 0 &&
+                              spent_s() >= 60 * config.max_minutes * config.lr_drop_fraction;
+    const double lr = epoch < config.lr_drop_epoch && !late_by_time ? config.lr : config.lr_late;
     for (auto& group : opt.param_groups())
       static_cast<torch::optim::AdamOptions&>(group.options()).lr(lr);
 

@@ -36,6 +36,15 @@ struct TrainConfig {
   int freeze_vgg = 0;                 ///< freeze this many VGG layers (torchvision indices)
   std::string precision = "auto";     ///< auto, fp32 or bf16 (autocast, fp32 master weights)
   std::size_t cache_mb = 256;         ///< scene images held in memory at most (MiB)
+  /// Wall-clock budget (minutes, 0 = none): no new epoch starts once the epochs so far
+  /// (including those of earlier, resumed runs) took this long.
+  double max_minutes = 0;
+  /// With max_minutes: lr_late also starts at the first epoch that begins after this fraction
+  /// of the budget (0 = by lr_drop_epoch only).
+  double lr_drop_fraction = 0;
+  /// Blocked samples (the target never came out): "failure" trains on them with C on E and S
+  /// (dataset/labels.hpp, label_of), "skip" leaves them out.
+  std::string blocked = "failure";
 
   /// Throws Error naming the flag if a value is impossible.
   void validate() const;
