@@ -118,8 +118,7 @@ int main(int argc, char** argv) {
       const auto s0 = std::chrono::steady_clock::now();
       results[j / piles.size()][j % piles.size()] =
           run_pile(piles[j % piles.size()], variants[j / piles.size()]);
-      const double s =
-          std::chrono::duration<double>(std::chrono::steady_clock::now() - s0).count();
+      const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - s0).count();
       std::lock_guard<std::mutex> lock(mu);
       busy[j / piles.size()] += s;
     }

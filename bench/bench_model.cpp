@@ -56,62 +56,60 @@ int main(int argc, char** argv) {
   const std::string only = argc > 3 ? argv[3] : "";
   const std::string precisions = argc > 4 ? argv[4] : "fp32,bf16";
   for (const char* preset : {"lite", "paper"})
-  for (const Precision precision : {Precision::fp32, Precision::bf16}) {
-    if (!only.empty() && only != preset) continue;
-    if (precisions.find(to_string(precision)) == std::string::npos) continue;
-    const PrecisionGuard autocast(precision, torch::kCPU);
-    torch::manual_seed(1);
-    const ModelConfig c = preset_config(preset);
-    CollapseNet net(c);
-    const int h = c.input_height, w = c.input_width;
-    for (int batch : {1, 8}) {
-      const auto depth = torch::randn({batch, 3, h, w});
-      const auto e = (torch::rand({batch, 1, h, w}) > 0.8).to(torch::kFloat32);
-      const auto s = (torch::rand({batch, 1, h, w}) > 0.8).to(torch::kFloat32);
-      const auto label = torch::randint(0, 4, {batch, h, w}, torch::kLong);
-      torch::optim::Adam opt(net->parameters(), torch::optim::AdamOptions(1e-4));
-      net->train();
-      const double train = rate(seconds, batch, [&] {
-        const auto loss = torch::nn::functional::cross_entropy(
-            net->forward(depth, e, s).to(torch::kFloat32), label);
-        opt.zero_grad();
-        loss.backward();
-        opt.step();
-      });
-      net->eval();
-      const double forward = rate(seconds, batch, [&] {
-        torch::NoGradGuard ng;
-        net->forward(depth, e, s);
-      });
-      const InferenceNet fast(*net);
-      const double infer = rate(seconds, batch, [&] { fast.predict(depth, e, s); });
-      double plain_ms = 0, shared_ms = 0;
-      if (batch == 1) {  // the 36 candidates of a 6-object scene
-        const auto d1 = torch::randn({1, 3, h, w});
-        const auto masks = (torch::rand({6, 1, h, w}) > 0.8).to(torch::kFloat32);
-        const auto none = torch::zeros({1, 1, h, w});
-        std::vector<std::pair<int, int>> pairs;
-        for (int e = 0; e < 6; ++e)
-          for (int s = -1; s < 6; ++s)
-            if (s != e) pairs.emplace_back(e, s);
-        plain_ms =
-            1000 / rate(seconds, 1, [&] {
-              for (const auto& [e, s] : pairs)
-                fast.predict(d1, masks[e].unsqueeze(0), s < 0 ? none : masks[s].unsqueeze(0));
-            });
-        shared_ms = 1000 / rate(seconds, 1, [&] { score_pairs(fast, d1, masks, pairs, 12); });
-        std::printf("%-6s %4s %10lld %5d %12.2f %12.2f %12.2f %12.1f %12.1f %6.2f\n", preset,
-                    to_string(precision),
-                    static_cast<long long>(parameter_count(*net)), batch, train, forward, infer,
-                    plain_ms, shared_ms, plain_ms / shared_ms);
-      } else {
-        std::printf("%-6s %4s %10lld %5d %12.2f %12.2f %12.2f %12s %12s %6s\n", preset,
-                    to_string(precision),
-                    static_cast<long long>(parameter_count(*net)), batch, train, forward, infer,
-                    "-", "-", "-");
+    for (const Precision precision : {Precision::fp32, Precision::bf16}) {
+      if (!only.empty() && only != preset) continue;
+      if (precisions.find(to_string(precision)) == std::string::npos) continue;
+      const PrecisionGuard autocast(precision, torch::kCPU);
+      torch::manual_seed(1);
+      const ModelConfig c = preset_config(preset);
+      CollapseNet net(c);
+      const int h = c.input_height, w = c.input_width;
+      for (int batch : {1, 8}) {
+        const auto depth = torch::randn({batch, 3, h, w});
+        const auto e = (torch::rand({batch, 1, h, w}) > 0.8).to(torch::kFloat32);
+        const auto s = (torch::rand({batch, 1, h, w}) > 0.8).to(torch::kFloat32);
+        const auto label = torch::randint(0, 4, {batch, h, w}, torch::kLong);
+        torch::optim::Adam opt(net->parameters(), torch::optim::AdamOptions(1e-4));
+        net->train();
+        const double train = rate(seconds, batch, [&] {
+          const auto loss = torch::nn::functional::cross_entropy(
+              net->forward(depth, e, s).to(torch::kFloat32), label);
+          opt.zero_grad();
+          loss.backward();
+          opt.step();
+        });
+        net->eval();
+        const double forward = rate(seconds, batch, [&] {
+          torch::NoGradGuard ng;
+          net->forward(depth, e, s);
+        });
+        const InferenceNet fast(*net);
+        const double infer = rate(seconds, batch, [&] { fast.predict(depth, e, s); });
+        double plain_ms = 0, shared_ms = 0;
+        if (batch == 1) {  // the 36 candidates of a 6-object scene
+          const auto d1 = torch::randn({1, 3, h, w});
+          const auto masks = (torch::rand({6, 1, h, w}) > 0.8).to(torch::kFloat32);
+          const auto none = torch::zeros({1, 1, h, w});
+          std::vector<std::pair<int, int>> pairs;
+          for (int e = 0; e < 6; ++e)
+            for (int s = -1; s < 6; ++s)
+              if (s != e) pairs.emplace_back(e, s);
+          plain_ms =
+              1000 / rate(seconds, 1, [&] {
+                for (const auto& [e, s] : pairs)
+                  fast.predict(d1, masks[e].unsqueeze(0), s < 0 ? none : masks[s].unsqueeze(0));
+              });
+          shared_ms = 1000 / rate(seconds, 1, [&] { score_pairs(fast, d1, masks, pairs, 12); });
+          std::printf("%-6s %4s %10lld %5d %12.2f %12.2f %12.2f %12.1f %12.1f %6.2f\n", preset,
+                      to_string(precision), static_cast<long long>(parameter_count(*net)), batch,
+                      train, forward, infer, plain_ms, shared_ms, plain_ms / shared_ms);
+        } else {
+          std::printf("%-6s %4s %10lld %5d %12.2f %12.2f %12.2f %12s %12s %6s\n", preset,
+                      to_string(precision), static_cast<long long>(parameter_count(*net)), batch,
+                      train, forward, infer, "-", "-", "-");
+        }
+        std::fflush(stdout);
       }
-      std::fflush(stdout);
     }
-  }
   return 0;
 }

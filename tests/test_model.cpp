@@ -405,8 +405,8 @@ TEST(TrainingData, ABoundedCacheGivesTheSameBatchesAsAnUnboundedOne) {
     EXPECT_TRUE(torch::equal(a.support, b.support));
   }
   EXPECT_EQ(small.peak_scenes(), 1u);
-  EXPECT_EQ(big.loads(), 6u);     // 2 datasets x 3 scenes, each read once
-  EXPECT_GT(small.loads(), 6u);   // re-read after eviction
+  EXPECT_EQ(big.loads(), 6u);    // 2 datasets x 3 scenes, each read once
+  EXPECT_GT(small.loads(), 6u);  // re-read after eviction
   EXPECT_EQ(small.source_of(0), 0u);
   EXPECT_EQ(small.source_of(small.size() - 1), 1u);
 }
@@ -469,8 +469,8 @@ TEST(TrainingData, DataFlagTakesAnOptionalWeight) {
 TEST(Precision, AutoPicksBf16ExactlyWhereTheCpuSaysItHasIt) {
   // Independent of the cpuid code: the kernel's flags for this CPU.
   const std::string info = read_file("/proc/cpuinfo");
-  const bool listed = info.find(" avx512_bf16") != std::string::npos ||
-                      info.find(" amx_bf16") != std::string::npos;
+  const bool listed =
+      info.find(" avx512_bf16") != std::string::npos || info.find(" amx_bf16") != std::string::npos;
   EXPECT_EQ(model::cpu_has_bf16(), listed);
   const auto a = model::choose_precision("auto", torch::kCPU);
   EXPECT_EQ(a.precision, listed ? model::Precision::bf16 : model::Precision::fp32);

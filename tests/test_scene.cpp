@@ -137,8 +137,7 @@ namespace {
 
 /// The box axis (0, 1, 2) that points most nearly up, and its angle from the vertical (deg).
 std::pair<int, double> up_axis(const SceneObject& o) {
-  const Vec3 axes[3] = {o.pose.orientation.rotate({1, 0, 0}),
-                        o.pose.orientation.rotate({0, 1, 0}),
+  const Vec3 axes[3] = {o.pose.orientation.rotate({1, 0, 0}), o.pose.orientation.rotate({0, 1, 0}),
                         o.pose.orientation.rotate({0, 0, 1})};
   int best = 0;
   for (int k = 1; k < 3; ++k)
@@ -286,8 +285,8 @@ TEST(PileStyles, SettledPilesKeepTheirStyle) {
     pc.num_objects = 5;
     int standing = 0, leaning = 0, total = 0;
     for (std::uint64_t seed = 1; seed <= 3; ++seed) {
-      const sim::PileResult p = sim::make_pile(objects, Shelf{}, Material{}, pc,
-                                               PhysicsSettings{}, sim::PileSettleConfig{}, seed);
+      const sim::PileResult p = sim::make_pile(objects, Shelf{}, Material{}, pc, PhysicsSettings{},
+                                               sim::PileSettleConfig{}, seed);
       EXPECT_EQ(p.scene.style, style);
       for (const auto& o : p.scene.objects) {
         const auto [axis, tilt] = up_axis(o);

@@ -182,8 +182,7 @@ Command add_trial(CLI::App& root) {
             "trial: policy %s, mode %s, %d %s objects per pile (style %s), %d trials (seeds "
             "%llu..%llu)\n",
             a->policy.c_str(), a->mode.c_str(), a->count, tc.world.objects.name.c_str(),
-            tc.world.pile.style.c_str(), s.trials,
-            static_cast<unsigned long long>(a->seed),
+            tc.world.pile.style.c_str(), s.trials, static_cast<unsigned long long>(a->seed),
             static_cast<unsigned long long>(a->seed + a->trials - 1));
         if (a->policy == "network" || a->policy == "nosupport")
           std::printf("precision     %s\n", precision.reason.c_str());

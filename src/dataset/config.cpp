@@ -19,12 +19,11 @@ void fields(Material& m, V&& v) {
 template <class V>
 void fields(PileConfig& p, V&& v) {
   v("style", p.style), v("num_objects", p.num_objects), v("min_objects", p.min_objects),
-      v("yaw_range_deg", p.yaw_range_deg),
-      v("tilt_range_deg", p.tilt_range_deg), v("wall_margin_m", p.wall_margin),
-      v("drop_gap_m", p.drop_gap), v("max_overlap", p.max_overlap),
-      v("placement_tries", p.placement_tries), v("depth_spread_m", p.depth_spread),
-      v("lean_min_deg", p.lean_min_deg), v("lean_max_deg", p.lean_max_deg),
-      v("upright_middle_fraction", p.upright_middle_fraction);
+      v("yaw_range_deg", p.yaw_range_deg), v("tilt_range_deg", p.tilt_range_deg),
+      v("wall_margin_m", p.wall_margin), v("drop_gap_m", p.drop_gap),
+      v("max_overlap", p.max_overlap), v("placement_tries", p.placement_tries),
+      v("depth_spread_m", p.depth_spread), v("lean_min_deg", p.lean_min_deg),
+      v("lean_max_deg", p.lean_max_deg), v("upright_middle_fraction", p.upright_middle_fraction);
 }
 template <class V>
 void fields(PhysicsSettings& p, V&& v) {
@@ -132,8 +131,7 @@ void apply_settings(GeneratorConfig& c, const Json& settings, const std::string&
     c.camera = camera_from_json(r.object("camera"), context + ".camera", c.camera);
   const JsonReader labels = r.child("labels");
   c.min_visible_fraction = labels.number("min_visible_fraction", c.min_visible_fraction);
-  c.samples_per_scene =
-      static_cast<int>(labels.integer("samples_per_scene", c.samples_per_scene));
+  c.samples_per_scene = static_cast<int>(labels.integer("samples_per_scene", c.samples_per_scene));
   labels.finish();
   if (r.has("noise")) c.noise = parse_noise(r.string("noise"), context + ".noise");
   r.finish();

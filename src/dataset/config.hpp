@@ -28,7 +28,7 @@ struct GeneratorConfig {
   /// Candidates simulated per pile (0 = every one): one without support for a random visible
   /// target, the rest drawn without replacement from all others (seeded per scene).
   int samples_per_scene = 0;
-  NoiseModel noise;                     ///< extra noisy depth for inspection (off by default)
+  NoiseModel noise;  ///< extra noisy depth for inspection (off by default)
   std::uint64_t seed = 1;
   int scenes = 10;
   int shard = 0, num_shards = 1;

@@ -82,8 +82,8 @@ SceneResult simulate_scene(const GeneratorConfig& c, int index) {
 
   sim::World world(out.scene, c.physics);
   Rng pick(derive_seed(seed, 0x7069636Bull));  // "pick"
-  for (const auto& [e, s] : pick_candidates(candidate_pairs(rec.visible), c.samples_per_scene,
-                                            pick)) {
+  for (const auto& [e, s] :
+       pick_candidates(candidate_pairs(rec.visible), c.samples_per_scene, pick)) {
     sim::ExtractionResult r;
     try {
       r = world.extract(e, s, c.extraction);

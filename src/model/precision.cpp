@@ -38,8 +38,7 @@ PrecisionChoice choose_precision(const std::string& value, const torch::Device& 
       return {Precision::bf16, "bf16 (asked for; this CPU has no native bf16, so it is emulated)"};
     return {Precision::bf16, "bf16 (asked for)"};
   }
-  if (value != "auto")
-    throw Error(flag + ": must be auto, fp32 or bf16, got '" + value + "'");
+  if (value != "auto") throw Error(flag + ": must be auto, fp32 or bf16, got '" + value + "'");
   if (device.is_cuda()) return {Precision::bf16, "bf16 (auto: CUDA device)"};
   if (cpu_has_bf16()) return {Precision::bf16, "bf16 (auto: this CPU has native bf16)"};
   return {Precision::fp32, "fp32 (auto: this CPU has no native bf16, AVX512_BF16 or AMX)"};

@@ -1,9 +1,9 @@
 #include "scene/spawn.hpp"
 
 #include <algorithm>
-#include <string>
 #include <cmath>
 #include <opencv2/imgproc.hpp>
+#include <string>
 
 #include "common/error.hpp"
 
@@ -196,9 +196,9 @@ void check_pile_fits(const ObjectSet& set, const Shelf& shelf, const PileConfig&
     throw Error(context + ": the number of objects must be at least 1, got " +
                 std::to_string(config.num_objects));
   if (config.min_objects < 0 || config.min_objects > config.num_objects)
-    throw Error(context + ": min_objects must be in [0, num_objects = " +
-                std::to_string(config.num_objects) + "], got " +
-                std::to_string(config.min_objects));
+    throw Error(context +
+                ": min_objects must be in [0, num_objects = " + std::to_string(config.num_objects) +
+                "], got " + std::to_string(config.min_objects));
   if (!(config.lean_min_deg >= 0 && config.lean_min_deg <= config.lean_max_deg &&
         config.lean_max_deg <= 45))
     throw Error(context + ": lean_min_deg and lean_max_deg must satisfy 0 <= min <= max <= 45");
@@ -249,9 +249,8 @@ Scene spawn_pile(const ObjectSet& set, const Shelf& shelf, const Material& mater
   scene.style = config.style;
   int n = config.num_objects;
   if (config.min_objects > 0 && config.min_objects < config.num_objects)
-    n = config.min_objects +
-        static_cast<int>(rng.below(static_cast<std::uint64_t>(config.num_objects -
-                                                              config.min_objects + 1)));
+    n = config.min_objects + static_cast<int>(rng.below(static_cast<std::uint64_t>(
+                                 config.num_objects - config.min_objects + 1)));
   if (!stacks_evenly(config)) return spawn_dropped(set, shelf, config, n, scene, rng);
   const double interval = drop_interval(set, config);
   const double m = config.wall_margin;

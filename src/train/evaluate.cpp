@@ -11,10 +11,10 @@
 #include "common/error.hpp"
 #include "common/rng.hpp"
 #include "dataset/labels.hpp"
-#include "model/precision.hpp"
 #include "dataset/reader.hpp"
 #include "model/input.hpp"
 #include "model/model_file.hpp"
+#include "model/precision.hpp"
 #include "train/trainer.hpp"
 
 namespace shelfpick::train {

@@ -123,7 +123,8 @@ void TrainConfig::validate() const {
 
 Json to_json(const TrainConfig& c) {
   Json data = Json::array();
-  for (const auto& d : c.data) data.push_back({{"folder", d.folder.string()}, {"weight", d.weight}});
+  for (const auto& d : c.data)
+    data.push_back({{"folder", d.folder.string()}, {"weight", d.weight}});
   return {{"data", data},
           {"precision", c.precision},
           {"cache_mb", c.cache_mb},
@@ -368,8 +369,8 @@ TrainResult train(const TrainConfig& config, bool resume,
     ++epochs_run;
     if (stop_after_epochs > 0 && epochs_run >= stop_after_epochs) break;
   }
-  TrainResult result{ck.history, ck.best_epoch, precision.reason, split.train.size(),
-                     split.val.size(), val_piles.size()};
+  TrainResult result{ck.history,         ck.best_epoch,    precision.reason,
+                     split.train.size(), split.val.size(), val_piles.size()};
   return result;
 }
 

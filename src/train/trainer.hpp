@@ -16,8 +16,8 @@ namespace shelfpick::train {
 /// Defaults are the paper's recipe.
 struct TrainConfig {
   std::vector<DataSource> data;  ///< generated dataset folders, with sampling weights
-  std::filesystem::path run;   ///< run folder (checkpoint, best model, CSV, plot)
-  model::ModelConfig model;    ///< architecture (preset lite by default)
+  std::filesystem::path run;     ///< run folder (checkpoint, best model, CSV, plot)
+  model::ModelConfig model;      ///< architecture (preset lite by default)
   int epochs = 50;
   double lr = 1e-4;
   double lr_late = 1e-5;   ///< learning rate from `lr_drop_epoch` on
