@@ -101,7 +101,7 @@ target_link_libraries(shelfpick PRIVATE shelfpick_plan CLI11::CLI11)
 # The shipped model, used when --model is not given.
 target_compile_definitions(shelfpick PRIVATE
   SHELFPICK_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}"
-  SHELFPICK_DEFAULT_MODEL="${CMAKE_CURRENT_SOURCE_DIR}/models/lite-various/best.model")
+  SHELFPICK_DEFAULT_MODEL="${CMAKE_CURRENT_SOURCE_DIR}/models/default/best.model")
 
 if(SHELFPICK_BUILD_BENCH)
   add_executable(shelfpick_bench_generate bench/bench_generate.cpp)
@@ -114,7 +114,7 @@ if(SHELFPICK_BUILD_BENCH)
   target_link_libraries(shelfpick_bench_plan PRIVATE shelfpick_plan)
   target_compile_definitions(shelfpick_bench_plan PRIVATE
     SHELFPICK_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}"
-    SHELFPICK_DEFAULT_MODEL="${CMAKE_CURRENT_SOURCE_DIR}/models/lite-various/best.model")
+    SHELFPICK_DEFAULT_MODEL="${CMAKE_CURRENT_SOURCE_DIR}/models/default/best.model")
 endif()
 
 if(SHELFPICK_BUILD_TESTS)

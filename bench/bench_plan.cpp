@@ -2,7 +2,7 @@
 // with the shared encoder (scoring every candidate, or only the feasible ones) and with one
 // plain forward pass per candidate, and with n^2 candidates as if every box were a segment.
 // "cands" is scored/all when they differ; ms/cand is (encode + score) per scored candidate.
-// Usage: shelfpick_bench_plan [model (default: the shipped lite-various)] [scenes per size (10)]
+// Usage: shelfpick_bench_plan [model (default: the shipped models/default)] [scenes per size (10)]
 //                             [threads (default all)] [batch (default: the planner's)]
 #include <cstdio>
 #include <cstdlib>

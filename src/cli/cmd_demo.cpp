@@ -30,7 +30,7 @@ Command add_demo(CLI::App& root) {
   auto a = std::make_shared<Args>();
   CLI::App* app = root.add_subcommand(
       "demo", "new random pile -> plan with the shipped model -> extract in simulation -> report");
-  app->add_option("--model", a->model, "model file (default: the shipped lite-various)");
+  app->add_option("--model", a->model, "model file (default: the shipped models/default)");
   app->add_option("--objects", a->objects, "object set (default: various)");
   app->add_option("--seed", a->seed, "pile seed (default: from the clock; printed)")
       ->check(at_least(0));

@@ -49,7 +49,7 @@ Command add_plan(CLI::App& root) {
                   "camera JSON (width, height, fx, fy, cx, cy or a ROS CameraInfo; optional "
                   "position_m, look_at_m); default: the simulator's camera");
   app->add_option("--mask", a->mask, "instance mask PNG from another segmenter (0 none, k obj)");
-  app->add_option("--model", a->model, "model file (default: the shipped lite-various)");
+  app->add_option("--model", a->model, "model file (default: the shipped models/default)");
   app->add_option("--mode", a->mode, "safest (choose E and S) or target (E given)")
       ->check(CLI::IsMember({"safest", "target"}));
   app->add_option("--target", a->target, "target mode: the target's segment id");

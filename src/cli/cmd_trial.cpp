@@ -65,7 +65,7 @@ Command add_trial(CLI::App& root) {
   };
   auto a = std::make_shared<Args>();
   CLI::App* app = root.add_subcommand("trial", "closed-loop trials of a policy in simulation");
-  app->add_option("--model", a->model, "model file (network, nosupport; default: lite-various)");
+  app->add_option("--model", a->model, "model file (network, nosupport; default: models/default)");
   app->add_option("--objects", a->objects, "object set JSON")->required();
   app->add_option("--count", a->count, "objects per pile (6)");
   app->add_option("--trials", a->trials, "number of trials (200)");
