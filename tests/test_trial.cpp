@@ -88,7 +88,7 @@ TEST(TrialCli, RunsEveryPolicyAndWritesTheReport) {
   EXPECT_TRUE(fs::exists(dir / "report" / "report.md"));
   EXPECT_TRUE(fs::exists(dir / "report" / "success.png"));
   EXPECT_TRUE(
-      fs::exists(dir / "report" / "4_various__target___network__lite_various__trial0_before.png"));
+      fs::exists(dir / "report" / "4_various__target___network__default__trial0_before.png"));
   // A second run adds its cell to the same report: one row per condition, one column per policy.
   ASSERT_EQ(cli(base + " --policy random --report " + (dir / "report").string()).code, 0);
   const Json cells = read_json_file(dir / "report" / "cells.json");
