@@ -66,6 +66,13 @@ Quat stand_up(const Vec3& size, double middle, Rng& rng) {
   return q.normalized();
 }
 
+/// `q` turned a quarter about z if needed so that the box's thinner horizontal side faces across
+/// the shelf (along x).
+Quat thin_side_across(const Vec3& size, const Quat& q) {
+  const Vec3 h = aabb_half(size, q);
+  return h.x > h.y ? Quat::from_axis_angle({0, 0, 1}, M_PI / 2) * q : q;
+}
+
 struct Aabb {
   Vec3 lo, hi;
 };
@@ -121,9 +128,7 @@ Scene spawn_dropped(const ObjectSet& set, const Shelf& shelf, const PileConfig& 
     } else if (kind == "upright") {
       q = small_yaw() * stand_up(box.size, c.upright_middle_fraction, rng);
     } else if (kind == "books") {
-      q = stand_up(box.size, c.upright_middle_fraction, rng);
-      const Vec3 h = aabb_half(box.size, q);
-      if (h.x > h.y) q = Quat::from_axis_angle({0, 0, 1}, M_PI / 2) * q;  // thin side across
+      q = thin_side_across(box.size, stand_up(box.size, c.upright_middle_fraction, rng));
       in_row = at_back = true;
       if (i == n - 1 && i > 0 && rng.uniform() < 0.5)  // the last book leans on the row
         q = Quat::from_axis_angle({0, 1, 0}, -lean_angle()) * q;
@@ -133,10 +138,7 @@ Scene spawn_dropped(const ObjectSet& set, const Shelf& shelf, const PileConfig& 
         q = Quat::from_axis_angle({1, 0, 0}, -lean_angle()) * small_yaw() * up;
         at_back = true;
       } else {
-        Quat u = up;
-        const Vec3 h = aabb_half(box.size, u);
-        if (h.x > h.y) u = Quat::from_axis_angle({0, 0, 1}, M_PI / 2) * u;
-        q = Quat::from_axis_angle({0, 1, 0}, -lean_angle()) * u;
+        q = Quat::from_axis_angle({0, 1, 0}, -lean_angle()) * thin_side_across(box.size, up);
         in_row = at_back = true;
       }
     }

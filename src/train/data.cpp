@@ -94,17 +94,14 @@ std::shared_ptr<const SampleCache::SceneImages> SampleCache::scene_of(std::size_
   SceneView v = datasets_[e.source].scene(scene_pos_[e.source].at(scene));
   auto images = std::make_shared<SceneImages>(
       SceneImages{v.depth, model::resize_nearest(v.instance, config_)});
-  const std::size_t bytes =
-      images->depth.total() * images->depth.elemSize() + images->instance.total();
   std::lock_guard<std::mutex> lock(mu_);
   ++loads_;
   if (!cached_.count(key)) {
     lru_.emplace_front(key, images);
     cached_[key] = lru_.begin();
-    held_bytes_ += bytes;
+    held_bytes_ += images->bytes();
     while (held_bytes_ > capacity_bytes_ && lru_.size() > 1) {
-      const auto& last = lru_.back().second;
-      held_bytes_ -= last->depth.total() * last->depth.elemSize() + last->instance.total();
+      held_bytes_ -= lru_.back().second->bytes();
       cached_.erase(lru_.back().first);
       lru_.pop_back();
     }

@@ -72,6 +72,7 @@ class SampleCache {
   struct SceneImages {
     cv::Mat depth;     ///< original size, 16-bit mm
     cv::Mat instance;  ///< resized (nearest) to the model's input
+    std::size_t bytes() const { return depth.total() * depth.elemSize() + instance.total(); }
   };
   struct Entry {
     std::uint32_t source, record;

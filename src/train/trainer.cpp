@@ -263,6 +263,12 @@ TrainResult train(const TrainConfig& config, bool resume,
   const torch::Tensor weight = torch::tensor(class_weights, torch::kFloat32).to(device);
   const Augmentation aug{config.flip, config.noise};
   const Augmentation none{};
+  // The network's logits for a batch, in the run's precision (the loss is taken in fp32).
+  auto forward = [&](const Batch& b) {
+    const model::PrecisionGuard autocast(precision.precision, device);
+    return net->forward(b.depth.to(device), b.extract.to(device), b.support.to(device))
+        .to(torch::kFloat32);
+  };
   int epochs_run = 0;
   auto spent_s = [&] {
     double s = 0;
@@ -290,12 +296,7 @@ TrainResult train(const TrainConfig& config, bool resume,
           order.begin() + static_cast<long>(step * config.batch),
           order.begin() + static_cast<long>(std::min(order.size(), (step + 1) * config.batch)));
       const Batch b = cache.batch(idx, aug, derive_seed(config.seed, epoch, step));
-      torch::Tensor logits;
-      {
-        const model::PrecisionGuard autocast(precision.precision, device);
-        logits = net->forward(b.depth.to(device), b.extract.to(device), b.support.to(device))
-                     .to(torch::kFloat32);
-      }
+      const torch::Tensor logits = forward(b);
       const torch::Tensor loss = torch::nn::functional::cross_entropy(
           logits, b.label.to(device),
           torch::nn::functional::CrossEntropyFuncOptions().weight(weight));
@@ -332,12 +333,7 @@ TrainResult train(const TrainConfig& config, bool resume,
             split.val.begin() + static_cast<long>(s),
             split.val.begin() + static_cast<long>(std::min(split.val.size(), s + kEvalBatch)));
         const Batch b = cache.batch(idx, none, 0);
-        torch::Tensor logits;
-        {
-          const model::PrecisionGuard autocast(precision.precision, device);
-          logits = net->forward(b.depth.to(device), b.extract.to(device), b.support.to(device))
-                       .to(torch::kFloat32);
-        }
+        const torch::Tensor logits = forward(b);
         const torch::Tensor label = b.label.to(device);
         val_sum += torch::nn::functional::cross_entropy(
                        logits, label,
