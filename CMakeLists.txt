@@ -26,6 +26,7 @@ add_compile_options(-Wall -Wextra)
 
 add_library(shelfpick_core STATIC
   src/common/atomic_file.cpp
+  src/common/file_lock.cpp
   src/common/json_util.cpp
   src/scene/object_set.cpp
   src/scene/scene.cpp
@@ -40,6 +41,7 @@ add_library(shelfpick_core STATIC
   src/dataset/config.cpp
   src/dataset/labels.cpp
   src/dataset/records.cpp
+  src/dataset/shard.cpp
   src/dataset/generator.cpp
   src/dataset/reader.cpp
   src/dataset/merge.cpp
@@ -65,12 +67,14 @@ add_library(shelfpick_ml STATIC
   src/train/trainer.cpp
   src/train/evaluate.cpp
 )
-target_link_libraries(shelfpick_ml PUBLIC shelfpick_core ${TORCH_LIBRARIES})
+find_package(ZLIB REQUIRED)  # model file checksums (crc32)
+target_link_libraries(shelfpick_ml PUBLIC shelfpick_core ${TORCH_LIBRARIES} ZLIB::ZLIB)
 target_include_directories(shelfpick_ml SYSTEM PUBLIC ${TORCH_INCLUDE_DIRS})
 
 # Perception (PCL) and the planner.
 add_library(shelfpick_plan STATIC
   src/perception/segmenter.cpp
+  src/perception/cloud_header.cpp
   src/perception/input.cpp
   src/planner/selection.cpp
   src/planner/feasibility.cpp
@@ -132,6 +136,8 @@ if(SHELFPICK_BUILD_TESTS)
     tests/test_bad_input.cpp
     tests/test_model.cpp
     tests/test_bad_input_model.cpp
+    tests/test_hostile.cpp
+    tests/test_fuzz.cpp
     tests/test_perception.cpp
     tests/test_planner.cpp
     tests/test_plan.cpp

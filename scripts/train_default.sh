@@ -5,11 +5,15 @@
 #      lite (width 1/4, 128 x 128) and half (width 1/2, 128 x 128);
 #   3. test sets, one per pile style and object set (seeds 19001.., never used for training);
 #   4. the cross-table (evaluate) of both models on every test set -> runs/<size>/eval-*.json.
-# Usage: bash scripts/train_default.sh [BUDGET minutes per model (35)]
+#   5. (CONTINUE > 0) the shipped model: runs/half's best.model trained on for CONTINUE more
+#      minutes on both cores (--init, a new run folder runs/default, another seed so that the
+#      epochs draw other samples first).
+# Usage: bash scripts/train_default.sh [BUDGET minutes per model (35)] [CONTINUE minutes (0)]
 # Interrupted? Run it again: the corpus and test sets continue, training resumes (--resume).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 budget=${1:-35}
+continue_min=${2:-0}
 bin=build/shelfpick
 bash scripts/make_corpus.sh
 data=()
@@ -54,3 +58,19 @@ for m in lite half; do
     echo "| $m | $name | $n | $p | $r | $i |"
   done
 done
+if [ "$continue_min" != 0 ]; then
+  run=runs/default
+  resume=()
+  [ -f "$run/checkpoint.pt" ] && resume=(--resume)
+  mkdir -p "$run"
+  "$bin" train "${data[@]}" --run "$run" --init runs/half/best.model --preset lite --width 0.5 \
+    --batch 8 --lr 5e-4 --lr-late 1e-4 --lr-drop-epoch 1000 --epochs 1000 \
+    --max-minutes "$continue_min" --lr-drop-fraction 0.6 --samples-per-epoch 2500 \
+    --val-fraction 0.05 --noise default --seed 2 --threads 2 --quiet "${resume[@]}" \
+    > "$run.log" 2>&1
+  for t in data/test/*/; do
+    t=${t%/}
+    "$bin" evaluate --model "$run/best.model" --data "$t" --samples 60 --seed 1 --threads 2 \
+      --json "$run/eval-$(basename "$t").json" > /dev/null
+  done
+fi

@@ -50,10 +50,10 @@ TEST(BadInput, ZeroOrNegativeSize) {
   const auto dir = test::fresh_dir("bad_zero");
   const auto f = write(dir, "set.json", R"({"name":"z","boxes":[{"size":[100,-5,20]}]})");
   expect_error(cli("generate --objects " + f.string() + " --out " + (dir / "o").string()),
-               "must be > 0");
+               "sizes must be in [1, 5000] mm");
   const auto g = write(dir, "set2.json", R"({"name":"z","boxes":[{"size":[100,0,20]}]})");
   expect_error(cli("scene --objects " + g.string() + " --out " + (dir / "s.json").string()),
-               "must be > 0");
+               "sizes must be in [1, 5000] mm");
 }
 
 TEST(BadInput, CountsBelowTheirMinimumAreUsageErrors) {

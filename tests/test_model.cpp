@@ -499,6 +499,38 @@ TEST(Precision, TheGuardRunsConvolutionsInBf16AndRestoresFp32) {
   EXPECT_LT((low - ref).abs().max().item<double>(), 0.05 * ref.abs().max().item<double>());
 }
 
+TEST(Training, InitStartsFromATrainedModelsWeights) {
+  const auto a = test::fresh_dir("train_init_a"), b = test::fresh_dir("train_init_b");
+  train::TrainConfig t = tiny_train(a);
+  t.epochs = 1;
+  train::train(t, false);
+  // Warm start from the model folder (its best.model) with a step too small to move anything:
+  // Adam moves each weight by about lr per step, so after one epoch the weights are the start's.
+  train::TrainConfig u = tiny_train(b);
+  u.epochs = 1;
+  u.init = a.string();
+  u.lr = u.lr_late = 1e-12;
+  u.seed = 7;  // another seed would draw other initial weights without --init
+  train::train(u, false);
+  CollapseNet from = model::load_model(a / "best.model"), to = model::load_model(b / "last.model");
+  const auto pa = from->named_parameters(), pb = to->named_parameters();
+  ASSERT_EQ(pa.size(), pb.size());
+  for (std::size_t i = 0; i < pa.size(); ++i)
+    EXPECT_TRUE(torch::allclose(pa[i].value(), pb[i].value(), 0, 1e-6)) << pa[i].key();
+
+  // Another architecture is refused, naming the flag; so is a folder without best.model.
+  train::TrainConfig wide = tiny_train(test::fresh_dir("train_init_wide"));
+  wide.model.width = 0.5;
+  wide.init = (a / "best.model").string();
+  try {
+    train::train(wide, false);
+    ADD_FAILURE() << "a width-1/2 run started from a width-1/4 model";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("--init"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(model::load_model(test::fresh_dir("train_init_empty")), Error);
+}
+
 TEST(Training, Bf16TrainingKeepsFp32WeightsAndLearns) {
   const auto run = test::fresh_dir("train_bf16");
   train::TrainConfig t = tiny_train(run);

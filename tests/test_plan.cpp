@@ -339,7 +339,7 @@ TEST(PlanCli, BadInputs) {
                "fill_no_return_px");
   bad_settings("zero_split.json", R"({"segmentation": {"split_rms_mm": 0}})", "split_rms_mm");
   bad_settings("smooth.json", R"({"segmentation": {"smooth_radius_px": -2}})",
-               "smooth_radius_px must be -1 (auto)");
+               "'smooth_radius_px' must be an integer in [-1, 50]");
   // Bad inputs exit with 1 (errors), not 4 (no safe action) or a crash.
   EXPECT_EQ(plan("--depth " + (f.dir / "zero.png").string()).code, 1);
 }

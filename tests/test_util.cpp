@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "common/atomic_file.hpp"
+#include "common/file_lock.hpp"
 
 namespace shelfpick::test {
 namespace fs = std::filesystem;
@@ -27,8 +28,10 @@ fs::path work_dir(const std::string& name) {
 
 std::string tree_digest(const fs::path& root) {
   std::vector<fs::path> files;
+  // The lock file (common/file_lock.hpp) is empty and exists where a generate run wrote.
   for (const auto& e : fs::recursive_directory_iterator(root))
-    if (e.is_regular_file()) files.push_back(fs::relative(e.path(), root));
+    if (e.is_regular_file() && e.path().filename() != FolderLock::kFileName)
+      files.push_back(fs::relative(e.path(), root));
   std::sort(files.begin(), files.end());
   std::string out;
   for (const auto& f : files) out += f.string() + "\n" + read_file(root / f) + "\n";

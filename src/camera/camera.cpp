@@ -1,5 +1,6 @@
 #include "camera/camera.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 
@@ -151,18 +152,25 @@ CameraConfig camera_from_json(const Json& j, const std::string& context,
   JsonReader r(j, context);
   CameraConfig c = defaults;
   Intrinsics& k = c.intrinsics;
-  k.width = static_cast<int>(r.integer("width", k.width));
-  k.height = static_cast<int>(r.integer("height", k.height));
+  k.width = r.int_in("width", k.width, 32, 4096);
+  k.height = r.int_in("height", k.height, 32, 4096);
   // Without explicit intrinsics for a new size, keep the field of view and centre the image.
   const double sx = double(k.width) / defaults.intrinsics.width;
   const double sy = double(k.height) / defaults.intrinsics.height;
-  k.fx = r.number("fx", defaults.intrinsics.fx * sx);
-  k.fy = r.number("fy", defaults.intrinsics.fy * sy);
-  k.cx = r.number("cx", (k.width - 1) / 2.0);
-  k.cy = r.number("cy", (k.height - 1) / 2.0);
+  // Focal lengths from a 1-degree to a 175-degree field of view; the principal point within
+  // one image size of the image.
+  const int side = std::max(k.width, k.height);
+  k.fx = r.number_in("fx", defaults.intrinsics.fx * sx, 0.02 * side, 60.0 * side, "px");
+  k.fy = r.number_in("fy", defaults.intrinsics.fy * sy, 0.02 * side, 60.0 * side, "px");
+  k.cx = r.number_in("cx", (k.width - 1) / 2.0, -k.width, 2.0 * k.width, "px");
+  k.cy = r.number_in("cy", (k.height - 1) / 2.0, -k.height, 2.0 * k.height, "px");
   c.position = vec_from(r, "position_m", c.position);
   c.look_at = vec_from(r, "look_at_m", c.look_at);
-  c.max_range = r.number("max_range_m", c.max_range);
+  c.max_range = r.number_in("max_range_m", c.max_range, 0.01, 100, "m");
+  for (const Vec3* p : {&c.position, &c.look_at})
+    for (double x : {p->x, p->y, p->z})
+      if (!(std::abs(x) <= 100))
+        throw Error(context + ": position_m and look_at_m must lie within 100 m of the shelf");
   r.finish();
   validate(c, context);
   return c;

@@ -3,11 +3,14 @@
 #include <atomic>
 #include <csignal>
 #include <cstdio>
+#include <cstdlib>
 #include <memory>
+#include <optional>
 
 #include "cli/commands.hpp"
 #include "common/error.hpp"
 #include "dataset/generator.hpp"
+#include "dataset/shard.hpp"
 
 namespace shelfpick::cli {
 
@@ -32,7 +35,9 @@ std::string duration(double s) {
 struct GenerateArgs {
   SettingsOptions settings;
   std::string objects, out, noise;
-  int scenes = 10, workers = 0, shard = 0, num_shards = 1, num_objects = 0, min_objects = -1;
+  int scenes = 10, workers = 0, num_objects = 0, min_objects = -1;
+  std::string shard = "0";
+  std::optional<int> num_shards;
   int samples_per_scene = -1;
   std::string style;
   std::uint64_t seed = 1;
@@ -44,8 +49,11 @@ int run_generate(GenerateArgs& a) {
   c.objects = load_object_set(a.objects);
   c.scenes = a.scenes;
   c.seed = a.seed;
-  c.shard = a.shard;
-  c.num_shards = a.num_shards;
+  const ShardChoice shard = choose_shard(a.shard, a.num_shards, [](const char* name) {
+    return static_cast<const char*>(std::getenv(name));
+  });
+  c.shard = shard.shard;
+  c.num_shards = shard.num_shards;
   if (a.num_objects > 0) c.pile.num_objects = a.num_objects;
   if (a.min_objects >= 0) c.pile.min_objects = a.min_objects;
   if (!a.style.empty()) c.pile.style = a.style;
@@ -72,6 +80,9 @@ int run_generate(GenerateArgs& a) {
 
   const long long labelled = s.samples - s.blocked;
   const double free_frac = labelled > 0 ? double(s.collapse_free) / labelled : 0;
+  if (s.scenes_new == 0 && s.complete)
+    std::printf("nothing to do: the dataset is complete (%d of %d scenes)\n", s.scenes,
+                s.scenes_total);
   std::printf("dataset      %s\n", s.folder.string().c_str());
   const std::string count =
       c.pile.min_objects > 0 && c.pile.min_objects < c.pile.num_objects
@@ -111,8 +122,11 @@ Command add_generate(CLI::App& root) {
   app->add_option("--seed", a->seed, "random seed");
   app->add_option("--workers", a->workers, "worker threads (default: all cores)")
       ->check(at_least(0));
-  app->add_option("--shard", a->shard, "this job's shard index K (0-based)")->check(at_least(0));
-  app->add_option("--num-shards", a->num_shards, "number of shards N")->check(at_least(1));
+  app->add_option("--shard", a->shard,
+                  "this job's shard index K (0-based), or auto: from a SLURM job array "
+                  "(SLURM_ARRAY_TASK_ID, SLURM_ARRAY_TASK_COUNT)");
+  app->add_option("--num-shards", a->num_shards, "number of shards N (1; auto: the array size)")
+      ->check(at_least(1));
   app->add_option("--num-objects", a->num_objects, "objects per pile, or the most (default 6)")
       ->check(at_least(1));
   app->add_option("--min-objects", a->min_objects,

@@ -61,6 +61,9 @@ Command add_train(CLI::App& root) {
                   "train on a random subset of this size each epoch (0 = all)");
   app->add_option("--vgg-weights", a->c.vgg_weights,
                   "TorchScript file of torchvision vgg16().features (README), width 1 only");
+  app->add_option("--init", a->c.init,
+                  "start from this model's weights (a .model file or a model folder; same "
+                  "architecture): continue training a trained model");
   app->add_option("--freeze-vgg", a->c.freeze_vgg, "freeze the first N VGG layers (authors: 15)");
   app->add_flag("--resume", a->resume, "continue the run in --run from its checkpoint");
   app->add_flag("--quiet", a->quiet, "no progress line");

@@ -100,8 +100,14 @@ void write_png_atomic(const fs::path& path, const cv::Mat& image) {
 
 cv::Mat read_png(const fs::path& path) {
   const std::string bytes = read_file(path);
+  if (bytes.empty()) throw Error(path.string() + ": empty file (not an image)");
   std::vector<uchar> buf(bytes.begin(), bytes.end());
-  cv::Mat img = cv::imdecode(buf, cv::IMREAD_UNCHANGED);
+  cv::Mat img;
+  try {
+    img = cv::imdecode(buf, cv::IMREAD_UNCHANGED);
+  } catch (const cv::Exception&) {  // OpenCV's decoders throw on some corrupt files
+    img.release();
+  }
   if (img.empty()) throw Error(path.string() + ": not a readable image (corrupt PNG?)");
   return img;
 }

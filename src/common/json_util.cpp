@@ -1,5 +1,8 @@
 #include "common/json_util.hpp"
 
+#include <cmath>
+#include <limits>
+
 #include <algorithm>
 
 #include "common/atomic_file.hpp"
@@ -20,6 +23,11 @@ Json parse_json(const std::string& text, const std::string& what) {
     const auto pos = msg.find("] ");
     if (pos != std::string::npos) msg = msg.substr(pos + 2);
     throw Error(what + ": malformed JSON (" + msg + ")");
+  } catch (const Json::exception& e) {  // e.g. out_of_range.406: a number beyond double's range
+    std::string msg = e.what();
+    const auto pos = msg.find("] ");
+    if (pos != std::string::npos) msg = msg.substr(pos + 2);
+    throw Error(what + ": malformed JSON (" + msg + ")");
   }
 }
 
@@ -28,7 +36,10 @@ Json vec3_json(const Vec3& v) { return {v.x, v.y, v.z}; }
 Vec3 vec3_from_json(const Json& j, const std::string& what) {
   if (!j.is_array() || j.size() != 3 || !j[0].is_number() || !j[1].is_number() || !j[2].is_number())
     throw Error(what + " must be an array of 3 numbers");
-  return {j[0].get<double>(), j[1].get<double>(), j[2].get<double>()};
+  const Vec3 v{j[0].get<double>(), j[1].get<double>(), j[2].get<double>()};
+  if (!std::isfinite(v.x) || !std::isfinite(v.y) || !std::isfinite(v.z))
+    throw Error(what + " must hold finite numbers");
+  return v;
 }
 
 namespace {
@@ -56,7 +67,9 @@ const Json& JsonReader::get(const std::string& key) const {
 double JsonReader::number(const std::string& key) const {
   const Json& v = get(key);
   if (!v.is_number()) throw Error(where(key) + " must be a number");
-  return v.get<double>();
+  const double d = v.get<double>();
+  if (!std::isfinite(d)) throw Error(where(key) + " must be a finite number");
+  return d;
 }
 
 double JsonReader::number(const std::string& key, double fallback) const {
@@ -74,7 +87,45 @@ double JsonReader::positive(const std::string& key, double fallback, bool allow_
 long long JsonReader::integer(const std::string& key) const {
   const Json& v = get(key);
   if (!v.is_number_integer()) throw Error(where(key) + " must be an integer");
+  if (v.is_number_unsigned() &&
+      v.get<std::uint64_t>() > static_cast<std::uint64_t>(std::numeric_limits<long long>::max()))
+    throw Error(where(key) + " is out of range (" + v.dump() + ")");
   return v.get<long long>();
+}
+
+namespace {
+std::string range_text(double lo, double hi, const std::string& unit) {
+  return "[" + number_text(lo) + ", " + number_text(hi) + "]" + (unit.empty() ? "" : " " + unit);
+}
+}  // namespace
+
+double JsonReader::number_in(const std::string& key, double lo, double hi,
+                             const std::string& unit) const {
+  return check_range(number(key), key, lo, hi, unit);
+}
+
+double JsonReader::number_in(const std::string& key, double fallback, double lo, double hi,
+                             const std::string& unit) const {
+  return has(key) ? number_in(key, lo, hi, unit) : (seen_.push_back(key), fallback);
+}
+
+double JsonReader::check_range(double v, const std::string& key, double lo, double hi,
+                               const std::string& unit) const {
+  if (!(v >= lo && v <= hi))
+    throw Error(where(key) + " must be in " + range_text(lo, hi, unit) + ", got " + number_text(v));
+  return v;
+}
+
+int JsonReader::int_in(const std::string& key, long long lo, long long hi) const {
+  const long long v = integer(key);
+  if (v < lo || v > hi)
+    throw Error(where(key) + " must be an integer in [" + std::to_string(lo) + ", " +
+                std::to_string(hi) + "], got " + std::to_string(v));
+  return static_cast<int>(v);
+}
+
+int JsonReader::int_in(const std::string& key, int fallback, long long lo, long long hi) const {
+  return has(key) ? int_in(key, lo, hi) : (seen_.push_back(key), fallback);
 }
 
 long long JsonReader::integer(const std::string& key, long long fallback) const {

@@ -34,6 +34,17 @@ class JsonReader {
   double number(const std::string& key, double fallback) const;
   /// Number that must be > 0 (or >= 0 when `allow_zero`).
   double positive(const std::string& key, double fallback, bool allow_zero = false) const;
+  /// A number in [lo, hi] (finite); otherwise Error naming the field, the range and `unit`.
+  double number_in(const std::string& key, double lo, double hi,
+                   const std::string& unit = "") const;
+  double number_in(const std::string& key, double fallback, double lo, double hi,
+                   const std::string& unit = "") const;
+  /// `v` itself if it lies in [lo, hi], otherwise the same Error as number_in.
+  double check_range(double v, const std::string& key, double lo, double hi,
+                     const std::string& unit = "") const;
+  /// An integer in [lo, hi] (which must fit an int): no wrap-around.
+  int int_in(const std::string& key, long long lo, long long hi) const;
+  int int_in(const std::string& key, int fallback, long long lo, long long hi) const;
   long long integer(const std::string& key) const;
   long long integer(const std::string& key, long long fallback) const;
   std::string string(const std::string& key) const;

@@ -1,75 +1,114 @@
 #include "dataset/config.hpp"
 
 #include "common/error.hpp"
+#include "common/json_util.hpp"
 
 namespace shelfpick {
 
 namespace {
 
-// Each settings struct lists its fields once; the same list writes and reads JSON.
+// Each settings struct lists its fields once, with the physical range a value must lie in
+// (docs/physics.md, "Ranges"); the same list writes JSON, reads it and checks values set by
+// flags. The ranges keep every simulated-time loop bounded: no pull slower than 1 cm/s, no
+// settle longer than 2 min of simulated time (100 piles at most per seed), no shelf larger
+// than 5 m.
 template <class V>
 void fields(Shelf& s, V&& v) {
-  v("width_m", s.width), v("depth_m", s.depth), v("height_m", s.height), v("wall_m", s.wall);
+  v("width_m", s.width, 0.05, 5), v("depth_m", s.depth, 0.05, 5), v("height_m", s.height, 0.05, 5),
+      v("wall_m", s.wall, 0.001, 0.5);
 }
 template <class V>
 void fields(Material& m, V&& v) {
-  v("static_friction", m.static_friction), v("dynamic_friction", m.dynamic_friction),
-      v("restitution", m.restitution), v("density_kg_m3", m.density);
+  v("static_friction", m.static_friction, 1e-3, 5),
+      v("dynamic_friction", m.dynamic_friction, 1e-3, 5), v("restitution", m.restitution, 0, 0.99),
+      v("density_kg_m3", m.density, 1, 50000);
 }
 template <class V>
 void fields(PileConfig& p, V&& v) {
-  v("style", p.style), v("num_objects", p.num_objects), v("min_objects", p.min_objects),
-      v("yaw_range_deg", p.yaw_range_deg), v("tilt_range_deg", p.tilt_range_deg),
-      v("wall_margin_m", p.wall_margin), v("drop_gap_m", p.drop_gap),
-      v("max_overlap", p.max_overlap), v("placement_tries", p.placement_tries),
-      v("depth_spread_m", p.depth_spread), v("lean_min_deg", p.lean_min_deg),
-      v("lean_max_deg", p.lean_max_deg), v("upright_middle_fraction", p.upright_middle_fraction);
+  v("style", p.style), v("num_objects", p.num_objects, 1, 100),
+      v("min_objects", p.min_objects, 0, 100), v("yaw_range_deg", p.yaw_range_deg, 0, 180),
+      v("tilt_range_deg", p.tilt_range_deg, 0, 90), v("wall_margin_m", p.wall_margin, 0, 1),
+      v("drop_gap_m", p.drop_gap, 0, 1), v("max_overlap", p.max_overlap, 0, 1),
+      v("placement_tries", p.placement_tries, 1, 100000), v("depth_spread_m", p.depth_spread, 0, 5),
+      v("lean_min_deg", p.lean_min_deg, 0, 89), v("lean_max_deg", p.lean_max_deg, 0, 89),
+      v("upright_middle_fraction", p.upright_middle_fraction, 0, 1);
 }
 template <class V>
 void fields(PhysicsSettings& p, V&& v) {
-  v("timestep_s", p.timestep), v("solver", p.solver), v("cone", p.cone),
-      v("iterations", p.iterations), v("tolerance", p.tolerance),
-      v("noslip_iterations", p.noslip_iterations), v("contact_timeconst_s", p.contact_timeconst),
-      v("contact_dampratio", p.contact_dampratio), v("solimp_dmin", p.solimp_dmin),
-      v("solimp_dmax", p.solimp_dmax), v("solimp_width_m", p.solimp_width),
-      v("gravity_m_s2", p.gravity), v("room_floor_depth_m", p.room_floor_depth);
+  v("timestep_s", p.timestep, 1e-5, 0.01), v("solver", p.solver), v("cone", p.cone),
+      v("iterations", p.iterations, 1, 10000), v("tolerance", p.tolerance, 0, 1),
+      v("noslip_iterations", p.noslip_iterations, 0, 10000),
+      v("contact_timeconst_s", p.contact_timeconst, 2e-5, 1),
+      v("contact_dampratio", p.contact_dampratio, -1, 100),
+      v("solimp_dmin", p.solimp_dmin, 1e-4, 0.9999), v("solimp_dmax", p.solimp_dmax, 1e-4, 0.9999),
+      v("solimp_width_m", p.solimp_width, 1e-6, 1), v("gravity_m_s2", p.gravity, 0.1, 100),
+      v("room_floor_depth_m", p.room_floor_depth, 0.01, 10);
 }
 template <class V>
 void fields(sim::RestCriteria& r, V&& v) {
-  v("linear_speed_m_s", r.linear_speed), v("angular_speed_rad_s", r.angular_speed),
-      v("hold_time_s", r.hold_time);
+  v("linear_speed_m_s", r.linear_speed, 0, 10), v("angular_speed_rad_s", r.angular_speed, 0, 100),
+      v("hold_time_s", r.hold_time, 0, 60);
 }
 template <class V>
 void fields(sim::PileSettleConfig& s, V&& v) {
-  fields(s.rest, v), v("max_time_s", s.max_time), v("max_attempts", s.max_attempts);
+  fields(s.rest, v), v("max_time_s", s.max_time, 1e-3, 120),
+      v("max_attempts", s.max_attempts, 1, 100);
 }
 template <class V>
 void fields(sim::ExtractionConfig& e, V&& v) {
-  v("pull_speed_m_s", e.pull_speed), v("ramp_time_s", e.ramp_time), v("clearance_m", e.clearance),
-      v("settle_time_s", e.settle_time), v("rest_linear_speed_m_s", e.rest.linear_speed),
-      v("rest_angular_speed_rad_s", e.rest.angular_speed), v("rest_hold_time_s", e.rest.hold_time),
-      v("collapse_translation_m", e.collapse_translation),
-      v("collapse_rotation_deg", e.collapse_rotation_deg), v("cup_sag_m", e.cup_sag),
-      v("cup_lateral_hz", e.cup_lateral_hz), v("cup_max_force_n", e.cup_max_force),
-      v("block_depth_m", e.block_depth), v("arm_inertia_factor", e.arm_inertia_factor),
-      v("stop_when_clear", e.stop_when_clear), v("clear_margin_m", e.clear_margin);
+  v("pull_speed_m_s", e.pull_speed, 0.01, 2), v("ramp_time_s", e.ramp_time, 0, 10),
+      v("clearance_m", e.clearance, 0, 1), v("settle_time_s", e.settle_time, 0, 60),
+      v("rest_linear_speed_m_s", e.rest.linear_speed, 0, 10),
+      v("rest_angular_speed_rad_s", e.rest.angular_speed, 0, 100),
+      v("rest_hold_time_s", e.rest.hold_time, 0, 60),
+      v("collapse_translation_m", e.collapse_translation, 1e-4, 5),
+      v("collapse_rotation_deg", e.collapse_rotation_deg, 0.01, 180),
+      v("cup_sag_m", e.cup_sag, 1e-6, 1), v("cup_lateral_hz", e.cup_lateral_hz, 0.01, 1000),
+      v("cup_max_force_n", e.cup_max_force, 1e-3, 1e5), v("block_depth_m", e.block_depth, 0, 1),
+      v("arm_inertia_factor", e.arm_inertia_factor, 1, 1e8),
+      v("stop_when_clear", e.stop_when_clear, 0, 1), v("clear_margin_m", e.clear_margin, 0, 1);
 }
 
 struct Writer {
   Json& j;
   template <class T>
-  void operator()(const char* key, const T& value) const {
+  void operator()(const char* key, const T& value, double = 0, double = 0) const {
     j[key] = value;
   }
 };
 
 struct Reader {
   const JsonReader& r;
-  void operator()(const char* key, double& value) const { value = r.number(key, value); }
-  void operator()(const char* key, int& value) const {
-    value = static_cast<int>(r.integer(key, value));
+  void operator()(const char* key, double& value, double lo, double hi) const {
+    value = r.number_in(key, value, lo, hi);
+  }
+  void operator()(const char* key, int& value, double lo, double hi) const {
+    value = r.int_in(key, value, static_cast<long long>(lo), static_cast<long long>(hi));
   }
   void operator()(const char* key, std::string& value) const { value = r.string(key, value); }
+};
+
+/// Checks values that flags may have set (the readers check what files hold).
+struct Checker {
+  std::string section;
+  template <class T>
+  void operator()(const char* key, const T& value, double lo, double hi) const {
+    if (!(value >= lo && value <= hi))
+      throw Error("config: " + section + "." + key + " must be in [" + number_text(lo) + ", " +
+                  number_text(hi) + "], got " + number_text(static_cast<double>(value)));
+  }
+  void operator()(const char*, const std::string&) const {}
+};
+
+/// Collects the ranges (settings_ranges).
+struct Ranger {
+  std::string section;
+  std::vector<SettingRange>& out;
+  template <class T>
+  void operator()(const char* key, const T&, double lo, double hi) const {
+    out.push_back({section + "." + key, lo, hi});
+  }
+  void operator()(const char*, const std::string&) const {}
 };
 
 template <class T>
@@ -130,8 +169,8 @@ void apply_settings(GeneratorConfig& c, const Json& settings, const std::string&
   if (r.has("camera"))
     c.camera = camera_from_json(r.object("camera"), context + ".camera", c.camera);
   const JsonReader labels = r.child("labels");
-  c.min_visible_fraction = labels.number("min_visible_fraction", c.min_visible_fraction);
-  c.samples_per_scene = static_cast<int>(labels.integer("samples_per_scene", c.samples_per_scene));
+  c.min_visible_fraction = labels.number_in("min_visible_fraction", c.min_visible_fraction, 0, 1);
+  c.samples_per_scene = labels.int_in("samples_per_scene", c.samples_per_scene, 0, 10000);
   labels.finish();
   if (r.has("noise")) c.noise = parse_noise(r.string("noise"), context + ".noise");
   r.finish();
@@ -139,14 +178,21 @@ void apply_settings(GeneratorConfig& c, const Json& settings, const std::string&
 
 void validate(const GeneratorConfig& c) {
   validate_settings(c);
-  require(c.scenes >= 1, "the number of scenes must be >= 1");
+  require(c.scenes >= 1 && c.scenes <= 10000000, "the number of scenes must be in [1, 10^7]");
   require(c.num_shards >= 1 && c.shard >= 0 && c.shard < c.num_shards,
           "--shard must be in [0, --num-shards)");
   require(c.num_shards <= c.scenes, "--num-shards must not exceed the number of scenes");
   check_pile_fits(c.objects, c.shelf, c.pile, "object set '" + c.objects.name + "'");
 }
 
-void validate_settings(const GeneratorConfig& c) {
+void validate_settings(const GeneratorConfig& c0) {
+  GeneratorConfig c = c0;  // the field lists take non-const references
+  fields(c.shelf, Checker{"shelf"});
+  fields(c.material, Checker{"material"});
+  fields(c.pile, Checker{"pile"});
+  fields(c.physics, Checker{"physics"});
+  fields(c.settle, Checker{"settle"});
+  fields(c.extraction, Checker{"extraction"});
   const auto& s = c.shelf;
   require(s.width > 0 && s.depth > 0 && s.height > 0 && s.wall > 0, "shelf sizes must be > 0 m");
   const auto& m = c.material;
@@ -186,8 +232,21 @@ void validate_settings(const GeneratorConfig& c) {
   require(e.clear_margin >= 0, "extraction.clear_margin_m must be >= 0");
   require(c.min_visible_fraction > 0 && c.min_visible_fraction < 1,
           "labels.min_visible_fraction must be in (0, 1)");
-  require(c.samples_per_scene >= 0, "labels.samples_per_scene (--samples-per-scene) must be >= 0");
+  require(c.samples_per_scene >= 0 && c.samples_per_scene <= 10000,
+          "labels.samples_per_scene (--samples-per-scene) must be in [0, 10000]");
   validate(c.camera, "config: camera");
+}
+
+std::vector<SettingRange> settings_ranges() {
+  GeneratorConfig c;
+  std::vector<SettingRange> out;
+  fields(c.shelf, Ranger{"shelf", out});
+  fields(c.material, Ranger{"material", out});
+  fields(c.pile, Ranger{"pile", out});
+  fields(c.physics, Ranger{"physics", out});
+  fields(c.settle, Ranger{"settle", out});
+  fields(c.extraction, Ranger{"extraction", out});
+  return out;
 }
 
 std::pair<int, int> shard_range(const GeneratorConfig& c) {

@@ -3,6 +3,7 @@
 
 #include <cstdint>
 #include <string>
+#include <vector>
 
 #include "camera/camera.hpp"
 #include "camera/noise.hpp"
@@ -48,6 +49,14 @@ void validate(const GeneratorConfig& config);
 /// The settings sections alone (every value in range), without the object set, scene count
 /// and shards: what a command that only simulates or renders needs.
 void validate_settings(const GeneratorConfig& config);
+
+/// The allowed range of one numeric setting ("section.key"), as docs/physics.md lists it.
+struct SettingRange {
+  std::string key;
+  double lo = 0, hi = 0;
+};
+/// Every numeric setting of shelf, material, pile, physics, settle and extraction, in order.
+std::vector<SettingRange> settings_ranges();
 
 /// Range [begin, end) of scene indices of this shard.
 std::pair<int, int> shard_range(const GeneratorConfig& config);

@@ -11,6 +11,7 @@
 
 #include "common/atomic_file.hpp"
 #include "common/error.hpp"
+#include "common/file_lock.hpp"
 #include "common/rng.hpp"
 #include "dataset/reader.hpp"
 #include "sim/pile.hpp"
@@ -191,6 +192,19 @@ GenerateSummary generate_dataset(const GeneratorConfig& c, const fs::path& folde
   std::error_code ec;
   if (fs::exists(folder) && !fs::is_directory(folder))
     throw Error(folder.string() + ": exists and is not a folder");
+  const bool existed = fs::exists(folder);
+  auto empty_but_lock = [&] {
+    for (const auto& e : fs::directory_iterator(folder))
+      if (e.path().filename() != FolderLock::kFileName) return false;
+    return true;
+  };
+  if (existed && !fs::exists(config_path) && !empty_but_lock())
+    throw Error(folder.string() +
+                ": folder is not empty and holds no dataset.json; refusing to write into it");
+  fs::create_directories(folder, ec);
+  if (ec) throw Error(folder.string() + ": cannot create output folder (" + ec.message() + ")");
+  // One writer per folder: a second generate into it is refused (and nothing is touched).
+  const FolderLock lock(folder, "a generate run");
   if (fs::exists(config_path)) {
     const Json existing = read_json_file(config_path);
     if (existing != config_json)
@@ -198,11 +212,9 @@ GenerateSummary generate_dataset(const GeneratorConfig& c, const fs::path& folde
                   first_difference(existing, config_json) +
                   "' differs); use another --out folder or the same settings");
   } else {
-    if (fs::exists(folder) && !fs::is_empty(folder))
+    if (!empty_but_lock())  // another writer was here first, between the check and the lock
       throw Error(folder.string() +
                   ": folder is not empty and holds no dataset.json; refusing to write into it");
-    fs::create_directories(folder, ec);
-    if (ec) throw Error(folder.string() + ": cannot create output folder (" + ec.message() + ")");
     write_file_atomic(config_path, config_json.dump(2) + "\n");
   }
 
@@ -307,8 +319,15 @@ GenerateSummary generate_dataset(const GeneratorConfig& c, const fs::path& folde
       lines += to_json(s).dump() + "\n";
       sum.collapse_free += !s.blocked && s.collapse_free();
     }
-    manifest.append(lines);
-    scenes.append(to_json(r.record).dump() + "\n");
+    try {  // a full disk: stop the workers and join them before the error leaves
+      manifest.append(lines);
+      scenes.append(to_json(r.record).dump() + "\n");
+    } catch (...) {
+      std::lock_guard<std::mutex> lock(mu);
+      if (!failure) failure = std::current_exception();
+      abort = true;
+      break;
+    }
     sum.samples += r.record.samples;
     sum.samples_new += r.record.samples;
     sum.steps_new += r.steps;

@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <limits>
 
 #include "common/error.hpp"
 
@@ -38,10 +39,18 @@ Json to_json(const SampleRecord& r) {
 }
 
 namespace {
+// Ids are range-checked against their scene when a dataset is opened (Dataset); here they
+// only have to fit an int without wrapping.
+constexpr long long kIntMin = std::numeric_limits<int>::min();
+constexpr long long kIntMax = std::numeric_limits<int>::max();
+
 std::vector<int> int_list(const JsonReader& r, const std::string& key) {
   std::vector<int> out;
   for (const Json& v : r.array(key)) {
-    if (!v.is_number_integer()) throw Error(r.where(key) + " must hold integers");
+    if (!v.is_number_integer() || v.get<long long>() < std::numeric_limits<int>::min() ||
+        v.get<long long>() > std::numeric_limits<int>::max() ||
+        (v.is_number_unsigned() && v.get<std::uint64_t>() > std::numeric_limits<int>::max()))
+      throw Error(r.where(key) + " must hold integers that fit 32 bits");
     out.push_back(v.get<int>());
   }
   return out;
@@ -51,9 +60,9 @@ std::vector<int> int_list(const JsonReader& r, const std::string& key) {
 SampleRecord sample_from_json(const Json& j, const std::string& context) {
   const JsonReader r(j, context);
   SampleRecord s;
-  s.scene = static_cast<int>(r.integer("scene"));
-  s.extract = static_cast<int>(r.integer("extract"));
-  if (!r.raw("support").is_null()) s.support = static_cast<int>(r.integer("support"));
+  s.scene = r.int_in("scene", 0, kIntMax);
+  s.extract = r.int_in("extract", kIntMin, kIntMax);
+  if (!r.raw("support").is_null()) s.support = r.int_in("support", kIntMin, kIntMax);
   s.collapsed = int_list(r, "collapsed");
   r.boolean("collapse_free", true);
   r.string("verdict", "");
@@ -65,7 +74,7 @@ SampleRecord sample_from_json(const Json& j, const std::string& context) {
   for (const Json& m : r.array("motions")) {
     const JsonReader mr(m, context + ": motions");
     sim::ObjectMotion mo;
-    mo.id = static_cast<int>(mr.integer("id"));
+    mo.id = mr.int_in("id", kIntMin, kIntMax);
     mo.translation = mr.number("translation_mm") / 1000;
     mo.rotation = mr.number("rotation_deg") * M_PI / 180;
     mo.left_shelf = mr.boolean("left_shelf", false);
@@ -100,17 +109,17 @@ Json to_json(const SceneRecord& r) {
 SceneRecord scene_record_from_json(const Json& j, const std::string& context) {
   const JsonReader r(j, context);
   SceneRecord s;
-  s.scene = static_cast<int>(r.integer("scene"));
+  s.scene = r.int_in("scene", 0, kIntMax);
   s.seed = r.unsigned_integer("seed");
-  s.objects = static_cast<int>(r.integer("objects"));
+  s.objects = r.int_in("objects", 0, kIntMax);
   s.style = r.string("style", "");
   s.visible = int_list(r, "visible");
-  s.samples = static_cast<int>(r.integer("samples"));
-  s.unstable = static_cast<int>(r.integer("unstable", 0));
-  s.blocked = static_cast<int>(r.integer("blocked", 0));
+  s.samples = r.int_in("samples", 0, kIntMax);
+  s.unstable = r.int_in("unstable", 0, 0, kIntMax);
+  s.blocked = r.int_in("blocked", 0, 0, kIntMax);
   s.phantom_contacts = r.integer("phantom_contacts", 0);
-  s.rejected_left = static_cast<int>(r.integer("rejected_left", 0));
-  s.rejected_unsettled = static_cast<int>(r.integer("rejected_unsettled", 0));
+  s.rejected_left = r.int_in("rejected_left", 0, 0, kIntMax);
+  s.rejected_unsettled = r.int_in("rejected_unsettled", 0, 0, kIntMax);
   s.folder = r.string("folder");
   r.finish();
   return s;

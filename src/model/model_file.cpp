@@ -1,6 +1,7 @@
 #include "model/model_file.hpp"
 
 #include <torch/script.h>
+#include <zlib.h>
 
 #include <sstream>
 
@@ -12,7 +13,8 @@ namespace shelfpick::model {
 namespace {
 
 constexpr const char* kFormat = "shelfpick-model";
-constexpr std::int64_t kVersion = 1;
+/// Version 2 adds "checksum"; version 1 files (no checksum) still load.
+constexpr std::int64_t kVersion = 2;
 
 /// Parameters and buffers in a fixed order, by their module path names.
 std::vector<std::pair<std::string, torch::Tensor>> named_state(CollapseNet& net) {
@@ -28,13 +30,39 @@ std::string shape_string(const torch::Tensor& t) {
   return s + "]";
 }
 
+/// CRC-32 (zlib) of the architecture text and of every tensor's name, type and bytes, in order:
+/// a flipped bit anywhere in the weights changes it.
+std::int64_t checksum(const std::string& config_text,
+                      const std::vector<std::pair<std::string, torch::Tensor>>& state) {
+  uLong crc = crc32(0L, Z_NULL, 0);
+  auto add = [&](const void* data, std::size_t n) {
+    const auto* p = static_cast<const Bytef*>(data);
+    while (n > 0) {
+      const uInt chunk = static_cast<uInt>(std::min<std::size_t>(n, 1u << 30));
+      crc = crc32(crc, p, chunk);
+      p += chunk, n -= chunk;
+    }
+  };
+  add(config_text.data(), config_text.size());
+  for (const auto& [name, tensor] : state) {
+    add(name.data(), name.size());
+    const torch::Tensor t = tensor.detach().to(torch::kCPU).contiguous();
+    const auto type = static_cast<std::int32_t>(t.scalar_type());
+    add(&type, sizeof type);
+    add(t.data_ptr(), t.numel() * t.element_size());
+  }
+  return static_cast<std::int64_t>(crc);
+}
+
 }  // namespace
 
 void write_model(CollapseNet& net, torch::serialize::OutputArchive& archive) {
   archive.write("format", c10::IValue(std::string(kFormat)));
   archive.write("version", c10::IValue(kVersion));
-  archive.write("config", c10::IValue(to_json(net->config()).dump()));
+  const std::string config_text = to_json(net->config()).dump();
+  archive.write("config", c10::IValue(config_text));
   const auto state = named_state(net);
+  archive.write("checksum", c10::IValue(checksum(config_text, state)));
   c10::List<std::string> names;
   for (const auto& [name, t] : state) names.push_back(name);
   archive.write("tensor_names", c10::IValue(names));
@@ -51,7 +79,16 @@ void save_model(CollapseNet& net, const std::filesystem::path& path) {
   write_file_atomic(path, bytes.str());
 }
 
-CollapseNet load_model(const std::filesystem::path& path) {
+std::filesystem::path resolve_model_path(const std::filesystem::path& path) {
+  if (!std::filesystem::is_directory(path)) return path;
+  const std::filesystem::path inside = path / "best.model";
+  if (!std::filesystem::is_regular_file(inside))
+    throw Error("model folder " + path.string() + ": holds no best.model");
+  return inside;
+}
+
+CollapseNet load_model(const std::filesystem::path& given) {
+  const std::filesystem::path path = resolve_model_path(given);
   const std::string where = "model file " + path.string();
   if (!std::filesystem::is_regular_file(path)) throw Error(where + ": no such file");
   const std::string bytes = read_file(path);
@@ -66,11 +103,15 @@ CollapseNet load_model(const std::filesystem::path& path) {
 }
 
 CollapseNet read_model(torch::serialize::InputArchive& archive, const std::string& where) {
-  c10::IValue format, version, config_text, names;
+  c10::IValue format, version, config_text, names, stored_sum;
   if (!archive.try_read("format", format) || !format.isString() || format.toStringRef() != kFormat)
     throw Error(where + ": not a shelfpick model (no \"format\": \"shelfpick-model\")");
-  if (!archive.try_read("version", version) || !version.isInt() || version.toInt() != kVersion)
+  if (!archive.try_read("version", version) || !version.isInt() || version.toInt() < 1 ||
+      version.toInt() > kVersion)
     throw Error(where + ": unsupported model file version");
+  const bool has_sum = version.toInt() >= 2;
+  if (has_sum && (!archive.try_read("checksum", stored_sum) || !stored_sum.isInt()))
+    throw Error(where + ": no checksum (a version-2 model file must carry one)");
   if (!archive.try_read("config", config_text) || !config_text.isString())
     throw Error(where + ": no architecture config");
   const ModelConfig config =
@@ -94,8 +135,14 @@ CollapseNet read_model(torch::serialize::InputArchive& archive, const std::strin
     if (!t.sizes().equals(state[i].second.sizes()))
       throw Error(where + ": tensor '" + state[i].first + "' has shape " + shape_string(t) +
                   ", its architecture needs " + shape_string(state[i].second));
+    if (t.scalar_type() != state[i].second.scalar_type())
+      throw Error(where + ": tensor '" + state[i].first + "' has the wrong element type");
     state[i].second.copy_(t);
   }
+  if (has_sum && checksum(config_text.toStringRef(), state) != stored_sum.toInt())
+    throw Error(where +
+                ": checksum mismatch: the file is corrupt (its weights are not those "
+                "it was saved with)");
   return net;
 }
 

@@ -16,9 +16,13 @@ void save_model(CollapseNet& net, const std::filesystem::path& path);
 void write_model(CollapseNet& net, torch::serialize::OutputArchive& archive);
 CollapseNet read_model(torch::serialize::InputArchive& archive, const std::string& where);
 
-/// Loads a model file and builds the network it describes (on the CPU; move it with ->to()).
-/// Throws Error naming the file if it is missing, not a shelfpick model, or its tensors do
-/// not match its own architecture.
+/// A model folder (a run folder or models/NAME) stands for the best.model inside it; any other
+/// path is returned as given. Throws Error if a folder holds no best.model.
+std::filesystem::path resolve_model_path(const std::filesystem::path& path);
+
+/// Loads a model file (or folder: resolve_model_path) and builds the network it describes (on the
+/// CPU; move it with ->to()). Throws Error naming the file if it is missing, not a shelfpick model,
+/// or its tensors do not match its own architecture.
 CollapseNet load_model(const std::filesystem::path& path);
 
 /// Copies the weights of `from` into `to`; both must have the same architecture, otherwise

@@ -13,6 +13,7 @@
 #include "common/atomic_file.hpp"
 #include "common/error.hpp"
 #include "common/json_util.hpp"
+#include "perception/cloud_header.hpp"
 
 namespace shelfpick::perception {
 
@@ -92,6 +93,7 @@ cv::Mat depth_from_cloud_file(const fs::path& path, const Intrinsics& k) {
   pcl::PointCloud<pcl::PointXYZ> cloud;
   pcl::console::setVerbosityLevel(pcl::console::L_ALWAYS);  // our message names the file
   const std::string ext = lower_extension(path);
+  check_cloud_header(path, ext);  // before PCL, which trusts the header
   int rc = -1;
   try {
     rc = ext == ".pcd" ? pcl::io::loadPCDFile(path.string(), cloud)

@@ -27,43 +27,45 @@ PlannerConfig planner_config_from_json(const Json& j, const std::string& context
     const JsonReader s = r.child("segmentation");
     perception::SegmenterConfig& g = c.segmenter;
     read_box(s, "workspace", g.workspace);
-    g.smooth_radius_px = static_cast<int>(s.integer("smooth_radius_px", g.smooth_radius_px));
-    g.smooth_range_mm = s.number("smooth_range_mm", g.smooth_range_mm);
-    g.smoothness_deg = s.number("smoothness_deg", g.smoothness_deg);
-    g.curvature = s.number("curvature", g.curvature);
-    g.neighbours = static_cast<int>(s.integer("neighbours", g.neighbours));
-    g.min_cluster = static_cast<int>(s.integer("min_cluster", g.min_cluster));
-    g.jump_mm = s.number("jump_mm", g.jump_mm);
-    g.min_face_pixels = static_cast<int>(s.integer("min_face_pixels", g.min_face_pixels));
-    g.adjacency_mm = s.number("adjacency_mm", g.adjacency_mm);
-    g.max_gap_px = static_cast<int>(s.integer("max_gap_px", g.max_gap_px));
-    g.box_edge_tolerance_deg = s.number("box_edge_tolerance_deg", g.box_edge_tolerance_deg);
-    g.coplanar_mm = s.number("coplanar_mm", g.coplanar_mm);
-    g.planarity_mm = s.number("planarity_mm", g.planarity_mm);
-    g.split_rms_mm = s.number("split_rms_mm", g.split_rms_mm);
-    g.min_segment_pixels = static_cast<int>(s.integer("min_segment_pixels", g.min_segment_pixels));
-    g.recover_mm = s.number("recover_mm", g.recover_mm);
-    g.fill_no_return_px = s.number("fill_no_return_px", g.fill_no_return_px);
+    g.smooth_radius_px = s.int_in("smooth_radius_px", g.smooth_radius_px, -1, 50);
+    g.smooth_range_mm = s.number_in("smooth_range_mm", g.smooth_range_mm, 0, 1000, "mm");
+    g.smoothness_deg = s.number_in("smoothness_deg", g.smoothness_deg, 0, 180, "deg");
+    g.curvature = s.number_in("curvature", g.curvature, 0, 10);
+    g.neighbours = s.int_in("neighbours", g.neighbours, 1, 1000);
+    g.min_cluster = s.int_in("min_cluster", g.min_cluster, 1, 10000000);
+    g.jump_mm = s.number_in("jump_mm", g.jump_mm, 0, 1000, "mm");
+    g.min_face_pixels = s.int_in("min_face_pixels", g.min_face_pixels, 0, 10000000);
+    g.adjacency_mm = s.number_in("adjacency_mm", g.adjacency_mm, 0, 1000, "mm");
+    g.max_gap_px = s.int_in("max_gap_px", g.max_gap_px, 0, 1000);
+    g.box_edge_tolerance_deg =
+        s.number_in("box_edge_tolerance_deg", g.box_edge_tolerance_deg, 0, 90, "deg");
+    g.coplanar_mm = s.number_in("coplanar_mm", g.coplanar_mm, 0, 1000, "mm");
+    g.planarity_mm = s.number_in("planarity_mm", g.planarity_mm, 0, 1000, "mm");
+    g.split_rms_mm = s.number_in("split_rms_mm", g.split_rms_mm, 0, 1000, "mm");
+    g.min_segment_pixels = s.int_in("min_segment_pixels", g.min_segment_pixels, 0, 10000000);
+    g.recover_mm = s.number_in("recover_mm", g.recover_mm, 0, 1000, "mm");
+    g.fill_no_return_px = s.number_in("fill_no_return_px", g.fill_no_return_px, 0, 1000, "px");
     s.finish();
   }
   if (r.has("feasibility")) {
     const JsonReader f = r.child("feasibility");
     FeasibilityConfig& q = c.feasibility;
-    q.suction_diameter = f.number("suction_diameter_m", q.suction_diameter);
-    q.rod_diameter = f.number("rod_diameter_m", q.rod_diameter);
-    q.min_tool_distance = f.number("min_tool_distance_m", q.min_tool_distance);
-    q.top_face_max_tilt_deg = f.number("top_face_max_tilt_deg", q.top_face_max_tilt_deg);
-    q.block_margin = f.number("block_margin_m", q.block_margin);
-    q.block_contact = f.number("block_contact_m", q.block_contact);
-    q.block_rise = f.number("block_rise_m", q.block_rise);
-    q.block_min_points = static_cast<int>(f.integer("block_min_points", q.block_min_points));
+    q.suction_diameter = f.number_in("suction_diameter_m", q.suction_diameter, 0.001, 0.5, "m");
+    q.rod_diameter = f.number_in("rod_diameter_m", q.rod_diameter, 0.001, 0.5, "m");
+    q.min_tool_distance = f.number_in("min_tool_distance_m", q.min_tool_distance, 0, 1, "m");
+    q.top_face_max_tilt_deg =
+        f.number_in("top_face_max_tilt_deg", q.top_face_max_tilt_deg, 0, 90, "deg");
+    q.block_margin = f.number_in("block_margin_m", q.block_margin, 0, 1, "m");
+    q.block_contact = f.number_in("block_contact_m", q.block_contact, 0, 1, "m");
+    q.block_rise = f.number_in("block_rise_m", q.block_rise, 0, 1, "m");
+    q.block_min_points = f.int_in("block_min_points", q.block_min_points, 1, 10000000);
     q.block_min_wedge_points =
-        static_cast<int>(f.integer("block_min_wedge_points", q.block_min_wedge_points));
+        f.int_in("block_min_wedge_points", q.block_min_wedge_points, 1, 10000000);
     read_box(f, "tool_workspace", q.tool_workspace);
     f.finish();
   }
-  c.threshold = r.number("threshold", c.threshold);
-  c.max_risk = r.number("max_risk", c.max_risk);
+  c.threshold = r.number_in("threshold", c.threshold, 0, 1);
+  c.max_risk = r.number_in("max_risk", c.max_risk, 0, 1);
   c.score_infeasible = r.boolean("score_infeasible", c.score_infeasible);
   r.finish();
   c.validate(context);

@@ -23,7 +23,8 @@ ObjectSet object_set_from_json(const Json& j, const std::string& context) {
     for (int k = 0; k < 3; ++k) {
       if (!size[k].is_number()) throw Error(ctx + ": 'size' must hold numbers");
       v[k] = size[k].get<double>();
-      if (!(v[k] > 0)) throw Error(ctx + ": sizes must be > 0 mm, got " + size.dump());
+      if (!(v[k] >= 1 && v[k] <= 5000))
+        throw Error(ctx + ": sizes must be in [1, 5000] mm, got " + size.dump());
     }
     box.size = {v[0] / 1000, v[1] / 1000, v[2] / 1000};
     b.finish();

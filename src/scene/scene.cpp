@@ -43,18 +43,19 @@ Scene scene_from_json(const Json& j, const std::string& context) {
   if (r.integer("version") != 1) throw Error(r.where("version") + " must be 1");
   Scene scene;
   JsonReader s = r.child("shelf");
-  scene.shelf.width = s.positive("width_m", scene.shelf.width);
-  scene.shelf.depth = s.positive("depth_m", scene.shelf.depth);
-  scene.shelf.height = s.positive("height_m", scene.shelf.height);
-  scene.shelf.wall = s.positive("wall_m", scene.shelf.wall);
+  scene.shelf.width = s.number_in("width_m", scene.shelf.width, 0.05, 5, "m");
+  scene.shelf.depth = s.number_in("depth_m", scene.shelf.depth, 0.05, 5, "m");
+  scene.shelf.height = s.number_in("height_m", scene.shelf.height, 0.05, 5, "m");
+  scene.shelf.wall = s.number_in("wall_m", scene.shelf.wall, 0.001, 0.5, "m");
   s.finish();
   JsonReader m = r.child("material");
-  scene.material.static_friction = m.positive("static_friction", scene.material.static_friction);
-  scene.material.dynamic_friction = m.positive("dynamic_friction", scene.material.dynamic_friction);
-  scene.material.restitution = m.positive("restitution", scene.material.restitution, true);
-  scene.material.density = m.positive("density_kg_m3", scene.material.density);
+  scene.material.static_friction =
+      m.number_in("static_friction", scene.material.static_friction, 1e-3, 5);
+  scene.material.dynamic_friction =
+      m.number_in("dynamic_friction", scene.material.dynamic_friction, 1e-3, 5);
+  scene.material.restitution = m.number_in("restitution", scene.material.restitution, 0, 0.99);
+  scene.material.density = m.number_in("density_kg_m3", scene.material.density, 1, 50000, "kg/m^3");
   m.finish();
-  if (scene.material.restitution >= 1) throw Error(m.where("restitution") + " must be < 1");
   scene.object_set = r.string("object_set", "");
   if (r.has("seed")) scene.seed = r.unsigned_integer("seed");
   scene.style = r.string("style", "");
@@ -67,8 +68,10 @@ Scene scene_from_json(const Json& j, const std::string& context) {
     SceneObject obj;
     obj.type = o.string("type", "");
     obj.size = vec3_from_json(o.array("size_m"), ctx + ": 'size_m'");
-    if (!(obj.size.x > 0 && obj.size.y > 0 && obj.size.z > 0))
-      throw Error(ctx + ": 'size_m' must be > 0 in every dimension");
+    for (double x : {obj.size.x, obj.size.y, obj.size.z})
+      if (!(x >= 0.001 && x <= 5))
+        throw Error(ctx + ": 'size_m' must be in [0.001, 5] m in every dimension, got " +
+                    number_text(x));
     obj.pose.position = vec3_from_json(o.array("position_m"), ctx + ": 'position_m'");
     const Json& q = o.array("quaternion_wxyz");
     if (q.size() != 4 || !q[0].is_number() || !q[1].is_number() || !q[2].is_number() ||

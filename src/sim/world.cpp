@@ -108,12 +108,15 @@ void World::step(int n) {
     mj_forwardSkip(m, d, mjSTAGE_POS, 0);
     mj_checkAcc(m, d);
     mj_Euler(m, d);
-    // MuJoCo resets the state when accelerations blow up; report it instead of going on.
-    if (d->warning[mjWARN_BADQACC].number > 0) {
-      d->warning[mjWARN_BADQACC].number = 0;
-      throw UnstableSimulation("MuJoCo: the simulation became unstable (seed " +
-                               std::to_string(scene_.seed) + ")");
-    }
+    // MuJoCo resets the state (time included, back to 0) when positions, velocities or
+    // accelerations blow up; report it instead of going on: a loop over simulated time would
+    // never end after such a reset.
+    for (int w : {mjWARN_BADQPOS, mjWARN_BADQVEL, mjWARN_BADQACC})
+      if (d->warning[w].number > 0) {
+        d->warning[w].number = 0;
+        throw UnstableSimulation("MuJoCo: the simulation became unstable (seed " +
+                                 std::to_string(scene_.seed) + ")");
+      }
   }
   steps_ += n;
 }

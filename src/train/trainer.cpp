@@ -117,6 +117,8 @@ void TrainConfig::validate() const {
     throw Error("--lr-drop-fraction: needs --max-minutes (a fraction of the budget)");
   if (precision != "auto" && precision != "fp32" && precision != "bf16")
     throw Error("--precision: must be auto, fp32 or bf16, got '" + precision + "'");
+  if (!init.empty() && !vgg_weights.empty())
+    throw Error("--init: give either --init or --vgg-weights (both set the weights)");
   if (freeze_vgg > 0 && vgg_weights.empty())
     throw Error("--freeze-vgg: needs --vgg-weights (frozen random layers would not learn)");
 }
@@ -146,6 +148,7 @@ Json to_json(const TrainConfig& c) {
           {"samples_per_epoch", c.samples_per_epoch},
           {"vgg_weights", c.vgg_weights},
           {"freeze_vgg", c.freeze_vgg},
+          {"init", c.init},
           {"max_minutes", c.max_minutes},
           {"lr_drop_fraction", c.lr_drop_fraction},
           {"blocked", c.blocked}};
@@ -217,6 +220,10 @@ TrainResult train(const TrainConfig& config, bool resume,
 
   model::CollapseNet net(config.model);
   if (!config.vgg_weights.empty()) model::load_vgg_weights(net, config.vgg_weights);
+  if (!config.init.empty()) {
+    model::CollapseNet from = model::load_model(config.init);
+    model::copy_weights(from, net, "--init " + config.init);
+  }
   model::freeze_vgg_layers(net, config.freeze_vgg);
   net->to(device);
   std::vector<torch::Tensor> trainable;

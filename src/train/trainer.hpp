@@ -34,8 +34,12 @@ struct TrainConfig {
   std::size_t samples_per_epoch = 0;  ///< 0 = every training sample each epoch
   std::string vgg_weights;            ///< optional TorchScript vgg16().features file
   int freeze_vgg = 0;                 ///< freeze this many VGG layers (torchvision indices)
-  std::string precision = "auto";     ///< auto, fp32 or bf16 (autocast, fp32 master weights)
-  std::size_t cache_mb = 256;         ///< scene images held in memory at most (MiB)
+  /// Optional model file to start from (its weights; the architecture must equal `model`):
+  /// continues training a shipped model on more data or for longer (a warm start: the
+  /// optimizer state is new).
+  std::string init;
+  std::string precision = "auto";  ///< auto, fp32 or bf16 (autocast, fp32 master weights)
+  std::size_t cache_mb = 256;      ///< scene images held in memory at most (MiB)
   /// Wall-clock budget (minutes, 0 = none): no new epoch starts once the epochs so far
   /// (including those of earlier, resumed runs) took this long.
   double max_minutes = 0;
