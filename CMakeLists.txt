@@ -138,6 +138,7 @@ if(SHELFPICK_BUILD_TESTS)
     tests/test_bad_input_model.cpp
     tests/test_hostile.cpp
     tests/test_fuzz.cpp
+    tests/test_interrupt.cpp
     tests/test_perception.cpp
     tests/test_planner.cpp
     tests/test_plan.cpp
