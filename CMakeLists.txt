@@ -150,4 +150,8 @@ if(SHELFPICK_BUILD_TESTS)
     SHELFPICK_BINARY="$<TARGET_FILE:shelfpick>")
   add_dependencies(shelfpick_tests shelfpick)
   gtest_discover_tests(shelfpick_tests DISCOVERY_TIMEOUT 60)
+  # generate --shard auto on a real one-node SLURM (slurm-wlm, munge) started by the test.
+  add_test(NAME SlurmLocal.ArrayAndMergeEqualTheSingleProcessRun
+           COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/tests/slurm_local.sh $<TARGET_FILE:shelfpick>)
+  set_tests_properties(SlurmLocal.ArrayAndMergeEqualTheSingleProcessRun PROPERTIES TIMEOUT 600)
 endif()

@@ -12,6 +12,7 @@ packages=(
   zlib1g-dev                      # model file checksums (crc32)
   libgtest-dev                    # tests
   python3-jsonschema              # tests: plan JSON against docs/plan.schema.json
+  slurm-wlm munge                 # tests: generate --shard auto on a local one-node SLURM
 )
 missing=()
 for p in "${packages[@]}"; do
