@@ -8,6 +8,7 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <cstdlib>
 #include <sstream>
 #include <thread>
 #include <vector>
@@ -90,9 +91,13 @@ TEST(Interrupt, GenerateKilledOrStoppedThenRerunEqualsAnUninterruptedRun) {
         pid, [&] { return lines(part / "scenes.jsonl") >= 2; }, std::chrono::seconds(120));
     if (mid_run) kill(pid, sig);
     const int code = mid_run ? finish(pid) : 0;
-    if (mid_run && sig == SIGKILL) EXPECT_EQ(code, 128 + SIGKILL);
+    if (mid_run && sig == SIGKILL) {
+      EXPECT_EQ(code, 128 + SIGKILL);
+    }
     // SIGINT: the scenes in progress are committed and the run exits 3 ("run it again").
-    if (mid_run && sig == SIGINT) EXPECT_EQ(code, 3) << read_file(dir / "log.txt");
+    if (mid_run && sig == SIGINT) {
+      EXPECT_EQ(code, 3) << read_file(dir / "log.txt");
+    }
     const auto r = test::cli(generate_args(dir / "c.json", part));
     EXPECT_EQ(r.code, 0) << r.out;
     EXPECT_EQ(test::tree_digest(full), test::tree_digest(part)) << "signal " << sig;
@@ -140,6 +145,33 @@ TEST(Interrupt, TrainingKilledThenResumedEqualsAnUninterruptedRun) {
     EXPECT_TRUE(torch::equal(pa[i].value(), pb[i].value())) << pa[i].key();
   std::printf("[ interrupt] train: %s\n",
               mid_run ? "killed after >= 1 epoch" : "ended before the signal");
+}
+
+// A full disk while generating: a clean error (exit 1, "disk full"), never SIGABRT (an
+// exception while worker threads still ran used to terminate the process), whichever write
+// fails first (a scene's images in a worker, or the manifest in the main thread). Needs a small
+// tmpfs, so root: skipped where mount is not allowed.
+TEST(Interrupt, AFullDiskIsACleanErrorWhateverWriteFails) {
+  const auto dir = test::work_dir("interrupt_disk");
+  write_file_atomic(dir / "c.json", R"({"camera": {"width": 64, "height": 64}})");
+  const fs::path mnt = dir / "small";
+  fs::create_directories(mnt);
+  int runs = 0;
+  for (int kib = 100; kib <= 400; kib += 25) {
+    const std::string size = std::to_string(kib) + "k";
+    if (std::system(("mount -t tmpfs -o size=" + size + " tmpfs " + mnt.string() + " 2>/dev/null")
+                        .c_str()) != 0)
+      GTEST_SKIP() << "cannot mount a tmpfs here (not root?)";
+    const auto r = test::cli("generate --objects " + kVarious +
+                             " --scenes 60 --num-objects 3 --workers 2 --quiet --config " +
+                             (dir / "c.json").string() + " --out " + (mnt / "d").string());
+    EXPECT_EQ(r.code, 1) << size << ": " << r.out;
+    EXPECT_NE(r.out.find("disk full"), std::string::npos) << size << ": " << r.out;
+    EXPECT_EQ(r.out.find("terminate called"), std::string::npos) << size << ": " << r.out;
+    ++runs;
+    std::system(("umount " + mnt.string()).c_str());
+  }
+  std::printf("[ interrupt] full disk: %d runs (tmpfs of 100-400 KiB)\n", runs);
 }
 
 }  // namespace
