@@ -7,7 +7,8 @@
 #   4. the cross-table (evaluate) of both models on every test set -> runs/<size>/eval-*.json.
 #   5. (CONTINUE > 0) the shipped model: runs/half's best.model trained on for CONTINUE more
 #      minutes on both cores (--init, a new run folder runs/default, another seed so that the
-#      epochs draw other samples first).
+#      epochs draw other samples first). models/default/best.model is its last.model, chosen
+#      by closed-loop trials on tuning seeds (models/default/README.md).
 # Usage: bash scripts/train_default.sh [BUDGET minutes per model (35)] [CONTINUE minutes (0)]
 # Interrupted? Run it again: the corpus and test sets continue, training resumes (--resume).
 set -euo pipefail
@@ -70,7 +71,7 @@ if [ "$continue_min" != 0 ]; then
     > "$run.log" 2>&1
   for t in data/test/*/; do
     t=${t%/}
-    "$bin" evaluate --model "$run/best.model" --data "$t" --samples 60 --seed 1 --threads 2 \
+    "$bin" evaluate --model "$run/last.model" --data "$t" --samples 60 --seed 1 --threads 1 \
       --json "$run/eval-$(basename "$t").json" > /dev/null
   done
 fi
