@@ -153,5 +153,6 @@ if(SHELFPICK_BUILD_TESTS)
   # generate --shard auto on a real one-node SLURM (slurm-wlm, munge) started by the test.
   add_test(NAME SlurmLocal.ArrayAndMergeEqualTheSingleProcessRun
            COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/tests/slurm_local.sh $<TARGET_FILE:shelfpick>)
-  set_tests_properties(SlurmLocal.ArrayAndMergeEqualTheSingleProcessRun PROPERTIES TIMEOUT 600)
+  set_tests_properties(SlurmLocal.ArrayAndMergeEqualTheSingleProcessRun PROPERTIES TIMEOUT 600
+                       SKIP_RETURN_CODE 77)
 endif()

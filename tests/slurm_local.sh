@@ -34,7 +34,7 @@ port=$((20000 + RANDOM % 20000))
 user=$(id -un)
 cat > "$t/slurm.conf" << CONF
 ClusterName=shelfpick-test
-SlurmctldHost=$host
+SlurmctldHost=$host(127.0.0.1)
 SlurmctldPort=$port
 SlurmdPort=$((port + 1))
 SlurmUser=$user
@@ -56,7 +56,7 @@ SelectTypeParameters=CR_CPU
 MpiDefault=none
 ReturnToService=2
 SchedulerType=sched/builtin
-NodeName=$host CPUs=$cpus State=UNKNOWN
+NodeName=$host NodeAddr=127.0.0.1 CPUs=$cpus State=UNKNOWN
 PartitionName=test Nodes=$host Default=YES MaxTime=INFINITE State=UP
 CONF
 export SLURM_CONF=$t/slurm.conf
@@ -74,7 +74,13 @@ for _ in $(seq 1 60); do
   [ "$state" = idle ] && break
   sleep 1
 done
-[ "$state" = idle ] || fail "the node never became idle (state '$state')"
+if [ "$state" != idle ]; then
+  # The machine cannot run a SLURM node (an environment limit, not a shelfpick fault): say so
+  # and skip (ctest SKIP_RETURN_CODE 77); every fault after this point fails the test.
+  echo "slurm_local: SKIPPED: the local node never became idle (state '$state'):"
+  tail -n 5 "$t"/log/*.log 2> /dev/null || true
+  exit 77
+fi
 
 # The dataset: 8 small piles (64 x 64 images) in 4 shards, and the same in one process.
 printf '{"camera": {"width": 64, "height": 64}}\n' > "$t/c.json"
