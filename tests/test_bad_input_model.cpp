@@ -21,13 +21,7 @@ fs::path source_dataset() {
     // Per process: ctest runs tests in parallel, each in its own process.
     const std::string pid = std::to_string(::getpid());
     const auto d = test::fresh_dir("badml_source_" + pid);
-    const auto cfg = test::fresh_dir("badml_cfg_" + pid);
-    fs::create_directories(cfg);
-    write_file_atomic(cfg / "c.json", R"({"camera": {"width": 64, "height": 64}})");
-    const auto r = cli("generate --objects " + std::string(SHELFPICK_SOURCE_DIR) +
-                       "/configs/objects/various.json --scenes 2 --num-objects 3 --seed 5 "
-                       "--workers 2 --quiet --config " +
-                       (cfg / "c.json").string() + " --out " + d.string());
+    const auto r = test::generate_small_dataset(d, test::fresh_dir("badml_cfg_" + pid));
     EXPECT_EQ(r.code, 0) << r.out;
     return d;
   }();

@@ -230,12 +230,7 @@ TEST(Fuzz, DepthImagesAndClouds) {
 TEST(Fuzz, ManifestsAndSceneLists) {
   const std::string pid = std::to_string(::getpid());
   const auto src = test::fresh_dir("fuzz_ds_" + pid);
-  const auto cfg = test::work_dir("fuzz_cfg");
-  write_file_atomic(cfg / "c.json", R"({"camera": {"width": 64, "height": 64}})");
-  const auto r = test::cli("generate --objects " + kSource +
-                           "/configs/objects/various.json --scenes 2 --num-objects 3 --seed 5 "
-                           "--workers 2 --quiet --config " +
-                           (cfg / "c.json").string() + " --out " + src.string());
+  const auto r = test::generate_small_dataset(src, test::work_dir("fuzz_cfg"));
   ASSERT_EQ(r.code, 0) << r.out;
   std::mt19937 rng(fuzz_seed());
   for (const char* file : {"manifest.jsonl", "scenes.jsonl", "dataset.json"}) {

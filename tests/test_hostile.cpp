@@ -31,13 +31,8 @@ const std::string kVarious = std::string(SHELFPICK_SOURCE_DIR) + "/configs/objec
 /// A 2-scene dataset of 64 x 64 images, generated once per process; each test copies it.
 fs::path source_dataset() {
   static const fs::path dir = [] {
-    const std::string pid = std::to_string(::getpid());
-    const auto d = test::fresh_dir("hostile_source_" + pid);
-    const auto cfg = test::work_dir("hostile_cfg");
-    write_file_atomic(cfg / "c.json", R"({"camera": {"width": 64, "height": 64}})");
-    const auto r = cli("generate --objects " + kVarious +
-                       " --scenes 2 --num-objects 3 --seed 5 --workers 2 --quiet --config " +
-                       (cfg / "c.json").string() + " --out " + d.string());
+    const auto d = test::fresh_dir("hostile_source_" + std::to_string(::getpid()));
+    const auto r = test::generate_small_dataset(d, test::work_dir("hostile_cfg"));
     EXPECT_EQ(r.code, 0) << r.out;
     return d;
   }();
@@ -155,11 +150,7 @@ TEST(HostileGenerate, ASecondWriterIntoOneFolderIsRefused) {
     const FolderLock again(d, "this test");  // released when its holder ends
   }
   // Unlocked, the same command as the one that made it: nothing to do, at once, no change.
-  const auto cfg = test::work_dir("hostile_lock_cfg");
-  write_file_atomic(cfg / "c.json", R"({"camera": {"width": 64, "height": 64}})");
-  const auto r = cli("generate --objects " + kVarious +
-                     " --scenes 2 --num-objects 3 --seed 5 --workers 2 --quiet --config " +
-                     (cfg / "c.json").string() + " --out " + d.string());
+  const auto r = test::generate_small_dataset(d, test::work_dir("hostile_lock_cfg"));
   EXPECT_EQ(r.code, 0) << r.out;
   EXPECT_NE(r.out.find("nothing to do: the dataset is complete (2 of 2 scenes)"), std::string::npos)
       << r.out;

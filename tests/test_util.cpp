@@ -56,6 +56,15 @@ CliResult cli(const std::string& args) {
   return r;
 }
 
+CliResult generate_small_dataset(const fs::path& out, const fs::path& work) {
+  fs::create_directories(work);
+  write_file_atomic(work / "small.json", R"({"camera": {"width": 64, "height": 64}})");
+  return cli("generate --objects " + std::string(SHELFPICK_SOURCE_DIR) +
+             "/configs/objects/various.json --scenes 2 --num-objects 3 --seed 5 --workers 2 "
+             "--quiet --config " +
+             (work / "small.json").string() + " --out " + out.string());
+}
+
 void expect_error(const CliResult& r, const std::string& mentions) {
   EXPECT_NE(r.code, 0) << r.out;
   EXPECT_NE(r.out.find("error"), std::string::npos) << r.out;

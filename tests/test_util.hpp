@@ -25,6 +25,11 @@ struct CliResult {
 };
 CliResult cli(const std::string& args);
 
+/// `generate` of a small dataset into `out` with the CLI: 2 piles of 3 `various` boxes, seed 5,
+/// 64 x 64 images (the config file is written into `work`). Returns the CLI's result.
+CliResult generate_small_dataset(const std::filesystem::path& out,
+                                 const std::filesystem::path& work);
+
 /// A bad-input failure: non-zero exit, an "error" line that mentions `mentions`, no crash.
 void expect_error(const CliResult& r, const std::string& mentions);
 

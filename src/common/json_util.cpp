@@ -17,14 +17,10 @@ Json read_json_file(const std::filesystem::path& path) {
 Json parse_json(const std::string& text, const std::string& what) {
   try {
     return Json::parse(text);
-  } catch (const Json::parse_error& e) {
+  } catch (const Json::exception& e) {  // parse errors, and out_of_range.406 (a number beyond
+                                        // double's range)
     std::string msg = e.what();
     // nlohmann's message: "[json.exception.parse_error.101] parse error at line 1, ..."
-    const auto pos = msg.find("] ");
-    if (pos != std::string::npos) msg = msg.substr(pos + 2);
-    throw Error(what + ": malformed JSON (" + msg + ")");
-  } catch (const Json::exception& e) {  // e.g. out_of_range.406: a number beyond double's range
-    std::string msg = e.what();
     const auto pos = msg.find("] ");
     if (pos != std::string::npos) msg = msg.substr(pos + 2);
     throw Error(what + ": malformed JSON (" + msg + ")");

@@ -30,8 +30,9 @@ void for_lines(const fs::path& path, F f) {
 
 /// A path from a manifest or scene list: relative, and inside the dataset folder once resolved
 /// (no "..", no absolute path, no link out of it), naming an existing file (or folder).
-void check_inside(const fs::path& folder, const std::string& rel, const std::string& where,
-                  const char* field, bool is_folder = false) {
+/// `root` is weakly_canonical(folder), computed once per dataset.
+void check_inside(const fs::path& folder, const fs::path& root, const std::string& rel,
+                  const std::string& where, const char* field, bool is_folder = false) {
   const fs::path p(rel);
   auto bad = [&](const std::string& why) {
     throw Error(where + ": '" + field + "' " + why + " ('" + rel + "')");
@@ -43,7 +44,6 @@ void check_inside(const fs::path& folder, const std::string& rel, const std::str
     if (part == "..") bad("must not leave the dataset folder");
   std::error_code ec;
   const fs::path real = fs::weakly_canonical(folder / p, ec);
-  const fs::path root = fs::weakly_canonical(folder, ec);
   const auto rel_to_root = real.lexically_relative(root);
   if (ec || rel_to_root.empty() || *rel_to_root.begin() == "..")
     bad("resolves outside the dataset folder");
@@ -66,6 +66,9 @@ Dataset::Dataset(const fs::path& folder, bool with_blocked) : folder_(folder) {
   // Every reader opens a dataset here, so this is where a shared dataset is checked: every
   // path stays inside the folder and names a file, every index is in range.
   std::map<int, int> objects_of;  // scene index -> its number of objects
+  std::error_code root_ec;
+  const fs::path root = fs::weakly_canonical(folder, root_ec);
+  if (root_ec) throw Error(folder.string() + ": cannot resolve the dataset folder");
   for_lines(folder / "scenes.jsonl", [&](const Json& j, const std::string& where) {
     SceneRecord r = scene_record_from_json(j, where);
     if (r.objects < 1 || r.objects > kInstanceShelf - 1)
@@ -74,9 +77,9 @@ Dataset::Dataset(const fs::path& folder, bool with_blocked) : folder_(folder) {
     if (!objects_of.emplace(r.scene, r.objects).second)
       throw Error(where + ": scene " + std::to_string(r.scene) + " is listed twice");
     for (int id : r.visible) check_id(id, r.objects, where, "visible");
-    check_inside(folder, r.folder, where, "folder", true);
+    check_inside(folder, root, r.folder, where, "folder", true);
     for (const char* f : {"depth.png", "instance.png", "scene.json"})
-      check_inside(folder, r.folder + "/" + f, where, "folder");
+      check_inside(folder, root, r.folder + "/" + f, where, "folder");
     scenes_.push_back(std::move(r));
   });
   std::set<std::string> checked;  // the scene images are shared by a scene's samples
@@ -96,7 +99,7 @@ Dataset::Dataset(const fs::path& folder, bool with_blocked) : folder_(folder) {
     const std::pair<const std::string*, const char*> files[] = {
         {&r.depth, "depth"}, {&r.instance, "instance"}, {&r.scene_file, "scene_file"}};
     for (const auto& [path, field] : files)
-      if (checked.insert(*path).second) check_inside(folder, *path, where, field);
+      if (checked.insert(*path).second) check_inside(folder, root, *path, where, field);
     if (r.blocked) ++blocked_;  // no collapse label: the pull was never done
     if (!r.blocked || with_blocked) samples_.push_back(std::move(r));
   });
