@@ -24,6 +24,16 @@ find_package(PCL 1.10 REQUIRED COMPONENTS common io features search kdtree segme
 
 add_compile_options(-Wall -Wextra)
 
+# AddressSanitizer + UndefinedBehaviorSanitizer build (.ci/run builds one in build-asan).
+# Third-party libraries (LibTorch, MuJoCo, PCL, OpenCV) are Debian's uninstrumented builds:
+# ASan still sees their heap through its malloc, but reports only what our code does wrong.
+option(SHELFPICK_SANITIZE "Build with -fsanitize=address,undefined" OFF)
+if(SHELFPICK_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer
+                      -fno-sanitize-recover=undefined)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
 add_library(shelfpick_core STATIC
   src/common/atomic_file.cpp
   src/common/file_lock.cpp
@@ -45,6 +55,7 @@ add_library(shelfpick_core STATIC
   src/dataset/generator.cpp
   src/dataset/reader.cpp
   src/dataset/merge.cpp
+  src/dataset/store.cpp
   src/dataset/export.cpp
 )
 target_include_directories(shelfpick_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src)
@@ -94,6 +105,7 @@ add_executable(shelfpick
   src/cli/cmd_render.cpp
   src/cli/cmd_generate.cpp
   src/cli/cmd_merge.cpp
+  src/cli/cmd_pack.cpp
   src/cli/cmd_export.cpp
   src/cli/cmd_train.cpp
   src/cli/cmd_evaluate.cpp
@@ -112,6 +124,8 @@ if(SHELFPICK_BUILD_BENCH)
   target_link_libraries(shelfpick_bench_generate PRIVATE shelfpick_core)
   add_executable(shelfpick_bench_labels bench/bench_labels.cpp)
   target_link_libraries(shelfpick_bench_labels PRIVATE shelfpick_core)
+  add_executable(shelfpick_bench_read bench/bench_read.cpp)
+  target_link_libraries(shelfpick_bench_read PRIVATE shelfpick_core)
   add_executable(shelfpick_bench_model bench/bench_model.cpp)
   target_link_libraries(shelfpick_bench_model PRIVATE shelfpick_ml)
   add_executable(shelfpick_bench_plan bench/bench_plan.cpp)
@@ -139,6 +153,7 @@ if(SHELFPICK_BUILD_TESTS)
     tests/test_hostile.cpp
     tests/test_fuzz.cpp
     tests/test_interrupt.cpp
+    tests/test_pack.cpp
     tests/test_perception.cpp
     tests/test_planner.cpp
     tests/test_plan.cpp

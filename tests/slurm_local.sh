@@ -2,7 +2,8 @@
 # End-to-end test of generate --shard auto on a real SLURM (issue 21): starts munged, slurmctld
 # and slurmd on this machine (a one-node cluster in a temporary folder, its own ports), submits
 # scripts/slurm/submit.sh with a 4-task array and the merge job after it, waits, and checks
-# that the merged dataset equals a single-process run with the same seed (diff -r).
+# that the merged dataset equals a single-process run with the same seed (diff -r); then again
+# with PACK=1 (each shard packed into one .tar that merge reads in place).
 # Usage: tests/slurm_local.sh BIN   (the shelfpick binary). Exit 0: identical.
 set -euo pipefail
 bin=$(readlink -f "${1:?usage: slurm_local.sh BIN}")
@@ -87,14 +88,24 @@ printf '{"camera": {"width": 64, "height": 64}}\n' > "$t/c.json"
 common=(--objects "$root/configs/objects/various.json" --seed 11 --scenes 8 --num-objects 3)
 "$bin" generate "${common[@]}" --config "$t/c.json" --workers 2 --quiet --out "$t/single" > /dev/null
 cd "$t"  # the jobs write their logs here
-jobs=$(OUT="$t/data" SCENES=8 SEED=11 BIN="$bin" OBJECTS="$root/configs/objects/various.json" \
-  EXTRA="--num-objects 3 --config $t/c.json" bash "$root/scripts/slurm/submit.sh" 4)
-echo "slurm_local: $jobs"
-for _ in $(seq 1 300); do
-  [ -z "$(squeue -h 2> /dev/null)" ] && break
-  sleep 1
+# Loose shards, then packed ones (PACK=1: each task leaves OUT-shard-K.tar, merge reads them).
+for pack in 0 1; do
+  out="$t/data$pack"
+  jobs=$(OUT="$out" SCENES=8 SEED=11 BIN="$bin" OBJECTS="$root/configs/objects/various.json" \
+    PACK=$pack EXTRA="--num-objects 3 --config $t/c.json" bash "$root/scripts/slurm/submit.sh" 4)
+  echo "slurm_local: PACK=$pack: $jobs"
+  for _ in $(seq 1 300); do
+    [ -z "$(squeue -h 2> /dev/null)" ] && break
+    sleep 1
+  done
+  [ -z "$(squeue -h)" ] || fail "jobs still queued after 300 s"
+  [ -f "$out/manifest.jsonl" ] || fail "the merge job wrote no dataset (PACK=$pack)"
+  if [ "$pack" = 1 ]; then
+    for k in 0 1 2 3; do
+      [ -f "$out-shard-$k.tar" ] && [ ! -e "$out-shard-$k" ] || fail "shard $k was not packed"
+    done
+  fi
+  diff -r --exclude=.lock "$t/single" "$out" > "$t/diff.txt" ||
+    fail "merged dataset differs (PACK=$pack): $(head -5 "$t/diff.txt")"
+  echo "slurm_local: PACK=$pack: 4-task array + merge = the single-process dataset ($(wc -l < "$out/manifest.jsonl") samples)"
 done
-[ -z "$(squeue -h)" ] || fail "jobs still queued after 300 s"
-[ -f "$t/data/manifest.jsonl" ] || fail "the merge job wrote no dataset"
-diff -r --exclude=.lock "$t/single" "$t/data" > "$t/diff.txt" || fail "merged dataset differs: $(head -5 "$t/diff.txt")"
-echo "slurm_local: 4-task array + merge = the single-process dataset ($(wc -l < "$t/data/manifest.jsonl") samples)"

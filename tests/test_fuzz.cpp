@@ -18,6 +18,7 @@
 #include "common/json_util.hpp"
 #include "dataset/config.hpp"
 #include "dataset/reader.hpp"
+#include "dataset/store.hpp"
 #include "model/model_file.hpp"
 #include "perception/input.hpp"
 #include "perception/segmenter.hpp"
@@ -260,6 +261,36 @@ TEST(Fuzz, ManifestsAndSceneLists) {
           for (std::size_t i = 0; i < ds.scenes().size(); ++i) ds.scene(i);
         });
   }
+}
+
+// A packed dataset (one tar file): headers, sizes, names and member bytes mutated.
+TEST(Fuzz, PackedDatasets) {
+  const std::string pid = std::to_string(::getpid());
+  const auto src = test::fresh_dir("fuzz_pack_" + pid);
+  const auto r = test::generate_small_dataset(src, test::work_dir("fuzz_pack_cfg"));
+  ASSERT_EQ(r.code, 0) << r.out;
+  const auto dir = test::work_dir("fuzz_pack");
+  pack_dataset(src, dir / "valid.tar");
+  const std::string valid = read_file(dir / "valid.tar");
+  std::mt19937 rng(fuzz_seed());
+  fuzz(
+      "packed dataset", inputs_per_reader(150),
+      [&](int i) {
+        if (i % 2 == 0) return mutate_bytes(valid, rng);
+        // Aim at the headers (the first 512 bytes of a member): a few edits in one header.
+        std::string s = valid;
+        const std::size_t blocks = s.size() / 512;
+        const std::size_t at = (rng() % blocks) * 512 + rng() % 512;
+        for (int e = 0; e < 1 + static_cast<int>(rng() % 3); ++e)
+          s[std::min(s.size() - 1, at + rng() % 16)] = static_cast<char>(rng());
+        return s;
+      },
+      [&](const std::string& data) {
+        write_file_atomic(dir / "m.tar", data);
+        const Dataset ds(dir / "m.tar", true);
+        for (std::size_t i = 0; i < ds.size(); ++i) ds.sample(i);
+        for (std::size_t i = 0; i < ds.scenes().size(); ++i) ds.scene(i);
+      });
 }
 
 TEST(Fuzz, ModelFiles) {

@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "common/atomic_file.hpp"
+#include "common/json_util.hpp"
 #include "model/model_file.hpp"
 #include "test_util.hpp"
 
@@ -145,6 +146,60 @@ TEST(Interrupt, TrainingKilledThenResumedEqualsAnUninterruptedRun) {
     EXPECT_TRUE(torch::equal(pa[i].value(), pb[i].value())) << pa[i].key();
   std::printf("[ interrupt] train: %s\n",
               mid_run ? "killed after >= 1 epoch" : "ended before the signal");
+}
+
+/// The report folder's files, with cells.json's timing field (mean_decision_ms, wall-clock)
+/// dropped: everything else must be byte-identical between two runs with the same seeds.
+std::string report_digest(const fs::path& dir) {
+  Json cells = read_json_file(dir / "cells.json");
+  for (auto& c : cells) c.erase("mean_decision_ms");
+  const fs::path copy = dir.string() + "_digest";
+  fs::remove_all(copy);
+  fs::copy(dir, copy, fs::copy_options::recursive);
+  write_file_atomic(copy / "cells.json", cells.dump(2));
+  const std::string d = test::tree_digest(copy);
+  fs::remove_all(copy);
+  return d;
+}
+
+// `trial --report` killed (SIGKILL) or stopped (SIGINT) at several moments of its second cell —
+// during the trials or while it writes the report — then run again: the report equals one from
+// runs never interrupted, and the first cell's row survives. Every report file is written to a
+// temporary name and renamed, so a kill leaves each file old or new, never half-written.
+TEST(Interrupt, TrialReportKilledOrStoppedThenRerunEqualsAnUninterruptedRun) {
+  const auto dir = test::work_dir("interrupt_trial");
+  const std::string base = "trial --objects " + kVarious +
+                           " --count 3 --trials 4 --workers 2 --examples 2 --precision fp32 "
+                           "--quiet --report ";
+  const std::string first = " --policy random", second = " --policy network";
+  const auto full = dir / "full";
+  ASSERT_EQ(test::cli(base + full.string() + first).code, 0);
+  ASSERT_EQ(test::cli(base + full.string() + second).code, 0);
+  const std::string expected = report_digest(full);
+  int interrupted = 0;
+  const std::pair<int, int> kills[] = {{SIGKILL, 300}, {SIGINT, 1200}, {SIGKILL, 2500}};
+  for (const auto& [sig, ms] : kills) {
+    const auto part = dir / ("part" + std::to_string(sig) + "_" + std::to_string(ms));
+    ASSERT_EQ(test::cli(base + part.string() + first).code, 0);
+    const std::string after_first = read_file(part / "report.md");
+    const pid_t pid = start(base + part.string() + second, dir / "log.txt");
+    std::this_thread::sleep_for(std::chrono::milliseconds(ms));
+    int status = 0;
+    if (waitpid(pid, &status, WNOHANG) == 0) {
+      kill(pid, sig);
+      const int code = finish(pid);
+      EXPECT_EQ(code, 128 + sig) << read_file(dir / "log.txt");
+      ++interrupted;
+      // Old or new, never half-written: the report still parses as a whole report.
+      const std::string md = read_file(part / "report.md");
+      EXPECT_TRUE(md == after_first || md.find("network") != std::string::npos) << md;
+      EXPECT_NO_THROW(read_json_file(part / "cells.json"));
+    }
+    const auto r = test::cli(base + part.string() + second);
+    EXPECT_EQ(r.code, 0) << r.out;
+    EXPECT_EQ(report_digest(part), expected) << "signal " << sig << " after " << ms << " ms";
+  }
+  std::printf("[ interrupt] trial --report: %d of 3 runs interrupted\n", interrupted);
 }
 
 // A full disk while generating: a clean error (exit 1, "disk full"), never SIGABRT (an

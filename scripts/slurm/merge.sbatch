@@ -9,5 +9,8 @@ set -euo pipefail
 : "${NUM_SHARDS:?set NUM_SHARDS, the array size}"
 BIN=${BIN:-build/shelfpick}
 shards=()
-for ((k = 0; k < NUM_SHARDS; k++)); do shards+=("$OUT-shard-$k"); done
+for ((k = 0; k < NUM_SHARDS; k++)); do
+  # A packed shard (PACK=1 in generate.sbatch) is read in place.
+  if [ -f "$OUT-shard-$k.tar" ]; then shards+=("$OUT-shard-$k.tar"); else shards+=("$OUT-shard-$k"); fi
+done
 exec "$BIN" merge --out "$OUT" "${shards[@]}"

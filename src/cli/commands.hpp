@@ -22,6 +22,7 @@ Command add_simulate(CLI::App& root);
 Command add_render(CLI::App& root);
 Command add_generate(CLI::App& root);
 Command add_merge(CLI::App& root);
+Command add_pack(CLI::App& root);
 Command add_export(CLI::App& root);
 Command add_train(CLI::App& root);
 Command add_evaluate(CLI::App& root);

@@ -98,9 +98,10 @@ void write_png_atomic(const fs::path& path, const cv::Mat& image) {
   write_file_atomic(path, encode_png(path, image));
 }
 
-cv::Mat read_png(const fs::path& path) {
-  const std::string bytes = read_file(path);
-  if (bytes.empty()) throw Error(path.string() + ": empty file (not an image)");
+cv::Mat read_png(const fs::path& path) { return decode_image(read_file(path), path.string()); }
+
+cv::Mat decode_image(const std::string& bytes, const std::string& name) {
+  if (bytes.empty()) throw Error(name + ": empty file (not an image)");
   std::vector<uchar> buf(bytes.begin(), bytes.end());
   cv::Mat img;
   try {
@@ -108,7 +109,7 @@ cv::Mat read_png(const fs::path& path) {
   } catch (const cv::Exception&) {  // OpenCV's decoders throw on some corrupt files
     img.release();
   }
-  if (img.empty()) throw Error(path.string() + ": not a readable image (corrupt PNG?)");
+  if (img.empty()) throw Error(name + ": not a readable image (corrupt PNG?)");
   return img;
 }
 

@@ -45,4 +45,6 @@ std::string read_file(const std::filesystem::path& path);
 void write_png_atomic(const std::filesystem::path& path, const cv::Mat& image);
 /// Read a PNG keeping its bit depth; throws if missing or not decodable.
 cv::Mat read_png(const std::filesystem::path& path);
+/// Decode image bytes (PNG, keeping the bit depth); `name` is the input named in the error.
+cv::Mat decode_image(const std::string& bytes, const std::string& name);
 }  // namespace shelfpick

@@ -8,18 +8,6 @@
 namespace shelfpick {
 namespace fs = std::filesystem;
 
-namespace {
-void link_or_copy(const fs::path& from, const fs::path& to) {
-  std::error_code ec;
-  fs::create_hard_link(from, to, ec);
-  if (ec) {
-    ec.clear();
-    fs::copy_file(from, to, fs::copy_options::overwrite_existing, ec);
-  }
-  if (ec) throw Error(to.string() + ": cannot write (" + ec.message() + ")");
-}
-}  // namespace
-
 long long merge_datasets(const std::vector<fs::path>& shards, const fs::path& out) {
   if (shards.empty()) throw Error("merge: no shard folders given");
   std::vector<Dataset> sets;
@@ -61,12 +49,12 @@ long long merge_datasets(const std::vector<fs::path>& shards, const fs::path& ou
     for (const SceneRecord& s : d->scenes()) {
       fs::create_directories(out / s.folder, ec);
       if (ec) throw Error((out / s.folder).string() + ": cannot create folder");
-      for (const auto& entry : fs::directory_iterator(d->folder() / s.folder))
-        link_or_copy(entry.path(), out / s.folder / entry.path().filename());
+      for (const std::string& f : d->store().files_in(s.folder))
+        d->store().copy_to(s.folder + "/" + f, out / s.folder / f);
     }
     // The lines are copied as they are (re-serialising could change the last digit of a number).
-    scenes += read_file(d->folder() / "scenes.jsonl");
-    manifest += read_file(d->folder() / "manifest.jsonl");
+    scenes += d->store().read("scenes.jsonl");
+    manifest += d->store().read("manifest.jsonl");
     samples += static_cast<long long>(d->size());
   }
   Json config = common;

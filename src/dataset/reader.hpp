@@ -7,6 +7,7 @@
 
 #include "common/json_util.hpp"
 #include "dataset/records.hpp"
+#include "dataset/store.hpp"
 #include "scene/scene.hpp"
 
 namespace shelfpick {
@@ -29,8 +30,9 @@ struct SceneView {
 
 class Dataset {
  public:
-  /// Opens `folder` (dataset.json, manifest.jsonl, scenes.jsonl); throws Error naming the
-  /// file when something is missing or malformed.
+  /// Opens `folder` (dataset.json, manifest.jsonl, scenes.jsonl), or a packed dataset (one tar
+  /// file of such a folder, `shelfpick pack`); throws Error naming the file when something is
+  /// missing or malformed.
   /// `with_blocked`: keep the blocked samples too (labelled by label_of; for training).
   explicit Dataset(const std::filesystem::path& folder, bool with_blocked = false);
 
@@ -48,13 +50,15 @@ class Dataset {
   SceneView scene(std::size_t i) const;
 
   const Json& config() const { return config_; }
-  const std::filesystem::path& folder() const { return folder_; }
+  /// The folder (or archive) it was opened from.
+  const std::filesystem::path& folder() const { return store_.path(); }
+  const DatasetStore& store() const { return store_; }
 
  private:
   /// Depth and instance map of a scene folder, checked for type and size.
   void load_images(const std::string& depth, const std::string& instance, cv::Mat& d,
                    cv::Mat& inst) const;
-  std::filesystem::path folder_;
+  DatasetStore store_;
   Json config_;
   std::vector<SampleRecord> samples_;
   std::vector<SceneRecord> scenes_;
