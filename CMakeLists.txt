@@ -85,6 +85,12 @@ target_include_directories(shelfpick_ml SYSTEM PUBLIC ${TORCH_INCLUDE_DIRS})
 # Perception (PCL) and the planner.
 add_library(shelfpick_plan STATIC
   src/perception/segmenter.cpp
+  src/perception/depth.cpp
+  src/perception/crop.cpp
+  src/perception/faces.cpp
+  src/perception/joins.cpp
+  src/perception/recovery.cpp
+  src/perception/resolution.cpp
   src/perception/cloud_header.cpp
   src/perception/input.cpp
   src/planner/selection.cpp

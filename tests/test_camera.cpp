@@ -3,6 +3,7 @@
 #include "camera/camera.hpp"
 #include "camera/noise.hpp"
 #include "common/error.hpp"
+#include "common/rng.hpp"
 
 namespace shelfpick {
 namespace {
@@ -103,6 +104,45 @@ TEST(Noise, EdgesLoseTheirDepth) {
   EXPECT_EQ(n.at<std::uint16_t>(10, 25), 0);
   EXPECT_EQ(n.at<std::uint16_t>(10, 5), 600);
   EXPECT_EQ(n.at<std::uint16_t>(10, 45), 700);
+}
+
+// Structured-light shadows by geometry alone: a projector b = 0.1 m to the camera's right,
+// fx = 500 px. A plate at 500 mm (columns 100-149) in front of a wall at 1000 mm lights the
+// projector's columns u - fx b / z: the plate's left edge reaches the projector at column
+// 100 - 100 = 0, the wall's pixels at u - 50, so the wall's columns 50-99 are behind the plate
+// as the projector sees them (a shadow fx b (1/500 - 1/1000) = 50 px wide, left of the plate),
+// and nothing else is lost.
+TEST(Artefacts, ShadowsFollowFromTheProjectorBaseline) {
+  cv::Mat depth(20, 300, CV_16UC1, cv::Scalar(1000));
+  depth(cv::Rect(100, 0, 50, 20)).setTo(500);
+  Rng rng(1);
+  const cv::Mat out = apply_artefacts(depth, {}, 500, parse_artefacts("shadow=0.1", "t"), rng);
+  for (int v = 0; v < depth.rows; ++v)
+    for (int u = 0; u < depth.cols; ++u) {
+      const bool shadow = u >= 50 && u < 100;
+      EXPECT_EQ(out.at<std::uint16_t>(v, u), shadow ? 0 : depth.at<std::uint16_t>(v, u))
+          << u << "," << v;
+    }
+}
+
+// Dark labels: patches without a return inside the chosen objects only, one object per label.
+TEST(Artefacts, LabelsAreHolesInsideObjects) {
+  cv::Mat depth(100, 200, CV_16UC1, cv::Scalar(800));
+  cv::Mat instance(100, 200, CV_8UC1, cv::Scalar(kInstanceShelf));
+  instance(cv::Rect(10, 10, 60, 50)).setTo(1);
+  instance(cv::Rect(100, 20, 80, 60)).setTo(2);
+  Rng rng(3);
+  const cv::Mat out = apply_artefacts(depth, instance, 500, parse_artefacts("labels=1", "t"), rng);
+  const cv::Mat holes = out == 0;
+  EXPECT_EQ(cv::countNonZero(holes & (instance == kInstanceShelf)), 0);
+  const int in1 = cv::countNonZero(holes & (instance == 1)),
+            in2 = cv::countNonZero(holes & (instance == 2));
+  EXPECT_TRUE((in1 > 0) != (in2 > 0)) << in1 << " " << in2;  // exactly one object
+  const int area = in1 > 0 ? 60 * 50 : 80 * 60;
+  EXPECT_GE(in1 + in2, 0.05 * area);
+  EXPECT_LE(in1 + in2, 0.40 * area);
+  for (const char* bad : {"shadow=2", "labels=1.5", "labels=-1", "glare=1", "shadow"})
+    EXPECT_THROW(parse_artefacts(bad, "t"), Error) << bad;
 }
 
 }  // namespace

@@ -1,6 +1,8 @@
 // Segmentation of rendered generator scenes, against the renderer's instance map.
 #include <gtest/gtest.h>
 
+#include <cstdio>
+
 #include <opencv2/core.hpp>
 
 #include "camera/camera.hpp"
@@ -105,9 +107,14 @@ struct Case {
   /// none; the segmenter's default settings, which smooth from the measured noise.
   const char* noise = nullptr;
   double at_least = 0.94;  ///< fraction of the objects that must be one segment each
+  /// A 1280 x 1024 sensor (fx = fy = 1100 px, a 60-degree view) instead of the simulator's
+  /// 256 x 256 one: segmented at a third of its size (working_focal_px), masks compared at the
+  /// input's pixels.
+  bool hires = false;
 };
 void PrintTo(const Case& c, std::ostream* os) {
-  *os << c.set << "/" << c.objects << "/" << (c.noise ? c.noise : "noise-free");
+  *os << c.set << "/" << c.objects << "/" << (c.noise ? c.noise : "noise-free")
+      << (c.hires ? "/1280x1024" : "");
 }
 
 class GeneratorScenes : public ::testing::TestWithParam<Case> {};
@@ -123,7 +130,8 @@ TEST_P(GeneratorScenes, VisibleObjectsAreOneSegmentEach) {
   PileConfig p;
   p.num_objects = c.objects;
   p.depth_spread = 0.1;
-  const CameraConfig camera;
+  CameraConfig camera;
+  if (c.hires) camera.intrinsics = {1280, 1024, 1100, 1100, 639.5, 511.5};
   int objects = 0, matched = 0;
   for (std::uint64_t seed = 100; seed < 120; ++seed) {
     const Scene scene = sim::make_pile(set, Shelf{}, Material{}, p, PhysicsSettings{},
@@ -147,6 +155,7 @@ TEST_P(GeneratorScenes, VisibleObjectsAreOneSegmentEach) {
     }
   }
   ASSERT_GT(objects, 60);
+  std::printf("[ segments ] %d of %d objects one segment (IoU >= 0.8)\n", matched, objects);
   EXPECT_GE(matched, c.at_least * objects) << matched << " of " << objects << " objects";
 }
 
@@ -155,13 +164,16 @@ TEST_P(GeneratorScenes, VisibleObjectsAreOneSegmentEach) {
 constexpr const char* kNoisier = "gaussian=3,dropout=0.01,edge=1";
 INSTANTIATE_TEST_SUITE_P(
     Piles, GeneratorScenes,
+    // 1280 x 1024 (issue 18; segmented at 1/3 size): 61 of 62 (various/6) and, with the default
+    // noise, 68 of 69 (various/10; 108 of 121 at 256 x 256: the block medians drop the noise).
     // same/10: 99 of 108 with the piles settled by the slide-and-ball bodies (issue 16); the
     // piles of the free-joint bodies measured 379/389 over all four noise-free cases.
     ::testing::Values(Case{"various", 6}, Case{"various", 10}, Case{"same", 6},
                       Case{"same", 10, nullptr, 0.90}, Case{"various", 6, "default", 0.82},
                       Case{"various", 10, "default", 0.82}, Case{"same", 6, "default", 0.82},
                       Case{"same", 10, "default", 0.82}, Case{"various", 10, kNoisier, 0.8},
-                      Case{"same", 10, kNoisier, 0.8}));
+                      Case{"same", 10, kNoisier, 0.8}, Case{"various", 6, nullptr, 0.94, true},
+                      Case{"various", 10, "default", 0.94, true}));
 
 // The noise estimate on planes with known noise: a tilted plane (its second differences are 0
 // up to the rounding to whole mm) with Gaussian noise of 1 and 2 mm.

@@ -11,10 +11,12 @@
 #include <limits>
 #include <map>
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include "camera/camera.hpp"
 #include "camera/noise.hpp"
 #include "common/atomic_file.hpp"
+#include "common/error.hpp"
 #include "common/json_util.hpp"
 #include "common/rng.hpp"
 #include "model/model_file.hpp"
@@ -94,6 +96,50 @@ TEST(PlanInputs, EightBitDepthGivesTheSameSegments) {
   EXPECT_EQ(smooth.smooth_radius_px, 3);
   expect_same_segments(f.segments, perception::segment_depth(d8, f.camera, smooth, "8-bit"), 0.9,
                        "8-bit");
+}
+
+// JPEG depth (issue 18), as real datasets ship it: 8-bit, often three equal channels, with
+// ringing around the black (no return) pixels. Read as the 8-bit PNG is, within the JPEG's
+// error, and the same segments; ringing in the black reads as no return, not as far depth.
+TEST(PlanInputs, JpegDepthGivesTheSameSegmentsAsTheEightBitPng) {
+  Fixture f = make_fixture("plan_jpeg");
+  ASSERT_EQ(f.segments.size(), 4u);
+  const perception::DepthRange range{400, 900};
+  const cv::Mat d8 = perception::depth_to_8bit(f.obs.depth, range);
+  write_file_atomic(f.dir / "depth.jpg", encode_image(f.dir / "depth.jpg", d8));
+  cv::Mat bgr;
+  cv::cvtColor(d8, bgr, cv::COLOR_GRAY2BGR);
+  write_file_atomic(f.dir / "depth3.jpg", encode_image(f.dir / "depth3.jpg", bgr));
+  for (const char* name : {"depth.jpg", "depth3.jpg"}) {
+    const cv::Mat dj = perception::load_depth(f.dir / name, range, f.camera.intrinsics);
+    const cv::Mat d8mm = perception::depth_from_8bit(d8, range);
+    int far_wrong = 0, valid = 0;
+    for (int v = 0; v < dj.rows; ++v)
+      for (int u = 0; u < dj.cols; ++u) {
+        const int a = dj.at<std::uint16_t>(v, u), b = d8mm.at<std::uint16_t>(v, u);
+        if (b == 0) {
+          far_wrong += a != 0;  // ringing in the black must not become depth
+          continue;
+        }
+        ++valid;
+      }
+    EXPECT_LT(far_wrong, 0.001 * dj.total()) << name;
+    const perception::SegmenterConfig smooth = perception::settings_for_8bit({}, range);
+    expect_same_segments(f.segments, perception::segment_depth(dj, f.camera, smooth, name), 0.85,
+                         name);
+  }
+  // A colour photo saved as .jpg is not a depth image.
+  cv::Mat colour(d8.size(), CV_8UC3, cv::Scalar(200, 40, 90));
+  write_file_atomic(f.dir / "colour.jpg", encode_image(f.dir / "colour.jpg", colour));
+  try {
+    perception::load_depth(f.dir / "colour.jpg", range, f.camera.intrinsics);
+    ADD_FAILURE() << "a colour JPEG was read as depth";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("colour JPEG"), std::string::npos) << e.what();
+  }
+  expect_error(cli("render --scene " + (f.dir / "none.json").string() + " --depth " +
+                   (f.dir / "x.jpg").string()),
+               "none.json");
 }
 
 TEST(PlanInputs, PointCloudsGiveTheSameDepthAndSegments) {

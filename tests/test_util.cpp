@@ -47,6 +47,10 @@ int run_cli(const std::string& args, std::string* output) {
   std::size_t n;
   while ((n = fread(buf, 1, sizeof buf, p)) > 0) output->append(buf, n);
   const int status = pclose(p);
+  // Under the sanitizer build (scripts/test_sanitizers.sh) a report in the CLI is a failure of
+  // the test that ran it, whatever exit code that test expects.
+  EXPECT_EQ(output->find("Sanitizer"), std::string::npos) << args << ":\n" << *output;
+  EXPECT_EQ(output->find("runtime error:"), std::string::npos) << args << ":\n" << *output;
   return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
 }
 

@@ -90,4 +90,78 @@ cv::Mat apply_noise(const cv::Mat& depth_mm, const NoiseModel& m, Rng& rng) {
   return out;
 }
 
+SensorArtefacts parse_artefacts(const std::string& spec, const std::string& context) {
+  SensorArtefacts a;
+  if (spec.empty() || spec == "none") return a;
+  std::stringstream ss(spec);
+  std::string term;
+  while (std::getline(ss, term, ',')) {
+    const auto eq = term.find('=');
+    const std::string key = term.substr(0, eq);
+    double value = 0;
+    try {
+      if (eq == std::string::npos) throw std::invalid_argument("no value");
+      std::size_t used = 0;
+      value = std::stod(term.substr(eq + 1), &used);
+      if (used != term.size() - eq - 1) throw std::invalid_argument("trailing characters");
+    } catch (const std::exception&) {
+      throw Error(context + ": artefact term '" + term + "' must look like NAME=NUMBER");
+    }
+    if (key == "shadow" && value >= 0 && value <= 1)
+      a.shadow_baseline_m = value;
+    else if (key == "labels" && value >= 0 && value <= 254 && value == std::floor(value))
+      a.labels = static_cast<int>(value);
+    else
+      throw Error(context + ": artefact term '" + term +
+                  "' is unknown or out of range (known: shadow=M in [0, 1], labels=N in 0..254)");
+  }
+  return a;
+}
+
+cv::Mat apply_artefacts(const cv::Mat& depth_mm, const cv::Mat& instance, double fx,
+                        const SensorArtefacts& a, Rng& rng) {
+  CV_Assert(depth_mm.type() == CV_16UC1);
+  cv::Mat out = depth_mm.clone();
+  if (a.shadow_baseline_m > 0) {
+    // A point at column u and depth z is lit by the projector's column u - fx * b / z. Seen
+    // along a row from the right, a point whose projector column is not left of every point to
+    // its right is behind one of them from the projector: in its shadow.
+    const double fb = fx * a.shadow_baseline_m * 1000.0;  // px * mm
+    for (int v = 0; v < out.rows; ++v) {
+      const auto* in = depth_mm.ptr<std::uint16_t>(v);
+      auto* row = out.ptr<std::uint16_t>(v);
+      double min_up = 1e300;
+      for (int u = out.cols - 1; u >= 0; --u) {
+        if (in[u] == 0) continue;
+        const double up = u - fb / in[u];
+        if (up >= min_up) row[u] = 0;
+        min_up = std::min(min_up, up);
+      }
+    }
+  }
+  if (a.labels > 0 && !instance.empty()) {
+    CV_Assert(instance.type() == CV_8UC1 && instance.size() == depth_mm.size());
+    std::vector<int> ids;  // objects big enough to carry a label
+    for (int k = 1; k < 255; ++k)
+      if (cv::countNonZero(instance == k) >= 400) ids.push_back(k);
+    for (int n = 0; n < a.labels && !ids.empty(); ++n) {
+      const std::size_t pick = static_cast<std::size_t>(rng.uniform() * ids.size()) % ids.size();
+      const int id = ids[pick];
+      ids.erase(ids.begin() + static_cast<long>(pick));
+      cv::Mat obj = instance == id;
+      cv::erode(obj, obj, cv::getStructuringElement(cv::MORPH_RECT, {5, 5}));
+      const cv::Rect box = cv::boundingRect(obj);
+      if (box.area() == 0) continue;
+      const int w = std::max(2, static_cast<int>(box.width * (0.3 + 0.3 * rng.uniform())));
+      const int h = std::max(2, static_cast<int>(box.height * (0.3 + 0.3 * rng.uniform())));
+      const int x = box.x + static_cast<int>((box.width - w) * rng.uniform());
+      const int y = box.y + static_cast<int>((box.height - h) * rng.uniform());
+      cv::Mat patch = cv::Mat::zeros(out.size(), CV_8UC1);
+      patch(cv::Rect(x, y, w, h)).setTo(255);
+      out.setTo(0, patch & obj);
+    }
+  }
+  return out;
+}
+
 }  // namespace shelfpick

@@ -25,4 +25,22 @@ std::string to_string(const NoiseModel& model);
 /// A noisy copy of a 16-bit depth image (mm, 0 = no return).
 cv::Mat apply_noise(const cv::Mat& depth_mm, const NoiseModel& model, Rng& rng);
 
+/// What a real structured-light sensor loses beyond noise (issue 18). Spec string: "none" or
+/// comma-separated terms "shadow=BASELINE_M,labels=N".
+struct SensorArtefacts {
+  /// The projector sits this far to the camera's right (+x): pixels it cannot light, behind a
+  /// nearer surface's left edge as the camera sees it, give no return. 0 = off.
+  double shadow_baseline_m = 0;
+  /// Dark printed labels: up to this many objects carry a patch (30-60 % of their outline's
+  /// width and height, inside the object) without a return. 0 = off.
+  int labels = 0;
+  bool enabled() const { return shadow_baseline_m > 0 || labels > 0; }
+};
+SensorArtefacts parse_artefacts(const std::string& spec, const std::string& context);
+
+/// Depth (16-bit mm) with the artefacts applied; `instance` (the render's instance map) places
+/// the labels, `fx` (px) sizes the shadows. Apply before apply_noise (on the exact render).
+cv::Mat apply_artefacts(const cv::Mat& depth_mm, const cv::Mat& instance, double fx,
+                        const SensorArtefacts& artefacts, Rng& rng);
+
 }  // namespace shelfpick

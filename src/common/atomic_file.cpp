@@ -1,5 +1,6 @@
 #include "common/atomic_file.hpp"
 
+#include <cctype>
 #include <fstream>
 #include <opencv2/imgcodecs.hpp>
 #include <sstream>
@@ -48,6 +49,22 @@ std::string encode_png(const fs::path& path, const cv::Mat& image) {
 
 }  // namespace
 
+bool is_jpeg(const fs::path& path) {
+  std::string e = path.extension().string();
+  for (char& c : e) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return e == ".jpg" || e == ".jpeg";
+}
+
+std::string encode_image(const fs::path& path, const cv::Mat& image) {
+  if (!is_jpeg(path)) return encode_png(path, image);
+  if (image.depth() != CV_8U)
+    throw Error(path.string() + ": a JPEG holds 8-bit images only (write a .png for 16-bit)");
+  std::vector<uchar> buf;
+  if (image.empty() || !cv::imencode(".jpg", image, buf, {cv::IMWRITE_JPEG_QUALITY, 95}))
+    throw Error(path.string() + ": cannot encode image as JPEG");
+  return std::string(reinterpret_cast<const char*>(buf.data()), buf.size());
+}
+
 void write_file_atomic(const fs::path& path, std::string_view bytes) {
   write_temporary(path, bytes);
   move_into_place(path);
@@ -65,6 +82,10 @@ void FileBatch::add(const fs::path& path, std::string_view bytes) {
 
 void FileBatch::add_png(const fs::path& path, const cv::Mat& image) {
   add(path, encode_png(path, image));
+}
+
+void FileBatch::add_image(const fs::path& path, const cv::Mat& image) {
+  add(path, encode_image(path, image));
 }
 
 void FileBatch::commit() {

@@ -28,6 +28,8 @@ class FileBatch {
   ~FileBatch();
   void add(const std::filesystem::path& path, std::string_view bytes);
   void add_png(const std::filesystem::path& path, const cv::Mat& image);
+  /// PNG, or JPEG (quality 95, 8-bit only) where the path ends in .jpg or .jpeg.
+  void add_image(const std::filesystem::path& path, const cv::Mat& image);
   void commit();
 
  private:
@@ -45,6 +47,10 @@ std::string read_file(const std::filesystem::path& path);
 void write_png_atomic(const std::filesystem::path& path, const cv::Mat& image);
 /// Read a PNG keeping its bit depth; throws if missing or not decodable.
 cv::Mat read_png(const std::filesystem::path& path);
+/// True where the path ends in .jpg or .jpeg (any case).
+bool is_jpeg(const std::filesystem::path& path);
+/// An image's file bytes: JPEG (quality 95; 8-bit only, else Error) for .jpg/.jpeg, else PNG.
+std::string encode_image(const std::filesystem::path& path, const cv::Mat& image);
 /// Decode image bytes (PNG, keeping the bit depth); `name` is the input named in the error.
 cv::Mat decode_image(const std::string& bytes, const std::string& name);
 }  // namespace shelfpick

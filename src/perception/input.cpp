@@ -9,6 +9,8 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <opencv2/imgproc.hpp>
+#include <vector>
 
 #include "common/atomic_file.hpp"
 #include "common/error.hpp"
@@ -59,12 +61,12 @@ cv::Mat depth_from_8bit(const cv::Mat& grey, const DepthRange& r) {
   return out;
 }
 
-cv::Mat depth_to_8bit(const cv::Mat& depth, const DepthRange& r) {
+cv::Mat depth_to_8bit(const cv::Mat& depth, const DepthRange& r, bool outside_is_no_return) {
   cv::Mat out(depth.size(), CV_8UC1);
   for (int v = 0; v < depth.rows; ++v)
     for (int u = 0; u < depth.cols; ++u) {
       const int d = depth.at<std::uint16_t>(v, u);
-      if (d == 0) {
+      if (d == 0 || (outside_is_no_return && (d < r.near_mm || d > r.far_mm))) {
         out.at<std::uint8_t>(v, u) = 0;
         continue;
       }
@@ -139,8 +141,28 @@ cv::Mat load_depth(const fs::path& path, const std::optional<DepthRange>& range,
     if (range) throw Error(what + ": --depth-range is for 8-bit images, not point clouds");
     return depth_from_cloud_file(path, k);
   }
-  const cv::Mat img = read_png(path);  // any format OpenCV decodes
+  cv::Mat img = read_png(path);  // any format OpenCV decodes
   cv::Mat depth;
+  if (is_jpeg(path)) {
+    // Real datasets ship depth as 8-bit JPEG, often as three equal channels. JPEG's ringing
+    // turns the black (no return) around every object and wall into small values: those below
+    // kJpegBlack are no return (the far end of the range loses kJpegBlack / 254 of its span).
+    constexpr int kJpegBlack = 8;
+    if (img.channels() == 3) {
+      std::vector<cv::Mat> c;
+      cv::split(img, c);
+      cv::Mat d1, d2;
+      cv::absdiff(c[0], c[1], d1);
+      cv::absdiff(c[1], c[2], d2);
+      double hi1 = 0, hi2 = 0;
+      cv::minMaxLoc(d1, nullptr, &hi1);
+      cv::minMaxLoc(d2, nullptr, &hi2);
+      if (std::max(hi1, hi2) > 16)
+        throw Error(what + ": a colour JPEG, not a depth image (its channels differ)");
+      cv::cvtColor(img, img, cv::COLOR_BGR2GRAY);
+    }
+    if (img.channels() == 1 && img.depth() == CV_8U) img.setTo(0, img < kJpegBlack);
+  }
   if (img.channels() != 1)
     throw Error(what + ": depth must be a single-channel image (got " +
                 std::to_string(img.channels()) + " channels)");

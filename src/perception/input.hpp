@@ -23,8 +23,10 @@ DepthRange parse_depth_range(const std::string& text, const std::string& what);
 
 /// 8-bit grey (bright = near) -> 16-bit mm: v in 1..255 maps linearly onto FAR..NEAR, 0 stays 0.
 cv::Mat depth_from_8bit(const cv::Mat& grey, const DepthRange& range);
-/// The inverse (for making such images): 0 stays 0, depths outside the range are clamped.
-cv::Mat depth_to_8bit(const cv::Mat& depth_mm, const DepthRange& range);
+/// The inverse (for making such images): 0 stays 0, depths outside the range are clamped, or
+/// with `outside_is_no_return` 0 (as a sensor configured for that range stores them).
+cv::Mat depth_to_8bit(const cv::Mat& depth_mm, const DepthRange& range,
+                      bool outside_is_no_return = false);
 
 /// Segmentation settings for 8-bit depth, which comes in steps of (FAR - NEAR) / 254 mm:
 /// with `smooth_radius_px` auto (-1), an edge-preserving mean of radius 3 px within 3 steps

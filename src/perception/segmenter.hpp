@@ -60,6 +60,16 @@ struct SegmenterConfig {
   /// short of a band's middle so that a dropout band between a box and the shelf stays the
   /// shelf's on its side. 0 = off.
   double fill_no_return_px = 1.5;
+  /// Working resolution: an image wider or higher than this is segmented at 1/k of its size
+  /// (k the smallest whole factor that fits; each k x k block's median depth), its masks
+  /// returned at the input's size. 0 = no bound. The pixel counts above apply at the working
+  /// size.
+  int max_width_px = 640, max_height_px = 512;
+  /// ... and a camera with a longer focal length is scaled down to about this one (k = the
+  /// nearest whole ratio): the pixel counts above were tuned on the simulator's camera (380 px,
+  /// a 37-degree view of 256 px), so a box's face spans about as many pixels at any sensor
+  /// resolution. 0 = off.
+  double working_focal_px = 380;
   int threads = 0;  ///< workers for the neighbour search and normals (0 = all cores)
   void validate(const std::string& context) const;
 };
@@ -101,7 +111,9 @@ int auto_smooth_radius(double noise_mm);
 
 /// The smoothing `segment_depth` and `segments_from_mask` apply to a depth image under `config`.
 struct Smoothing {
-  double noise_mm = 0;  ///< estimate_depth_noise_mm of the image
+  int scale_factor =
+      1;  ///< the image was segmented at 1/scale_factor of its size (see max_width_px)
+  double noise_mm = 0;  ///< estimate_depth_noise_mm of the image (at the working size)
   int radius_px = 0;    ///< 0 = none
   double range_mm = 0;  ///< neighbours averaged are within this depth of the pixel
 };

@@ -45,6 +45,9 @@ PlannerConfig planner_config_from_json(const Json& j, const std::string& context
     g.min_segment_pixels = s.int_in("min_segment_pixels", g.min_segment_pixels, 0, 10000000);
     g.recover_mm = s.number_in("recover_mm", g.recover_mm, 0, 1000, "mm");
     g.fill_no_return_px = s.number_in("fill_no_return_px", g.fill_no_return_px, 0, 1000, "px");
+    g.max_width_px = s.int_in("max_width_px", g.max_width_px, 0, 100000);
+    g.max_height_px = s.int_in("max_height_px", g.max_height_px, 0, 100000);
+    g.working_focal_px = s.number_in("working_focal_px", g.working_focal_px, 0, 100000, "px");
     s.finish();
   }
   if (r.has("feasibility")) {
@@ -97,7 +100,10 @@ Json to_json(const PlannerConfig& c) {
             {"split_rms_mm", g.split_rms_mm},
             {"min_segment_pixels", g.min_segment_pixels},
             {"recover_mm", g.recover_mm},
-            {"fill_no_return_px", g.fill_no_return_px}}},
+            {"fill_no_return_px", g.fill_no_return_px},
+            {"max_width_px", g.max_width_px},
+            {"max_height_px", g.max_height_px},
+            {"working_focal_px", g.working_focal_px}}},
           {"feasibility",
            {{"suction_diameter_m", q.suction_diameter},
             {"rod_diameter_m", q.rod_diameter},

@@ -80,7 +80,8 @@ Json plan_to_json(const Plan& plan, const PlanInput& in, const PlannerConfig& co
   j["image"] = {{"width", in.depth.cols},
                 {"height", in.depth.rows},
                 {"depth_noise_mm", plan.smoothing.noise_mm},
-                {"smooth_radius_px", plan.smoothing.radius_px}};
+                {"smooth_radius_px", plan.smoothing.radius_px},
+                {"working_scale", plan.smoothing.scale_factor}};
   j["shelf_frame"] = pose != nullptr;
   const Candidate* chosen = plan.chosen_candidate();
   j["status"] = chosen ? "action" : "no_safe_action";

@@ -1,0 +1,92 @@
+// The stages of segment_depth, in the order it runs them (internal to perception/):
+//   resolution.cpp the working resolution: large images are segmented scaled down
+//   depth.cpp     smoothing and back-projection to points
+//   crop.cpp      the workspace crop: which points are inside the shelf (not its walls)
+//   faces.cpp     faces: normals, PCL region growing, planar splits, small faces' hosts
+//   joins.cpp     joins: which faces are one box (convex 90-degree edges, flush planes)
+//   recovery.cpp  recovery: pixels the crop, creases or dropouts took from an object go back
+//   segmenter.cpp the pipeline itself, segments from a mask, previews
+// Label images are CV_32SC1 (-1 = none); masks CV_8UC1.
+#pragma once
+
+#include <opencv2/core.hpp>
+#include <string>
+#include <vector>
+
+#include "perception/segmenter.hpp"
+
+namespace shelfpick::perception::stages {
+
+constexpr double kDeg = 3.14159265358979323846 / 180.0;
+
+inline Vec3 to_vec(const cv::Vec3f& p) { return {p[0], p[1], p[2]}; }
+
+// resolution.cpp
+/// The whole factor k by which an image of `size` is scaled down to fit the working bound and
+/// to bring its focal length near working_focal_px (1 = segmented as it is).
+int working_factor(const cv::Size& size, const Intrinsics& intrinsics, const SegmenterConfig& cfg);
+/// Depth at 1/k of its size: each k x k block's median valid depth (0 where fewer than half of
+/// its pixels have a return).
+cv::Mat decimate_depth(const cv::Mat& depth_mm, int k);
+/// The intrinsics of such a decimated image of size `small`.
+Intrinsics decimated(const Intrinsics& full, int k, const cv::Size& small);
+/// Segments found on the decimated depth, brought to the input's pixels: a pixel takes its
+/// block's segment, or a neighbouring block's whose depth is nearer to its own (within
+/// `same_surface_mm`; none if no block is).
+void upscale_segments(std::vector<Segment>& segments, const cv::Mat& small_depth,
+                      const cv::Mat& full_depth, int k, double same_surface_mm);
+
+// depth.cpp
+/// Throws Error(`what`: ...) unless `depth` is 16-bit, of the intrinsics' size, not all 0.
+void check_depth(const cv::Mat& depth, const Intrinsics& k, const std::string& what);
+/// The depth the segmenter works on: smoothed as `cfg` says (reported in `applied` if given).
+cv::Mat smoothed(const cv::Mat& depth_mm, const SegmenterConfig& cfg, Smoothing* applied);
+
+// crop.cpp
+/// 1 where a point lies inside the workspace box (shelf frame), else 0.
+cv::Mat inside_workspace(const cv::Mat& points, const CameraConfig& camera, const Workspace& ws);
+
+// faces.cpp
+/// Least-squares plane of the points under `mask`: centroid and unit normal toward the camera.
+bool fit_plane(const cv::Mat& points, const cv::Mat& mask, Vec3& centroid, Vec3& normal);
+/// Root-mean-square distance of the points under `mask` from a plane.
+double plane_rms(const cv::Mat& points, const cv::Mat& mask, const Vec3& centroid,
+                 const Vec3& normal);
+int max_label(const cv::Mat& label);
+/// Region growing: face labels of the in-workspace pixels.
+cv::Mat grow_faces(const cv::Mat& depth, const cv::Mat& points, const cv::Mat& inside,
+                   const SegmenterConfig& cfg);
+/// Faces that are not planar are split into planes (RANSAC).
+void split_nonplanar_faces(cv::Mat& label, const cv::Mat& points, const SegmenterConfig& cfg);
+/// One Face per label 0..count-1 (pixels 0 where no plane fits).
+std::vector<Face> faces_of(const cv::Mat& label, const cv::Mat& points, int count);
+/// host[f]: the big neighbouring face small face f joins (f itself otherwise).
+std::vector<int> small_face_hosts(const cv::Mat& label, const std::vector<Face>& faces,
+                                  const cv::Mat& points, int min_pixels, double tolerance);
+/// The face looking out of the shelf (normal closest to the shelf's -y).
+int front_face_of(const std::vector<Face>& faces, const CameraPose& pose);
+
+// joins.cpp
+/// Faces grouped into objects.
+struct FaceGroups {
+  std::vector<int> group;  ///< per face (after splits: faces may have been added)
+  int count = 0;
+};
+/// Joins faces into boxes. May split a face shared by two boxes (adds faces, edits `label`).
+FaceGroups group_faces(cv::Mat& label, std::vector<Face>& faces, std::vector<int>& host,
+                       const cv::Mat& points, const SegmenterConfig& cfg);
+
+// recovery.cpp
+/// Unlabelled in-workspace pixels join the neighbouring label nearest in 3-D (within
+/// `adjacency` m), up to `passes` pixels deep.
+void fill_unlabelled(cv::Mat& label, const cv::Mat& points, const cv::Mat& inside, double adjacency,
+                     int passes = 6);
+/// Pixels without a return near an object (and nearer to it than to any other return) join it.
+void fill_no_return(cv::Mat& object, const cv::Mat& points, double max_px);
+/// Pixels just outside the workspace that continue a face's plane outward join its object.
+void recover_band(cv::Mat& label, cv::Mat& object, std::vector<Face>& faces,
+                  const std::vector<int>& host, const cv::Mat& points, const cv::Mat& band,
+                  const CameraPose& pose, const Workspace& ws, double plane_tol, double adjacency,
+                  int passes);
+
+}  // namespace shelfpick::perception::stages
