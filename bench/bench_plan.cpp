@@ -112,5 +112,39 @@ int main(int argc, char** argv) {
                 sum.scoring / n, sum.total / n,
                 (sum.encoding + sum.scoring) / (n * pairs_per_scene));
   }
+  // A 1280 x 1024 sensor (fx = fy = 1100, a 60-degree view; issue 18): segmented at its working
+  // size, masks and tool points at the input's pixels. "other" = total - segment - encode -
+  // score (tool points, feasibility, masks at full size).
+  {
+    PileConfig p;
+    p.num_objects = 6;
+    std::vector<planner::PlanInput> inputs;
+    for (int i = 0; i < scenes; ++i) {
+      const Scene scene = sim::make_pile(set, Shelf{}, Material{}, p, PhysicsSettings{},
+                                         sim::PileSettleConfig{}, 5000 + i)
+                              .scene;
+      planner::PlanInput in;
+      in.camera.intrinsics = {1280, 1024, 1100, 1100, 639.5, 511.5};
+      in.depth = render(scene, in.camera).depth;
+      inputs.push_back(in);
+    }
+    planner::PlannerConfig pc;
+    planner::Planner planner(planner::network_scorer(model, "cpu", batch, true), pc);
+    planner.plan(inputs[0]);  // warm-up
+    planner::Timing sum;
+    double candidates = 0;
+    for (const auto& in : inputs) {
+      const planner::Plan plan = planner.plan(in);
+      sum.segmentation += plan.timing.segmentation, sum.encoding += plan.timing.encoding;
+      sum.scoring += plan.timing.scoring, sum.total += plan.timing.total;
+      candidates += plan.candidates.size();
+    }
+    const double n = inputs.size();
+    std::printf(
+        "1280x1024, 6 objects, shared scorer, p_C kept: %.1f candidates, segment %.1f, "
+        "encode %.1f, score %.1f, other %.1f, total %.1f ms per plan\n",
+        candidates / n, sum.segmentation / n, sum.encoding / n, sum.scoring / n,
+        (sum.total - sum.segmentation - sum.encoding - sum.scoring) / n, sum.total / n);
+  }
   return 0;
 }

@@ -12,6 +12,7 @@
 #include "common/rng.hpp"
 #include "dataset/labels.hpp"
 #include "perception/segmenter.hpp"
+#include "perception/stages.hpp"
 #include "planner/feasibility.hpp"
 #include "scene/object_set.hpp"
 #include "sim/pile.hpp"
@@ -209,6 +210,31 @@ TEST(SegmentationInput, WrongSizeOrEmptyDepthIsAnError) {
       Error);
   EXPECT_THROW(
       perception::segment_depth(cv::Mat(256, 256, CV_8UC1, cv::Scalar(5)), camera, {}, "d"), Error);
+}
+
+// A dark label on a face: a hole without a return whose rim lies on one plane takes that
+// plane's depth (here a plane tilted 0.2 mm per pixel, known exactly); a gap between a near and
+// a far surface (a shadow) has its rim on two planes and stays a hole; so does a hole that
+// touches the image's border.
+TEST(HoleFilling, HolesInsideOnePlaneTakeItsDepthGapsBetweenSurfacesStay) {
+  const Intrinsics k{200, 100, 200, 200, 99.5, 49.5};
+  cv::Mat depth(100, 200, CV_32FC1);
+  for (int v = 0; v < 100; ++v)
+    for (int u = 0; u < 200; ++u) depth.at<float>(v, u) = 800.0f + 0.2f * u;
+  cv::Mat plane = depth.clone();
+  depth(cv::Rect(30, 30, 20, 15)).setTo(0);     // the label
+  depth(cv::Rect(120, 0, 80, 100)).setTo(600);  // a nearer surface on the right ...
+  depth(cv::Rect(110, 20, 10, 40)).setTo(0);    // ... and a shadow strip at its left edge
+  depth(cv::Rect(0, 80, 10, 20)).setTo(0);      // a hole at the border
+  const int filled = perception::stages::fill_planar_holes(depth, k, 3.0, 2000);
+  EXPECT_EQ(filled, 20 * 15);
+  for (int v = 30; v < 45; ++v)
+    for (int u = 30; u < 50; ++u) {
+      // The plane in depth is affine in u here only up to the pinhole's 1/z; within 0.5 mm.
+      EXPECT_NEAR(depth.at<float>(v, u), plane.at<float>(v, u), 0.5) << u << "," << v;
+    }
+  EXPECT_EQ(cv::countNonZero(depth(cv::Rect(110, 20, 10, 40))), 0);
+  EXPECT_EQ(cv::countNonZero(depth(cv::Rect(0, 80, 10, 20))), 0);
 }
 
 }  // namespace

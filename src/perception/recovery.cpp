@@ -1,9 +1,11 @@
 // Stage 5: recovery. Pixels that the earlier stages left without an object go back to one:
 // creases and depth steps (no face), the strip the workspace crop cut off a box at the floor or
 // back wall, and dropouts (no return) along an object's edges.
+#include <Eigen/Eigenvalues>
 #include <array>
 #include <cmath>
 #include <opencv2/imgproc.hpp>
+#include <vector>
 
 #include "perception/stages.hpp"
 
@@ -128,6 +130,69 @@ void recover_band(cv::Mat& label, cv::Mat& object, std::vector<Face>& faces,
       if (!mask.empty()) mask.at<std::uint8_t>(v, u) = 255;
     }
   }
+}
+
+int fill_planar_holes(cv::Mat& depth, const Intrinsics& k, double tol_mm, int max_pixels) {
+  const cv::Mat none = depth == 0;
+  cv::Mat cc;
+  const int n = cv::connectedComponents(none, cc, 4, CV_32S);
+  std::vector<int> size(n, 0);
+  std::vector<bool> at_border(n, false);
+  for (int v = 0; v < cc.rows; ++v)
+    for (int u = 0; u < cc.cols; ++u) {
+      if (!none.at<std::uint8_t>(v, u)) continue;
+      const int c = cc.at<int>(v, u);
+      ++size[c];
+      if (v == 0 || u == 0 || v == cc.rows - 1 || u == cc.cols - 1) at_border[c] = true;
+    }
+  // Each hole's rim: the returns 1.5-3.5 px from it (the pixels right at its edge carry the
+  // sensor's and the compression's edge errors), as points (m).
+  cv::Mat dist, nearest;
+  cv::distanceTransform(~none, dist, nearest, cv::DIST_L2, cv::DIST_MASK_5, cv::DIST_LABEL_PIXEL);
+  std::vector<int> component_of_pixel_label(static_cast<std::size_t>(cc.total()) + 1, 0);
+  for (int v = 0; v < cc.rows; ++v)
+    for (int u = 0; u < cc.cols; ++u)
+      if (none.at<std::uint8_t>(v, u))
+        component_of_pixel_label[nearest.at<int>(v, u)] = cc.at<int>(v, u);
+  std::vector<std::vector<Eigen::Vector3d>> rim(n);
+  for (int v = 0; v < cc.rows; ++v)
+    for (int u = 0; u < cc.cols; ++u) {
+      const float d = dist.at<float>(v, u);
+      if (none.at<std::uint8_t>(v, u) || d <= 1.5f || d > 3.5f) continue;
+      const int c = component_of_pixel_label[nearest.at<int>(v, u)];
+      if (c <= 0 || at_border[c] || size[c] > max_pixels) continue;
+      const double z = depth.at<float>(v, u) / 1000.0;
+      rim[c].emplace_back((u - k.cx) * z / k.fx, (v - k.cy) * z / k.fy, z);
+    }
+  int filled = 0;
+  const double tol = tol_mm / 1000.0;
+  for (int c = 1; c < n; ++c) {
+    if (at_border[c] || size[c] > max_pixels || rim[c].size() < 12) continue;
+    // The rim's least-squares plane; a hole inside one face has (nearly) its whole rim on it:
+    // 90 % of the rim within tol.
+    Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+    for (const auto& p : rim[c]) mean += p;
+    mean /= static_cast<double>(rim[c].size());
+    Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+    for (const auto& p : rim[c]) cov += (p - mean) * (p - mean).transpose();
+    Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(cov);
+    const Eigen::Vector3d nrm = eig.eigenvectors().col(0);
+    std::vector<double> off;
+    for (const auto& p : rim[c]) off.push_back(std::abs((p - mean).dot(nrm)));
+    auto q90 = off.begin() + static_cast<long>(off.size() * 9 / 10);
+    std::nth_element(off.begin(), q90, off.end());
+    if (*q90 > tol) continue;  // a gap between surfaces (a shadow, an edge), not a hole in one
+    for (int v = 0; v < cc.rows; ++v)
+      for (int u = 0; u < cc.cols; ++u) {
+        if (cc.at<int>(v, u) != c || !none.at<std::uint8_t>(v, u)) continue;
+        const Eigen::Vector3d ray((u - k.cx) / k.fx, (v - k.cy) / k.fy, 1.0);
+        const double along = nrm.dot(ray);
+        if (std::abs(along) < 1e-6) continue;
+        const double z = nrm.dot(mean) / along;
+        if (z > 0) depth.at<float>(v, u) = static_cast<float>(z * 1000.0), ++filled;
+      }
+  }
+  return filled;
 }
 
 }  // namespace shelfpick::perception::stages

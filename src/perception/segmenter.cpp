@@ -72,6 +72,8 @@ void SegmenterConfig::validate(const std::string& context) const {
     throw Error(context + ": box_edge_tolerance_deg must be in (0, 45)");
   if (min_face_pixels < 1) throw Error(context + ": min_face_pixels must be >= 1");
   if (max_gap_px < 1 || max_gap_px > 20) throw Error(context + ": max_gap_px must be in 1..20");
+  if (!(hole_rim_mm >= 0) || !(max_hole_fraction >= 0 && max_hole_fraction <= 1))
+    throw Error(context + ": hole_rim_mm must be >= 0 and max_hole_fraction in [0, 1]");
   if (max_width_px < 0 || max_height_px < 0 || !(working_focal_px >= 0))
     throw Error(context +
                 ": max_width_px, max_height_px and working_focal_px must be >= 0 (0 = off)");
@@ -84,7 +86,10 @@ namespace {
 /// segment_depth at the working size (depth_mm is already that small).
 std::vector<Segment> segment_working(const cv::Mat& depth_mm, const CameraConfig& camera,
                                      const SegmenterConfig& cfg, Smoothing* applied) {
-  const cv::Mat depth = smoothed(depth_mm, cfg, applied);
+  cv::Mat depth = smoothed(depth_mm, cfg, applied);
+  if (cfg.hole_rim_mm > 0)
+    fill_planar_holes(depth, camera.intrinsics, cfg.hole_rim_mm,
+                      static_cast<int>(cfg.max_hole_fraction * static_cast<double>(depth.total())));
   const cv::Mat points = depth_to_points(depth, camera.intrinsics);
   const cv::Mat inside = inside_workspace(points, camera, cfg.workspace);
   cv::Mat label = grow_faces(depth, points, inside, cfg);

@@ -70,6 +70,14 @@ struct SegmenterConfig {
   /// a 37-degree view of 256 px), so a box's face spans about as many pixels at any sensor
   /// resolution. 0 = off.
   double working_focal_px = 380;
+  /// Holes without a return inside one surface (a dark printed label) are filled with that
+  /// surface's plane before region growing, so they do not split a face: a hole whose rim lies
+  /// on one plane within this (mm), of at most max_hole_fraction of the image, not touching its
+  /// border. A shadow or a gap between two surfaces has a rim off any one plane and stays.
+  /// 0 = off (the default until it is measured on the real-like photos: issue 18; 3 is the
+  /// value tried so far).
+  double hole_rim_mm = 0;
+  double max_hole_fraction = 0.05;
   int threads = 0;  ///< workers for the neighbour search and normals (0 = all cores)
   void validate(const std::string& context) const;
 };

@@ -81,6 +81,12 @@ FaceGroups group_faces(cv::Mat& label, std::vector<Face>& faces, std::vector<int
 /// `adjacency` m), up to `passes` pixels deep.
 void fill_unlabelled(cv::Mat& label, const cv::Mat& points, const cv::Mat& inside, double adjacency,
                      int passes = 6);
+/// Holes without a return inside one surface (a dark printed label, a shiny patch): each
+/// component of no-return pixels not touching the image's border, of at most `max_pixels`,
+/// whose rim (the returns around it) lies on one plane within `tol_mm`, gets that plane's depth
+/// (float mm, in place); a gap between two surfaces (a shadow, a depth edge) has a rim off any
+/// one plane and stays. Returns the pixels filled.
+int fill_planar_holes(cv::Mat& depth, const Intrinsics& k, double tol_mm, int max_pixels);
 /// Pixels without a return near an object (and nearer to it than to any other return) join it.
 void fill_no_return(cv::Mat& object, const cv::Mat& points, double max_px);
 /// Pixels just outside the workspace that continue a face's plane outward join its object.

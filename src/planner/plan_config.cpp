@@ -48,6 +48,8 @@ PlannerConfig planner_config_from_json(const Json& j, const std::string& context
     g.max_width_px = s.int_in("max_width_px", g.max_width_px, 0, 100000);
     g.max_height_px = s.int_in("max_height_px", g.max_height_px, 0, 100000);
     g.working_focal_px = s.number_in("working_focal_px", g.working_focal_px, 0, 100000, "px");
+    g.hole_rim_mm = s.number_in("hole_rim_mm", g.hole_rim_mm, 0, 1000, "mm");
+    g.max_hole_fraction = s.number_in("max_hole_fraction", g.max_hole_fraction, 0, 1);
     s.finish();
   }
   if (r.has("feasibility")) {
@@ -103,7 +105,9 @@ Json to_json(const PlannerConfig& c) {
             {"fill_no_return_px", g.fill_no_return_px},
             {"max_width_px", g.max_width_px},
             {"max_height_px", g.max_height_px},
-            {"working_focal_px", g.working_focal_px}}},
+            {"working_focal_px", g.working_focal_px},
+            {"hole_rim_mm", g.hole_rim_mm},
+            {"max_hole_fraction", g.max_hole_fraction}}},
           {"feasibility",
            {{"suction_diameter_m", q.suction_diameter},
             {"rod_diameter_m", q.rod_diameter},

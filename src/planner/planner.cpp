@@ -215,11 +215,9 @@ Plan Planner::plan(const PlanInput& in) const {
     Candidate& c = cands[scored[k]];
     c.risk = risk_index(p_c[k], config_.threshold);
     c.mean_pc = mean_probability(p_c[k]);
-    if (!config_.keep_probabilities) continue;  // kept at the depth image's size, for pictures
-    if (p_c[k].size() == in.depth.size())
-      c.p_collapse = p_c[k];
-    else
-      cv::resize(p_c[k], c.p_collapse, in.depth.size(), 0, 0, cv::INTER_LINEAR);
+    // Kept for pictures at the scorer's size: resizing every candidate's p_C to a 1280 x 1024
+    // input would cost more than scoring it; pictures resize the few they draw.
+    if (config_.keep_probabilities) c.p_collapse = p_c[k];
   }
   std::vector<RankedCandidate> ranked;
   for (const Candidate& c : cands)

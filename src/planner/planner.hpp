@@ -79,7 +79,7 @@ struct Candidate {
   bool feasible = true;
   std::string infeasible_reason;
   std::optional<ToolPoint> suction, support;
-  cv::Mat p_collapse;  ///< CV_32FC1, size of the depth image (when kept)
+  cv::Mat p_collapse;  ///< CV_32FC1 at the scorer's output size (when kept; pictures resize it)
 };
 
 struct Plan {

@@ -139,7 +139,11 @@ cv::Mat segmentation_picture(const cv::Mat& depth, const Plan& plan) {
 cv::Mat candidate_picture(const cv::Mat& depth, const Plan& plan, const Candidate& c,
                           const PlanInput& in, double threshold) {
   cv::Mat label = cv::Mat::zeros(depth.size(), CV_8UC1);
-  if (!c.p_collapse.empty()) label.setTo(kCollapse, c.p_collapse > threshold);
+  if (!c.p_collapse.empty()) {
+    cv::Mat p = c.p_collapse;
+    if (p.size() != depth.size()) cv::resize(p, p, depth.size(), 0, 0, cv::INTER_LINEAR);
+    label.setTo(kCollapse, p > threshold);
+  }
   if (c.pair.support) label.setTo(kSupport, plan.segment(*c.pair.support).mask);
   label.setTo(kExtract, plan.segment(c.pair.extract).mask);
   cv::Mat img = scaled(label_preview(depth, label));
