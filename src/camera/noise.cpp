@@ -3,21 +3,23 @@
 #include <cmath>
 #include <opencv2/imgproc.hpp>
 #include <sstream>
+#include <tuple>
+#include <vector>
 
 #include "common/error.hpp"
 
 namespace shelfpick {
 
-NoiseModel parse_noise(const std::string& spec, const std::string& context) {
-  NoiseModel m;
-  if (spec.empty() || spec == "none") return m;
-  if (spec == "default")
-    return parse_noise("gaussian=1.5,dropout=0.01,scale=0.003,edge=1", context);
+namespace {
+/// The terms of a spec "NAME=NUMBER,NAME=NUMBER,...", in order; `kind` names them in errors.
+std::vector<std::tuple<std::string, std::string, double>> spec_terms(const std::string& spec,
+                                                                     const std::string& context,
+                                                                     const char* kind) {
+  std::vector<std::tuple<std::string, std::string, double>> out;  // term, key, value
   std::stringstream ss(spec);
   std::string term;
   while (std::getline(ss, term, ',')) {
     const auto eq = term.find('=');
-    const std::string key = term.substr(0, eq);
     double value = 0;
     try {
       if (eq == std::string::npos) throw std::invalid_argument("no value");
@@ -25,8 +27,20 @@ NoiseModel parse_noise(const std::string& spec, const std::string& context) {
       value = std::stod(term.substr(eq + 1), &used);
       if (used != term.size() - eq - 1) throw std::invalid_argument("trailing characters");
     } catch (const std::exception&) {
-      throw Error(context + ": noise term '" + term + "' must look like NAME=NUMBER");
+      throw Error(context + ": " + kind + " term '" + term + "' must look like NAME=NUMBER");
     }
+    out.emplace_back(term, term.substr(0, eq), value);
+  }
+  return out;
+}
+}  // namespace
+
+NoiseModel parse_noise(const std::string& spec, const std::string& context) {
+  NoiseModel m;
+  if (spec.empty() || spec == "none") return m;
+  if (spec == "default")
+    return parse_noise("gaussian=1.5,dropout=0.01,scale=0.003,edge=1", context);
+  for (const auto& [term, key, value] : spec_terms(spec, context, "noise")) {
     if (value < 0) throw Error(context + ": noise term '" + term + "' must not be negative");
     if (key == "gaussian")
       m.gaussian_mm = value;
@@ -93,20 +107,7 @@ cv::Mat apply_noise(const cv::Mat& depth_mm, const NoiseModel& m, Rng& rng) {
 SensorArtefacts parse_artefacts(const std::string& spec, const std::string& context) {
   SensorArtefacts a;
   if (spec.empty() || spec == "none") return a;
-  std::stringstream ss(spec);
-  std::string term;
-  while (std::getline(ss, term, ',')) {
-    const auto eq = term.find('=');
-    const std::string key = term.substr(0, eq);
-    double value = 0;
-    try {
-      if (eq == std::string::npos) throw std::invalid_argument("no value");
-      std::size_t used = 0;
-      value = std::stod(term.substr(eq + 1), &used);
-      if (used != term.size() - eq - 1) throw std::invalid_argument("trailing characters");
-    } catch (const std::exception&) {
-      throw Error(context + ": artefact term '" + term + "' must look like NAME=NUMBER");
-    }
+  for (const auto& [term, key, value] : spec_terms(spec, context, "artefact")) {
     if (key == "shadow" && value >= 0 && value <= 1)
       a.shadow_baseline_m = value;
     else if (key == "labels" && value >= 0 && value <= 254 && value == std::floor(value))
