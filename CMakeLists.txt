@@ -91,6 +91,7 @@ add_library(shelfpick_plan STATIC
   src/perception/joins.cpp
   src/perception/recovery.cpp
   src/perception/resolution.cpp
+  src/perception/shelf_frame.cpp
   src/perception/cloud_header.cpp
   src/perception/input.cpp
   src/planner/selection.cpp
@@ -116,6 +117,7 @@ add_executable(shelfpick
   src/cli/cmd_train.cpp
   src/cli/cmd_evaluate.cpp
   src/cli/cmd_plan.cpp
+  src/cli/cmd_calibrate.cpp
   src/cli/cmd_demo.cpp
   src/cli/cmd_trial.cpp
 )
@@ -163,6 +165,7 @@ if(SHELFPICK_BUILD_TESTS)
     tests/test_perception.cpp
     tests/test_planner.cpp
     tests/test_plan.cpp
+    tests/test_real_photos.cpp
     tests/test_trial.cpp
     tests/test_util.cpp
   )

@@ -131,20 +131,25 @@ int main(int argc, char** argv) {
     planner::PlannerConfig pc;
     planner::Planner planner(planner::network_scorer(model, "cpu", batch, true), pc);
     planner.plan(inputs[0]);  // warm-up
-    planner::Timing sum;
-    double candidates = 0;
-    for (const auto& in : inputs) {
-      const planner::Plan plan = planner.plan(in);
-      sum.segmentation += plan.timing.segmentation, sum.encoding += plan.timing.encoding;
-      sum.scoring += plan.timing.scoring, sum.total += plan.timing.total;
-      candidates += plan.candidates.size();
+    // The pose given, then estimated from the image (intrinsics only: segment includes it).
+    for (const bool estimated : {false, true}) {
+      planner::Timing sum;
+      double candidates = 0;
+      for (auto in : inputs) {
+        in.pose_known = !estimated;
+        const planner::Plan plan = planner.plan(in);
+        sum.segmentation += plan.timing.segmentation, sum.encoding += plan.timing.encoding;
+        sum.scoring += plan.timing.scoring, sum.total += plan.timing.total;
+        candidates += plan.candidates.size();
+      }
+      const double n = inputs.size();
+      std::printf(
+          "1280x1024, 6 objects, pose %s, shared scorer, p_C kept: %.1f candidates, segment "
+          "%.1f, encode %.1f, score %.1f, other %.1f, total %.1f ms per plan\n",
+          estimated ? "estimated" : "given", candidates / n, sum.segmentation / n, sum.encoding / n,
+          sum.scoring / n, (sum.total - sum.segmentation - sum.encoding - sum.scoring) / n,
+          sum.total / n);
     }
-    const double n = inputs.size();
-    std::printf(
-        "1280x1024, 6 objects, shared scorer, p_C kept: %.1f candidates, segment %.1f, "
-        "encode %.1f, score %.1f, other %.1f, total %.1f ms per plan\n",
-        candidates / n, sum.segmentation / n, sum.encoding / n, sum.scoring / n,
-        (sum.total - sum.segmentation - sum.encoding - sum.scoring) / n, sum.total / n);
   }
   return 0;
 }

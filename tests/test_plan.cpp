@@ -255,7 +255,8 @@ TEST(PlanCli, JsonValidatesAgainstTheSchemaAndPicturesAreWritten) {
                          " " + schema)
                             .c_str()),
             0);
-  // Target mode with a camera file without a pose: no shelf-frame fields, still valid.
+  // Target mode with a camera file without a pose: the pose is estimated from the shelf's
+  // planes (the render's camera is the simulator's default, known here), still valid.
   std::ofstream(f.dir / "cam.json")
       << R"({"width": 256, "height": 256, "fx": 380, "fy": 380, "cx": 127.5, "cy": 127.5})";
   const auto t = cli(base + " --camera " + (f.dir / "cam.json").string() +
@@ -263,8 +264,11 @@ TEST(PlanCli, JsonValidatesAgainstTheSchemaAndPicturesAreWritten) {
   ASSERT_TRUE(t.code == 0 || t.code == 4) << t.out;
   const Json jt = read_json_file(f.dir / "target.json");
   EXPECT_EQ(jt["candidates"].size(), 4u);  // 3 supports + none
-  EXPECT_FALSE(jt["shelf_frame"].get<bool>());
-  EXPECT_FALSE(jt["segments"][0].contains("centroid_shelf_m"));
+  EXPECT_TRUE(jt["shelf_frame"].get<bool>());
+  EXPECT_EQ(jt["pose"]["source"], "planes");
+  EXPECT_LE((vec3_from_json(jt["pose"]["position_m"], "p") - CameraConfig{}.position).norm(), 0.01);
+  EXPECT_TRUE(jt["segments"][0].contains("centroid_shelf_m"));
+  EXPECT_EQ(j["pose"]["source"], "given");  // no --camera: the simulator's camera
   EXPECT_EQ(std::system(("/usr/bin/python3 -m jsonschema -i " + (f.dir / "target.json").string() +
                          " " + schema)
                             .c_str()),

@@ -30,6 +30,22 @@ CameraPose camera_pose(const CameraConfig& c) {
   return pose;
 }
 
+CameraConfig random_front_camera(const Intrinsics& intrinsics, const FrontPoseRange& r, Rng& rng) {
+  constexpr double kDeg = 3.14159265358979323846 / 180.0;
+  CameraConfig c;
+  c.intrinsics = intrinsics;
+  c.position = {rng.uniform(-r.lateral_m, r.lateral_m),
+                -rng.uniform(r.min_distance_m, r.max_distance_m), r.height_m};
+  const Vec3 d = r.aim - c.position;
+  const double yaw = std::atan2(d.x, d.y) + rng.uniform(-r.yaw_deg, r.yaw_deg) * kDeg;
+  const double pitch =
+      std::atan2(d.z, std::hypot(d.x, d.y)) + rng.uniform(-r.pitch_deg, r.pitch_deg) * kDeg;
+  c.look_at =
+      c.position +
+      Vec3{std::sin(yaw) * std::cos(pitch), std::cos(yaw) * std::cos(pitch), std::sin(pitch)} * 0.5;
+  return c;
+}
+
 namespace {
 
 /// Oriented box in a form ready for ray tests.

@@ -9,6 +9,7 @@
 
 #include "common/geometry.hpp"
 #include "common/json_util.hpp"
+#include "common/rng.hpp"
 #include "scene/scene.hpp"
 
 namespace shelfpick {
@@ -36,6 +37,20 @@ struct CameraPose {
   Vec3 direction_to_shelf(const Vec3& d_camera) const;
 };
 CameraPose camera_pose(const CameraConfig& config);
+
+/// Where a hand-placed camera may stand (issue 18's real-like photos): `distance_m` in front of
+/// the shelf's opening, up to `lateral_m` to either side, at `height_m`, aimed at the pile
+/// (`aim`, shelf frame) and then turned by up to `yaw_deg` and `pitch_deg` either way.
+struct FrontPoseRange {
+  double min_distance_m = 0.4, max_distance_m = 0.8;
+  double lateral_m = 0.05;
+  double height_m = 0.17;
+  Vec3 aim{0, 0.15, 0.08};
+  double yaw_deg = 10, pitch_deg = 10;
+};
+/// A camera with `intrinsics` at a pose drawn uniformly from `range`.
+CameraConfig random_front_camera(const Intrinsics& intrinsics, const FrontPoseRange& range,
+                                 Rng& rng);
 
 /// Value in the instance map for pixels that see the shelf.
 constexpr int kInstanceShelf = 255;

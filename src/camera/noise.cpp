@@ -6,6 +6,7 @@
 #include <tuple>
 #include <vector>
 
+#include "camera/camera.hpp"
 #include "common/error.hpp"
 
 namespace shelfpick {
@@ -112,9 +113,12 @@ SensorArtefacts parse_artefacts(const std::string& spec, const std::string& cont
       a.shadow_baseline_m = value;
     else if (key == "labels" && value >= 0 && value <= 254 && value == std::floor(value))
       a.labels = static_cast<int>(value);
+    else if (key == "dark_shelf" && (value == 0 || value == 1))
+      a.dark_shelf = value == 1;
     else
       throw Error(context + ": artefact term '" + term +
-                  "' is unknown or out of range (known: shadow=M in [0, 1], labels=N in 0..254)");
+                  "' is unknown or out of range (known: shadow=M in [0, 1], labels=N in 0..254, "
+                  "dark_shelf=0|1)");
   }
   return a;
 }
@@ -123,6 +127,10 @@ cv::Mat apply_artefacts(const cv::Mat& depth_mm, const cv::Mat& instance, double
                         const SensorArtefacts& a, Rng& rng) {
   CV_Assert(depth_mm.type() == CV_16UC1);
   cv::Mat out = depth_mm.clone();
+  if (a.dark_shelf && !instance.empty()) {
+    CV_Assert(instance.type() == CV_8UC1 && instance.size() == depth_mm.size());
+    out.setTo(0, instance == kInstanceShelf);
+  }
   if (a.shadow_baseline_m > 0) {
     // A point at column u and depth z is lit by the projector's column u - fx * b / z. Seen
     // along a row from the right, a point whose projector column is not left of every point to

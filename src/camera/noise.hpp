@@ -34,7 +34,10 @@ struct SensorArtefacts {
   /// Dark printed labels: up to this many objects carry a patch (30-60 % of their outline's
   /// width and height, inside the object) without a return. 0 = off.
   int labels = 0;
-  bool enabled() const { return shadow_baseline_m > 0 || labels > 0; }
+  /// A dark (or out-of-range) shelf: its floor, walls and back give no return, only the
+  /// objects do (the sensor of issue 18 saw its shelf so).
+  bool dark_shelf = false;
+  bool enabled() const { return shadow_baseline_m > 0 || labels > 0 || dark_shelf; }
 };
 SensorArtefacts parse_artefacts(const std::string& spec, const std::string& context);
 

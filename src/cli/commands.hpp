@@ -27,6 +27,7 @@ Command add_export(CLI::App& root);
 Command add_train(CLI::App& root);
 Command add_evaluate(CLI::App& root);
 Command add_plan(CLI::App& root);
+Command add_calibrate(CLI::App& root);
 Command add_demo(CLI::App& root);
 Command add_trial(CLI::App& root);
 

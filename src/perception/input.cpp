@@ -206,7 +206,7 @@ CameraConfig load_camera(const fs::path& path, bool* pose_known) {
     j.erase(key);
   }
   for (const char* key : {"header", "distortion_model", "D", "d", "R", "r", "P", "p", "binning_x",
-                          "binning_y", "roi"})
+                          "binning_y", "roi", "estimate"})  // estimate: calibrate's report
     j.erase(key);
   if (pose_known) *pose_known = j.contains("position_m") || j.contains("look_at_m");
   for (const char* key : {"width", "height", "fx", "fy", "cx", "cy"})

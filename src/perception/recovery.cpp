@@ -4,6 +4,7 @@
 #include <Eigen/Eigenvalues>
 #include <array>
 #include <cmath>
+#include <map>
 #include <opencv2/imgproc.hpp>
 #include <vector>
 
@@ -191,6 +192,91 @@ int fill_planar_holes(cv::Mat& depth, const Intrinsics& k, double tol_mm, int ma
         const double z = nrm.dot(mean) / along;
         if (z > 0) depth.at<float>(v, u) = static_cast<float>(z * 1000.0), ++filled;
       }
+  }
+  return filled;
+}
+
+}  // namespace shelfpick::perception::stages
+
+namespace shelfpick::perception::stages {
+
+int fill_shadows_and_holes(std::vector<Segment>& segments, const cv::Mat& depth_mm,
+                           int max_shadow_px, int max_hole_px, double jump_mm) {
+  CV_Assert(depth_mm.type() == CV_16UC1);
+  const int h = depth_mm.rows, w = depth_mm.cols;
+  cv::Mat label(depth_mm.size(), CV_32SC1, cv::Scalar(-1));
+  for (std::size_t i = 0; i < segments.size(); ++i)
+    label.setTo(static_cast<int>(i), segments[i].mask);
+  int filled = 0;
+  const auto z = [&](int v, int u) { return depth_mm.at<std::uint16_t>(v, u); };
+  // Shadows: a run without a return between a nearer and a farther surface, along a row or a
+  // column, is what the camera sees of the farther one where the projector cannot light it.
+  if (max_shadow_px > 0) {
+    const auto runs = [&](int lines, int length, auto at) {
+      for (int line = 0; line < lines; ++line) {
+        int last = -1;  // last position with a return
+        for (int i = 0; i < length; ++i) {
+          if (z(at(line, i).y, at(line, i).x) == 0) continue;
+          const int n = i - last - 1;
+          if (last >= 0 && n >= 1 && n <= max_shadow_px) {
+            const cv::Point a = at(line, last), b = at(line, i);
+            const double za = z(a.y, a.x), zb = z(b.y, b.x);
+            if (std::abs(za - zb) > jump_mm) {
+              const cv::Point far = za > zb ? a : b;
+              const int l = label.at<int>(far);
+              if (l >= 0)
+                for (int j = last + 1; j < i; ++j) {
+                  int& t = label.at<int>(at(line, j));
+                  if (t < 0) t = l, ++filled;
+                }
+            }
+          }
+          last = i;
+        }
+      }
+    };
+    runs(h, w, [](int v, int u) { return cv::Point(u, v); });
+    runs(w, h, [](int u, int v) { return cv::Point(u, v); });
+  }
+  // Holes: a component without a return, not at the image's border, whose rim is (90 % of it)
+  // one object's, is a dark patch on that object (a printed label).
+  if (max_hole_px > 0) {
+    const cv::Mat open = (depth_mm == 0) & (label < 0);
+    cv::Mat comp, stats, centroids;
+    const int n = cv::connectedComponentsWithStats(open, comp, stats, centroids, 4, CV_32S);
+    std::vector<std::map<int, int>> rim(static_cast<std::size_t>(n));
+    std::vector<bool> border(static_cast<std::size_t>(n), false);
+    for (int v = 0; v < h; ++v)
+      for (int u = 0; u < w; ++u) {
+        const int c = comp.at<int>(v, u);
+        if (c == 0) continue;
+        if (u == 0 || v == 0 || u == w - 1 || v == h - 1) border[c] = true;
+        const int du[] = {1, -1, 0, 0}, dv[] = {0, 0, 1, -1};
+        for (int k = 0; k < 4; ++k) {
+          const int uu = u + du[k], vv = v + dv[k];
+          if (uu < 0 || vv < 0 || uu >= w || vv >= h || comp.at<int>(vv, uu) == c) continue;
+          ++rim[c][label.at<int>(vv, uu)];
+        }
+      }
+    std::vector<int> owner(static_cast<std::size_t>(n), -1);
+    for (int c = 1; c < n; ++c) {
+      if (border[c] || stats.at<int>(c, cv::CC_STAT_AREA) > max_hole_px) continue;
+      int total = 0, best = -1, best_count = 0;
+      for (const auto& [l, count] : rim[c]) {
+        total += count;
+        if (l >= 0 && count > best_count) best = l, best_count = count;
+      }
+      if (best >= 0 && best_count >= 0.9 * total) owner[c] = best;
+    }
+    for (int v = 0; v < h; ++v)
+      for (int u = 0; u < w; ++u) {
+        const int c = comp.at<int>(v, u);
+        if (c > 0 && owner[c] >= 0) label.at<int>(v, u) = owner[c], ++filled;
+      }
+  }
+  for (std::size_t i = 0; i < segments.size(); ++i) {
+    segments[i].mask = label == static_cast<int>(i);
+    segments[i].area = cv::countNonZero(segments[i].mask);
   }
   return filled;
 }

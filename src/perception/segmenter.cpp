@@ -74,6 +74,7 @@ void SegmenterConfig::validate(const std::string& context) const {
   if (max_gap_px < 1 || max_gap_px > 20) throw Error(context + ": max_gap_px must be in 1..20");
   if (!(hole_rim_mm >= 0) || !(max_hole_fraction >= 0 && max_hole_fraction <= 1))
     throw Error(context + ": hole_rim_mm must be >= 0 and max_hole_fraction in [0, 1]");
+  if (shadow_fill_px < 0) throw Error(context + ": shadow_fill_px must be >= 0 (0 = off)");
   if (max_width_px < 0 || max_height_px < 0 || !(working_focal_px >= 0))
     throw Error(context +
                 ": max_width_px, max_height_px and working_focal_px must be >= 0 (0 = off)");
@@ -126,14 +127,28 @@ std::vector<Segment> segment_depth(const cv::Mat& depth_mm, const CameraConfig& 
   cfg.validate("segmentation");
   check_depth(depth_mm, camera.intrinsics, what);
   const int k = working_factor(depth_mm.size(), camera.intrinsics, cfg);
-  if (k == 1) return segment_working(depth_mm, camera, cfg, applied);
-  const cv::Mat small = decimate_depth(depth_mm, k);
-  if (cv::countNonZero(small) == 0) throw Error(what + ": depth image has too few valid pixels");
-  CameraConfig working = camera;
-  working.intrinsics = decimated(camera.intrinsics, k, small.size());
-  std::vector<Segment> segments = segment_working(small, working, cfg, applied);
-  if (applied) applied->scale_factor = k;
-  upscale_segments(segments, small, depth_mm, k, std::max(cfg.adjacency_mm, 2 * cfg.jump_mm));
+  std::vector<Segment> segments;
+  if (k == 1) {
+    segments = segment_working(depth_mm, camera, cfg, applied);
+  } else {
+    const cv::Mat small = decimate_depth(depth_mm, k);
+    if (cv::countNonZero(small) == 0) throw Error(what + ": depth image has too few valid pixels");
+    CameraConfig working = camera;
+    working.intrinsics = decimated(camera.intrinsics, k, small.size());
+    segments = segment_working(small, working, cfg, applied);
+    if (applied) applied->scale_factor = k;
+    upscale_segments(segments, small, depth_mm, k, std::max(cfg.adjacency_mm, 2 * cfg.jump_mm));
+  }
+  if (cfg.shadow_fill_px > 0 || cfg.fill_enclosed_holes) {
+    cv::Mat depth16;
+    depth_mm.convertTo(depth16, CV_16UC1);
+    fill_shadows_and_holes(
+        segments, depth16, cfg.shadow_fill_px,
+        cfg.fill_enclosed_holes
+            ? static_cast<int>(cfg.max_hole_fraction * static_cast<double>(depth16.total()))
+            : 0,
+        cfg.jump_mm);
+  }
   return segments;
 }
 

@@ -78,6 +78,13 @@ struct SegmenterConfig {
   /// value tried so far).
   double hole_rim_mm = 0;
   double max_hole_fraction = 0.05;
+  /// Last, at the input's size: no-return runs up to this many input pixels between a nearer
+  /// and a farther surface (a structured-light projector's shadow, which falls on the farther
+  /// one) join the farther surface's segment; 0 = off.
+  int shadow_fill_px = 48;
+  /// ... and no-return patches enclosed by one segment (90 % of their rim; a dark label), up to
+  /// max_hole_fraction of the image, join it (masks cover the whole object as seen).
+  bool fill_enclosed_holes = true;
   int threads = 0;  ///< workers for the neighbour search and normals (0 = all cores)
   void validate(const std::string& context) const;
 };

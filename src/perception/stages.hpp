@@ -87,6 +87,14 @@ void fill_unlabelled(cv::Mat& label, const cv::Mat& points, const cv::Mat& insid
 /// (float mm, in place); a gap between two surfaces (a shadow, a depth edge) has a rim off any
 /// one plane and stays. Returns the pixels filled.
 int fill_planar_holes(cv::Mat& depth, const Intrinsics& k, double tol_mm, int max_pixels);
+/// At the input's size, after everything else: pixels without a return that belong to an
+/// object as the camera sees it. A run of them along a row or column, at most `max_shadow_px`
+/// long, between a nearer and a farther surface (ends more than `jump_mm` apart) is a
+/// projector's shadow on the farther one and joins its segment, if any; a component of them
+/// not at the border, of at most `max_hole_px`, whose rim is at least 90 % one segment's is a
+/// dark patch on it (a label) and joins it. 0 = that part off. Returns the pixels added.
+int fill_shadows_and_holes(std::vector<Segment>& segments, const cv::Mat& depth_mm,
+                           int max_shadow_px, int max_hole_px, double jump_mm);
 /// Pixels without a return near an object (and nearer to it than to any other return) join it.
 void fill_no_return(cv::Mat& object, const cv::Mat& points, double max_px);
 /// Pixels just outside the workspace that continue a face's plane outward join its object.

@@ -135,11 +135,16 @@ Plan Planner::plan(const PlanInput& in) const {
   Plan plan;
   // Segmentation (built-in region growing, or the external mask's objects).
   const auto ts = Clock::now();
+  // The shelf frame: the pose given, or estimated from the image (intrinsics only).
+  plan.frame = in.pose_known ? perception::given_frame(in.camera)
+                             : perception::estimate_shelf_frame(in.depth, in.camera.intrinsics,
+                                                                Shelf{}, "depth image");
+  const CameraConfig& camera = plan.frame.camera;
   plan.segments =
       in.instance.empty()
-          ? perception::segment_depth(in.depth, in.camera, config_.segmenter, "depth image",
+          ? perception::segment_depth(in.depth, camera, config_.segmenter, "depth image",
                                       &plan.smoothing)
-          : perception::segments_from_mask(in.depth, in.instance, in.camera, config_.segmenter,
+          : perception::segments_from_mask(in.depth, in.instance, camera, config_.segmenter,
                                            "depth image", &plan.smoothing);
   plan.timing.segmentation = ms_since(ts);
   if (plan.segments.empty()) throw Error("depth image: no object found in the workspace");
@@ -171,11 +176,11 @@ Plan Planner::plan(const PlanInput& in) const {
   // Each segment's suction and support points (computed once, used by many candidates).
   std::map<int, std::optional<ToolPoint>> suction_of, support_of;
   std::map<int, SegmentExtent> extent_of;
-  const cv::Mat points = perception::depth_to_points(in.depth, in.camera.intrinsics);
+  const cv::Mat points = perception::depth_to_points(in.depth, camera.intrinsics);
   for (const auto& s : plan.segments) {
-    suction_of[s.id] = suction_point(s, in.camera.intrinsics);
-    support_of[s.id] = support_point(s, in.camera, config_.feasibility);
-    extent_of[s.id] = segment_extent(s, points, in.camera, config_.feasibility);
+    suction_of[s.id] = suction_point(s, camera.intrinsics);
+    support_of[s.id] = support_point(s, camera, config_.feasibility);
+    extent_of[s.id] = segment_extent(s, points, camera, config_.feasibility);
   }
   std::vector<Candidate> cands;
   for (const CandidatePair& pair : pairs) {
@@ -183,8 +188,8 @@ Plan Planner::plan(const PlanInput& in) const {
     c.pair = pair;
     c.suction = suction_of[pair.extract];
     if (pair.support) c.support = support_of[*pair.support];
-    c.infeasible_reason = infeasibility(c.suction, c.support, pair.support.has_value(), in.camera,
-                                        config_.feasibility);
+    c.infeasible_reason =
+        infeasibility(c.suction, c.support, pair.support.has_value(), camera, config_.feasibility);
     if (c.infeasible_reason.empty() && pair.support &&
         support_in_pull_path(extent_of.at(pair.extract), extent_of.at(*pair.support),
                              config_.feasibility))

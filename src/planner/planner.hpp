@@ -13,6 +13,7 @@
 #include "camera/camera.hpp"
 #include "model/precision.hpp"
 #include "perception/segmenter.hpp"
+#include "perception/shelf_frame.hpp"
 #include "planner/feasibility.hpp"
 #include "planner/selection.hpp"
 
@@ -20,10 +21,12 @@ namespace shelfpick::planner {
 
 /// What the planner sees.
 struct PlanInput {
-  cv::Mat depth;           ///< CV_16UC1 mm, 0 = no data, size of the camera's intrinsics
-  CameraConfig camera;     ///< intrinsics, and the pose relative to the shelf
-  bool pose_known = true;  ///< false: shelf-frame outputs are left out
-  cv::Mat instance;        ///< optional external segmentation (CV_8UC1, 0 none, k object k)
+  cv::Mat depth;        ///< CV_16UC1 mm, 0 = no data, size of the camera's intrinsics
+  CameraConfig camera;  ///< intrinsics, and the pose relative to the shelf
+  /// false: the pose in `camera` is unknown and the planner estimates it from the depth image
+  /// (perception/shelf_frame.hpp); Plan::frame says which estimate it used.
+  bool pose_known = true;
+  cv::Mat instance;  ///< optional external segmentation (CV_8UC1, 0 none, k object k)
   /// Target mode for this plan (overrides the config's mode): a pixel on the target.
   std::optional<cv::Point> target_pixel;
 };
@@ -89,6 +92,7 @@ struct Plan {
   std::string no_action_reason;
   std::optional<int> target;        ///< target mode: the target segment
   perception::Smoothing smoothing;  ///< the depth noise measured and the smoothing applied
+  perception::ShelfFrame frame;     ///< the camera planned with: the pose given or estimated
   Timing timing;
   const Candidate* chosen_candidate() const { return chosen ? &candidates[*chosen] : nullptr; }
   const perception::Segment& segment(int id) const;

@@ -66,8 +66,9 @@ std::string pair_text(const CandidatePair& p) {
 
 Json plan_to_json(const Plan& plan, const PlanInput& in, const PlannerConfig& config,
                   const ReportInfo& info) {
-  const CameraPose pose_value = camera_pose(in.camera);
-  const CameraPose* pose = in.pose_known ? &pose_value : nullptr;
+  // The pose planned with: given, or estimated from the image (Plan::frame).
+  const CameraPose pose_value = camera_pose(plan.frame.camera);
+  const CameraPose* pose = &pose_value;
   Json j;
   j["format"] = "shelfpick-plan";
   j["version"] = kPlanFormatVersion;
@@ -83,6 +84,7 @@ Json plan_to_json(const Plan& plan, const PlanInput& in, const PlannerConfig& co
                 {"smooth_radius_px", plan.smoothing.radius_px},
                 {"working_scale", plan.smoothing.scale_factor}};
   j["shelf_frame"] = pose != nullptr;
+  j["pose"] = perception::frame_json(plan.frame);
   const Candidate* chosen = plan.chosen_candidate();
   j["status"] = chosen ? "action" : "no_safe_action";
   j["no_action_reason"] = chosen ? Json(nullptr) : Json(plan.no_action_reason);
