@@ -92,6 +92,7 @@ add_library(shelfpick_plan STATIC
   src/perception/recovery.cpp
   src/perception/resolution.cpp
   src/perception/shelf_frame.cpp
+  src/perception/sizes.cpp
   src/perception/cloud_header.cpp
   src/perception/input.cpp
   src/planner/selection.cpp

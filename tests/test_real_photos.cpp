@@ -150,23 +150,28 @@ TEST(RealPhotos, APoseThatCannotBeEstimatedIsAnError) {
 
 // Objects one segment (IoU >= 0.8) with the estimated pose, against the same photos segmented
 // with the true pose (issue 18 asks: within 3 points of it, and >= 90 %). Measured (16 photos
-// each, 77 objects): shelf visible 34 with the estimate = 34 with the truth; shelf dark 30
-// against 34 (5.2 points). The segmenter itself, not the pose, is what falls short of 90 % on
-// these photos: 44 % with the true pose (64 % without shadows, labels, noise, 8-bit and JPEG,
-// against 94-98 % on the simulator camera's flat piles), so the bars below guard what is
-// measured, a few objects under it, and the 90 % stays open in issue 18. The hand is never
-// (the bulk of) a segment.
+// each, 77 objects; projector shadows and label holes given back to their objects, the
+// object set's sizes known): shelf visible 42 with the estimate = 42 with the truth; shelf
+// dark 36 against 42 (7.8 points). The segmenter itself, not the pose, is what falls short of
+// 90 % on these photos (55 % with the true pose, against 94-98 % on the simulator camera's flat
+// piles), so the bars below guard what is measured, a few objects under it, and the 90 % stays
+// open in issue 18. The hand is never (the bulk of) a segment.
 TEST(RealPhotos, SegmentsWithTheEstimatedPoseMatchTheKnownPose) {
   for (const bool dark : {false, true}) {
     int objects = 0, known = 0, estimated = 0;
     for (std::uint64_t seed = 400; seed < 416; ++seed) {
-      const Photo ph = real_like_photo(kStyles[seed % 4][0] == 'b' ? "same" : "various",
-                                       kStyles[seed % 4], seed, dark, seed % 2, seed % 4 == 2);
+      const std::string set = kStyles[seed % 4][0] == 'b' ? "same" : "various";
+      const Photo ph = real_like_photo(set, kStyles[seed % 4], seed, dark, seed % 2, seed % 4 == 2);
       const std::string what = "photo " + std::to_string(seed);
       const perception::ShelfFrame f =
           perception::estimate_shelf_frame(ph.depth, ph.truth.intrinsics, Shelf{}, what);
       EXPECT_EQ(f.source, dark ? "depth-range" : "planes") << what;
       perception::SegmenterConfig cfg = perception::settings_for_8bit({}, ph.range);
+      cfg.projector = perception::ProjectorSide::kRight;  // where the render's projector is
+      for (const BoxType& b : load_object_set(std::filesystem::path(SHELFPICK_SOURCE_DIR) /
+                                              "configs/objects" / (set + ".json"))
+                                  .boxes)
+        cfg.box_sizes.push_back(b.size);  // the object set is known
       const auto with_truth = perception::segment_depth(ph.depth, ph.truth, cfg, what);
       const auto with_estimate = perception::segment_depth(ph.depth, f.camera, cfg, what);
       if (ph.hand >= 0) {
@@ -188,9 +193,37 @@ TEST(RealPhotos, SegmentsWithTheEstimatedPoseMatchTheKnownPose) {
         "[ segments ] %s shelf: %d of %d objects one segment with the estimated pose, "
         "%d with the true pose\n",
         dark ? "dark" : "visible", estimated, objects, known);
-    EXPECT_GE(estimated, known - (dark ? 0.08 : 0.03) * objects) << (dark ? "dark" : "visible");
-    EXPECT_GE(estimated, 0.35 * objects) << (dark ? "dark" : "visible");
+    EXPECT_GE(estimated, known - (dark ? 0.11 : 0.03) * objects) << (dark ? "dark" : "visible");
+    EXPECT_GE(estimated, 0.42 * objects) << (dark ? "dark" : "visible");
   }
+}
+
+// Three 20 mm books (the `same` set's 100 x 100 x 20 boxes standing on a thin side) flush side
+// by side at the back wall show one plane: with the object set's sizes the segment 60 mm wide
+// and 100 mm high (three books, and no box 100 mm high is 60 mm wide) is split into three, each
+// matching its book (IoU >= 0.8). With a set of mixed sizes nothing is split.
+TEST(BoxSizes, AFlushRowOfBooksIsSplitIntoBooks) {
+  Scene scene;
+  for (int i = 0; i < 3; ++i) {
+    SceneObject b;
+    b.type = "book";
+    b.size = {0.02, 0.1, 0.1};
+    b.pose.position = {-0.02 + 0.02 * i, 0.25, 0.05};
+    scene.objects.push_back(b);
+  }
+  const CameraConfig camera;
+  const Observation obs = render(scene, camera);
+  perception::SegmenterConfig cfg;
+  const auto plain = perception::segment_depth(obs.depth, camera, cfg, "books");
+  cfg.box_sizes = {{0.1, 0.1, 0.02}};
+  const auto split = perception::segment_depth(obs.depth, camera, cfg, "books");
+  std::printf("[ books ] %zu segments without the sizes, %zu with\n", plain.size(), split.size());
+  ASSERT_EQ(split.size(), 3u);
+  for (int id = 0; id < 3; ++id)
+    EXPECT_GE(iou(obs.instance == instance_value(id), split[id].mask), 0.8) << id;
+  // A set of mixed sizes: no split (sizes.cpp says why).
+  cfg.box_sizes = {{0.1, 0.1, 0.02}, {0.06, 0.1, 0.1}};
+  EXPECT_EQ(perception::segment_depth(obs.depth, camera, cfg, "books").size(), plain.size());
 }
 
 // The CLI with intrinsics only: `calibrate` writes the estimated pose (within the target of the

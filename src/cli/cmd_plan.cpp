@@ -14,6 +14,7 @@
 #include "planner/plan_config.hpp"
 #include "planner/planner.hpp"
 #include "planner/report.hpp"
+#include "scene/object_set.hpp"
 
 namespace shelfpick::cli {
 
@@ -33,6 +34,7 @@ Command add_plan(CLI::App& root) {
   struct Args {
     std::string model = SHELFPICK_DEFAULT_MODEL, depth, depth_range, camera, mask, config;
     std::string mode = "safest", target_pixel, out, images, device = "cpu", precision = "auto";
+    std::string objects;
     int threads = 0;
     bool timing = false, always_support = false, feasible_only = false;
     // Given or not: every given value goes through validation (no value means "not given").
@@ -50,6 +52,9 @@ Command add_plan(CLI::App& root) {
                   "position_m, look_at_m); default: the simulator's camera");
   app->add_option("--mask", a->mask, "instance mask PNG from another segmenter (0 none, k obj)");
   app->add_option("--model", a->model, "model file (default: the shipped models/default)");
+  app->add_option("--objects", a->objects,
+                  "object set JSON of the boxes on the shelf: a segment exactly 2 or 3 flush "
+                  "boxes wide is split into boxes");
   app->add_option("--mode", a->mode, "safest (choose E and S) or target (E given)")
       ->check(CLI::IsMember({"safest", "target"}));
   app->add_option("--target", a->target, "target mode: the target's segment id");
@@ -90,6 +95,9 @@ Command add_plan(CLI::App& root) {
         if (a->max_risk) pc.max_risk = *a->max_risk;
         if (a->batch) pc.batch = *a->batch;
         pc.segmenter.threads = a->threads;
+        if (!a->objects.empty())
+          for (const BoxType& b : load_object_set(a->objects).boxes)
+            pc.segmenter.box_sizes.push_back(b.size);
         pc.validate("plan");
         model::set_threads(a->threads);
 

@@ -201,7 +201,8 @@ int fill_planar_holes(cv::Mat& depth, const Intrinsics& k, double tol_mm, int ma
 namespace shelfpick::perception::stages {
 
 int fill_shadows_and_holes(std::vector<Segment>& segments, const cv::Mat& depth_mm,
-                           int max_shadow_px, int max_hole_px, double jump_mm) {
+                           ProjectorSide projector, int max_shadow_px, int max_hole_px,
+                           double jump_mm) {
   CV_Assert(depth_mm.type() == CV_16UC1);
   const int h = depth_mm.rows, w = depth_mm.cols;
   cv::Mat label(depth_mm.size(), CV_32SC1, cv::Scalar(-1));
@@ -211,32 +212,45 @@ int fill_shadows_and_holes(std::vector<Segment>& segments, const cv::Mat& depth_
   const auto z = [&](int v, int u) { return depth_mm.at<std::uint16_t>(v, u); };
   // Shadows: a run without a return between a nearer and a farther surface, along a row or a
   // column, is what the camera sees of the farther one where the projector cannot light it.
-  if (max_shadow_px > 0) {
-    const auto runs = [&](int lines, int length, auto at) {
-      for (int line = 0; line < lines; ++line) {
-        int last = -1;  // last position with a return
-        for (int i = 0; i < length; ++i) {
-          if (z(at(line, i).y, at(line, i).x) == 0) continue;
-          const int n = i - last - 1;
-          if (last >= 0 && n >= 1 && n <= max_shadow_px) {
-            const cv::Point a = at(line, last), b = at(line, i);
-            const double za = z(a.y, a.x), zb = z(b.y, b.x);
-            if (std::abs(za - zb) > jump_mm) {
-              const cv::Point far = za > zb ? a : b;
-              const int l = label.at<int>(far);
-              if (l >= 0)
-                for (int j = last + 1; j < i; ++j) {
-                  int& t = label.at<int>(at(line, j));
-                  if (t < 0) t = l, ++filled;
-                }
-            }
-          }
-          last = i;
-        }
-      }
+  if (max_shadow_px > 0 && projector != ProjectorSide::kNone) {
+    // Along the baseline, a shadow lies on the side of a nearer surface's edge away from the
+    // projector: with the projector right of the camera, left of the edge (the far end of the
+    // run is its first pixel); above, below the edge.
+    const bool along_rows = projector == ProjectorSide::kLeft || projector == ProjectorSide::kRight;
+    const bool far_first = projector == ProjectorSide::kRight || projector == ProjectorSide::kBelow;
+    const int lines = along_rows ? h : w, length = along_rows ? w : h;
+    const auto at = [&](int line, int i) {
+      return along_rows ? cv::Point(i, line) : cv::Point(line, i);
     };
-    runs(h, w, [](int v, int u) { return cv::Point(u, v); });
-    runs(w, h, [](int u, int v) { return cv::Point(u, v); });
+    for (int line = 0; line < lines; ++line) {
+      int last = -1;  // last position with a return
+      for (int i = 0; i < length; ++i) {
+        if (z(at(line, i).y, at(line, i).x) == 0) continue;
+        const int n = i - last - 1;
+        // Runs of 1-2 px are a depth edge's dropouts (fill_no_return shares them out).
+        if (last >= 0 && n >= 3 && n <= max_shadow_px) {
+          const cv::Point far = at(line, far_first ? last : i),
+                          near = at(line, far_first ? i : last);
+          const double zf = z(far.y, far.x), zn = z(near.y, near.x);
+          // A step, not one slanted surface with a gap: the far surface continued across the
+          // run (from its last two returns) passes the near end by more than jump_mm.
+          bool step = zf - zn > jump_mm;
+          const int f1 = far_first ? last - 1 : i + 1;
+          if (step && f1 >= 0 && f1 < length) {
+            const cv::Point q = at(line, f1);
+            const double zq = z(q.y, q.x);
+            if (zq > 0) step = std::abs(zn - (zf + (zf - zq) * (n + 1))) > jump_mm;
+          }
+          const int l = label.at<int>(far);
+          if (step && l >= 0)
+            for (int j = last + 1; j < i; ++j) {
+              int& t = label.at<int>(at(line, j));
+              if (t < 0) t = l, ++filled;
+            }
+        }
+        last = i;
+      }
+    }
   }
   // Holes: a component without a return, not at the image's border, whose rim is (90 % of it)
   // one object's, is a dark patch on that object (a printed label).

@@ -53,6 +53,28 @@ std::vector<Segment> build_segments(const std::vector<Face>& faces, const std::v
 
 }  // namespace
 
+ProjectorSide parse_projector_side(const std::string& text, const std::string& what) {
+  for (const ProjectorSide s : {ProjectorSide::kNone, ProjectorSide::kLeft, ProjectorSide::kRight,
+                                ProjectorSide::kAbove, ProjectorSide::kBelow})
+    if (text == projector_side_name(s)) return s;
+  throw Error(what + ": must be none, left, right, above or below, got '" + text + "'");
+}
+
+const char* projector_side_name(ProjectorSide side) {
+  switch (side) {
+    case ProjectorSide::kLeft:
+      return "left";
+    case ProjectorSide::kRight:
+      return "right";
+    case ProjectorSide::kAbove:
+      return "above";
+    case ProjectorSide::kBelow:
+      return "below";
+    default:
+      return "none";
+  }
+}
+
 void SegmenterConfig::validate(const std::string& context) const {
   if (!(workspace.max.x > workspace.min.x && workspace.max.y > workspace.min.y &&
         workspace.max.z > workspace.min.z))
@@ -75,6 +97,7 @@ void SegmenterConfig::validate(const std::string& context) const {
   if (!(hole_rim_mm >= 0) || !(max_hole_fraction >= 0 && max_hole_fraction <= 1))
     throw Error(context + ": hole_rim_mm must be >= 0 and max_hole_fraction in [0, 1]");
   if (shadow_fill_px < 0) throw Error(context + ": shadow_fill_px must be >= 0 (0 = off)");
+  if (!(box_size_tolerance_mm > 0)) throw Error(context + ": box_size_tolerance_mm must be > 0");
   if (max_width_px < 0 || max_height_px < 0 || !(working_focal_px >= 0))
     throw Error(context +
                 ": max_width_px, max_height_px and working_focal_px must be >= 0 (0 = off)");
@@ -117,7 +140,11 @@ std::vector<Segment> segment_working(const cv::Mat& depth_mm, const CameraConfig
                  cfg.planarity_mm / 1000.0, cfg.adjacency_mm / 1000.0, 16);
   }
   if (cfg.fill_no_return_px > 0) fill_no_return(object, points, cfg.fill_no_return_px);
-  return build_segments(faces, host, group, object, groups.count, points, camera, cfg);
+  std::vector<Segment> segments =
+      build_segments(faces, host, group, object, groups.count, points, camera, cfg);
+  split_by_box_sizes(segments, points, camera, cfg.box_sizes, cfg.box_size_tolerance_mm / 1000.0,
+                     cfg.min_segment_pixels);
+  return segments;
 }
 }  // namespace
 
@@ -139,15 +166,16 @@ std::vector<Segment> segment_depth(const cv::Mat& depth_mm, const CameraConfig& 
     if (applied) applied->scale_factor = k;
     upscale_segments(segments, small, depth_mm, k, std::max(cfg.adjacency_mm, 2 * cfg.jump_mm));
   }
-  if (cfg.shadow_fill_px > 0 || cfg.fill_enclosed_holes) {
+  if ((cfg.shadow_fill_px > 0 && cfg.projector != ProjectorSide::kNone) ||
+      cfg.fill_enclosed_holes) {
     cv::Mat depth16;
     depth_mm.convertTo(depth16, CV_16UC1);
-    fill_shadows_and_holes(
-        segments, depth16, cfg.shadow_fill_px,
+    const int max_hole =
         cfg.fill_enclosed_holes
             ? static_cast<int>(cfg.max_hole_fraction * static_cast<double>(depth16.total()))
-            : 0,
-        cfg.jump_mm);
+            : 0;
+    fill_shadows_and_holes(segments, depth16, cfg.projector, cfg.shadow_fill_px, max_hole,
+                           cfg.jump_mm);
   }
   return segments;
 }

@@ -27,6 +27,11 @@ struct Workspace {
 Workspace shelf_workspace(const Shelf& shelf, double margin = 0.004, double front = 0.05,
                           double back_margin = 0.012);
 
+enum class ProjectorSide { kNone, kLeft, kRight, kAbove, kBelow };
+/// "none", "left", "right", "above", "below"; throws Error naming `what` otherwise.
+ProjectorSide parse_projector_side(const std::string& text, const std::string& what);
+const char* projector_side_name(ProjectorSide side);
+
 struct SegmenterConfig {
   Workspace workspace = shelf_workspace(Shelf{});
   /// Depth smoothing window radius: 0 = off, -1 = from the image's measured depth noise
@@ -78,13 +83,22 @@ struct SegmenterConfig {
   /// value tried so far).
   double hole_rim_mm = 0;
   double max_hole_fraction = 0.05;
-  /// Last, at the input's size: no-return runs up to this many input pixels between a nearer
-  /// and a farther surface (a structured-light projector's shadow, which falls on the farther
-  /// one) join the farther surface's segment; 0 = off.
+  /// Last, at the input's size: a structured-light sensor's projector shadows (no return on a
+  /// farther surface beside a nearer one's edge, on the side away from the projector) up to
+  /// shadow_fill_px input pixels wide join the farther surface's segment. `projector`: where
+  /// the projector sits as the camera looks (kNone = off, the default: a time-of-flight or
+  /// simulated camera has no such shadows; issue 18's sensor: right).
+  ProjectorSide projector = ProjectorSide::kNone;
   int shadow_fill_px = 48;
   /// ... and no-return patches enclosed by one segment (90 % of their rim; a dark label), up to
   /// max_hole_fraction of the image, join it (masks cover the whole object as seen).
   bool fill_enclosed_holes = true;
+  /// The boxes' sizes (m, any order of the three extents) where the object set is known
+  /// (`plan --objects`): if they are all one size, a segment whose front is exactly 2 or 3
+  /// flush boxes wide and one box high, within box_size_tolerance_mm, is split into boxes.
+  /// Empty = unknown (no splits); mixed sizes: no splits either (sizes.cpp).
+  std::vector<Vec3> box_sizes;
+  double box_size_tolerance_mm = 6;
   int threads = 0;  ///< workers for the neighbour search and normals (0 = all cores)
   void validate(const std::string& context) const;
 };

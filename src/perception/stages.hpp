@@ -5,6 +5,7 @@
 //   faces.cpp     faces: normals, PCL region growing, planar splits, small faces' hosts
 //   joins.cpp     joins: which faces are one box (convex 90-degree edges, flush planes)
 //   recovery.cpp  recovery: pixels the crop, creases or dropouts took from an object go back
+//   sizes.cpp     known box sizes: a segment n boxes wide is split into n (optional)
 //   segmenter.cpp the pipeline itself, segments from a mask, previews
 // Label images are CV_32SC1 (-1 = none); masks CV_8UC1.
 #pragma once
@@ -88,13 +89,15 @@ void fill_unlabelled(cv::Mat& label, const cv::Mat& points, const cv::Mat& insid
 /// one plane and stays. Returns the pixels filled.
 int fill_planar_holes(cv::Mat& depth, const Intrinsics& k, double tol_mm, int max_pixels);
 /// At the input's size, after everything else: pixels without a return that belong to an
-/// object as the camera sees it. A run of them along a row or column, at most `max_shadow_px`
-/// long, between a nearer and a farther surface (ends more than `jump_mm` apart) is a
-/// projector's shadow on the farther one and joins its segment, if any; a component of them
-/// not at the border, of at most `max_hole_px`, whose rim is at least 90 % one segment's is a
-/// dark patch on it (a label) and joins it. 0 = that part off. Returns the pixels added.
+/// object as the camera sees it. A run of them along the projector's baseline, 3 to
+/// `max_shadow_px` long, on the far side of a nearer surface's edge (ends more than `jump_mm`
+/// apart, beyond the far surface's own slant) is the projector's shadow on the farther surface
+/// and joins its segment, if any; a component of them not at the border, of at most
+/// `max_hole_px`, whose rim is at least 90 % one segment's is a dark patch on it (a label) and
+/// joins it. 0 / kNone = that part off. Returns the pixels added.
 int fill_shadows_and_holes(std::vector<Segment>& segments, const cv::Mat& depth_mm,
-                           int max_shadow_px, int max_hole_px, double jump_mm);
+                           ProjectorSide projector, int max_shadow_px, int max_hole_px,
+                           double jump_mm);
 /// Pixels without a return near an object (and nearer to it than to any other return) join it.
 void fill_no_return(cv::Mat& object, const cv::Mat& points, double max_px);
 /// Pixels just outside the workspace that continue a face's plane outward join its object.
@@ -102,5 +105,13 @@ void recover_band(cv::Mat& label, cv::Mat& object, std::vector<Face>& faces,
                   const std::vector<int>& host, const cv::Mat& points, const cv::Mat& band,
                   const CameraPose& pose, const Workspace& ws, double plane_tol, double adjacency,
                   int passes);
+
+// sizes.cpp
+/// Segments whose front face is n = 2 or 3 boxes of `sizes` wide (within `tolerance` m) and one
+/// box high, where no single box that high is that wide, are split into n equal parts across
+/// the shelf (each at least `min_pixels`). Returns the segments split.
+int split_by_box_sizes(std::vector<Segment>& segments, const cv::Mat& points,
+                       const CameraConfig& camera, const std::vector<Vec3>& sizes, double tolerance,
+                       int min_pixels);
 
 }  // namespace shelfpick::perception::stages

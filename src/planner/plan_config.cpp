@@ -51,6 +51,11 @@ PlannerConfig planner_config_from_json(const Json& j, const std::string& context
     g.hole_rim_mm = s.number_in("hole_rim_mm", g.hole_rim_mm, 0, 1000, "mm");
     g.max_hole_fraction = s.number_in("max_hole_fraction", g.max_hole_fraction, 0, 1);
     g.shadow_fill_px = s.int_in("shadow_fill_px", g.shadow_fill_px, 0, 100000);
+    g.box_size_tolerance_mm =
+        s.number_in("box_size_tolerance_mm", g.box_size_tolerance_mm, 0.1, 100, "mm");
+    if (s.has("projector"))
+      g.projector =
+          perception::parse_projector_side(s.string("projector", "none"), s.where("projector"));
     g.fill_enclosed_holes = s.boolean("fill_enclosed_holes", g.fill_enclosed_holes);
     s.finish();
   }
