@@ -30,6 +30,21 @@ int main(int argc, char** argv) {
               blas.empty() ? "(none found)" : blas.c_str());
   std::printf("%-8s %-7s %-14s %6s %9s %9s %9s %9s %9s\n", "objects", "spread", "scorer", "cands",
               "segment", "encode", "score", "total", "ms/cand");
+  // `scenes` generator piles (seeds 5000..) rendered by the simulator's camera pose with
+  // these intrinsics.
+  const auto pile_inputs = [&](const PileConfig& p, const Intrinsics& intrinsics) {
+    std::vector<planner::PlanInput> inputs;
+    for (int i = 0; i < scenes; ++i) {
+      const Scene scene = sim::make_pile(set, Shelf{}, Material{}, p, PhysicsSettings{},
+                                         sim::PileSettleConfig{}, 5000 + i)
+                              .scene;
+      planner::PlanInput in;
+      in.camera.intrinsics = intrinsics;
+      in.depth = render(scene, in.camera).depth;
+      inputs.push_back(in);
+    }
+    return inputs;
+  };
   // 6 boxes against the back wall (the generator's default): none hides another, so up to 36
   // candidates (fewer where neighbours are not told apart). 10 boxes need room in depth
   // (configs/piles/spread-100mm.json); boxes then hide each other, so fewer are visible.
@@ -38,15 +53,7 @@ int main(int argc, char** argv) {
     PileConfig p;
     p.num_objects = objects;
     p.depth_spread = spread;
-    std::vector<planner::PlanInput> inputs;
-    for (int i = 0; i < scenes; ++i) {
-      const Scene scene = sim::make_pile(set, Shelf{}, Material{}, p, PhysicsSettings{},
-                                         sim::PileSettleConfig{}, 5000 + i)
-                              .scene;
-      planner::PlanInput in;
-      in.depth = render(scene, in.camera).depth;
-      inputs.push_back(in);
-    }
+    const std::vector<planner::PlanInput> inputs = pile_inputs(p, Intrinsics{});
     struct Row {
       const char* name;
       bool shared, score_infeasible;
@@ -118,16 +125,8 @@ int main(int argc, char** argv) {
   {
     PileConfig p;
     p.num_objects = 6;
-    std::vector<planner::PlanInput> inputs;
-    for (int i = 0; i < scenes; ++i) {
-      const Scene scene = sim::make_pile(set, Shelf{}, Material{}, p, PhysicsSettings{},
-                                         sim::PileSettleConfig{}, 5000 + i)
-                              .scene;
-      planner::PlanInput in;
-      in.camera.intrinsics = {1280, 1024, 1100, 1100, 639.5, 511.5};
-      in.depth = render(scene, in.camera).depth;
-      inputs.push_back(in);
-    }
+    const std::vector<planner::PlanInput> inputs =
+        pile_inputs(p, Intrinsics{1280, 1024, 1100, 1100, 639.5, 511.5});
     planner::PlannerConfig pc;
     planner::Planner planner(planner::network_scorer(model, "cpu", batch, true), pc);
     planner.plan(inputs[0]);  // warm-up

@@ -16,15 +16,13 @@
 #include "planner/feasibility.hpp"
 #include "scene/object_set.hpp"
 #include "sim/pile.hpp"
+#include "test_util.hpp"
 
 namespace shelfpick {
 namespace {
 namespace fs = std::filesystem;
 
-double iou(const cv::Mat& a, const cv::Mat& b) {
-  const int inter = cv::countNonZero(a & b), uni = cv::countNonZero(a | b);
-  return uni ? double(inter) / uni : 0.0;
-}
+using test::iou;
 
 /// Each object covering >= 1% of the image is matched by exactly one segment with IoU >= 0.8,
 /// and no segment covers the shelf.

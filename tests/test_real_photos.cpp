@@ -93,10 +93,7 @@ Photo real_like_photo(const std::string& set_name, const std::string& style, std
   return ph;
 }
 
-double iou(const cv::Mat& a, const cv::Mat& b) {
-  const double i = cv::countNonZero(a & b), u = cv::countNonZero(a | b);
-  return u > 0 ? i / u : 0;
-}
+using test::iou;
 
 /// Angle between two camera orientations, degrees.
 double rotation_error_deg(const CameraConfig& a, const CameraConfig& b) {

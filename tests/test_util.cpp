@@ -26,6 +26,11 @@ fs::path work_dir(const std::string& name) {
   return d;
 }
 
+double iou(const cv::Mat& a, const cv::Mat& b) {
+  const int inter = cv::countNonZero(a & b), uni = cv::countNonZero(a | b);
+  return uni ? double(inter) / uni : 0.0;
+}
+
 std::string tree_digest(const fs::path& root) {
   std::vector<fs::path> files;
   // The lock file (common/file_lock.hpp) is empty and exists where a generate run wrote.

@@ -2,6 +2,7 @@
 #pragma once
 
 #include <filesystem>
+#include <opencv2/core.hpp>
 #include <string>
 
 namespace shelfpick::test {
@@ -29,6 +30,9 @@ CliResult cli(const std::string& args);
 /// 64 x 64 images (the config file is written into `work`). Returns the CLI's result.
 CliResult generate_small_dataset(const std::filesystem::path& out,
                                  const std::filesystem::path& work);
+
+/// Intersection over union of two 0/255 masks (0 when both are empty).
+double iou(const cv::Mat& a, const cv::Mat& b);
 
 /// A bad-input failure: non-zero exit, an "error" line that mentions `mentions`, no crash.
 void expect_error(const CliResult& r, const std::string& mentions);

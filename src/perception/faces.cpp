@@ -175,6 +175,33 @@ cv::Mat grow_faces(const cv::Mat& depth, const cv::Mat& points, const cv::Mat& i
   return label;
 }
 
+int mean_point(const cv::Mat& points, const cv::Mat& mask, Vec3& mean) {
+  Vec3 sum;
+  int n = 0;
+  for (int v = 0; v < mask.rows; ++v)
+    for (int u = 0; u < mask.cols; ++u)
+      if (mask.at<std::uint8_t>(v, u)) {
+        const cv::Vec3f& p = points.at<cv::Vec3f>(v, u);
+        if (std::isfinite(p[2])) sum = sum + to_vec(p), ++n;
+      }
+  if (n > 0) mean = sum * (1.0 / n);
+  return n;
+}
+
+double percentile(std::vector<double> values, double q) {
+  if (values.empty()) return 0;
+  const auto at = static_cast<std::size_t>(q * static_cast<double>(values.size() - 1));
+  std::nth_element(values.begin(), values.begin() + static_cast<long>(at), values.end());
+  return values[at];
+}
+
+void order_left_to_right(std::vector<Segment>& segments) {
+  std::sort(segments.begin(), segments.end(), [](const Segment& a, const Segment& b) {
+    return a.centroid.x != b.centroid.x ? a.centroid.x < b.centroid.x : a.centroid.y < b.centroid.y;
+  });
+  for (std::size_t i = 0; i < segments.size(); ++i) segments[i].id = static_cast<int>(i);
+}
+
 int max_label(const cv::Mat& label) {
   double hi = -1;
   cv::minMaxLoc(label, nullptr, &hi);

@@ -32,22 +32,11 @@ std::vector<Segment> build_segments(const std::vector<Face>& faces, const std::v
     s.area = cv::countNonZero(s.mask);
     if (s.area < cfg.min_segment_pixels || s.faces.empty()) continue;
     s.front_face = front_face_of(s.faces, pose);
-    Vec3 sum;
-    int n = 0;
-    for (int v = 0; v < s.mask.rows; ++v)
-      for (int u = 0; u < s.mask.cols; ++u)
-        if (s.mask.at<std::uint8_t>(v, u)) {
-          const cv::Vec3f& p = points.at<cv::Vec3f>(v, u);
-          if (std::isfinite(p[2])) sum = sum + to_vec(p), ++n;
-        }
-    s.centroid = sum * (1.0 / std::max(1, n));
+    mean_point(points, s.mask, s.centroid);  // stays 0 without a finite point
     s.front_normal = s.faces[s.front_face].normal;
     out.push_back(std::move(s));
   }
-  std::sort(out.begin(), out.end(), [](const Segment& a, const Segment& b) {
-    return a.centroid.x != b.centroid.x ? a.centroid.x < b.centroid.x : a.centroid.y < b.centroid.y;
-  });
-  for (std::size_t i = 0; i < out.size(); ++i) out[i].id = static_cast<int>(i);
+  order_left_to_right(out);
   return out;
 }
 
@@ -168,13 +157,11 @@ std::vector<Segment> segment_depth(const cv::Mat& depth_mm, const CameraConfig& 
   }
   if ((cfg.shadow_fill_px > 0 && cfg.projector != ProjectorSide::kNone) ||
       cfg.fill_enclosed_holes) {
-    cv::Mat depth16;
-    depth_mm.convertTo(depth16, CV_16UC1);
-    const int max_hole =
+    const int max_hole =  // depth_mm is 16-bit (check_depth)
         cfg.fill_enclosed_holes
-            ? static_cast<int>(cfg.max_hole_fraction * static_cast<double>(depth16.total()))
+            ? static_cast<int>(cfg.max_hole_fraction * static_cast<double>(depth_mm.total()))
             : 0;
-    fill_shadows_and_holes(segments, depth16, cfg.projector, cfg.shadow_fill_px, max_hole,
+    fill_shadows_and_holes(segments, depth_mm, cfg.projector, cfg.shadow_fill_px, max_hole,
                            cfg.jump_mm);
   }
   return segments;

@@ -17,6 +17,7 @@ namespace shelfpick::perception {
 namespace {
 
 using stages::kDeg;
+using stages::percentile;
 
 /// Returns with their normals (camera frame, m) at the estimator's working size.
 struct Points {
@@ -90,13 +91,6 @@ struct PlaneFound {
   std::vector<int> inliers;  ///< indices into Points::p
   double rms_mm = 0;
 };
-
-double percentile(std::vector<double> v, double q) {
-  if (v.empty()) return 0;
-  const auto at = static_cast<std::size_t>(q * static_cast<double>(v.size() - 1));
-  std::nth_element(v.begin(), v.begin() + static_cast<long>(at), v.end());
-  return v[at];
-}
 
 /// The outermost surface facing `facing` (a unit normal, camera frame): among the points whose
 /// normal is within 15 degrees of it, the dense level of p . facing's opposite side that lies

@@ -12,26 +12,12 @@ namespace shelfpick::perception::stages {
 
 namespace {
 
-double pct(std::vector<double> v, double q) {
-  const auto at = static_cast<std::size_t>(q * static_cast<double>(v.size() - 1));
-  std::nth_element(v.begin(), v.begin() + static_cast<long>(at), v.end());
-  return v[at];
-}
-
 /// A face restricted to `part`: its pixels, centroid and mask (normal kept).
 Face face_part(const Face& f, const cv::Mat& part, const cv::Mat& points) {
   Face out = f;
   out.mask = f.mask & part;
-  Vec3 sum;
-  int n = 0;
-  for (int v = 0; v < out.mask.rows; ++v)
-    for (int u = 0; u < out.mask.cols; ++u)
-      if (out.mask.at<std::uint8_t>(v, u)) {
-        const cv::Vec3f& p = points.at<cv::Vec3f>(v, u);
-        if (std::isfinite(p[2])) sum = sum + to_vec(p), ++n;
-      }
   out.pixels = cv::countNonZero(out.mask);
-  if (n > 0) out.centroid = sum * (1.0 / n);
+  mean_point(points, out.mask, out.centroid);
   return out;
 }
 
@@ -68,7 +54,8 @@ int split_by_box_sizes(std::vector<Segment>& segments, const cv::Mat& points,
         }
     int parts = 1;
     if (xs.size() >= 50) {
-      const double width = pct(xs, 0.99) - pct(xs, 0.01), height = pct(zs, 0.99) - pct(zs, 0.01);
+      const double width = percentile(xs, 0.99) - percentile(xs, 0.01),
+                   height = percentile(zs, 0.99) - percentile(zs, 0.01);
       // The dimensions of the boxes that are this high one way or another.
       std::vector<double> across;
       for (const Vec3& b : sizes) {
@@ -86,7 +73,7 @@ int split_by_box_sizes(std::vector<Segment>& segments, const cv::Mat& points,
         for (double d : across)
           if (std::abs(width - n * d) <= tolerance) parts = n;
       if (parts > 1) {
-        const double x0 = pct(xs, 0.01), step = width / parts;
+        const double x0 = percentile(xs, 0.01), step = width / parts;
         std::vector<cv::Mat> part(static_cast<std::size_t>(parts));
         for (auto& m : part) m = cv::Mat::zeros(s.mask.size(), CV_8UC1);
         for (int v = 0; v < s.mask.rows; ++v)
@@ -131,13 +118,7 @@ int split_by_box_sizes(std::vector<Segment>& segments, const cv::Mat& points,
     }
     out.push_back(std::move(s));
   }
-  if (splits > 0) {
-    std::sort(out.begin(), out.end(), [](const Segment& a, const Segment& b) {
-      return a.centroid.x != b.centroid.x ? a.centroid.x < b.centroid.x
-                                          : a.centroid.y < b.centroid.y;
-    });
-    for (std::size_t i = 0; i < out.size(); ++i) out[i].id = static_cast<int>(i);
-  }
+  if (splits > 0) order_left_to_right(out);
   segments = std::move(out);
   return splits;
 }

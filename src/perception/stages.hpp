@@ -54,6 +54,12 @@ bool fit_plane(const cv::Mat& points, const cv::Mat& mask, Vec3& centroid, Vec3&
 double plane_rms(const cv::Mat& points, const cv::Mat& mask, const Vec3& centroid,
                  const Vec3& normal);
 int max_label(const cv::Mat& label);
+/// Mean of the finite points under `mask` (left as it is when there are none); returns how many.
+int mean_point(const cv::Mat& points, const cv::Mat& mask, Vec3& mean);
+/// The q-quantile (0..1) of `values` (0 when empty).
+double percentile(std::vector<double> values, double q);
+/// Segments ordered left to right (by centroid x, then y) and numbered 0.. in that order.
+void order_left_to_right(std::vector<Segment>& segments);
 /// Region growing: face labels of the in-workspace pixels.
 cv::Mat grow_faces(const cv::Mat& depth, const cv::Mat& points, const cv::Mat& inside,
                    const SegmenterConfig& cfg);
