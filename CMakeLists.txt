@@ -48,6 +48,7 @@ add_library(shelfpick_core STATIC
   src/sim/pile.cpp
   src/camera/camera.cpp
   src/camera/noise.cpp
+  src/camera/reproject.cpp
   src/dataset/config.cpp
   src/dataset/labels.cpp
   src/dataset/records.cpp
@@ -93,6 +94,7 @@ add_library(shelfpick_plan STATIC
   src/perception/resolution.cpp
   src/perception/shelf_frame.cpp
   src/perception/sizes.cpp
+  src/perception/lccp.cpp
   src/perception/cloud_header.cpp
   src/perception/input.cpp
   src/planner/selection.cpp
@@ -166,7 +168,10 @@ if(SHELFPICK_BUILD_TESTS)
     tests/test_perception.cpp
     tests/test_planner.cpp
     tests/test_plan.cpp
+    tests/real_photo.cpp
     tests/test_real_photos.cpp
+    tests/test_reproject.cpp
+    tests/test_scoring_view.cpp
     tests/test_trial.cpp
     tests/test_util.cpp
   )

@@ -10,6 +10,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
+#include <map>
 #include <opencv2/imgcodecs.hpp>
 
 #include "camera/camera.hpp"
@@ -19,6 +20,7 @@
 #include "perception/input.hpp"
 #include "perception/segmenter.hpp"
 #include "perception/shelf_frame.hpp"
+#include "real_photo.hpp"
 #include "scene/object_set.hpp"
 #include "sim/pile.hpp"
 #include "test_util.hpp"
@@ -28,72 +30,10 @@ namespace {
 
 constexpr double kPi = 3.14159265358979323846;
 
-struct Photo {
-  Scene scene;         ///< the pile (without the hand)
-  CameraConfig truth;  ///< the camera's true pose
-  cv::Mat depth;       ///< 16-bit mm as `plan` reads the 8-bit/JPEG file
-  cv::Mat instance;    ///< the render's instance map (hand included)
-  cv::Mat grey;        ///< the sensor's 8-bit image (after JPEG where asked)
-  int hand = -1;       ///< instance value of the hand, -1 = none
-  perception::DepthRange range;
-};
-
-Photo real_like_photo(const std::string& set_name, const std::string& style, std::uint64_t seed,
-                      bool dark_shelf, bool jpeg, bool hand) {
-  const ObjectSet set = load_object_set(std::filesystem::path(SHELFPICK_SOURCE_DIR) /
-                                        "configs/objects" / (set_name + ".json"));
-  PileConfig p;
-  p.style = style;
-  p.num_objects = 6;
-  Photo ph;
-  ph.scene =
-      sim::make_pile(set, Shelf{}, Material{}, p, PhysicsSettings{}, sim::PileSettleConfig{}, seed)
-          .scene;
-  Rng rng(seed * 7919 + 17);
-  ph.truth = random_front_camera({1280, 1024, 1100, 1100, 639.5, 511.5}, FrontPoseRange{}, rng);
-  Scene seen = ph.scene;
-  if (hand) {  // a gripper-sized block 6-12 cm in front of the opening, before the pile
-    SceneObject h;
-    h.type = "hand";
-    h.size = {0.07, 0.05, 0.10};
-    h.pose.position = {rng.uniform(-0.08, 0.08), -rng.uniform(0.06, 0.12) - 0.025,
-                       rng.uniform(0.06, 0.2)};
-    seen.objects.push_back(h);
-    ph.hand = instance_value(static_cast<int>(seen.objects.size()) - 1);
-  }
-  const Observation obs = render(seen, ph.truth);
-  ph.instance = obs.instance;
-  SensorArtefacts a;
-  a.shadow_baseline_m = 0.08;
-  a.labels = 2;
-  a.dark_shelf = dark_shelf;
-  Rng noise_rng(seed);
-  cv::Mat depth = apply_artefacts(obs.depth, obs.instance, ph.truth.intrinsics.fx, a, noise_rng);
-  depth = apply_noise(depth, parse_noise("default", "noise"), noise_rng);
-  // The sensor's range is set for the shelf: from 2 cm before its opening to 40 cm behind.
-  const double front_mm = -ph.truth.position.y * 1000;
-  ph.range = {front_mm - 20, front_mm + 400};
-  cv::Mat grey = perception::depth_to_8bit(depth, ph.range, true);
-  if (jpeg) {
-    std::vector<uchar> bytes;
-    cv::imencode(".jpg", grey, bytes, {cv::IMWRITE_JPEG_QUALITY, 90});
-    grey = cv::imdecode(bytes, cv::IMREAD_GRAYSCALE);
-    grey.setTo(0, grey < 8);  // what load_depth reads as no return
-  }
-  ph.depth = perception::depth_from_8bit(grey, ph.range);
-  ph.grey = grey;
-  if (const char* dir = std::getenv("SHELFPICK_PHOTO_DIR")) {  // to look at them
-    cv::imwrite(std::string(dir) + "/photo" + std::to_string(seed) + (dark_shelf ? "d" : "") +
-                    (jpeg ? ".jpg" : ".png"),
-                grey);
-    cv::imwrite(std::string(dir) + "/instance" + std::to_string(seed) + ".png", obs.instance * 20);
-    std::FILE* f = std::fopen((std::string(dir) + "/range" + std::to_string(seed)).c_str(), "w");
-    if (f) std::fprintf(f, "%.0f,%.0f\n", ph.range.near_mm, ph.range.far_mm), std::fclose(f);
-  }
-  return ph;
-}
-
 using test::iou;
+using test::kStyles;
+using test::Photo;
+using test::real_like_photo;
 
 /// Angle between two camera orientations, degrees.
 double rotation_error_deg(const CameraConfig& a, const CameraConfig& b) {
@@ -102,8 +42,6 @@ double rotation_error_deg(const CameraConfig& a, const CameraConfig& b) {
   const double tr = p.x_axis.dot(q.x_axis) + p.y_axis.dot(q.y_axis) + p.z_axis.dot(q.z_axis);
   return std::acos(std::clamp((tr - 1) / 2, -1.0, 1.0)) * 180 / kPi;
 }
-
-const char* const kStyles[] = {"flat", "upright", "leaning", "books"};
 
 // Where the shelf returns, its planes give the pose: within 10 mm and 2 degrees of the truth
 // (issue 18's target), on 16 photos of four pile styles, half JPEG, a quarter with a hand.
@@ -193,6 +131,53 @@ TEST(RealPhotos, SegmentsWithTheEstimatedPoseMatchTheKnownPose) {
     EXPECT_GE(estimated, known - (dark ? 0.11 : 0.03) * objects) << (dark ? "dark" : "visible");
     EXPECT_GE(estimated, 0.42 * objects) << (dark ? "dark" : "visible");
   }
+}
+
+// Issue 18's second backend, PCL supervoxels + LCCP, against the default (region growing and
+// face joins) on the same lit photos with the true pose and the same crop, fills and sizes:
+// objects one segment (IoU >= 0.8). The default is the one that gets more (README,
+// "Segmentation backends", has the figures); LCCP must still find most objects as something.
+TEST(RealPhotos, SegmentationBackendsOnTheSamePhotos) {
+  int objects = 0, unseen = 0;
+  std::map<std::string, int> one;
+  for (std::uint64_t seed = 400; seed < 416; ++seed) {
+    const std::string set = kStyles[seed % 4][0] == 'b' ? "same" : "various";
+    const Photo ph = real_like_photo(set, kStyles[seed % 4], seed, false, seed % 2, seed % 4 == 2);
+    perception::SegmenterConfig cfg = perception::settings_for_8bit({}, ph.range);
+    cfg.projector = perception::ProjectorSide::kRight;
+    for (const BoxType& b : load_object_set(std::filesystem::path(SHELFPICK_SOURCE_DIR) /
+                                            "configs/objects" / (set + ".json"))
+                                .boxes)
+      cfg.box_sizes.push_back(b.size);
+    std::map<std::string, std::vector<perception::Segment>> segs;
+    for (const auto backend :
+         {perception::SegmenterBackend::kRegionGrowing, perception::SegmenterBackend::kLccp}) {
+      cfg.backend = backend;
+      segs[perception::segmenter_backend_name(backend)] =
+          perception::segment_depth(ph.depth, ph.truth, cfg, "photo " + std::to_string(seed));
+    }
+    for (int id = 0; id < static_cast<int>(ph.scene.objects.size()); ++id) {
+      const cv::Mat truth = ph.instance == instance_value(id);
+      if (cv::countNonZero(truth) < 0.0025 * ph.depth.total()) continue;
+      ++objects;
+      // Out of the sensor's range (a box standing out of the opening, nearer than its near
+      // limit) or mostly in shadow: no segmenter can find it.
+      const bool returns =
+          cv::countNonZero(truth & (ph.depth > 0)) >= 0.5 * cv::countNonZero(truth);
+      unseen += !returns;
+      for (const auto& [name, list] : segs) {
+        int m = 0;
+        for (const auto& s : list) m += iou(truth, s.mask) >= 0.8;
+        one[name] += m == 1;
+      }
+    }
+  }
+  ASSERT_GT(objects, 40);
+  std::printf(
+      "[ backends ] region-growing %d, lccp %d of %d objects one segment (%d of them with a "
+      "return on under half their pixels)\n",
+      one["region-growing"], one["lccp"], objects, unseen);
+  EXPECT_GE(one["region-growing"], one["lccp"]);
 }
 
 // Three 20 mm books (the `same` set's 100 x 100 x 20 boxes standing on a thin side) flush side

@@ -64,7 +64,22 @@ const char* projector_side_name(ProjectorSide side) {
   }
 }
 
+SegmenterBackend parse_segmenter_backend(const std::string& text, const std::string& what) {
+  for (const SegmenterBackend b : {SegmenterBackend::kRegionGrowing, SegmenterBackend::kLccp})
+    if (text == segmenter_backend_name(b)) return b;
+  throw Error(what + ": must be region-growing or lccp, got '" + text + "'");
+}
+
+const char* segmenter_backend_name(SegmenterBackend backend) {
+  return backend == SegmenterBackend::kLccp ? "lccp" : "region-growing";
+}
+
 void SegmenterConfig::validate(const std::string& context) const {
+  if (!(lccp_voxel_mm > 0 && lccp_seed_mm > lccp_voxel_mm && lccp_concavity_deg > 0 &&
+        lccp_concavity_deg < 90))
+    throw Error(context +
+                ": lccp_voxel_mm must be > 0, lccp_seed_mm > lccp_voxel_mm and "
+                "lccp_concavity_deg in (0, 90)");
   if (!(workspace.max.x > workspace.min.x && workspace.max.y > workspace.min.y &&
         workspace.max.z > workspace.min.z))
     throw Error(context + ": workspace box must have max > min on every axis");
@@ -96,6 +111,10 @@ void SegmenterConfig::validate(const std::string& context) const {
 }
 
 namespace {
+std::vector<Segment> segments_from_mask_working(const cv::Mat& depth_mm, const cv::Mat& instance,
+                                                const CameraConfig& camera,
+                                                const SegmenterConfig& cfg, Smoothing* applied);
+
 /// segment_depth at the working size (depth_mm is already that small).
 std::vector<Segment> segment_working(const cv::Mat& depth_mm, const CameraConfig& camera,
                                      const SegmenterConfig& cfg, Smoothing* applied) {
@@ -105,6 +124,19 @@ std::vector<Segment> segment_working(const cv::Mat& depth_mm, const CameraConfig
                       static_cast<int>(cfg.max_hole_fraction * static_cast<double>(depth.total())));
   const cv::Mat points = depth_to_points(depth, camera.intrinsics);
   const cv::Mat inside = inside_workspace(points, camera, cfg.workspace);
+  if (cfg.backend == SegmenterBackend::kLccp) {
+    // The objects from LCCP, their faces as for an external mask.
+    std::vector<Segment> segments = segments_from_mask_working(
+        depth_mm, lccp_instances(points, inside, cfg), camera, cfg, nullptr);
+    segments.erase(
+        std::remove_if(segments.begin(), segments.end(),
+                       [&](const Segment& seg) { return seg.area < cfg.min_segment_pixels; }),
+        segments.end());
+    order_left_to_right(segments);
+    split_by_box_sizes(segments, points, camera, cfg.box_sizes, cfg.box_size_tolerance_mm / 1000.0,
+                       cfg.min_segment_pixels);
+    return segments;
+  }
   cv::Mat label = grow_faces(depth, points, inside, cfg);
   split_nonplanar_faces(label, points, cfg);
   const int count = max_label(label);

@@ -32,8 +32,20 @@ enum class ProjectorSide { kNone, kLeft, kRight, kAbove, kBelow };
 ProjectorSide parse_projector_side(const std::string& text, const std::string& what);
 const char* projector_side_name(ProjectorSide side);
 
+/// Which segmentation runs: PCL region growing and the face joins (faces.cpp, joins.cpp), or
+/// PCL supervoxels + LCCP (lccp.cpp).
+enum class SegmenterBackend { kRegionGrowing, kLccp };
+/// "region-growing", "lccp"; throws Error naming `what` otherwise.
+SegmenterBackend parse_segmenter_backend(const std::string& text, const std::string& what);
+const char* segmenter_backend_name(SegmenterBackend backend);
+
 struct SegmenterConfig {
   Workspace workspace = shelf_workspace(Shelf{});
+  /// The default, region growing, won issue 18's comparison (README, "Segmentation backends").
+  SegmenterBackend backend = SegmenterBackend::kRegionGrowing;
+  /// LCCP only: supervoxel voxel and seed sizes (mm, in 3-D at any depth) and the concavity
+  /// tolerance (degrees: an edge this much concave still joins).
+  double lccp_voxel_mm = 4, lccp_seed_mm = 20, lccp_concavity_deg = 10;
   /// Depth smoothing window radius: 0 = off, -1 = from the image's measured depth noise
   /// (`auto_smooth_radius`, averaging neighbours within 2.5 times the noise; plan uses 3 for 8-bit
   /// input) ...
@@ -161,7 +173,7 @@ std::vector<Segment> segment_depth(const cv::Mat& depth_mm, const CameraConfig& 
                                    Smoothing* applied = nullptr);
 
 /// Segments from an external instance mask (0 none, k = object k): the same face analysis,
-/// without region growing. Labels are renumbered 0.. in the order of their values.
+/// without region growing. Mask value k becomes segment id k - 1.
 std::vector<Segment> segments_from_mask(const cv::Mat& depth_mm, const cv::Mat& instance,
                                         const CameraConfig& camera, const SegmenterConfig& config,
                                         const std::string& what, Smoothing* applied = nullptr);

@@ -6,6 +6,7 @@
 //   joins.cpp     joins: which faces are one box (convex 90-degree edges, flush planes)
 //   recovery.cpp  recovery: pixels the crop, creases or dropouts took from an object go back
 //   sizes.cpp     known box sizes: a segment n boxes wide is split into n (optional)
+//   lccp.cpp      the other backend: PCL supervoxels + LCCP instead of faces and joins
 //   segmenter.cpp the pipeline itself, segments from a mask, previews
 // Label images are CV_32SC1 (-1 = none); masks CV_8UC1.
 #pragma once
@@ -119,5 +120,10 @@ void recover_band(cv::Mat& label, cv::Mat& object, std::vector<Face>& faces,
 int split_by_box_sizes(std::vector<Segment>& segments, const cv::Mat& points,
                        const CameraConfig& camera, const std::vector<Vec3>& sizes, double tolerance,
                        int min_pixels);
+
+// lccp.cpp
+/// Objects of the in-workspace points by supervoxels + LCCP: CV_8UC1 instance values 1..254
+/// (largest first), 0 = none.
+cv::Mat lccp_instances(const cv::Mat& points, const cv::Mat& inside, const SegmenterConfig& cfg);
 
 }  // namespace shelfpick::perception::stages

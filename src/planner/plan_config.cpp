@@ -57,6 +57,12 @@ PlannerConfig planner_config_from_json(const Json& j, const std::string& context
       g.projector =
           perception::parse_projector_side(s.string("projector", "none"), s.where("projector"));
     g.fill_enclosed_holes = s.boolean("fill_enclosed_holes", g.fill_enclosed_holes);
+    if (s.has("backend"))
+      g.backend = perception::parse_segmenter_backend(s.string("backend", "region-growing"),
+                                                      s.where("backend"));
+    g.lccp_voxel_mm = s.number_in("lccp_voxel_mm", g.lccp_voxel_mm, 0.1, 100, "mm");
+    g.lccp_seed_mm = s.number_in("lccp_seed_mm", g.lccp_seed_mm, 0.2, 1000, "mm");
+    g.lccp_concavity_deg = s.number_in("lccp_concavity_deg", g.lccp_concavity_deg, 0.1, 89, "deg");
     s.finish();
   }
   if (r.has("feasibility")) {
@@ -79,6 +85,16 @@ PlannerConfig planner_config_from_json(const Json& j, const std::string& context
   c.threshold = r.number_in("threshold", c.threshold, 0, 1);
   c.max_risk = r.number_in("max_risk", c.max_risk, 0, 1);
   c.score_infeasible = r.boolean("score_infeasible", c.score_infeasible);
+  if (r.has("scoring_view")) {
+    const std::string v = r.string("scoring_view", "training");
+    if (v != "training" && v != "photo")
+      throw Error(r.where("scoring_view") + ": must be \"training\" or \"photo\", got \"" + v +
+                  "\"");
+    c.score_in_training_view = v == "training";
+  }
+  if (r.has("training_camera"))
+    c.training_camera =
+        camera_from_json(r.raw("training_camera"), r.where("training_camera"), c.training_camera);
   r.finish();
   c.validate(context);
   return c;
@@ -114,7 +130,15 @@ Json to_json(const PlannerConfig& c) {
             {"max_height_px", g.max_height_px},
             {"working_focal_px", g.working_focal_px},
             {"hole_rim_mm", g.hole_rim_mm},
-            {"max_hole_fraction", g.max_hole_fraction}}},
+            {"max_hole_fraction", g.max_hole_fraction},
+            {"projector", perception::projector_side_name(g.projector)},
+            {"shadow_fill_px", g.shadow_fill_px},
+            {"fill_enclosed_holes", g.fill_enclosed_holes},
+            {"box_size_tolerance_mm", g.box_size_tolerance_mm},
+            {"backend", perception::segmenter_backend_name(g.backend)},
+            {"lccp_voxel_mm", g.lccp_voxel_mm},
+            {"lccp_seed_mm", g.lccp_seed_mm},
+            {"lccp_concavity_deg", g.lccp_concavity_deg}}},
           {"feasibility",
            {{"suction_diameter_m", q.suction_diameter},
             {"rod_diameter_m", q.rod_diameter},
@@ -128,7 +152,9 @@ Json to_json(const PlannerConfig& c) {
             {"tool_workspace", box_json(q.tool_workspace)}}},
           {"threshold", c.threshold},
           {"max_risk", c.max_risk},
-          {"score_infeasible", c.score_infeasible}};
+          {"score_infeasible", c.score_infeasible},
+          {"scoring_view", c.score_in_training_view ? "training" : "photo"},
+          {"training_camera", shelfpick::to_json(c.training_camera)}};
 }
 
 }  // namespace shelfpick::planner

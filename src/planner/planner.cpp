@@ -12,6 +12,7 @@
 #include "model/input.hpp"
 #include "model/model_file.hpp"
 #include "model/net.hpp"
+#include "scene/scene.hpp"
 
 namespace shelfpick::planner {
 
@@ -128,6 +129,8 @@ Planner::Planner(std::unique_ptr<CandidateScorer> scorer, PlannerConfig config)
     : scorer_(std::move(scorer)), config_(std::move(config)) {
   if (!scorer_) throw Error("planner: no scorer");
   config_.validate("planner");
+  Scene empty;  // the default shelf, as in the generator
+  background_ = render(empty, config_.training_camera).depth;
 }
 
 Plan Planner::plan(const PlanInput& in) const {
@@ -199,22 +202,39 @@ Plan Planner::plan(const PlanInput& in) const {
     cands.push_back(std::move(c));
   }
 
-  // Scoring (shared encoder): one mask per segment, candidates index them.
+  // Scoring (shared encoder): one mask per segment, candidates index them, in the training
+  // camera's view (the photo's returns moved there) unless the photo was taken from it.
+  const auto tw = Clock::now();
+  cv::Mat objects = cv::Mat::zeros(in.depth.size(), CV_8UC1);
+  for (const auto& s : plan.segments) objects.setTo(255, s.mask);
+  plan.scoring_view =
+      config_.score_in_training_view
+          ? warp_depth(in.depth, camera, config_.training_camera, background_, objects)
+          : warp_depth(in.depth, camera, camera);
   std::vector<cv::Mat> masks;
   std::map<int, int> index_of;
+  std::map<int, bool> in_view;
   for (const auto& s : plan.segments) {
     index_of[s.id] = static_cast<int>(masks.size());
-    masks.push_back(s.mask);
+    masks.push_back(warp_mask(s.mask, plan.scoring_view));
+    in_view[s.id] = cv::countNonZero(masks.back()) > 0;
   }
+  plan.timing.encoding += ms_since(tw);
   std::vector<std::pair<int, int>> indices;
   std::vector<std::size_t> scored;
   for (std::size_t i = 0; i < cands.size(); ++i) {
+    const CandidatePair& p = cands[i].pair;
+    if (!in_view[p.extract] || (p.support && !in_view[*p.support])) {
+      cands[i].scored = cands[i].feasible = false;
+      cands[i].infeasible_reason = "not in the view the network was trained on";
+    }
     if (!cands[i].scored) continue;
     const CandidatePair& c = cands[i].pair;
     indices.emplace_back(index_of.at(c.extract), c.support ? index_of.at(*c.support) : -1);
     scored.push_back(i);
   }
-  const std::vector<cv::Mat> p_c = scorer_->score(in.depth, masks, indices, plan.timing);
+  const std::vector<cv::Mat> p_c =
+      scorer_->score(plan.scoring_view.depth, masks, indices, plan.timing);
   if (p_c.size() != indices.size()) throw Error("scorer returned a wrong number of images");
   for (std::size_t k = 0; k < scored.size(); ++k) {
     Candidate& c = cands[scored[k]];

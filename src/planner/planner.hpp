@@ -11,6 +11,7 @@
 #include <opencv2/core.hpp>
 
 #include "camera/camera.hpp"
+#include "camera/reproject.hpp"
 #include "model/precision.hpp"
 #include "perception/segmenter.hpp"
 #include "perception/shelf_frame.hpp"
@@ -44,6 +45,11 @@ struct PlannerConfig {
   bool keep_probabilities = true;         ///< keep each candidate's p_C image (for pictures)
   /// false: only feasible candidates are scored (faster; infeasible ones get no r_c).
   bool score_infeasible = true;
+  /// true: candidates are scored from the camera the network was trained with (the simulator's
+  /// default view, `training_camera`): the photo's returns are moved into that view first and
+  /// p_C is mapped back (camera/reproject.hpp). false: scored in the photo's own pixels.
+  bool score_in_training_view = true;
+  CameraConfig training_camera;  ///< the generator's camera (dataset.json "camera")
   void validate(const std::string& context) const;
 };
 
@@ -82,7 +88,9 @@ struct Candidate {
   bool feasible = true;
   std::string infeasible_reason;
   std::optional<ToolPoint> suction, support;
-  cv::Mat p_collapse;  ///< CV_32FC1 at the scorer's output size (when kept; pictures resize it)
+  /// CV_32FC1 at the scorer's output size, in Plan::scoring_view's `to` view (when kept;
+  /// pictures map it back with unwarp_image).
+  cv::Mat p_collapse;
 };
 
 struct Plan {
@@ -93,6 +101,9 @@ struct Plan {
   std::optional<int> target;        ///< target mode: the target segment
   perception::Smoothing smoothing;  ///< the depth noise measured and the smoothing applied
   perception::ShelfFrame frame;     ///< the camera planned with: the pose given or estimated
+  /// The view the network scored (identity when the photo's camera is the training camera, or
+  /// with score_in_training_view off); Candidate::p_collapse is in its `to` pixels.
+  ViewWarp scoring_view;
   Timing timing;
   const Candidate* chosen_candidate() const { return chosen ? &candidates[*chosen] : nullptr; }
   const perception::Segment& segment(int id) const;
@@ -109,6 +120,7 @@ class Planner {
  private:
   std::unique_ptr<CandidateScorer> scorer_;
   PlannerConfig config_;
+  cv::Mat background_;  ///< the empty shelf seen by the training camera (16-bit mm)
 };
 
 }  // namespace shelfpick::planner

@@ -85,6 +85,11 @@ Json plan_to_json(const Plan& plan, const PlanInput& in, const PlannerConfig& co
                 {"working_scale", plan.smoothing.scale_factor}};
   j["shelf_frame"] = pose != nullptr;
   j["pose"] = perception::frame_json(plan.frame);
+  const ViewWarp& view = plan.scoring_view;
+  j["scoring_view"] = {{"camera", view.identity ? "photo" : "training"},
+                       {"moved_px", view.moved},
+                       {"filled_px", view.hole_filled},
+                       {"background_px", view.background}};
   const Candidate* chosen = plan.chosen_candidate();
   j["status"] = chosen ? "action" : "no_safe_action";
   j["no_action_reason"] = chosen ? Json(nullptr) : Json(plan.no_action_reason);
@@ -142,7 +147,7 @@ cv::Mat candidate_picture(const cv::Mat& depth, const Plan& plan, const Candidat
                           const PlanInput& in, double threshold) {
   cv::Mat label = cv::Mat::zeros(depth.size(), CV_8UC1);
   if (!c.p_collapse.empty()) {
-    cv::Mat p = c.p_collapse;
+    cv::Mat p = unwarp_image(c.p_collapse, plan.scoring_view);
     if (p.size() != depth.size()) cv::resize(p, p, depth.size(), 0, 0, cv::INTER_LINEAR);
     label.setTo(kCollapse, p > threshold);
   }
@@ -208,8 +213,31 @@ cv::Mat candidates_grid(const cv::Mat& depth, const Plan& plan, const PlanInput&
   return grid;
 }
 
+cv::Mat scoring_view_picture(const Plan& plan, double threshold) {
+  const ViewWarp& view = plan.scoring_view;
+  cv::Mat label = cv::Mat::zeros(view.depth.size(), CV_8UC1);
+  std::string text = "scored view: no action";
+  if (const Candidate* c = plan.chosen_candidate()) {
+    if (!c->p_collapse.empty()) {
+      cv::Mat p;
+      cv::resize(c->p_collapse, p, view.depth.size(), 0, 0, cv::INTER_LINEAR);
+      label.setTo(kCollapse, p > threshold);
+    }
+    if (c->pair.support)
+      label.setTo(kSupport, warp_mask(plan.segment(*c->pair.support).mask, view));
+    label.setTo(kExtract, warp_mask(plan.segment(c->pair.extract).mask, view));
+    text = "scored view: " + pair_text(c->pair);
+  }
+  cv::Mat img = scaled(label_preview(view.depth, label));
+  caption(img, text, {255, 255, 255});
+  caption(img, "the training camera's view", {0, 255, 255}, 1);
+  return img;
+}
+
 void add_plan_pictures(FileBatch& files, const fs::path& dir, const Plan& plan, const PlanInput& in,
                        double threshold) {
+  if (!plan.scoring_view.identity)
+    files.add_png(dir / "scoring_view.png", scoring_view_picture(plan, threshold));
   files.add_png(dir / "segmentation.png", segmentation_picture(in.depth, plan));
   files.add_png(dir / "chosen.png", chosen_picture(in.depth, plan, in, threshold));
   files.add_png(dir / "candidates.png", candidates_grid(in.depth, plan, in, threshold));
