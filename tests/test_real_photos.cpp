@@ -87,10 +87,11 @@ TEST(RealPhotos, APoseThatCannotBeEstimatedIsAnError) {
 // with the true pose (issue 18 asks: within 3 points of it, and >= 90 %). Measured (16 photos
 // each, 77 objects; projector shadows and label holes given back to their objects, the
 // object set's sizes known): shelf visible 42 with the estimate = 42 with the truth; shelf
-// dark 36 against 42 (7.8 points). The segmenter itself, not the pose, is what falls short of
-// 90 % on these photos (55 % with the true pose, against 94-98 % on the simulator camera's flat
-// piles), so the bars below guard what is measured, a few objects under it, and the 90 % stays
-// open in issue 18. The hand is never (the bulk of) a segment.
+// dark 41 against 42 with the workspace widened after a depth-range estimate (36 without).
+// The segmenter itself, not the pose, is what falls short of 90 % on these photos (55 % with
+// the true pose, against 94-98 % on the simulator camera's flat piles; README says why), so the
+// second bar guards what is measured, a few objects under it. The hand is never (the bulk of)
+// a segment.
 TEST(RealPhotos, SegmentsWithTheEstimatedPoseMatchTheKnownPose) {
   for (const bool dark : {false, true}) {
     int objects = 0, known = 0, estimated = 0;
@@ -108,6 +109,7 @@ TEST(RealPhotos, SegmentsWithTheEstimatedPoseMatchTheKnownPose) {
                                   .boxes)
         cfg.box_sizes.push_back(b.size);  // the object set is known
       const auto with_truth = perception::segment_depth(ph.depth, ph.truth, cfg, what);
+      cfg.workspace = perception::workspace_for(cfg.workspace, f);  // as the planner does
       const auto with_estimate = perception::segment_depth(ph.depth, f.camera, cfg, what);
       if (ph.hand >= 0) {
         const cv::Mat hand = ph.instance == ph.hand;
@@ -128,7 +130,7 @@ TEST(RealPhotos, SegmentsWithTheEstimatedPoseMatchTheKnownPose) {
         "[ segments ] %s shelf: %d of %d objects one segment with the estimated pose, "
         "%d with the true pose\n",
         dark ? "dark" : "visible", estimated, objects, known);
-    EXPECT_GE(estimated, known - (dark ? 0.11 : 0.03) * objects) << (dark ? "dark" : "visible");
+    EXPECT_GE(estimated, known - 0.03 * objects) << (dark ? "dark" : "visible");
     EXPECT_GE(estimated, 0.42 * objects) << (dark ? "dark" : "visible");
   }
 }

@@ -332,4 +332,13 @@ Json frame_json(const ShelfFrame& f) {
       {"tilt_deg", f.tilt_deg}};
 }
 
+Workspace workspace_for(const Workspace& ws, const ShelfFrame& frame) {
+  if (frame.source != "depth-range") return ws;
+  Workspace w = ws;
+  w.min.x -= 0.05, w.max.x += 0.05;
+  w.max.y += 0.10, w.max.z += 0.10;
+  w.min.z -= 0.02;
+  return w;
+}
+
 }  // namespace shelfpick::perception

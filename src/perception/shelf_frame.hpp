@@ -24,6 +24,7 @@
 
 #include "camera/camera.hpp"
 #include "common/json_util.hpp"
+#include "perception/segmenter.hpp"
 #include "scene/shelf.hpp"
 
 namespace shelfpick::perception {
@@ -57,6 +58,13 @@ ShelfFrame estimate_shelf_frame(const cv::Mat& depth_mm, const Intrinsics& intri
 
 /// A given pose, as a ShelfFrame (source "given").
 ShelfFrame given_frame(const CameraConfig& camera);
+
+/// The workspace to segment with in `frame`: `ws` itself, except after a depth-range estimate:
+/// the shelf returns nothing there for the crop to remove, and that estimate is up to 0.4 m and
+/// 23 degrees off (measured on the real-like photos), so a crop at the walls would cut objects.
+/// It is widened by 5 cm at the sides, 10 cm at the back and top and 2 cm below the floor; its
+/// front stays (what stands before the opening, a hand, is no candidate).
+Workspace workspace_for(const Workspace& ws, const ShelfFrame& frame);
 
 /// The estimate's report (plan JSON's "pose", calibrate's "estimate").
 Json frame_json(const ShelfFrame& frame);

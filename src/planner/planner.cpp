@@ -143,12 +143,13 @@ Plan Planner::plan(const PlanInput& in) const {
                              : perception::estimate_shelf_frame(in.depth, in.camera.intrinsics,
                                                                 Shelf{}, "depth image");
   const CameraConfig& camera = plan.frame.camera;
+  perception::SegmenterConfig segmenter = config_.segmenter;
+  segmenter.workspace = perception::workspace_for(segmenter.workspace, plan.frame);
   plan.segments =
       in.instance.empty()
-          ? perception::segment_depth(in.depth, camera, config_.segmenter, "depth image",
-                                      &plan.smoothing)
-          : perception::segments_from_mask(in.depth, in.instance, camera, config_.segmenter,
-                                           "depth image", &plan.smoothing);
+          ? perception::segment_depth(in.depth, camera, segmenter, "depth image", &plan.smoothing)
+          : perception::segments_from_mask(in.depth, in.instance, camera, segmenter, "depth image",
+                                           &plan.smoothing);
   plan.timing.segmentation = ms_since(ts);
   if (plan.segments.empty()) throw Error("depth image: no object found in the workspace");
   std::vector<int> ids;
