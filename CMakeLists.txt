@@ -14,6 +14,7 @@ option(SHELFPICK_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(SHELFPICK_BUILD_BENCH "Build the benchmarks" ON)
 
 find_package(Threads REQUIRED)
+find_package(PkgConfig REQUIRED)
 find_package(mujoco REQUIRED)
 find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
 find_package(nlohmann_json 3 REQUIRED)
@@ -108,6 +109,11 @@ target_link_libraries(shelfpick_plan PUBLIC shelfpick_ml ${PCL_LIBRARIES})
 target_include_directories(shelfpick_plan SYSTEM PUBLIC ${PCL_INCLUDE_DIRS})
 target_compile_definitions(shelfpick_plan PUBLIC ${PCL_DEFINITIONS})
 
+# The planning service (cpp-httplib, Debian's split build: header + libcpp-httplib.so).
+pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
+add_library(shelfpick_service STATIC src/service/service.cpp)
+target_link_libraries(shelfpick_service PUBLIC shelfpick_plan PkgConfig::HTTPLIB Threads::Threads)
+
 add_executable(shelfpick
   src/cli/main.cpp
   src/cli/cmd_scene.cpp
@@ -123,8 +129,9 @@ add_executable(shelfpick
   src/cli/cmd_calibrate.cpp
   src/cli/cmd_demo.cpp
   src/cli/cmd_trial.cpp
+  src/cli/cmd_serve.cpp
 )
-target_link_libraries(shelfpick PRIVATE shelfpick_plan CLI11::CLI11)
+target_link_libraries(shelfpick PRIVATE shelfpick_service CLI11::CLI11)
 # The shipped model, used when --model is not given.
 target_compile_definitions(shelfpick PRIVATE
   SHELFPICK_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}"
@@ -139,6 +146,11 @@ if(SHELFPICK_BUILD_BENCH)
   target_link_libraries(shelfpick_bench_read PRIVATE shelfpick_core)
   add_executable(shelfpick_bench_model bench/bench_model.cpp)
   target_link_libraries(shelfpick_bench_model PRIVATE shelfpick_ml)
+  add_executable(shelfpick_bench_serve bench/bench_serve.cpp)
+  target_link_libraries(shelfpick_bench_serve PRIVATE shelfpick_service)
+  target_compile_definitions(shelfpick_bench_serve PRIVATE
+    SHELFPICK_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}"
+    SHELFPICK_DEFAULT_MODEL="${CMAKE_CURRENT_SOURCE_DIR}/models/default/best.model")
   add_executable(shelfpick_bench_plan bench/bench_plan.cpp)
   target_link_libraries(shelfpick_bench_plan PRIVATE shelfpick_plan)
   target_compile_definitions(shelfpick_bench_plan PRIVATE
@@ -151,7 +163,7 @@ if(SHELFPICK_BUILD_TESTS)
   find_package(GTest REQUIRED)
   include(GoogleTest)
   # The physics tests link only the core library, so they build without LibTorch and PCL.
-  add_executable(shelfpick_physics_tests tests/test_physics.cpp)
+  add_executable(shelfpick_physics_tests tests/test_physics.cpp tests/test_mujoco_log.cpp)
   target_link_libraries(shelfpick_physics_tests PRIVATE shelfpick_core GTest::gtest_main)
   gtest_discover_tests(shelfpick_physics_tests DISCOVERY_TIMEOUT 60)
   add_executable(shelfpick_tests
@@ -172,10 +184,11 @@ if(SHELFPICK_BUILD_TESTS)
     tests/test_real_photos.cpp
     tests/test_reproject.cpp
     tests/test_scoring_view.cpp
+    tests/test_service.cpp
     tests/test_trial.cpp
     tests/test_util.cpp
   )
-  target_link_libraries(shelfpick_tests PRIVATE shelfpick_plan GTest::gtest_main)
+  target_link_libraries(shelfpick_tests PRIVATE shelfpick_service GTest::gtest_main)
   target_compile_definitions(shelfpick_tests PRIVATE
     SHELFPICK_BINARY="$<TARGET_FILE:shelfpick>")
   add_dependencies(shelfpick_tests shelfpick)

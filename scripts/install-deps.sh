@@ -9,6 +9,7 @@ packages=(
   libopenblas0-openmp             # a fast BLAS for LibTorch (see below)
   libpcl-dev                      # point clouds, normals, region growing (perception)
   nlohmann-json3-dev libcli11-dev libspdlog-dev
+  libcpp-httplib-dev              # serve: the HTTP/JSON planning service
   zlib1g-dev                      # model file checksums (crc32)
   libgtest-dev                    # tests
   python3-jsonschema              # tests: plan JSON against docs/plan.schema.json

@@ -9,9 +9,10 @@
 #   Trial.*, TrialCli.*, Demo.* closed-loop trials: hundreds of MuJoCo + LibTorch runs
 #   Training.*, Model.LossFalls*, BadInputModel.*
 #                               training loops, nearly all of their time inside LibTorch
-#   RealPhotos.Segments*, RealPhotosCli.*
-#                               32 segmentations and 3 plans of 1280 x 1024 photos (the pose
-#                               estimator's own tests, RealPhotos.Pose* and .APose*, do run)
+#   RealPhotos.Segment*, RealPhotos.Scoring*, RealPhotosCli.*
+#                               96 segmentations and 51 plans of 1280 x 1024 photos (the pose
+#                               estimator's own tests, RealPhotos.Pose* and .APose*, and the
+#                               view warp's Reproject.* do run)
 # Everything else runs: physics, scene, camera, dataset, the readers' hostile and fuzz tests
 # (Hostile*, Fuzz.*, Pack.*, BadInput.*), model files, perception, planner, plan CLI.
 set -euo pipefail
@@ -28,4 +29,4 @@ export UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1"
 export LSAN_OPTIONS="suppressions=$here/tests/sanitizers/lsan.supp:print_suppressions=0"
 cd build-asan
 ctest --output-on-failure -j"$(nproc)" --timeout 900 \
-  -E '^(Interrupt\.|SlurmLocal\.|Trial\.|TrialCli\.|Demo\.|Training\.|Model\.LossFalls|BadInputModel\.|RealPhotos\.Segments|RealPhotosCli\.)'
+  -E '^(Interrupt\.|SlurmLocal\.|Trial\.|TrialCli\.|Demo\.|Training\.|Model\.LossFalls|BadInputModel\.|RealPhotos\.Segment|RealPhotos\.Scoring|RealPhotosCli\.)'

@@ -25,7 +25,7 @@ Command add_demo(CLI::App& root) {
     std::string out = "demo-report", noise = "default", precision = "auto";
     std::int64_t seed = -1;
     int threads = 0;
-    double suction_mm = 15;
+    std::optional<double> suction_mm;  ///< default: planner::FeasibilityConfig's
   };
   auto a = std::make_shared<Args>();
   CLI::App* app = root.add_subcommand(
@@ -39,8 +39,9 @@ Command add_demo(CLI::App& root) {
   app->add_option("--threads", a->threads, "CPU threads (0 = all)");
   app->add_option("--precision", a->precision,
                   "network passes: auto (bf16 where the CPU has native bf16), fp32 or bf16");
-  app->add_option("--suction-mm", a->suction_mm,
-                  "suction cup diameter (default 15: fits the 20 mm fronts of every shipped set)");
+  app->add_option(
+      "--suction-mm", a->suction_mm,
+      "suction cup diameter in mm (15, as plan: fits the 20 mm fronts of every shipped set)");
   a->settings.add(*app);
   return {app, [a] {
             const auto t0 = std::chrono::steady_clock::now();
@@ -56,7 +57,11 @@ Command add_demo(CLI::App& root) {
                     : static_cast<std::uint64_t>(
                           std::chrono::system_clock::now().time_since_epoch().count() % 1000000);
             planner::PlannerConfig pc;
-            pc.feasibility.suction_diameter = a->suction_mm / 1000;
+            if (a->suction_mm) {
+              if (!(*a->suction_mm > 0))
+                throw Error("--suction-mm: must be > 0, got " + number_text(*a->suction_mm));
+              pc.feasibility.suction_diameter = *a->suction_mm / 1000;
+            }
             pc.segmenter.threads = a->threads;
             const model::PrecisionChoice precision =
                 model::choose_precision(a->precision, torch::Device(torch::kCPU));

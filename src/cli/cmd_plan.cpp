@@ -64,16 +64,13 @@ Command add_plan(CLI::App& root) {
                 "score only feasible candidates (faster; infeasible ones get no r_c)");
   app->add_option("--threshold", a->threshold, "predicted C: p_C > threshold (0.4)");
   app->add_option("--max-risk", a->max_risk, "never choose r_c above this (1 = no limit)");
-  app->add_option("--suction-mm", a->suction_mm, "suction cup diameter in mm (30)");
+  app->add_option("--suction-mm", a->suction_mm, "suction cup diameter in mm (15)");
   app->add_option("--config", a->config,
                   "planner settings JSON (sections segmentation, feasibility; see README)");
   app->add_option("--out", a->out, "write the plan JSON here (default: stdout)");
   app->add_option("--images", a->images, "folder for segmentation/chosen/candidates pictures");
   app->add_flag("--timing", a->timing, "report milliseconds per stage");
-  app->add_option("--device", a->device, "cpu, cuda or cuda:N");
-  app->add_option("--threads", a->threads, "CPU threads (0 = all)");
-  app->add_option("--precision", a->precision,
-                  "auto (bf16 where the CPU has native bf16, or CUDA), fp32 or bf16");
+  add_network_options(*app, a->device, a->threads, a->precision);
   app->add_option("--batch", a->batch, "candidates per network batch (16)");
   return {
       app, [a] {

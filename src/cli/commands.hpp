@@ -30,6 +30,7 @@ Command add_plan(CLI::App& root);
 Command add_calibrate(CLI::App& root);
 Command add_demo(CLI::App& root);
 Command add_trial(CLI::App& root);
+Command add_serve(CLI::App& root);
 
 /// Exit codes: 0 success, 1 error (bad input), 2 usage, 3 generate stopped early, 4 no safe
 /// action (plan).
@@ -38,6 +39,9 @@ constexpr int kExitNoSafeAction = 4;
 /// A CLI11 check that an option is an integer >= `min`, with a readable message
 /// ("must be an integer >= 1, got '0'").
 CLI::Validator at_least(long long min);
+
+/// --device, --threads and --precision of the commands that run the network (plan, serve).
+void add_network_options(CLI::App& app, std::string& device, int& threads, std::string& precision);
 
 /// Options shared by commands that need generator settings.
 struct SettingsOptions {

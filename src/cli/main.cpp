@@ -1,5 +1,4 @@
 // shelfpick: one executable, one subcommand per pipeline job.
-#include <mujoco/mujoco.h>
 
 #include <algorithm>
 #include <cstdio>
@@ -9,6 +8,7 @@
 #include "cli/commands.hpp"
 #include "common/atomic_file.hpp"
 #include "common/error.hpp"
+#include "sim/model.hpp"
 
 namespace shelfpick::cli {
 
@@ -16,6 +16,13 @@ void SettingsOptions::add(CLI::App& app) {
   app.add_option("--config", config_file,
                  "settings JSON: any of the sections shelf, material, pile, physics, settle, "
                  "extraction, camera, labels (see README)");
+}
+
+void add_network_options(CLI::App& app, std::string& device, int& threads, std::string& precision) {
+  app.add_option("--device", device, "cpu, cuda or cuda:N");
+  app.add_option("--threads", threads, "CPU threads (0 = all)");
+  app.add_option("--precision", precision,
+                 "auto (bf16 where the CPU has native bf16, or CUDA), fp32 or bf16");
 }
 
 CLI::Validator at_least(long long min) {
@@ -62,9 +69,9 @@ GeneratorConfig SettingsOptions::load(const std::string& command,
 
 int main(int argc, char** argv) {
   using namespace shelfpick;
-  // MuJoCo prints its warnings to stdout; blow-ups are detected and counted ("unstable"), so
-  // keep its messages out of the command's output.
-  mju_user_warning = [](const char*) {};
+  // MuJoCo's warnings go to the log at debug level (blow-ups are detected and counted as
+  // "unstable"), not to stdout or MUJOCO_LOG.TXT.
+  sim::route_mujoco_messages();
   CLI::App app{"shelfpick: plan bimanual shelf picking from collapse prediction"};
   app.require_subcommand(1);
   app.set_version_flag("--version", "shelfpick 0.1.0");
@@ -72,7 +79,7 @@ int main(int argc, char** argv) {
       cli::add_generate(app), cli::add_scene(app), cli::add_simulate(app),  cli::add_render(app),
       cli::add_export(app),   cli::add_merge(app), cli::add_pack(app),      cli::add_train(app),
       cli::add_evaluate(app), cli::add_plan(app),  cli::add_calibrate(app), cli::add_demo(app),
-      cli::add_trial(app)};
+      cli::add_trial(app),    cli::add_serve(app)};
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -9,6 +9,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <vector>
 
@@ -133,17 +134,13 @@ cv::Mat depth_from_cloud_file(const fs::path& path, const Intrinsics& k) {
   return depth;
 }
 
-cv::Mat load_depth(const fs::path& path, const std::optional<DepthRange>& range,
-                   const Intrinsics& k) {
-  const std::string what = path.string();
-  const std::string ext = lower_extension(path);
-  if (ext == ".pcd" || ext == ".ply") {
-    if (range) throw Error(what + ": --depth-range is for 8-bit images, not point clouds");
-    return depth_from_cloud_file(path, k);
-  }
-  cv::Mat img = read_png(path);  // any format OpenCV decodes
+namespace {
+
+/// An 8-bit/16-bit/float depth image (decoded; `jpeg`: it came from a JPEG) -> 16-bit mm.
+cv::Mat depth_from_image(cv::Mat img, bool jpeg, const std::optional<DepthRange>& range,
+                         const Intrinsics& k, const std::string& what) {
   cv::Mat depth;
-  if (is_jpeg(path)) {
+  if (jpeg) {
     // Real datasets ship depth as 8-bit JPEG, often as three equal channels. JPEG's ringing
     // turns the black (no return) around every object and wall into small values: those below
     // kJpegBlack are no return (the far end of the range loses kJpegBlack / 254 of its span).
@@ -191,9 +188,40 @@ cv::Mat load_depth(const fs::path& path, const std::optional<DepthRange>& range,
   return depth;
 }
 
-CameraConfig load_camera(const fs::path& path, bool* pose_known) {
-  Json j = read_json_file(path);
+}  // namespace
+
+cv::Mat load_depth(const fs::path& path, const std::optional<DepthRange>& range,
+                   const Intrinsics& k) {
   const std::string what = path.string();
+  const std::string ext = lower_extension(path);
+  if (ext == ".pcd" || ext == ".ply") {
+    if (range) throw Error(what + ": --depth-range is for 8-bit images, not point clouds");
+    return depth_from_cloud_file(path, k);
+  }
+  return depth_from_image(read_png(path), is_jpeg(path), range, k, what);  // any OpenCV format
+}
+
+cv::Mat decode_depth(const std::string& bytes, const std::optional<DepthRange>& range,
+                     const Intrinsics& k, const std::string& what) {
+  if (bytes.empty()) throw Error(what + ": empty (no image data)");
+  const cv::Mat raw(1, static_cast<int>(bytes.size()), CV_8UC1, const_cast<char*>(bytes.data()));
+  cv::Mat img;
+  try {
+    img = cv::imdecode(raw, cv::IMREAD_UNCHANGED);
+  } catch (const cv::Exception&) {
+    img.release();
+  }
+  if (img.empty()) throw Error(what + ": not an image OpenCV can decode (PNG, TIFF, JPEG)");
+  const bool jpeg = bytes.size() > 2 && static_cast<unsigned char>(bytes[0]) == 0xFF &&
+                    static_cast<unsigned char>(bytes[1]) == 0xD8;
+  return depth_from_image(img, jpeg, range, k, what);
+}
+
+CameraConfig load_camera(const fs::path& path, bool* pose_known) {
+  return camera_from_json_value(read_json_file(path), path.string(), pose_known);
+}
+
+CameraConfig camera_from_json_value(Json j, const std::string& what, bool* pose_known) {
   if (!j.is_object()) throw Error(what + ": camera file must be a JSON object");
   // ROS CameraInfo: K = [fx 0 cx; 0 fy cy; 0 0 1] (row-major); other fields are not used.
   for (const char* key : {"K", "k"}) {
@@ -214,9 +242,31 @@ CameraConfig load_camera(const fs::path& path, bool* pose_known) {
   return camera_from_json(j, what);
 }
 
+namespace {
+cv::Mat instance_from_image(const cv::Mat& img, const cv::Size& size, const std::string& what);
+}  // namespace
+
 cv::Mat load_instance_mask(const fs::path& path, const cv::Size& size) {
-  const std::string what = path.string();
-  const cv::Mat img = read_png(path);
+  return instance_from_image(read_png(path), size, path.string());
+}
+
+cv::Mat decode_instance_mask(const std::string& bytes, const cv::Size& size,
+                             const std::string& what) {
+  cv::Mat img;
+  if (!bytes.empty()) {
+    const cv::Mat raw(1, static_cast<int>(bytes.size()), CV_8UC1, const_cast<char*>(bytes.data()));
+    try {
+      img = cv::imdecode(raw, cv::IMREAD_UNCHANGED);
+    } catch (const cv::Exception&) {
+      img.release();
+    }
+  }
+  if (img.empty()) throw Error(what + ": not an image OpenCV can decode (PNG)");
+  return instance_from_image(img, size, what);
+}
+
+namespace {
+cv::Mat instance_from_image(const cv::Mat& img, const cv::Size& size, const std::string& what) {
   if (img.channels() != 1 || (img.depth() != CV_8U && img.depth() != CV_16U))
     throw Error(what + ": instance mask must be a single-channel 8- or 16-bit image");
   if (img.size() != size)
@@ -233,5 +283,6 @@ cv::Mat load_instance_mask(const fs::path& path, const cv::Size& size) {
   img.convertTo(out, CV_8UC1);
   return out;
 }
+}  // namespace
 
 }  // namespace shelfpick::perception

@@ -45,14 +45,24 @@ cv::Mat depth_from_cloud_file(const std::filesystem::path& path, const Intrinsic
 cv::Mat load_depth(const std::filesystem::path& path, const std::optional<DepthRange>& range,
                    const Intrinsics& k);
 
+/// The same from the bytes of an image file (PNG, TIFF, JPEG: JPEG is told by its first bytes),
+/// named `what` in errors: what `serve` receives.
+cv::Mat decode_depth(const std::string& bytes, const std::optional<DepthRange>& range,
+                     const Intrinsics& k, const std::string& what);
+
 /// Camera JSON: the fields width, height, fx, fy, cx, cy (or a ROS CameraInfo with K/k; its
 /// header, distortion and projection fields are accepted and ignored: images are taken as
 /// rectified), and optionally position_m / look_at_m (the pose relative to the shelf).
 /// `pose_known` is set when the file gives the pose.
 CameraConfig load_camera(const std::filesystem::path& path, bool* pose_known);
+/// The same from a parsed JSON value, named `what` in errors.
+CameraConfig camera_from_json_value(Json j, const std::string& what, bool* pose_known);
 
 /// Instance mask (8- or 16-bit PNG, 0 = none, k = object k, values up to 254) -> CV_8UC1 of
 /// `size`; throws Error for a wrong size or no object.
 cv::Mat load_instance_mask(const std::filesystem::path& path, const cv::Size& size);
+/// The same from the bytes of a PNG file, named `what` in errors.
+cv::Mat decode_instance_mask(const std::string& bytes, const cv::Size& size,
+                             const std::string& what);
 
 }  // namespace shelfpick::perception

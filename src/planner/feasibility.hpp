@@ -11,8 +11,11 @@
 namespace shelfpick::planner {
 
 struct FeasibilityConfig {
-  double suction_diameter = 0.030;  ///< m; the target's front face must hold this disk
-  double rod_diameter = 0.010;      ///< m; the support's top or front face must hold this disk
+  /// m; the target's front face must hold this disk. 15 mm: the shipped object sets' smallest
+  /// front faces are 20 mm high (a 30 mm cup, the paper's, fits only the 40 mm boxes). The one
+  /// default of plan, trial and demo.
+  double suction_diameter = 0.015;
+  double rod_diameter = 0.010;  ///< m; the support's top or front face must hold this disk
   perception::Workspace tool_workspace = perception::shelf_workspace(Shelf{}, 0.0, 0.10, 0.0);
   double min_tool_distance = 0.05;    ///< m between the suction and support points
   double top_face_max_tilt_deg = 30;  ///< a face within this of horizontal counts as a top face

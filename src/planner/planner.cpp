@@ -133,8 +133,12 @@ Planner::Planner(std::unique_ptr<CandidateScorer> scorer, PlannerConfig config)
   background_ = render(empty, config_.training_camera).depth;
 }
 
-Plan Planner::plan(const PlanInput& in) const {
+Plan Planner::plan(const PlanInput& in, const PlannerConfig& config) const {
   const auto t0 = Clock::now();
+  if (&config != &config_) config.validate("planner");
+  const cv::Mat background = same_view(config.training_camera, config_.training_camera)
+                                 ? background_
+                                 : render(Scene{}, config.training_camera).depth;
   Plan plan;
   // Segmentation (built-in region growing, or the external mask's objects).
   const auto ts = Clock::now();
@@ -143,7 +147,7 @@ Plan Planner::plan(const PlanInput& in) const {
                              : perception::estimate_shelf_frame(in.depth, in.camera.intrinsics,
                                                                 Shelf{}, "depth image");
   const CameraConfig& camera = plan.frame.camera;
-  perception::SegmenterConfig segmenter = config_.segmenter;
+  perception::SegmenterConfig segmenter = config.segmenter;
   segmenter.workspace = perception::workspace_for(segmenter.workspace, plan.frame);
   plan.segments =
       in.instance.empty()
@@ -156,9 +160,9 @@ Plan Planner::plan(const PlanInput& in) const {
   for (const auto& s : plan.segments) ids.push_back(s.id);
 
   // The target (target mode).
-  const Mode mode = in.target_pixel ? Mode::kTarget : config_.mode;
-  std::optional<int> target = config_.target;
-  const std::optional<cv::Point> pixel = in.target_pixel ? in.target_pixel : config_.target_pixel;
+  const Mode mode = in.target_pixel ? Mode::kTarget : config.mode;
+  std::optional<int> target = config.target;
+  const std::optional<cv::Point> pixel = in.target_pixel ? in.target_pixel : config.target_pixel;
   if (mode == Mode::kTarget && pixel) {
     target.reset();
     const cv::Point p = *pixel;
@@ -174,7 +178,7 @@ Plan Planner::plan(const PlanInput& in) const {
   }
   plan.target = mode == Mode::kTarget ? target : std::nullopt;
   const std::vector<CandidatePair> pairs =
-      enumerate_candidates(ids, mode, target, config_.no_support);
+      enumerate_candidates(ids, mode, target, config.no_support);
 
   // Tool points and feasibility (geometry only, before scoring).
   // Each segment's suction and support points (computed once, used by many candidates).
@@ -183,8 +187,8 @@ Plan Planner::plan(const PlanInput& in) const {
   const cv::Mat points = perception::depth_to_points(in.depth, camera.intrinsics);
   for (const auto& s : plan.segments) {
     suction_of[s.id] = suction_point(s, camera.intrinsics);
-    support_of[s.id] = support_point(s, camera, config_.feasibility);
-    extent_of[s.id] = segment_extent(s, points, camera, config_.feasibility);
+    support_of[s.id] = support_point(s, camera, config.feasibility);
+    extent_of[s.id] = segment_extent(s, points, camera, config.feasibility);
   }
   std::vector<Candidate> cands;
   for (const CandidatePair& pair : pairs) {
@@ -193,13 +197,13 @@ Plan Planner::plan(const PlanInput& in) const {
     c.suction = suction_of[pair.extract];
     if (pair.support) c.support = support_of[*pair.support];
     c.infeasible_reason =
-        infeasibility(c.suction, c.support, pair.support.has_value(), camera, config_.feasibility);
+        infeasibility(c.suction, c.support, pair.support.has_value(), camera, config.feasibility);
     if (c.infeasible_reason.empty() && pair.support &&
         support_in_pull_path(extent_of.at(pair.extract), extent_of.at(*pair.support),
-                             config_.feasibility))
+                             config.feasibility))
       c.infeasible_reason = "support stands in the target's pull path";
     c.feasible = c.infeasible_reason.empty();
-    c.scored = c.feasible || config_.score_infeasible;
+    c.scored = c.feasible || config.score_infeasible;
     cands.push_back(std::move(c));
   }
 
@@ -209,8 +213,8 @@ Plan Planner::plan(const PlanInput& in) const {
   cv::Mat objects = cv::Mat::zeros(in.depth.size(), CV_8UC1);
   for (const auto& s : plan.segments) objects.setTo(255, s.mask);
   plan.scoring_view =
-      config_.score_in_training_view
-          ? warp_depth(in.depth, camera, config_.training_camera, background_, objects)
+      config.score_in_training_view
+          ? warp_depth(in.depth, camera, config.training_camera, background, objects)
           : warp_depth(in.depth, camera, camera);
   std::vector<cv::Mat> masks;
   std::map<int, int> index_of;
@@ -239,16 +243,16 @@ Plan Planner::plan(const PlanInput& in) const {
   if (p_c.size() != indices.size()) throw Error("scorer returned a wrong number of images");
   for (std::size_t k = 0; k < scored.size(); ++k) {
     Candidate& c = cands[scored[k]];
-    c.risk = risk_index(p_c[k], config_.threshold);
+    c.risk = risk_index(p_c[k], config.threshold);
     c.mean_pc = mean_probability(p_c[k]);
     // Kept for pictures at the scorer's size: resizing every candidate's p_C to a 1280 x 1024
     // input would cost more than scoring it; pictures resize the few they draw.
-    if (config_.keep_probabilities) c.p_collapse = p_c[k];
+    if (config.keep_probabilities) c.p_collapse = p_c[k];
   }
   std::vector<RankedCandidate> ranked;
   for (const Candidate& c : cands)
     ranked.push_back({c.pair, c.risk, c.mean_pc, c.feasible, c.infeasible_reason, c.scored});
-  const Choice choice = choose(ranked, config_.max_risk);
+  const Choice choice = choose(ranked, config.max_risk);
   for (std::size_t i : choice.order) plan.candidates.push_back(std::move(cands[i]));
   if (choice.chosen)
     for (std::size_t k = 0; k < choice.order.size(); ++k)

@@ -113,7 +113,10 @@ class Planner {
  public:
   Planner(std::unique_ptr<CandidateScorer> scorer, PlannerConfig config);
   /// Throws Error for inputs it cannot plan on (bad depth, no object, unknown target).
-  Plan plan(const PlanInput& input) const;
+  Plan plan(const PlanInput& input) const { return plan(input, config_); }
+  /// The same with other settings (the scorer's network stays; `config` is validated): a
+  /// service's per-request settings.
+  Plan plan(const PlanInput& input, const PlannerConfig& config) const;
   const PlannerConfig& config() const { return config_; }
   const CandidateScorer& scorer() const { return *scorer_; }
 

@@ -234,13 +234,21 @@ cv::Mat scoring_view_picture(const Plan& plan, double threshold) {
   return img;
 }
 
+std::vector<std::pair<std::string, cv::Mat>> plan_pictures(const Plan& plan, const PlanInput& in,
+                                                           double threshold) {
+  std::vector<std::pair<std::string, cv::Mat>> out;
+  out.emplace_back("segmentation.png", segmentation_picture(in.depth, plan));
+  out.emplace_back("chosen.png", chosen_picture(in.depth, plan, in, threshold));
+  out.emplace_back("candidates.png", candidates_grid(in.depth, plan, in, threshold));
+  if (!plan.scoring_view.identity)
+    out.emplace_back("scoring_view.png", scoring_view_picture(plan, threshold));
+  return out;
+}
+
 void add_plan_pictures(FileBatch& files, const fs::path& dir, const Plan& plan, const PlanInput& in,
                        double threshold) {
-  if (!plan.scoring_view.identity)
-    files.add_png(dir / "scoring_view.png", scoring_view_picture(plan, threshold));
-  files.add_png(dir / "segmentation.png", segmentation_picture(in.depth, plan));
-  files.add_png(dir / "chosen.png", chosen_picture(in.depth, plan, in, threshold));
-  files.add_png(dir / "candidates.png", candidates_grid(in.depth, plan, in, threshold));
+  for (const auto& [name, image] : plan_pictures(plan, in, threshold))
+    files.add_png(dir / name, image);
 }
 
 void write_plan_pictures(const fs::path& dir, const Plan& plan, const PlanInput& in,

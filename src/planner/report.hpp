@@ -35,6 +35,11 @@ cv::Mat chosen_picture(const cv::Mat& depth_mm, const Plan& plan, const PlanInpu
 cv::Mat candidates_grid(const cv::Mat& depth_mm, const Plan& plan, const PlanInput& input,
                         double threshold);
 
+/// The plan's pictures by file name: segmentation.png, chosen.png, candidates.png, and
+/// scoring_view.png when the network scored another camera's view.
+std::vector<std::pair<std::string, cv::Mat>> plan_pictures(const Plan& plan, const PlanInput& input,
+                                                           double threshold);
+
 /// Adds segmentation.png, chosen.png and candidates.png in `dir` (created if missing, as by
 /// every FileBatch) to a batch of files written together.
 void add_plan_pictures(FileBatch& files, const std::filesystem::path& dir, const Plan& plan,

@@ -1,5 +1,7 @@
 #include "sim/model.hpp"
 
+#include <spdlog/spdlog.h>
+
 #include <cstring>
 #include <mutex>
 
@@ -25,7 +27,23 @@ std::mutex& parser_mutex() {
 
 }  // namespace
 
+void route_mujoco_messages() {
+  static std::once_flag once;  // MuJoCo's handlers are process-wide function pointers
+  std::call_once(once, [] {
+    // Warnings (e.g. "Nan, Inf or huge value in QACC": an unstable step, which the simulator
+    // detects and counts itself) at debug level; without a handler MuJoCo appends them to
+    // MUJOCO_LOG.TXT in the working folder and prints them on stdout.
+    mju_user_warning = [](const char* msg) { spdlog::debug("MuJoCo: {}", msg); };
+    // Fatal errors: MuJoCo would print, write MUJOCO_LOG.TXT and exit; an Error instead.
+    mju_user_error = [](const char* msg) {
+      spdlog::error("MuJoCo: {}", msg);
+      throw Error(std::string("MuJoCo: ") + msg);
+    };
+  });
+}
+
 ModelPtr compile_mjcf(const std::string& xml) {
+  route_mujoco_messages();
   Vfs vfs;
   const char* name = "shelfpick_scene.xml";
   if (mj_makeEmptyFileVFS(vfs.vfs.get(), name, static_cast<int>(xml.size())) != 0)

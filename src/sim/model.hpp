@@ -17,6 +17,11 @@ struct DataDeleter {
 using ModelPtr = std::unique_ptr<mjModel, ModelDeleter>;
 using DataPtr = std::unique_ptr<mjData, DataDeleter>;
 
+/// Sends MuJoCo's warnings to the log (spdlog, debug level) and turns its fatal errors into
+/// Error, instead of its default MUJOCO_LOG.TXT in the working folder. Done once per process
+/// (compile_mjcf calls it); safe from several threads.
+void route_mujoco_messages();
+
 /// Compile MJCF text into a model. Safe to call from several threads (MuJoCo's XML parser
 /// keeps global state, so compilation is serialised). Throws Error on compile errors.
 ModelPtr compile_mjcf(const std::string& xml);

@@ -1,0 +1,286 @@
+#include "service/service.hpp"
+
+#include <httplib.h>
+#include <spdlog/spdlog.h>
+
+#include <opencv2/imgcodecs.hpp>
+
+#include <condition_variable>
+#include <mutex>
+#include <vector>
+
+#include "camera/camera.hpp"
+#include "common/error.hpp"
+#include "perception/input.hpp"
+#include "planner/plan_config.hpp"
+#include "planner/report.hpp"
+
+namespace shelfpick::service {
+
+namespace {
+
+void reply(httplib::Response& res, int status, const Json& body) {
+  res.status = status;
+  res.set_content(body.dump(2) + "\n", "application/json");
+}
+
+void reply_error(httplib::Response& res, int status, const std::string& message) {
+  reply(res, status, Json{{"error", message}});
+}
+
+/// A text field of the multipart form ("" when absent).
+std::string field(const httplib::Request& req, const std::string& key) {
+  return req.has_file(key) ? req.get_file_value(key).content : std::string();
+}
+
+cv::Point parse_pixel(const std::string& text) {
+  int u = 0, v = 0;
+  char comma = 0, extra = 0;
+  if (std::sscanf(text.c_str(), "%d %c %d %c", &u, &comma, &v, &extra) != 3 || comma != ',')
+    throw Error("target_pixel: expected U,V (pixels), got '" + text + "'");
+  return {u, v};
+}
+
+/// A rendered pile of three boxes from the training camera: what warms each worker.
+planner::PlanInput warm_up_input(const CameraConfig& camera) {
+  Scene s;
+  s.objects = {{"box", {0.08, 0.1, 0.06}, {{-0.06, 0.15, 0.03}, Quat{}}},
+               {"box", {0.08, 0.1, 0.06}, {{0.03, 0.15, 0.03}, Quat{}}},
+               {"box", {0.08, 0.1, 0.06}, {{-0.015, 0.15, 0.09}, Quat{}}}};
+  planner::PlanInput in;
+  in.camera = camera;
+  in.depth = render(s, camera).depth;
+  return in;
+}
+
+}  // namespace
+
+void ServiceConfig::validate() const {
+  if (workers < 1) throw Error("serve: --workers must be >= 1, got " + std::to_string(workers));
+  if (queue < 0) throw Error("serve: --queue must be >= 0, got " + std::to_string(queue));
+  if (port < 0 || port > 65535) throw Error("serve: --port must be in 0..65535");
+  if (max_request_bytes < 1024) throw Error("serve: --max-request-mb is too small");
+  planner.validate("serve");
+}
+
+struct Service::Impl {
+  ServiceConfig cfg;
+  std::vector<std::unique_ptr<planner::Planner>> planners;
+  std::mutex mutex;
+  std::condition_variable freed;
+  std::vector<int> idle;  ///< planners not in use
+  std::atomic<int> in_flight{0};
+  std::atomic<bool> ready{false};
+  httplib::Server server;
+
+  void handle_plan(const httplib::Request& req, httplib::Response& res);
+  Json info() const;
+};
+
+Json Service::Impl::info() const {
+  return {{"service", "shelfpick"},
+          {"model", cfg.model},
+          {"device", cfg.device},
+          {"precision", model::to_string(cfg.precision)},
+          {"precision_reason", cfg.precision_reason},
+          {"workers", cfg.workers},
+          {"queue", cfg.queue},
+          {"max_request_bytes", cfg.max_request_bytes},
+          {"settings", planner::to_json(cfg.planner)}};
+}
+
+void Service::Impl::handle_plan(const httplib::Request& req, httplib::Response& res) {
+  // Admission: at most workers + queue requests at once; the rest are told to come back.
+  const int mine = ++in_flight;
+  struct Leave {
+    std::atomic<int>& n;
+    ~Leave() { --n; }
+  } leave{in_flight};
+  if (mine > cfg.workers + cfg.queue) {
+    reply_error(res, 503,
+                "busy: " + std::to_string(cfg.workers) + " workers and a queue of " +
+                    std::to_string(cfg.queue) + " are taken; retry later");
+    return;
+  }
+  try {
+    if (!req.is_multipart_form_data())
+      throw Error("POST /plan takes multipart/form-data (depth, camera, ...)");
+    if (!req.has_file("depth")) throw Error("depth: missing (the depth image file)");
+    if (!req.has_file("camera")) throw Error("camera: missing (the camera JSON)");
+    planner::PlannerConfig pc = cfg.planner;
+    const std::string settings = field(req, "settings");
+    if (!settings.empty()) {
+      Json j;
+      try {
+        j = Json::parse(settings);
+      } catch (const Json::parse_error& e) {
+        throw Error(std::string("settings: not valid JSON: ") + e.what());
+      }
+      pc = planner::planner_config_from_json(j, "settings");
+    }
+    const std::string mode = field(req, "mode");
+    if (!mode.empty() && mode != "safest" && mode != "target")
+      throw Error("mode: must be safest or target, got '" + mode + "'");
+    if (!mode.empty()) pc.mode = mode == "target" ? planner::Mode::kTarget : planner::Mode::kSafest;
+    const std::string target = field(req, "target");
+    if (!target.empty()) {
+      try {
+        std::size_t end = 0;
+        pc.target = std::stoi(target, &end);
+        if (end != target.size()) throw std::invalid_argument(target);
+      } catch (const std::exception&) {
+        throw Error("target: must be a segment id (integer), got '" + target + "'");
+      }
+    }
+    const std::string pixel = field(req, "target_pixel");
+    if (!pixel.empty()) pc.target_pixel = parse_pixel(pixel);
+    planner::PlanInput in;
+    Json camera;
+    try {
+      camera = Json::parse(field(req, "camera"));
+    } catch (const Json::parse_error& e) {
+      throw Error(std::string("camera: not valid JSON: ") + e.what());
+    }
+    in.camera = perception::camera_from_json_value(camera, "camera", &in.pose_known);
+    std::optional<perception::DepthRange> range;
+    const std::string range_text = field(req, "depth_range");
+    if (!range_text.empty()) {
+      range = perception::parse_depth_range(range_text, "depth_range");
+      pc.segmenter = perception::settings_for_8bit(pc.segmenter, *range);
+    }
+    in.depth = perception::decode_depth(req.get_file_value("depth").content, range,
+                                        in.camera.intrinsics, "depth");
+    if (req.has_file("mask"))
+      in.instance = perception::decode_instance_mask(req.get_file_value("mask").content,
+                                                     in.depth.size(), "mask");
+    pc.validate("request");
+    const bool pictures = field(req, "pictures") == "1" || field(req, "pictures") == "true";
+    pc.keep_probabilities = pictures;
+    // A free worker (the queue is bounded above).
+    int w = -1;
+    {
+      std::unique_lock<std::mutex> lock(mutex);
+      freed.wait(lock, [&] { return !idle.empty(); });
+      w = idle.back();
+      idle.pop_back();
+    }
+    struct Return {
+      Impl& s;
+      int w;
+      ~Return() {
+        {
+          std::lock_guard<std::mutex> lock(s.mutex);
+          s.idle.push_back(w);
+        }
+        s.freed.notify_one();
+      }
+    } give_back{*this, w};
+    const planner::Plan plan = planners[w]->plan(in, pc);
+    Json j = planner::plan_to_json(plan, in, pc, {cfg.model, true});
+    if (pictures) {
+      Json pics = Json::object();
+      for (const auto& [name, image] : planner::plan_pictures(plan, in, pc.threshold)) {
+        std::vector<uchar> png;
+        cv::imencode(".png", image, png);
+        pics[name] = base64(std::string(png.begin(), png.end()));
+      }
+      j["pictures"] = pics;
+    }
+    reply(res, 200, j);
+  } catch (const Error& e) {
+    reply_error(res, 400, e.what());
+  } catch (const std::exception& e) {
+    spdlog::error("serve: POST /plan failed: {}", e.what());
+    reply_error(res, 500, std::string("internal error: ") + e.what());
+  }
+}
+
+Service::Service(ServiceConfig config) : impl_(std::make_unique<Impl>()) {
+  config.validate();
+  impl_->cfg = std::move(config);
+  Impl& s = *impl_;
+  const ServiceConfig& c = s.cfg;
+  for (int w = 0; w < c.workers; ++w) {
+    planner::PlannerConfig pc = c.planner;
+    s.planners.push_back(std::make_unique<planner::Planner>(
+        planner::network_scorer(c.model, c.device, pc.batch, true, c.precision), pc));
+    s.idle.push_back(w);
+  }
+  // Warm-up: the first passes of a network are slow (allocations, oneDNN primitives).
+  const planner::PlanInput warm = warm_up_input(c.planner.training_camera);
+  for (auto& p : s.planners)
+    for (int i = 0; i < 2; ++i) p->plan(warm);
+  s.server.set_payload_max_length(c.max_request_bytes);
+  const int threads = c.workers + c.queue + 2;  // room to accept, and to refuse with 503
+  s.server.new_task_queue = [threads] { return new httplib::ThreadPool(threads); };
+  s.server.Get("/health", [](const httplib::Request&, httplib::Response& res) {
+    reply(res, 200, Json{{"status", "ok"}});
+  });
+  s.server.Get("/info", [&s](const httplib::Request&, httplib::Response& res) {
+    reply(res, 200, s.info());
+  });
+  s.server.Post("/plan", [&s](const httplib::Request& req, httplib::Response& res) {
+    s.handle_plan(req, res);
+  });
+  s.server.set_error_handler([](const httplib::Request& req, httplib::Response& res) {
+    if (!res.body.empty()) return;  // a handler's own reply
+    const std::string what = res.status == 413 ? "request too large"
+                             : res.status == 404
+                                 ? "no such endpoint: " + req.method + " " + req.path +
+                                       " (POST /plan, GET /health, GET /info)"
+                                 : "bad request";
+    reply_error(res, res.status, what);
+  });
+}
+
+Service::~Service() { stop(); }
+
+int Service::bind() {
+  Impl& s = *impl_;
+  if (s.cfg.port == 0) {
+    port_ = s.server.bind_to_any_port(s.cfg.host);
+  } else {
+    port_ = s.server.bind_to_port(s.cfg.host, s.cfg.port) ? s.cfg.port : -1;
+  }
+  if (port_ < 0)
+    throw Error("serve: cannot listen on " + s.cfg.host + ":" + std::to_string(s.cfg.port));
+  return port_;
+}
+
+void Service::run() {
+  if (port_ <= 0) bind();
+  impl_->ready = true;
+  impl_->server.listen_after_bind();
+  impl_->ready = false;
+}
+
+void Service::stop() {
+  if (impl_) impl_->server.stop();
+}
+
+bool Service::ready() const { return impl_->ready && impl_->server.is_running(); }
+
+std::string base64(const std::string& bytes) {
+  static constexpr char kAlphabet[] =
+      "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+  std::string out;
+  out.reserve((bytes.size() + 2) / 3 * 4);
+  std::size_t i = 0;
+  for (; i + 2 < bytes.size(); i += 3) {
+    const unsigned n = (static_cast<unsigned char>(bytes[i]) << 16) |
+                       (static_cast<unsigned char>(bytes[i + 1]) << 8) |
+                       static_cast<unsigned char>(bytes[i + 2]);
+    out += kAlphabet[(n >> 18) & 63], out += kAlphabet[(n >> 12) & 63];
+    out += kAlphabet[(n >> 6) & 63], out += kAlphabet[n & 63];
+  }
+  if (i < bytes.size()) {
+    unsigned n = static_cast<unsigned char>(bytes[i]) << 16;
+    if (i + 1 < bytes.size()) n |= static_cast<unsigned char>(bytes[i + 1]) << 8;
+    out += kAlphabet[(n >> 18) & 63], out += kAlphabet[(n >> 12) & 63];
+    out += i + 1 < bytes.size() ? kAlphabet[(n >> 6) & 63] : '=';
+    out += '=';
+  }
+  return out;
+}
+
+}  // namespace shelfpick::service
