@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The closed-loop results table (README): every condition x policy, TRIALS trials each, run
+# The closed-loop results table (README, docs/benchmarks.md): every condition x policy, TRIALS trials each, run
 # with WORKERS parallel trials; prints a Markdown table and keeps each run's JSON in OUT.
 # Usage: scripts/trial_table.sh [TRIALS (200)] [WORKERS (all cores)] [OUT (runs/trials)]
 # OUT/report/report.md collects every cell (table, bar chart, example trials).

@@ -119,7 +119,7 @@ void PrintTo(const Case& c, std::ostream* os) {
 class GeneratorScenes : public ::testing::TestWithParam<Case> {};
 
 // Rendered generator piles (20 per case; boxes up to 100 mm in front of the back wall, see the
-// README's segmentation section): no segment covers the shelf in any scene, and at least the
+// docs/planner.md, segmentation): no segment covers the shelf in any scene, and at least the
 // case's fraction of the objects covering >= 1% of the image are matched by exactly one segment
 // with IoU >= 0.8 (the issue asks for all; the bars sit a few objects below what is measured).
 TEST_P(GeneratorScenes, VisibleObjectsAreOneSegmentEach) {

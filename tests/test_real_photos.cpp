@@ -89,9 +89,9 @@ TEST(RealPhotos, APoseThatCannotBeEstimatedIsAnError) {
 // object set's sizes known): shelf visible 42 with the estimate = 42 with the truth; shelf
 // dark 41 against 42 with the workspace widened after a depth-range estimate (36 without).
 // The segmenter itself, not the pose, is what falls short of 90 % on these photos (55 % with
-// the true pose, against 94-98 % on the simulator camera's flat piles; README says why), so the
-// second bar guards what is measured, a few objects under it. The hand is never (the bulk of)
-// a segment.
+// the true pose, against 94-98 % on the simulator camera's flat piles; docs/planner.md says why),
+// so the second bar guards what is measured, a few objects under it. The hand is never (the bulk
+// of) a segment.
 TEST(RealPhotos, SegmentsWithTheEstimatedPoseMatchTheKnownPose) {
   for (const bool dark : {false, true}) {
     int objects = 0, known = 0, estimated = 0;
@@ -137,8 +137,8 @@ TEST(RealPhotos, SegmentsWithTheEstimatedPoseMatchTheKnownPose) {
 
 // Issue 18's second backend, PCL supervoxels + LCCP, against the default (region growing and
 // face joins) on the same lit photos with the true pose and the same crop, fills and sizes:
-// objects one segment (IoU >= 0.8). The default is the one that gets more (README,
-// "Segmentation backends", has the figures); LCCP must still find most objects as something.
+// objects one segment (IoU >= 0.8). The default is the one that gets more (docs/planner.md,
+// "Segmentation backends", has the figures).
 TEST(RealPhotos, SegmentationBackendsOnTheSamePhotos) {
   int objects = 0, unseen = 0;
   std::map<std::string, int> one;

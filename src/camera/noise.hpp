@@ -9,7 +9,7 @@
 namespace shelfpick {
 
 /// All terms are off at 0. Spec string: "none", "default", or comma-separated terms
-/// "gaussian=MM,dropout=P,scale=S,edge=PX" (see README "Depth noise").
+/// "gaussian=MM,dropout=P,scale=S,edge=PX" (see docs/planner.md, "Depth noise").
 struct NoiseModel {
   double gaussian_mm = 0;    ///< std. dev. of additive noise at 1 m; grows with depth^2
   double dropout = 0;        ///< fraction of pixels set to 0 (no return)

@@ -65,8 +65,9 @@ Command add_plan(CLI::App& root) {
   app->add_option("--threshold", a->threshold, "predicted C: p_C > threshold (0.4)");
   app->add_option("--max-risk", a->max_risk, "never choose r_c above this (1 = no limit)");
   app->add_option("--suction-mm", a->suction_mm, "suction cup diameter in mm (15)");
-  app->add_option("--config", a->config,
-                  "planner settings JSON (sections segmentation, feasibility; see README)");
+  app->add_option(
+      "--config", a->config,
+      "planner settings JSON (sections segmentation, feasibility; see docs/planner.md)");
   app->add_option("--out", a->out, "write the plan JSON here (default: stdout)");
   app->add_option("--images", a->images, "folder for segmentation/chosen/candidates pictures");
   app->add_flag("--timing", a->timing, "report milliseconds per stage");

@@ -45,9 +45,9 @@ Command add_simulate(CLI::App& root) {
               support = a->support;
             }
             sim::World world(scene, c.physics);
-            // Settled piles overlap by <= 0.21 mm (MuJoCo soft contacts, README "Scene files"); a
-            // deeper overlap is a scene that cannot exist, and the simulation would throw the boxes
-            // apart.
+            // Settled piles overlap by <= 0.21 mm (MuJoCo soft contacts, docs/formats.md, "Scene
+            // files"); a deeper overlap is a scene that cannot exist, and the simulation would
+            // throw the boxes apart.
             const sim::Overlap overlap = world.deepest_overlap();
             if (overlap.depth > 0.002) {
               char mm[32];

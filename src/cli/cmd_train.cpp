@@ -59,8 +59,9 @@ Command add_train(CLI::App& root) {
   app->add_option("--threshold", a->c.threshold, "p_C threshold for validation metrics (0.4)");
   app->add_option("--samples-per-epoch", a->c.samples_per_epoch,
                   "train on a random subset of this size each epoch (0 = all)");
-  app->add_option("--vgg-weights", a->c.vgg_weights,
-                  "TorchScript file of torchvision vgg16().features (README), width 1 only");
+  app->add_option(
+      "--vgg-weights", a->c.vgg_weights,
+      "TorchScript file of torchvision vgg16().features (docs/network.md), width 1 only");
   app->add_option("--init", a->c.init,
                   "start from this model's weights (a .model file or a model folder; same "
                   "architecture): continue training a trained model");

@@ -15,7 +15,7 @@ namespace shelfpick::cli {
 void SettingsOptions::add(CLI::App& app) {
   app.add_option("--config", config_file,
                  "settings JSON: any of the sections shelf, material, pile, physics, settle, "
-                 "extraction, camera, labels (see README)");
+                 "extraction, camera, labels (see docs/formats.md)");
 }
 
 void add_network_options(CLI::App& app, std::string& device, int& threads, std::string& precision) {

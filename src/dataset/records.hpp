@@ -18,7 +18,8 @@ struct SampleRecord {
   std::vector<int> collapsed;
   bool target_removed = true;
   /// The pull could not be done (a held support in the pull path, or the cup let go): such a
-  /// sample carries no collapse label and the reader leaves it out (README "Dataset folder").
+  /// sample carries no collapse label and the reader leaves it out (docs/formats.md, "Dataset
+  /// folder").
   bool blocked = false;
   std::string blocked_reason;              ///< sim::to_string(Blocked) when blocked
   std::vector<sim::ObjectMotion> motions;  ///< every object but the target

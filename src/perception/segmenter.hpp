@@ -41,7 +41,8 @@ const char* segmenter_backend_name(SegmenterBackend backend);
 
 struct SegmenterConfig {
   Workspace workspace = shelf_workspace(Shelf{});
-  /// The default, region growing, won issue 18's comparison (README, "Segmentation backends").
+  /// The default, region growing, won issue 18's comparison (docs/planner.md, "Segmentation
+  /// backends").
   SegmenterBackend backend = SegmenterBackend::kRegionGrowing;
   /// LCCP only: supervoxel voxel and seed sizes (mm, in 3-D at any depth) and the concavity
   /// tolerance (degrees: an edge this much concave still joins).
@@ -146,7 +147,7 @@ double estimate_depth_noise_mm(const cv::Mat& depth_mm);
 
 /// The smoothing radius for a measured depth noise: 0 up to 1 mm (noise-free 16-bit depth, and
 /// the simulator's `default` noise, 0.75 mm, where smoothing merged more flush neighbours and
-/// lost trials: see the README); above, the smallest r whose window mean ((2r+1)^2 pixels,
+/// lost trials: see docs/planner.md); above, the smallest r whose window mean ((2r+1)^2 pixels,
 /// noise / (2r+1)) brings the noise to 0.45 mm or below, at most 5.
 int auto_smooth_radius(double noise_mm);
 

@@ -20,7 +20,7 @@ struct ObjectSet {
   std::vector<BoxType> boxes;
 };
 
-/// Load and validate an object-set file (schema in README "Object sets").
+/// Load and validate an object-set file (schema in docs/formats.md, "Object sets").
 ObjectSet load_object_set(const std::filesystem::path& path);
 ObjectSet object_set_from_json(const Json& j, const std::string& context);
 Json to_json(const ObjectSet& set);

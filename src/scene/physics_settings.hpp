@@ -1,4 +1,4 @@
-// Simulator settings that are part of a scene's MJCF (see README "Physics").
+// Simulator settings that are part of a scene's MJCF (see docs/physics.md).
 #pragma once
 
 #include <string>
@@ -13,7 +13,7 @@ struct PhysicsSettings {
   double tolerance = 1e-10;
   int noslip_iterations = 5;        ///< MuJoCo's post-solver that removes friction creep
   double contact_timeconst = 0.01;  ///< solref[0], s (>= 2 timesteps)
-  /// solref[1]. Empty value (< 0) means: derived from the restitution (README "Physics").
+  /// solref[1]. Empty value (< 0) means: derived from the restitution (docs/physics.md).
   double contact_dampratio = -1;
   double solimp_dmin = 0.95, solimp_dmax = 0.99, solimp_width = 0.001;
   double gravity = 9.81;  ///< m/s^2, along -z

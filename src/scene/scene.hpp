@@ -27,7 +27,7 @@ struct Scene {
   std::vector<SceneObject> objects;  ///< object id = index in this vector
 };
 
-/// Scene file (JSON, SI units, exact round trip); schema in README "Scene files".
+/// Scene file (JSON, SI units, exact round trip); schema in docs/formats.md, "Scene files".
 Json to_json(const Scene& scene);
 Scene scene_from_json(const Json& j, const std::string& context);
 Scene load_scene(const std::filesystem::path& path);

@@ -40,7 +40,7 @@ inline std::array<ShelfPanel, 4> shelf_panels(const Shelf& s) {
            {"shelf_right", {(s.width + s.wall) / 2, hd, hh}, {s.wall / 2, hd, hh}}}};
 }
 
-/// Object material as given by the paper (PhysX terms). See README "Physics" for the mapping
+/// Object material as given by the paper (PhysX terms). See docs/physics.md for the mapping
 /// onto MuJoCo's single friction coefficient and soft contacts.
 struct Material {
   double static_friction = 0.9;

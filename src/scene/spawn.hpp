@@ -25,7 +25,7 @@ struct PileConfig {
   int num_objects = 6;
   int min_objects = 0;
   /// Yaw drawn uniformly in [-range, range]. Small by default: boxes on a shelf face the
-  /// front, where the suction cup and the camera are (README "Physics" has the measurements).
+  /// front, where the suction cup and the camera are (docs/physics.md has the measurements).
   double yaw_range_deg = 5;
   double tilt_range_deg = 0;   ///< roll and pitch drawn uniformly in [-range, range]
   double wall_margin = 0.005;  ///< min. gap between a spawned box and the walls, m

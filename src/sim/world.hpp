@@ -31,7 +31,7 @@ struct SettleReport {
   double time = 0;          ///< simulated s
 };
 
-/// How the robot's two arms act during an extraction (README "Physics": "Extraction").
+/// How the robot's two arms act during an extraction (docs/physics.md, "Extraction").
 struct ExtractionConfig {
   double pull_speed = 0.2;   ///< m/s, the suction cup's speed toward the camera (-y)
   double ramp_time = 0.05;   ///< s to accelerate to pull_speed (constant acceleration)
@@ -123,7 +123,7 @@ class World {
   long long steps() const { return steps_; }
   /// Box-box contacts dropped so far because they were deeper than the two boxes can overlap
   /// (MuJoCo 2.2.2's box-box collider can report a face-to-face contact as deep as a box is
-  /// wide; README "Physics").
+  /// wide; docs/physics.md).
   long long phantom_contacts() const { return phantoms_; }
 
   /// The deepest overlap among the current contacts (depth 0 when nothing overlaps). A scene
