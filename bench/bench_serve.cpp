@@ -71,6 +71,7 @@ int main(int argc, char** argv) {
   c.precision = precision.precision, c.precision_reason = precision.reason;
   if (argc > 6 && std::string(argv[6]) == "feasible-only") c.planner.score_infeasible = false;
   const auto t0 = std::chrono::steady_clock::now();
+  service::use_few_malloc_arenas();  // as `shelfpick serve` does
   service::Service s(c);
   const int port = s.bind();
   std::thread server([&] { s.run(); });

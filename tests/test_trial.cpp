@@ -116,6 +116,14 @@ TEST(TrialCli, BadInputs) {
       << R"({"name": "huge", "units": "mm", "boxes": [{"name": "h", "size": [900, 100, 50]}]})";
   expect_error(cli("trial --quiet --objects " + (dir / "huge.json").string()),
                "larger than the shelf");
+  // The planner settings file of plan --config, shared by trial and demo (issue 19).
+  std::ofstream(dir / "typo.json") << R"({"feasibility": {"suction_diameter": 0.02}})";
+  expect_error(cli(base + " --planner-config " + (dir / "typo.json").string()),
+               "suction_diameter");
+  expect_error(cli("demo --planner-config " + (dir / "typo.json").string() + " --out " +
+                   (dir / "demo").string()),
+               "suction_diameter");
+  expect_error(cli(base + " --suction-mm 0"), "--suction-mm");
 }
 
 }  // namespace

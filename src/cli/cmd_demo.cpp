@@ -26,6 +26,7 @@ Command add_demo(CLI::App& root) {
     std::int64_t seed = -1;
     int threads = 0;
     std::optional<double> suction_mm;  ///< default: planner::FeasibilityConfig's
+    std::string planner_config;
   };
   auto a = std::make_shared<Args>();
   CLI::App* app = root.add_subcommand(
@@ -39,6 +40,8 @@ Command add_demo(CLI::App& root) {
   app->add_option("--threads", a->threads, "CPU threads (0 = all)");
   app->add_option("--precision", a->precision,
                   "network passes: auto (bf16 where the CPU has native bf16), fp32 or bf16");
+  app->add_option("--planner-config", a->planner_config,
+                  "planner settings JSON (as plan --config: segmentation, feasibility, ...)");
   app->add_option(
       "--suction-mm", a->suction_mm,
       "suction cup diameter in mm (15, as plan: fits the 20 mm fronts of every shipped set)");
@@ -56,12 +59,7 @@ Command add_demo(CLI::App& root) {
                     ? static_cast<std::uint64_t>(a->seed)
                     : static_cast<std::uint64_t>(
                           std::chrono::system_clock::now().time_since_epoch().count() % 1000000);
-            planner::PlannerConfig pc;
-            if (a->suction_mm) {
-              if (!(*a->suction_mm > 0))
-                throw Error("--suction-mm: must be > 0, got " + number_text(*a->suction_mm));
-              pc.feasibility.suction_diameter = *a->suction_mm / 1000;
-            }
+            planner::PlannerConfig pc = planner_settings(a->planner_config, a->suction_mm);
             pc.segmenter.threads = a->threads;
             const model::PrecisionChoice precision =
                 model::choose_precision(a->precision, torch::Device(torch::kCPU));

@@ -77,18 +77,12 @@ Command add_plan(CLI::App& root) {
       app, [a] {
         using Clock = std::chrono::steady_clock;
         const auto t0 = Clock::now();
-        planner::PlannerConfig pc;
-        if (!a->config.empty()) pc = planner::planner_config_from_file(a->config);
+        planner::PlannerConfig pc = planner_settings(a->config, a->suction_mm);
         pc.mode = a->mode == "target" ? planner::Mode::kTarget : planner::Mode::kSafest;
         if (a->target) pc.target = *a->target;
         if (!a->target_pixel.empty()) pc.target_pixel = parse_pixel(a->target_pixel);
         if (a->always_support) pc.no_support = false;
         if (a->feasible_only) pc.score_infeasible = false;
-        if (a->suction_mm) {
-          if (!(*a->suction_mm > 0))
-            throw Error("--suction-mm: must be > 0, got " + number_text(*a->suction_mm));
-          pc.feasibility.suction_diameter = *a->suction_mm / 1000;
-        }
         if (a->threshold) pc.threshold = *a->threshold;
         if (a->max_risk) pc.max_risk = *a->max_risk;
         if (a->batch) pc.batch = *a->batch;

@@ -23,6 +23,7 @@ Command add_serve(CLI::App& root) {
     std::string precision = "auto";
     int port = 8080, workers = 1, queue = 8, threads = 0;
     double max_request_mb = 64;
+    std::optional<double> suction_mm;
   };
   auto a = std::make_shared<Args>();
   CLI::App* app = root.add_subcommand(
@@ -34,6 +35,7 @@ Command add_serve(CLI::App& root) {
   app->add_option("--queue", a->queue, "requests that may wait for a worker; more get 503 (8)");
   app->add_option("--max-request-mb", a->max_request_mb, "largest request body, MB (64)");
   app->add_option("--config", a->config, "planner settings JSON (as plan --config): the defaults");
+  app->add_option("--suction-mm", a->suction_mm, "suction cup diameter in mm (15, as plan)");
   add_network_options(*app, a->device, a->threads, a->precision);
   return {app, [a] {
             service::ServiceConfig c;
@@ -42,7 +44,7 @@ Command add_serve(CLI::App& root) {
             if (!(a->max_request_mb > 0 && a->max_request_mb <= 4096))
               throw Error("--max-request-mb: must be in (0, 4096]");
             c.max_request_bytes = static_cast<std::size_t>(a->max_request_mb * (1 << 20));
-            if (!a->config.empty()) c.planner = planner::planner_config_from_file(a->config);
+            c.planner = planner_settings(a->config, a->suction_mm);
             c.planner.segmenter.threads = a->threads;
             const model::PrecisionChoice p =
                 model::choose_precision(a->precision, model::parse_device(a->device));
@@ -55,6 +57,7 @@ Command add_serve(CLI::App& root) {
             sigaddset(&set, SIGTERM);
             sigaddset(&set, SIGINT);
             pthread_sigmask(SIG_BLOCK, &set, nullptr);
+            service::use_few_malloc_arenas();
             service::Service s(c);
             const int port = s.bind();
             std::thread waiter([&s, set] {

@@ -61,6 +61,7 @@ Command add_trial(CLI::App& root) {
     int count = 6, trials = 200, workers = 0, examples = 3;
     std::uint64_t seed = 1000000;
     std::optional<double> suction_mm;  ///< default: planner::FeasibilityConfig's
+    std::string planner_config;
     bool quiet = false;
   };
   auto a = std::make_shared<Args>();
@@ -79,6 +80,8 @@ Command add_trial(CLI::App& root) {
   app->add_option("--seed", a->seed, "first pile seed (trial i uses seed + i; 1000000)");
   app->add_option("--workers", a->workers, "parallel trials (0 = all cores)");
   app->add_option("--noise", a->noise, "depth noise of the observation (default)");
+  app->add_option("--planner-config", a->planner_config,
+                  "planner settings JSON (as plan --config: segmentation, feasibility, ...)");
   app->add_option("--suction-mm", a->suction_mm, "suction cup diameter in mm (15, as plan)");
   app->add_option("--report", a->report, "folder for a Markdown report with pictures");
   app->add_option("--examples", a->examples, "example trials with pictures in the report (3)")
@@ -100,12 +103,7 @@ Command add_trial(CLI::App& root) {
         validate(tc.world);
         tc.noise = parse_noise(a->noise, "--noise");
         tc.mode = a->mode == "target" ? planner::Mode::kTarget : planner::Mode::kSafest;
-        planner::PlannerConfig pc;
-        if (a->suction_mm) {
-          if (!(*a->suction_mm > 0))
-            throw Error("--suction-mm: must be > 0, got " + number_text(*a->suction_mm));
-          pc.feasibility.suction_diameter = *a->suction_mm / 1000;
-        }
+        planner::PlannerConfig pc = planner_settings(a->planner_config, a->suction_mm);
         pc.segmenter.threads = 1;  // parallelism is across trials
         pc.validate("trial");
         const model::PrecisionChoice precision =

@@ -4,11 +4,16 @@
 
 #include <CLI/CLI.hpp>
 #include <functional>
+#include <optional>
 #include <set>
 #include <string>
 #include <vector>
 
 #include "dataset/config.hpp"
+
+namespace shelfpick::planner {
+struct PlannerConfig;
+}
 
 namespace shelfpick::cli {
 
@@ -39,6 +44,12 @@ constexpr int kExitNoSafeAction = 4;
 /// A CLI11 check that an option is an integer >= `min`, with a readable message
 /// ("must be an integer >= 1, got '0'").
 CLI::Validator at_least(long long min);
+
+/// Planner settings as plan, serve, trial and demo take them (one set of defaults,
+/// planner::PlannerConfig): the defaults, then the settings file if given (plan --config
+/// format: segmentation, feasibility, ...), then --suction-mm if given (mm, > 0).
+planner::PlannerConfig planner_settings(const std::string& file,
+                                        const std::optional<double>& suction_mm);
 
 /// --device, --threads and --precision of the commands that run the network (plan, serve).
 void add_network_options(CLI::App& app, std::string& device, int& threads, std::string& precision);

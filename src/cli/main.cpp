@@ -8,6 +8,7 @@
 #include "cli/commands.hpp"
 #include "common/atomic_file.hpp"
 #include "common/error.hpp"
+#include "planner/plan_config.hpp"
 #include "sim/model.hpp"
 
 namespace shelfpick::cli {
@@ -16,6 +17,18 @@ void SettingsOptions::add(CLI::App& app) {
   app.add_option("--config", config_file,
                  "settings JSON: any of the sections shelf, material, pile, physics, settle, "
                  "extraction, camera, labels (see docs/formats.md)");
+}
+
+planner::PlannerConfig planner_settings(const std::string& file,
+                                        const std::optional<double>& suction_mm) {
+  planner::PlannerConfig pc;
+  if (!file.empty()) pc = planner::planner_config_from_file(file);
+  if (suction_mm) {
+    if (!(*suction_mm > 0))
+      throw Error("--suction-mm: must be > 0, got " + number_text(*suction_mm));
+    pc.feasibility.suction_diameter = *suction_mm / 1000;
+  }
+  return pc;
 }
 
 void add_network_options(CLI::App& app, std::string& device, int& threads, std::string& precision) {

@@ -1,10 +1,12 @@
 #include "service/service.hpp"
 
 #include <httplib.h>
+#include <malloc.h>
 #include <spdlog/spdlog.h>
 
 #include <opencv2/imgcodecs.hpp>
 
+#include <algorithm>
 #include <condition_variable>
 #include <mutex>
 #include <vector>
@@ -51,6 +53,30 @@ planner::PlanInput warm_up_input(const CameraConfig& camera) {
   in.camera = camera;
   in.depth = render(s, camera).depth;
   return in;
+}
+
+/// The network's first pass at each input shape is slow and allocates (oneDNN builds and caches
+/// a primitive per shape): a service would get slower and grow for its first requests. So each
+/// worker's network runs once at every mask-encoder batch (1 to kMaxWarmMasks segments) and
+/// every decoder batch (1 to `batch` candidates) before the first request.
+constexpr int kMaxWarmMasks = 12;
+void warm_up_shapes(planner::CandidateScorer& scorer, const cv::Mat& depth, int batch) {
+  std::vector<cv::Mat> masks;
+  for (int k = 0; k < kMaxWarmMasks; ++k) {
+    cv::Mat m = cv::Mat::zeros(depth.size(), CV_8UC1);
+    const int w = std::max(1, depth.cols / (2 * kMaxWarmMasks));
+    m(cv::Rect(k * depth.cols / kMaxWarmMasks, depth.rows / 2, w, std::min(w, depth.rows / 2)))
+        .setTo(255);
+    masks.push_back(m);
+  }
+  planner::Timing t;
+  for (int k = 1; k <= kMaxWarmMasks; ++k)
+    scorer.score(depth, std::vector<cv::Mat>(masks.begin(), masks.begin() + k), {{0, -1}}, t);
+  std::vector<std::pair<int, int>> pairs;
+  for (int b = 1; b <= batch; ++b) {
+    pairs.emplace_back(b % 2, (b + 1) % 3 - 1);
+    scorer.score(depth, {masks[0], masks[1]}, pairs, t);
+  }
 }
 
 }  // namespace
@@ -200,14 +226,14 @@ Service::Service(ServiceConfig config) : impl_(std::make_unique<Impl>()) {
   impl_->cfg = std::move(config);
   Impl& s = *impl_;
   const ServiceConfig& c = s.cfg;
+  const planner::PlanInput warm = warm_up_input(c.planner.training_camera);
   for (int w = 0; w < c.workers; ++w) {
-    planner::PlannerConfig pc = c.planner;
-    s.planners.push_back(std::make_unique<planner::Planner>(
-        planner::network_scorer(c.model, c.device, pc.batch, true, c.precision), pc));
+    auto scorer = planner::network_scorer(c.model, c.device, c.planner.batch, true, c.precision);
+    warm_up_shapes(*scorer, warm.depth, c.planner.batch);
+    s.planners.push_back(std::make_unique<planner::Planner>(std::move(scorer), c.planner));
     s.idle.push_back(w);
   }
-  // Warm-up: the first passes of a network are slow (allocations, oneDNN primitives).
-  const planner::PlanInput warm = warm_up_input(c.planner.training_camera);
+  // And whole plans (segmentation, pictures' buffers).
   for (auto& p : s.planners)
     for (int i = 0; i < 2; ++i) p->plan(warm);
   s.server.set_payload_max_length(c.max_request_bytes);
@@ -259,6 +285,8 @@ void Service::stop() {
 }
 
 bool Service::ready() const { return impl_->ready && impl_->server.is_running(); }
+
+void use_few_malloc_arenas() { mallopt(M_ARENA_MAX, 2); }
 
 std::string base64(const std::string& bytes) {
   static constexpr char kAlphabet[] =

@@ -60,6 +60,12 @@ class Service {
   int port_ = 0;
 };
 
+/// Limits glibc to 2 malloc arenas for this process (mallopt M_ARENA_MAX). Each of the HTTP
+/// threads that plans would otherwise grow an arena of its own: measured with
+/// shelfpick_bench_serve, resident memory rose from 455 to 789 MB over 250 requests with the
+/// default, and from 454 to 492 MB with 2 arenas. Call it before the service starts.
+void use_few_malloc_arenas();
+
 /// Base64 (RFC 4648, with padding).
 std::string base64(const std::string& bytes);
 
