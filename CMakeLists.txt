@@ -12,6 +12,9 @@ set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 
 option(SHELFPICK_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(SHELFPICK_BUILD_BENCH "Build the benchmarks" ON)
+# `import shelfpick` (pybind11). Its static libraries must be position-independent to go into
+# the module. Not with the sanitizers: the ASan runtime cannot be loaded into a Python process.
+option(SHELFPICK_BUILD_PYTHON "Build the Python module (build/python/shelfpick*.so)" ON)
 
 find_package(Threads REQUIRED)
 find_package(PkgConfig REQUIRED)
@@ -33,6 +36,21 @@ if(SHELFPICK_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer
                       -fno-sanitize-recover=undefined)
   add_link_options(-fsanitize=address,undefined)
+endif()
+
+if(SHELFPICK_SANITIZE)
+  set(SHELFPICK_BUILD_PYTHON OFF)
+endif()
+if(SHELFPICK_BUILD_PYTHON)
+  # Debian's interpreter: the one python3-dev, python3-numpy and python3-pytest are for (a
+  # pyenv or conda python3 earlier on PATH would be found first otherwise).
+  if(NOT DEFINED Python3_EXECUTABLE AND EXISTS /usr/bin/python3)
+    set(Python3_EXECUTABLE /usr/bin/python3)
+  endif()
+  find_package(Python3 3.9 REQUIRED COMPONENTS Interpreter Development.Module)
+  set(PYBIND11_FINDPYTHON ON)
+  find_package(pybind11 2.6 CONFIG REQUIRED)
+  set(CMAKE_POSITION_INDEPENDENT_CODE ON)
 endif()
 
 add_library(shelfpick_core STATIC
@@ -103,6 +121,7 @@ add_library(shelfpick_plan STATIC
   src/planner/planner.cpp
   src/planner/plan_config.cpp
   src/planner/report.cpp
+  src/planner/warm.cpp
   src/trial/trial.cpp
 )
 target_link_libraries(shelfpick_plan PUBLIC shelfpick_ml ${PCL_LIBRARIES})
@@ -136,6 +155,16 @@ target_link_libraries(shelfpick PRIVATE shelfpick_service CLI11::CLI11)
 target_compile_definitions(shelfpick PRIVATE
   SHELFPICK_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}"
   SHELFPICK_DEFAULT_MODEL="${CMAKE_CURRENT_SOURCE_DIR}/models/default/best.model")
+
+if(SHELFPICK_BUILD_PYTHON)
+  pybind11_add_module(shelfpick_python MODULE src/python/module.cpp)
+  set_target_properties(shelfpick_python PROPERTIES OUTPUT_NAME shelfpick
+                        LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/python)
+  target_link_libraries(shelfpick_python PRIVATE shelfpick_plan)
+  target_compile_definitions(shelfpick_python PRIVATE
+    SHELFPICK_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}"
+    SHELFPICK_DEFAULT_MODEL="${CMAKE_CURRENT_SOURCE_DIR}/models/default/best.model")
+endif()
 
 if(SHELFPICK_BUILD_BENCH)
   add_executable(shelfpick_bench_generate bench/bench_generate.cpp)
@@ -198,4 +227,17 @@ if(SHELFPICK_BUILD_TESTS)
            COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/tests/slurm_local.sh $<TARGET_FILE:shelfpick>)
   set_tests_properties(SlurmLocal.ArrayAndMergeEqualTheSingleProcessRun PROPERTIES TIMEOUT 600
                        SKIP_RETURN_CODE 77)
+  if(SHELFPICK_BUILD_PYTHON)
+    # The bindings' tests (tests/python), run by Debian's pytest on the module just built.
+    add_test(NAME Python.Bindings
+             COMMAND ${Python3_EXECUTABLE} -m pytest -q -p no:cacheprovider
+                     ${CMAKE_CURRENT_SOURCE_DIR}/tests/python)
+    set_tests_properties(Python.Bindings PROPERTIES TIMEOUT 900
+      ENVIRONMENT "PYTHONPATH=${CMAKE_BINARY_DIR}/python;SHELFPICK_BINARY=$<TARGET_FILE:shelfpick>")
+    # Every command of the README and docs/ run (scaled down where the docs say so).
+    add_test(NAME Docs.EveryCommandRuns
+             COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/scripts/check_docs.py
+                     --build ${CMAKE_BINARY_DIR})
+    set_tests_properties(Docs.EveryCommandRuns PROPERTIES TIMEOUT 2400)
+  endif()
 endif()

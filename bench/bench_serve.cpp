@@ -82,28 +82,34 @@ int main(int argc, char** argv) {
       c.planner.score_infeasible ? "" : ", feasible candidates only",
       std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
   const double rss_warm = rss_mb();
-  auto post = [&](httplib::Client& cli, int i, double* ms) {
+  // `plan_ms`: the planner's own time for the request (timing_ms.total of the reply).
+  auto post = [&](httplib::Client& cli, int i, double* ms, double* plan_ms = nullptr) {
     const httplib::MultipartFormDataItems form = {
         {"depth", pngs[i % pngs.size()], "depth.png", "image/png"}, {"camera", camera, "", ""}};
     const auto a = std::chrono::steady_clock::now();
     auto res = cli.Post("/plan", form);
     *ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - a).count();
-    return res && res->status == 200;
+    const bool ok = res && res->status == 200;
+    if (ok && plan_ms) *plan_ms = Json::parse(res->body)["timing_ms"]["total"].get<double>();
+    return ok;
   };
-  std::vector<double> seq;
+  std::vector<double> seq, seq_plan;
   int seq_errors = 0;
   {
     httplib::Client cli("127.0.0.1", port);
     cli.set_read_timeout(120, 0);
     for (int i = 0; i < 50; ++i) {
-      double ms = 0;
-      seq_errors += !post(cli, i, &ms);
+      double ms = 0, plan_ms = 0;
+      seq_errors += !post(cli, i, &ms, &plan_ms);
       seq.push_back(ms);
+      seq_plan.push_back(plan_ms);
     }
   }
   const double rss_seq = rss_mb();
   std::printf("sequential: 50 requests, p50 %.1f ms, p95 %.1f ms, max %.1f ms, errors %d\n",
               percentile(seq, 0.5), percentile(seq, 0.95), percentile(seq, 1.0), seq_errors);
+  std::printf("  of which the planner (timing_ms.total): p50 %.1f ms, p95 %.1f ms\n",
+              percentile(seq_plan, 0.5), percentile(seq_plan, 0.95));
   std::atomic<int> next{0}, errors{0};
   std::vector<double> conc(requests);
   std::vector<std::thread> clients;

@@ -18,18 +18,6 @@
 
 namespace shelfpick::cli {
 
-namespace {
-
-cv::Point parse_pixel(const std::string& text) {
-  int u = 0, v = 0;
-  char tail = 0;
-  if (std::sscanf(text.c_str(), "%d,%d%c", &u, &v, &tail) != 2)
-    throw Error("--target-pixel: expected U,V (column,row), got '" + text + "'");
-  return {u, v};
-}
-
-}  // namespace
-
 Command add_plan(CLI::App& root) {
   struct Args {
     std::string model = SHELFPICK_DEFAULT_MODEL, depth, depth_range, camera, mask, config;
@@ -80,7 +68,8 @@ Command add_plan(CLI::App& root) {
         planner::PlannerConfig pc = planner_settings(a->config, a->suction_mm);
         pc.mode = a->mode == "target" ? planner::Mode::kTarget : planner::Mode::kSafest;
         if (a->target) pc.target = *a->target;
-        if (!a->target_pixel.empty()) pc.target_pixel = parse_pixel(a->target_pixel);
+        if (!a->target_pixel.empty())
+          pc.target_pixel = perception::parse_pixel(a->target_pixel, "--target-pixel");
         if (a->always_support) pc.no_support = false;
         if (a->feasible_only) pc.score_infeasible = false;
         if (a->threshold) pc.threshold = *a->threshold;

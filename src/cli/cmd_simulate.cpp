@@ -45,41 +45,11 @@ Command add_simulate(CLI::App& root) {
               support = a->support;
             }
             sim::World world(scene, c.physics);
-            // Settled piles overlap by <= 0.21 mm (MuJoCo soft contacts, docs/formats.md, "Scene
-            // files"); a deeper overlap is a scene that cannot exist, and the simulation would
-            // throw the boxes apart.
-            const sim::Overlap overlap = world.deepest_overlap();
-            if (overlap.depth > 0.002) {
-              char mm[32];
-              std::snprintf(mm, sizeof mm, "%.1f", overlap.depth * 1000);
-              throw Error(a->scene + ": object " + std::to_string(overlap.a) + " overlaps " +
-                          (overlap.b < 0 ? std::string("the shelf")
-                                         : "object " + std::to_string(overlap.b)) +
-                          " by " + mm + " mm (at most 2 mm allowed)");
-            }
+            sim::check_overlap(world, a->scene);
             if (!a->mjcf.empty()) write_file_atomic(a->mjcf, to_mjcf(scene, c.physics));
             const sim::ExtractionResult r = world.extract(a->extract, support, c.extraction);
             if (a->json) {
-              Json motions = Json::array();
-              for (const auto& m : r.motions)
-                motions.push_back({{"id", m.id},
-                                   {"translation_mm", m.translation * 1000},
-                                   {"rotation_deg", m.rotation * 180 / M_PI},
-                                   {"left_shelf", m.left_shelf},
-                                   {"collapsed", m.collapsed}});
-              std::cout << Json{{"extract", r.target},
-                                {"support", support ? Json(*support) : Json(nullptr)},
-                                {"verdict", r.verdict()},
-                                {"blocked", r.blocked == sim::Blocked::no
-                                                ? Json(nullptr)
-                                                : Json(sim::to_string(r.blocked))},
-                                {"target_removed", r.target_removed},
-                                {"collapsed", r.collapsed},
-                                {"collapse_free", r.collapse_free()},
-                                {"cup_peak_force_n", r.cup_peak_force},
-                                {"motions", motions}}
-                               .dump(2)
-                        << "\n";
+              std::cout << sim::to_json(r).dump(2) << "\n";
               return 0;
             }
             std::printf("extract %d, support %s, target removed: %s\n", r.target,

@@ -137,8 +137,8 @@ cv::Mat depth_from_cloud_file(const fs::path& path, const Intrinsics& k) {
 namespace {
 
 /// An 8-bit/16-bit/float depth image (decoded; `jpeg`: it came from a JPEG) -> 16-bit mm.
-cv::Mat depth_from_image(cv::Mat img, bool jpeg, const std::optional<DepthRange>& range,
-                         const Intrinsics& k, const std::string& what) {
+cv::Mat depth_from_any_image(cv::Mat img, bool jpeg, const std::optional<DepthRange>& range,
+                             const Intrinsics& k, const std::string& what) {
   cv::Mat depth;
   if (jpeg) {
     // Real datasets ship depth as 8-bit JPEG, often as three equal channels. JPEG's ringing
@@ -188,7 +188,30 @@ cv::Mat depth_from_image(cv::Mat img, bool jpeg, const std::optional<DepthRange>
   return depth;
 }
 
+/// The image in `bytes` (any format OpenCV reads), or Error naming `what` and `formats`.
+cv::Mat decode_image(const std::string& bytes, const std::string& what, const char* formats) {
+  cv::Mat img;
+  if (!bytes.empty()) {
+    const cv::Mat raw(1, static_cast<int>(bytes.size()), CV_8UC1, const_cast<char*>(bytes.data()));
+    try {
+      img = cv::imdecode(raw, cv::IMREAD_UNCHANGED);
+    } catch (const cv::Exception&) {
+      img.release();
+    }
+  }
+  if (img.empty())
+    throw Error(what + (bytes.empty()
+                            ? std::string(": empty (no image data)")
+                            : std::string(": not an image OpenCV can decode (") + formats + ")"));
+  return img;
+}
+
 }  // namespace
+
+cv::Mat depth_from_image(const cv::Mat& image, const std::optional<DepthRange>& range,
+                         const Intrinsics& k, const std::string& what) {
+  return depth_from_any_image(image, false, range, k, what);
+}
 
 cv::Mat load_depth(const fs::path& path, const std::optional<DepthRange>& range,
                    const Intrinsics& k) {
@@ -198,23 +221,15 @@ cv::Mat load_depth(const fs::path& path, const std::optional<DepthRange>& range,
     if (range) throw Error(what + ": --depth-range is for 8-bit images, not point clouds");
     return depth_from_cloud_file(path, k);
   }
-  return depth_from_image(read_png(path), is_jpeg(path), range, k, what);  // any OpenCV format
+  return depth_from_any_image(read_png(path), is_jpeg(path), range, k, what);  // any OpenCV format
 }
 
 cv::Mat decode_depth(const std::string& bytes, const std::optional<DepthRange>& range,
                      const Intrinsics& k, const std::string& what) {
-  if (bytes.empty()) throw Error(what + ": empty (no image data)");
-  const cv::Mat raw(1, static_cast<int>(bytes.size()), CV_8UC1, const_cast<char*>(bytes.data()));
-  cv::Mat img;
-  try {
-    img = cv::imdecode(raw, cv::IMREAD_UNCHANGED);
-  } catch (const cv::Exception&) {
-    img.release();
-  }
-  if (img.empty()) throw Error(what + ": not an image OpenCV can decode (PNG, TIFF, JPEG)");
+  const cv::Mat img = decode_image(bytes, what, "PNG, TIFF, JPEG");
   const bool jpeg = bytes.size() > 2 && static_cast<unsigned char>(bytes[0]) == 0xFF &&
                     static_cast<unsigned char>(bytes[1]) == 0xD8;
-  return depth_from_image(img, jpeg, range, k, what);
+  return depth_from_any_image(img, jpeg, range, k, what);
 }
 
 CameraConfig load_camera(const fs::path& path, bool* pose_known) {
@@ -242,30 +257,15 @@ CameraConfig camera_from_json_value(Json j, const std::string& what, bool* pose_
   return camera_from_json(j, what);
 }
 
-namespace {
-cv::Mat instance_from_image(const cv::Mat& img, const cv::Size& size, const std::string& what);
-}  // namespace
-
 cv::Mat load_instance_mask(const fs::path& path, const cv::Size& size) {
   return instance_from_image(read_png(path), size, path.string());
 }
 
 cv::Mat decode_instance_mask(const std::string& bytes, const cv::Size& size,
                              const std::string& what) {
-  cv::Mat img;
-  if (!bytes.empty()) {
-    const cv::Mat raw(1, static_cast<int>(bytes.size()), CV_8UC1, const_cast<char*>(bytes.data()));
-    try {
-      img = cv::imdecode(raw, cv::IMREAD_UNCHANGED);
-    } catch (const cv::Exception&) {
-      img.release();
-    }
-  }
-  if (img.empty()) throw Error(what + ": not an image OpenCV can decode (PNG)");
-  return instance_from_image(img, size, what);
+  return instance_from_image(decode_image(bytes, what, "PNG"), size, what);
 }
 
-namespace {
 cv::Mat instance_from_image(const cv::Mat& img, const cv::Size& size, const std::string& what) {
   if (img.channels() != 1 || (img.depth() != CV_8U && img.depth() != CV_16U))
     throw Error(what + ": instance mask must be a single-channel 8- or 16-bit image");
@@ -283,6 +283,13 @@ cv::Mat instance_from_image(const cv::Mat& img, const cv::Size& size, const std:
   img.convertTo(out, CV_8UC1);
   return out;
 }
-}  // namespace
+
+cv::Point parse_pixel(const std::string& text, const std::string& what) {
+  int u = 0, v = 0;
+  char comma = 0, extra = 0;
+  if (std::sscanf(text.c_str(), "%d %c %d %c", &u, &comma, &v, &extra) != 3 || comma != ',')
+    throw Error(what + ": expected U,V (column,row in pixels), got '" + text + "'");
+  return {u, v};
+}
 
 }  // namespace shelfpick::perception

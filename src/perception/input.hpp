@@ -50,6 +50,14 @@ cv::Mat load_depth(const std::filesystem::path& path, const std::optional<DepthR
 cv::Mat decode_depth(const std::string& bytes, const std::optional<DepthRange>& range,
                      const Intrinsics& k, const std::string& what);
 
+/// The same checks for an image already in memory (16-bit mm, 8-bit with `range`, or 32-bit
+/// float metres; NaN = no data): what the Python bindings receive.
+cv::Mat depth_from_image(const cv::Mat& image, const std::optional<DepthRange>& range,
+                         const Intrinsics& k, const std::string& what);
+
+/// "U,V" (column, row in pixels); throws Error naming `what`.
+cv::Point parse_pixel(const std::string& text, const std::string& what);
+
 /// Camera JSON: the fields width, height, fx, fy, cx, cy (or a ROS CameraInfo with K/k; its
 /// header, distortion and projection fields are accepted and ignored: images are taken as
 /// rectified), and optionally position_m / look_at_m (the pose relative to the shelf).
@@ -64,5 +72,7 @@ cv::Mat load_instance_mask(const std::filesystem::path& path, const cv::Size& si
 /// The same from the bytes of a PNG file, named `what` in errors.
 cv::Mat decode_instance_mask(const std::string& bytes, const cv::Size& size,
                              const std::string& what);
+/// The same for a single-channel 8- or 16-bit image in memory.
+cv::Mat instance_from_image(const cv::Mat& image, const cv::Size& size, const std::string& what);
 
 }  // namespace shelfpick::perception

@@ -126,4 +126,11 @@ class Planner {
   cv::Mat background_;  ///< the empty shelf seen by the training camera (16-bit mm)
 };
 
+/// A planner on the network in `model_path` that has already run: its network once at every
+/// input shape a plan uses (oneDNN builds and caches a primitive per shape, so each first pass
+/// is slow and allocates) and two whole plans of a rendered pile. Its first plan is as fast as
+/// the later ones. What serve's workers and the Python Planner are. Throws Error.
+std::unique_ptr<Planner> warm_planner(const std::string& model_path, const std::string& device,
+                                      model::Precision precision, const PlannerConfig& config);
+
 }  // namespace shelfpick::planner

@@ -35,50 +35,6 @@ std::string field(const httplib::Request& req, const std::string& key) {
   return req.has_file(key) ? req.get_file_value(key).content : std::string();
 }
 
-cv::Point parse_pixel(const std::string& text) {
-  int u = 0, v = 0;
-  char comma = 0, extra = 0;
-  if (std::sscanf(text.c_str(), "%d %c %d %c", &u, &comma, &v, &extra) != 3 || comma != ',')
-    throw Error("target_pixel: expected U,V (pixels), got '" + text + "'");
-  return {u, v};
-}
-
-/// A rendered pile of three boxes from the training camera: what warms each worker.
-planner::PlanInput warm_up_input(const CameraConfig& camera) {
-  Scene s;
-  s.objects = {{"box", {0.08, 0.1, 0.06}, {{-0.06, 0.15, 0.03}, Quat{}}},
-               {"box", {0.08, 0.1, 0.06}, {{0.03, 0.15, 0.03}, Quat{}}},
-               {"box", {0.08, 0.1, 0.06}, {{-0.015, 0.15, 0.09}, Quat{}}}};
-  planner::PlanInput in;
-  in.camera = camera;
-  in.depth = render(s, camera).depth;
-  return in;
-}
-
-/// The network's first pass at each input shape is slow and allocates (oneDNN builds and caches
-/// a primitive per shape): a service would get slower and grow for its first requests. So each
-/// worker's network runs once at every mask-encoder batch (1 to kMaxWarmMasks segments) and
-/// every decoder batch (1 to `batch` candidates) before the first request.
-constexpr int kMaxWarmMasks = 12;
-void warm_up_shapes(planner::CandidateScorer& scorer, const cv::Mat& depth, int batch) {
-  std::vector<cv::Mat> masks;
-  for (int k = 0; k < kMaxWarmMasks; ++k) {
-    cv::Mat m = cv::Mat::zeros(depth.size(), CV_8UC1);
-    const int w = std::max(1, depth.cols / (2 * kMaxWarmMasks));
-    m(cv::Rect(k * depth.cols / kMaxWarmMasks, depth.rows / 2, w, std::min(w, depth.rows / 2)))
-        .setTo(255);
-    masks.push_back(m);
-  }
-  planner::Timing t;
-  for (int k = 1; k <= kMaxWarmMasks; ++k)
-    scorer.score(depth, std::vector<cv::Mat>(masks.begin(), masks.begin() + k), {{0, -1}}, t);
-  std::vector<std::pair<int, int>> pairs;
-  for (int b = 1; b <= batch; ++b) {
-    pairs.emplace_back(b % 2, (b + 1) % 3 - 1);
-    scorer.score(depth, {masks[0], masks[1]}, pairs, t);
-  }
-}
-
 }  // namespace
 
 void ServiceConfig::validate() const {
@@ -159,7 +115,7 @@ void Service::Impl::handle_plan(const httplib::Request& req, httplib::Response& 
       }
     }
     const std::string pixel = field(req, "target_pixel");
-    if (!pixel.empty()) pc.target_pixel = parse_pixel(pixel);
+    if (!pixel.empty()) pc.target_pixel = perception::parse_pixel(pixel, "target_pixel");
     planner::PlanInput in;
     Json camera;
     try {
@@ -226,16 +182,10 @@ Service::Service(ServiceConfig config) : impl_(std::make_unique<Impl>()) {
   impl_->cfg = std::move(config);
   Impl& s = *impl_;
   const ServiceConfig& c = s.cfg;
-  const planner::PlanInput warm = warm_up_input(c.planner.training_camera);
   for (int w = 0; w < c.workers; ++w) {
-    auto scorer = planner::network_scorer(c.model, c.device, c.planner.batch, true, c.precision);
-    warm_up_shapes(*scorer, warm.depth, c.planner.batch);
-    s.planners.push_back(std::make_unique<planner::Planner>(std::move(scorer), c.planner));
+    s.planners.push_back(planner::warm_planner(c.model, c.device, c.precision, c.planner));
     s.idle.push_back(w);
   }
-  // And whole plans (segmentation, pictures' buffers).
-  for (auto& p : s.planners)
-    for (int i = 0; i < 2; ++i) p->plan(warm);
   s.server.set_payload_max_length(c.max_request_bytes);
   const int threads = c.workers + c.queue + 2;  // room to accept, and to refuse with 503
   s.server.new_task_queue = [threads] { return new httplib::ThreadPool(threads); };

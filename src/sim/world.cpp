@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 
 #include "common/error.hpp"
 #include "scene/box_geometry.hpp"
@@ -19,6 +20,35 @@ const char* to_string(Blocked b) {
       return "suction cup let go";
   }
   return "?";
+}
+
+Json to_json(const ExtractionResult& r) {
+  Json motions = Json::array();
+  for (const auto& m : r.motions)
+    motions.push_back({{"id", m.id},
+                       {"translation_mm", m.translation * 1000},
+                       {"rotation_deg", m.rotation * 180 / M_PI},
+                       {"left_shelf", m.left_shelf},
+                       {"collapsed", m.collapsed}});
+  return {{"extract", r.target},
+          {"support", r.support ? Json(*r.support) : Json(nullptr)},
+          {"verdict", r.verdict()},
+          {"blocked", r.blocked == Blocked::no ? Json(nullptr) : Json(to_string(r.blocked))},
+          {"target_removed", r.target_removed},
+          {"collapsed", r.collapsed},
+          {"collapse_free", r.collapse_free()},
+          {"cup_peak_force_n", r.cup_peak_force},
+          {"motions", motions}};
+}
+
+void check_overlap(const World& world, const std::string& what) {
+  const Overlap overlap = world.deepest_overlap();
+  if (overlap.depth <= 0.002) return;
+  char mm[32];
+  std::snprintf(mm, sizeof mm, "%.1f", overlap.depth * 1000);
+  throw Error(what + ": object " + std::to_string(overlap.a) + " overlaps " +
+              (overlap.b < 0 ? std::string("the shelf") : "object " + std::to_string(overlap.b)) +
+              " by " + mm + " mm (at most 2 mm allowed)");
 }
 
 const char* ExtractionResult::verdict() const {

@@ -103,12 +103,22 @@ struct ExtractionResult {
   const Pose& support_final() const { return final_poses.at(support.value()); }
 };
 
+/// The result as `simulate --json` prints it: extract, support, verdict, blocked, target_removed,
+/// collapsed, collapse_free, cup_peak_force_n and per object motions (mm, degrees).
+Json to_json(const ExtractionResult& r);
+
 /// The deepest interpenetration in a state: two objects, or an object and the shelf.
 struct Overlap {
   int a = -1;        ///< object id (-1: none found)
   int b = -1;        ///< the other object's id, -1 for the shelf
   double depth = 0;  ///< m
 };
+
+class World;
+/// Settled piles overlap by <= 0.21 mm (MuJoCo soft contacts, docs/formats.md, "Scene files");
+/// a deeper overlap (> 2 mm) is a scene that cannot exist, and the simulation would throw the
+/// boxes apart. Throws Error naming `what` and the two objects.
+void check_overlap(const World& world, const std::string& what);
 
 class World {
  public:
