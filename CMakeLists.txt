@@ -122,7 +122,9 @@ add_library(shelfpick_plan STATIC
   src/planner/plan_config.cpp
   src/planner/report.cpp
   src/planner/warm.cpp
+  src/planner/sequence.cpp
   src/trial/trial.cpp
+  src/trial/sequence.cpp
 )
 target_link_libraries(shelfpick_plan PUBLIC shelfpick_ml ${PCL_LIBRARIES})
 target_include_directories(shelfpick_plan SYSTEM PUBLIC ${PCL_INCLUDE_DIRS})
@@ -213,6 +215,7 @@ if(SHELFPICK_BUILD_TESTS)
     tests/test_real_photos.cpp
     tests/test_reproject.cpp
     tests/test_scoring_view.cpp
+    tests/test_sequence.cpp
     tests/test_service.cpp
     tests/test_trial.cpp
     tests/test_util.cpp

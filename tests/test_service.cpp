@@ -72,6 +72,7 @@ TEST(Service, GoodBadAndConcurrentRequests) {
   c.workers = 1;
   c.queue = 1;
   c.max_request_bytes = 2u << 20;
+  c.planner.max_risk = 0.9;  // not the default: a request's settings apply on top of it
   Running r(c);
   ASSERT_TRUE(r.service.ready());
   httplib::Client cli("127.0.0.1", r.service.port());
@@ -124,6 +125,14 @@ TEST(Service, GoodBadAndConcurrentRequests) {
   EXPECT_EQ(jp["target"], 0);
   EXPECT_EQ(jp["pictures"].count("chosen.png"), 1u);
   EXPECT_EQ(jp["pictures"]["chosen.png"].get<std::string>().rfind("iVBORw0KGgo", 0), 0u);
+  // A request's settings change what they name and keep the service's other settings.
+  items = form(depth, camera);
+  items.push_back({"settings", "{\"threshold\": 0.3}", "", ""});
+  res = cli.Post("/plan", items);
+  ASSERT_TRUE(res);
+  ASSERT_EQ(res->status, 200) << res->body;
+  EXPECT_DOUBLE_EQ(Json::parse(res->body)["threshold"].get<double>(), 0.3);
+  EXPECT_DOUBLE_EQ(Json::parse(res->body)["max_risk"].get<double>(), 0.9);
 
   // Bad requests: 4xx with a message naming the input, and the service keeps serving.
   auto bad = [&](const httplib::MultipartFormDataItems& f, int status, const std::string& says) {

@@ -14,6 +14,7 @@
 #include "planner/plan_config.hpp"
 #include "planner/planner.hpp"
 #include "planner/report.hpp"
+#include "planner/sequence.hpp"
 #include "scene/object_set.hpp"
 
 namespace shelfpick::cli {
@@ -28,6 +29,7 @@ Command add_plan(CLI::App& root) {
     // Given or not: every given value goes through validation (no value means "not given").
     std::optional<int> target, batch;
     std::optional<double> threshold, max_risk, suction_mm;
+    planner::SequenceConfig sequence;
   };
   auto a = std::make_shared<Args>();
   CLI::App* app = root.add_subcommand("plan", "choose the safest (extract, support) action");
@@ -43,10 +45,18 @@ Command add_plan(CLI::App& root) {
   app->add_option("--objects", a->objects,
                   "object set JSON of the boxes on the shelf: a segment exactly 2 or 3 flush "
                   "boxes wide is split into boxes");
-  app->add_option("--mode", a->mode, "safest (choose E and S) or target (E given)")
-      ->check(CLI::IsMember({"safest", "target"}));
-  app->add_option("--target", a->target, "target mode: the target's segment id");
-  app->add_option("--target-pixel", a->target_pixel, "target mode: a pixel U,V on the target");
+  app->add_option("--mode", a->mode,
+                  "safest (choose E and S), target (E given) or retrieve (a sequence of actions "
+                  "that ends with the target out; docs/planner.md)")
+      ->check(CLI::IsMember({"safest", "target", "retrieve"}));
+  app->add_option("--target", a->target, "target and retrieve modes: the target's segment id");
+  app->add_option("--target-pixel", a->target_pixel,
+                  "target and retrieve modes: a pixel U,V on the target");
+  app->add_option("--max-steps", a->sequence.max_steps,
+                  "retrieve: actions in a sequence, the target's included (3)");
+  app->add_option("--beam", a->sequence.beam, "retrieve: predicted states kept per step (3)");
+  app->add_option("--risk-budget", a->sequence.risk_budget,
+                  "retrieve: the largest sum of r_c a sequence may have (0.15)");
   app->add_flag("--always-support", a->always_support, "leave out the no-support candidates");
   app->add_flag("--feasible-only", a->feasible_only,
                 "score only feasible candidates (faster; infeasible ones get no r_c)");
@@ -79,6 +89,19 @@ Command add_plan(CLI::App& root) {
         if (!a->objects.empty())
           for (const BoxType& b : load_object_set(a->objects).boxes)
             pc.segmenter.box_sizes.push_back(b.size);
+        // Retrieve mode plans every candidate of the observation and of the predicted states;
+        // its target is kept aside from the settings the planner checks.
+        const bool retrieve = a->mode == "retrieve";
+        planner::PlannerConfig retrieve_config;
+        if (retrieve) {
+          a->sequence.validate("plan");
+          if (!pc.target && !pc.target_pixel)
+            throw Error("--mode retrieve needs --target ID or --target-pixel U,V");
+          retrieve_config = pc;
+          pc.mode = planner::Mode::kSafest;
+          pc.target.reset();
+          pc.target_pixel.reset();
+        }
         pc.validate("plan");
         model::set_threads(a->threads);
 
@@ -98,10 +121,23 @@ Command add_plan(CLI::App& root) {
             planner::network_scorer(a->model, a->device, pc.batch, true, precision.precision), pc);
         const double load_ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
 
-        planner::Plan plan = planner.plan(in);
-        plan.timing.load = load_ms;
-        plan.timing.total += load_ms;
-        const Json j = planner::plan_to_json(plan, in, pc, {a->model, a->timing});
+        planner::Plan plan;
+        Json j;
+        if (retrieve) {
+          const planner::SequencePlan sp =
+              planner::plan_retrieve(planner, in, retrieve_config, a->sequence);
+          plan = sp.first;
+          plan.timing.load = load_ms;
+          plan.timing.total = sp.ms + load_ms;
+          j = planner::plan_to_json(plan, in, pc, {a->model, a->timing});
+          j["mode"] = "retrieve";
+          j["sequence"] = planner::sequence_to_json(sp, a->sequence);
+        } else {
+          plan = planner.plan(in);
+          plan.timing.load = load_ms;
+          plan.timing.total += load_ms;
+          j = planner::plan_to_json(plan, in, pc, {a->model, a->timing});
+        }
         FileBatch files;  // the plan file and the pictures appear together or not at all
         if (!a->out.empty()) files.add(a->out, j.dump(2) + "\n");
         if (!a->images.empty())

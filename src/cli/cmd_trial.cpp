@@ -17,6 +17,7 @@
 #include "planner/report.hpp"
 #include "scene/object_set.hpp"
 #include "train/plot.hpp"
+#include "trial/sequence.hpp"
 #include "trial/trial.hpp"
 
 namespace shelfpick::cli {
@@ -51,19 +52,26 @@ void write_example(const fs::path& dir, const std::string& p, const trial::Trial
   }
 }
 
+struct Args {
+  SettingsOptions settings;
+  std::string model = SHELFPICK_DEFAULT_MODEL, objects, policy = "network", mode = "safest";
+  std::string noise = "default", report, json, style, precision = "auto";
+  int count = 6, trials = 200, workers = 0, examples = 3;
+  std::uint64_t seed = 1000000;
+  std::optional<double> suction_mm;  ///< default: planner::FeasibilityConfig's
+  std::string planner_config;
+  bool quiet = false;
+  planner::SequenceConfig sequence;  ///< retrieve: the network's search
+  int max_actions = -1;              ///< retrieve: max_steps; empty: boxes + 3
+};
+
+/// --mode retrieve or empty: whole episodes (trial/sequence.hpp), their rates and decision times.
+int run_sequences(const Args& a, const trial::TrialConfig& tc, const planner::PlannerConfig& pc,
+                  const model::PrecisionChoice& precision, int workers);
+
 }  // namespace
 
 Command add_trial(CLI::App& root) {
-  struct Args {
-    SettingsOptions settings;
-    std::string model = SHELFPICK_DEFAULT_MODEL, objects, policy = "network", mode = "safest";
-    std::string noise = "default", report, json, style, precision = "auto";
-    int count = 6, trials = 200, workers = 0, examples = 3;
-    std::uint64_t seed = 1000000;
-    std::optional<double> suction_mm;  ///< default: planner::FeasibilityConfig's
-    std::string planner_config;
-    bool quiet = false;
-  };
   auto a = std::make_shared<Args>();
   CLI::App* app = root.add_subcommand("trial", "closed-loop trials of a policy in simulation");
   app->add_option("--model", a->model, "model file (network, nosupport; default: models/default)");
@@ -74,9 +82,20 @@ Command add_trial(CLI::App& root) {
                   "network passes: auto (bf16 where the CPU has native bf16), fp32 or bf16");
   app->add_option("--pile-style", a->style,
                   "flat, spread, upright, leaning, books or mixed (docs/piles.md)");
-  app->add_option("--policy", a->policy, "network, random, nosupport, heuristic or oracle");
-  app->add_option("--mode", a->mode, "safest (policy picks E and S) or target (E drawn)")
-      ->check(CLI::IsMember({"safest", "target"}));
+  app->add_option("--policy", a->policy,
+                  "network, random, nosupport, heuristic or oracle; retrieve and empty modes "
+                  "also greedy (today's planner, one action at a time)");
+  app->add_option("--mode", a->mode,
+                  "safest (policy picks E and S), target (E drawn), retrieve (the drawn target "
+                  "by a sequence of actions) or empty (every box out)")
+      ->check(CLI::IsMember({"safest", "target", "retrieve", "empty"}));
+  app->add_option("--max-steps", a->sequence.max_steps,
+                  "retrieve: the network's look-ahead, actions per sequence (3)");
+  app->add_option("--beam", a->sequence.beam, "retrieve: predicted states kept per step (3)");
+  app->add_option("--risk-budget", a->sequence.risk_budget,
+                  "retrieve: the largest sum of r_c of a sequence (0.15)");
+  app->add_option("--max-actions", a->max_actions,
+                  "actions executed per trial at most (retrieve: --max-steps; empty: boxes + 3)");
   app->add_option("--seed", a->seed, "first pile seed (trial i uses seed + i; 1000000)");
   app->add_option("--workers", a->workers, "parallel trials (0 = all cores)");
   app->add_option("--noise", a->noise, "depth noise of the observation (default)");
@@ -113,6 +132,8 @@ Command add_trial(CLI::App& root) {
                                        ? a->workers
                                        : static_cast<int>(std::thread::hardware_concurrency())));
         model::set_threads(1);  // parallelism is across trials
+        if (a->mode == "retrieve" || a->mode == "empty")
+          return run_sequences(*a, tc, pc, precision, workers);
         // One policy per worker (each its own network); made up front so errors surface here.
         std::vector<std::unique_ptr<trial::Policy>> policies;
         for (int w = 0; w < workers; ++w)
@@ -346,5 +367,174 @@ Command add_trial(CLI::App& root) {
         return 0;
       }};
 }
+
+namespace {
+
+int run_sequences(const Args& a, const trial::TrialConfig& tc, const planner::PlannerConfig& pc,
+                  const model::PrecisionChoice& precision, int workers) {
+  a.sequence.validate("trial");
+  trial::SequenceTrialConfig sc;
+  sc.trial = tc;
+  sc.task = a.mode == "retrieve" ? trial::Task::kRetrieve : trial::Task::kEmpty;
+  sc.trial.mode = planner::Mode::kSafest;
+  sc.max_actions = a.max_actions >= 0                  ? a.max_actions
+                   : sc.task == trial::Task::kRetrieve ? a.sequence.max_steps
+                                                       : 3;
+  if (sc.max_actions < 1) throw Error("--max-actions: must be >= 1");
+  std::vector<std::unique_ptr<trial::Policy>> policies;
+  for (int w = 0; w < workers; ++w)
+    policies.push_back(trial::make_sequence_policy(a.policy, sc.task, a.model, pc, a.sequence,
+                                                   precision.precision));
+  std::vector<std::optional<trial::SequenceOutcome>> outcomes(a.trials);
+  std::vector<std::string> errors(a.trials);
+  std::atomic<int> next{0}, done{0};
+  const auto t0 = std::chrono::steady_clock::now();
+  auto work = [&](int w) {
+    for (int i = next++; i < a.trials; i = next++) {
+      try {
+        trial::SequenceOutcome t = trial::run_sequence_trial(sc, *policies[w], a.seed + i);
+        if (i >= a.examples)
+          for (auto& s : t.steps) s.decision.plan.reset();
+        outcomes[i] = std::move(t);
+      } catch (const Error& e) {
+        errors[i] = e.what();
+      }
+      ++done;
+    }
+  };
+  std::vector<std::thread> pool;
+  for (int w = 0; w < workers; ++w) pool.emplace_back(work, w);
+  const bool tty = !a.quiet && isatty(fileno(stderr));
+  while (tty && done < a.trials) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(500));
+    std::fprintf(stderr, "\r  trials %d/%d   ", done.load(), a.trials);
+  }
+  for (auto& t : pool) t.join();
+  if (tty) std::fprintf(stderr, "\n");
+  const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+
+  int n = 0, successes = 0, removed = 0, before_collapse = 0, collapses = 0, actions = 0;
+  std::map<std::string, int> ends, not_made;
+  std::map<int, int> lengths;  // actions executed -> trials
+  std::vector<double> step_ms;
+  for (int i = 0; i < a.trials; ++i) {
+    if (!outcomes[i]) {
+      not_made["pile not generated: " + errors[i]]++;
+      continue;
+    }
+    const trial::SequenceOutcome& t = *outcomes[i];
+    ++n;
+    successes += t.success;
+    removed += t.removed;
+    before_collapse += t.removed_before_collapse;
+    collapses += t.collapses;
+    int acted = 0;
+    for (const auto& s : t.steps) {
+      step_ms.push_back(s.decision_ms);
+      acted += s.result.has_value();
+    }
+    actions += acted;
+    lengths[acted]++;
+    std::string e = t.end;
+    const auto colon = e.find(": ");
+    if (e.rfind("no action", 0) == 0 && colon != std::string::npos) {
+      const auto second = e.find(": ", colon + 2);  // "no action: no safe sequence: ..."
+      if (second != std::string::npos) e = e.substr(0, second);
+    }
+    ends[e]++;
+  }
+  if (n == 0) throw Error("trial: no pile could be generated (see --count)");
+  std::sort(step_ms.begin(), step_ms.end());
+  const auto pct = [&](double q) {
+    return step_ms.empty() ? 0.0
+                           : step_ms[std::min(step_ms.size() - 1,
+                                              static_cast<std::size_t>(q * step_ms.size()))];
+  };
+  double mean_ms = 0;
+  for (double m : step_ms) mean_ms += m;
+  mean_ms /= std::max<std::size_t>(1, step_ms.size());
+  const auto [lo, hi] = trial::wilson_interval(successes, n);
+  const double rate = double(successes) / n;
+  std::printf(
+      "trial: policy %s, mode %s, %d %s objects per pile (style %s), %d trials (seeds "
+      "%llu..%llu), at most %d actions\n",
+      a.policy.c_str(), a.mode.c_str(), a.count, tc.world.objects.name.c_str(),
+      tc.world.pile.style.c_str(), n, static_cast<unsigned long long>(a.seed),
+      static_cast<unsigned long long>(a.seed + a.trials - 1), sc.max_actions);
+  if (a.policy == "network" && sc.task == trial::Task::kRetrieve)
+    std::printf("search        %d steps, beam %d, risk budget %s\n", a.sequence.max_steps,
+                a.sequence.beam, number_text(a.sequence.risk_budget).c_str());
+  if (a.policy == "network" || a.policy == "greedy" || a.policy == "nosupport")
+    std::printf("precision     %s\n", precision.reason.c_str());
+  std::printf("%s %d/%d = %s (95%% Wilson %s - %s)\n",
+              sc.task == trial::Task::kRetrieve ? "success      " : "full clear   ", successes, n,
+              percent(rate).c_str(), percent(lo).c_str(), percent(hi).c_str());
+  std::printf("removed       %.2f boxes per pile, %.2f before the first collapse (of %d)\n",
+              double(removed) / n, double(before_collapse) / n, a.count);
+  std::printf("collapses     %.2f per pile (actions after which something collapsed)\n",
+              double(collapses) / n);
+  std::printf("actions       %.2f per pile:", double(actions) / n);
+  for (const auto& [k, c] : lengths) std::printf("  %d: %d", k, c);
+  std::printf("\n");
+  for (const auto& [e, c] : ends) std::printf("ended         %d: %s\n", c, e.c_str());
+  for (const auto& [e, c] : not_made) std::printf("not made      %d: %s\n", c, e.c_str());
+  std::printf(
+      "decision      %.1f ms mean per step, p95 %.1f, max %.1f (%zu steps); wall %.1f s "
+      "with %d workers\n",
+      mean_ms, pct(0.95), pct(1.0), step_ms.size(), wall, workers);
+  Json j = {{"policy", a.policy},
+            {"mode", a.mode},
+            {"objects", tc.world.objects.name},
+            {"count", a.count},
+            {"style", tc.world.pile.style},
+            {"precision", model::to_string(precision.precision)},
+            {"model", a.model},
+            {"seed", a.seed},
+            {"trials", n},
+            {"max_actions", sc.max_actions},
+            {"successes", successes},
+            {"success_rate", rate},
+            {"wilson95", {lo, hi}},
+            {"removed_per_pile", double(removed) / n},
+            {"removed_before_first_collapse", double(before_collapse) / n},
+            {"collapses_per_pile", double(collapses) / n},
+            {"actions_per_pile", double(actions) / n},
+            {"mean_decision_ms_per_step", mean_ms},
+            {"p95_decision_ms_per_step", pct(0.95)},
+            {"wall_s", wall},
+            {"workers", workers}};
+  if (sc.task == trial::Task::kRetrieve)
+    j["search"] = {{"max_steps", a.sequence.max_steps},
+                   {"beam", a.sequence.beam},
+                   {"risk_budget", a.sequence.risk_budget}};
+  Json je = Json::object();
+  for (const auto& [e, c] : ends) je[e] = c;
+  j["ended"] = je;
+  if (!a.json.empty()) write_file_atomic(a.json, j.dump(2) + "\n");
+  if (!a.report.empty()) {
+    const fs::path dir = a.report;
+    create_folder(dir);
+    std::string md = "# shelfpick " + a.mode + " trials: " + a.policy + ", " +
+                     std::to_string(a.count) + " " + tc.world.objects.name + "\n\n" +
+                     (sc.task == trial::Task::kRetrieve ? "Success" : "Full clear") + " " +
+                     percent(rate) + " [" + percent(lo) + ", " + percent(hi) + "] (" +
+                     std::to_string(successes) + "/" + std::to_string(n) + "); " +
+                     number_text(double(before_collapse) / n) +
+                     " boxes removed before the first collapse per pile.\n\n";
+    for (int i = 0; i < std::min(a.examples, a.trials); ++i) {
+      if (!outcomes[i]) continue;
+      const std::string p = "trial" + std::to_string(i) + "_strip.png";
+      write_png_atomic(dir / p, trial::sequence_strip(*outcomes[i], tc.world.camera, pc.threshold));
+      md += "## Trial " + std::to_string(i) + " (seed " + std::to_string(outcomes[i]->seed) +
+            "): " + outcomes[i]->end + "\n\n" + trial::sequence_caption(*outcomes[i]) + "\n\n![](" +
+            p + ")\n\n";
+    }
+    write_file_atomic(dir / "report.md", md);
+    std::printf("report        %s\n", (dir / "report.md").string().c_str());
+  }
+  return 0;
+}
+
+}  // namespace
 
 }  // namespace shelfpick::cli

@@ -20,8 +20,7 @@ Json box_json(const perception::Workspace& w) {
 
 }  // namespace
 
-PlannerConfig planner_config_from_json(const Json& j, const std::string& context) {
-  PlannerConfig c;
+PlannerConfig planner_config_from_json(const Json& j, const std::string& context, PlannerConfig c) {
   JsonReader r(j, context);
   if (r.has("segmentation")) {
     const JsonReader s = r.child("segmentation");
@@ -100,8 +99,8 @@ PlannerConfig planner_config_from_json(const Json& j, const std::string& context
   return c;
 }
 
-PlannerConfig planner_config_from_file(const std::filesystem::path& path) {
-  return planner_config_from_json(read_json_file(path), path.string());
+PlannerConfig planner_config_from_file(const std::filesystem::path& path, PlannerConfig base) {
+  return planner_config_from_json(read_json_file(path), path.string(), std::move(base));
 }
 
 Json to_json(const PlannerConfig& c) {

@@ -153,8 +153,7 @@ class PyPlanner {
                 const py::object& settings) {
     planner::PlannerConfig pc = config_;
     if (auto j = settings_value(settings, "settings")) {
-      pc = planner::planner_config_from_json(*j, "settings");
-      pc.segmenter.threads = config_.segmenter.threads;
+      pc = planner::planner_config_from_json(*j, "settings", config_);
     }
     if (mode) {
       if (*mode != "safest" && *mode != "target")

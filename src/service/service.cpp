@@ -98,7 +98,7 @@ void Service::Impl::handle_plan(const httplib::Request& req, httplib::Response& 
       } catch (const Json::parse_error& e) {
         throw Error(std::string("settings: not valid JSON: ") + e.what());
       }
-      pc = planner::planner_config_from_json(j, "settings");
+      pc = planner::planner_config_from_json(j, "settings", cfg.planner);
     }
     const std::string mode = field(req, "mode");
     if (!mode.empty() && mode != "safest" && mode != "target")

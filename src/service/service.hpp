@@ -6,7 +6,8 @@
 //                 depth_range), camera (JSON text: intrinsics, optionally the pose), and
 //                 optionally depth_range ("NEAR,FAR" mm), mask (file), mode (safest|target),
 //                 target (segment id), target_pixel ("U,V"), settings (planner settings JSON,
-//                 as plan --config), pictures ("1": the plan's pictures as base64 PNG).
+//                 as plan --config, applied on top of the service's), pictures ("1": the plan's
+//                 pictures as base64 PNG).
 //                 200: the plan JSON of docs/plan.schema.json (no safe action included);
 //                 400: a bad request, {"error": "..."}; 413: larger than max_request_bytes;
 //                 503: every worker busy and the queue full.
@@ -33,7 +34,7 @@ struct ServiceConfig {
   int workers = 1;               ///< planners, each with its own copy of the network
   int queue = 8;                 ///< requests that may wait for a worker
   std::size_t max_request_bytes = 64u << 20;
-  planner::PlannerConfig planner;  ///< the defaults; a request's settings replace them
+  planner::PlannerConfig planner;  ///< the defaults; a request's settings apply on top of them
   void validate() const;
 };
 

@@ -32,23 +32,6 @@ class ZeroScorer : public planner::CandidateScorer {
   std::string name() const override { return "none"; }
 };
 
-/// A pixel of the object nearest its centroid (what a user would click on).
-std::optional<cv::Point> pixel_on(const cv::Mat& instance, int id) {
-  const cv::Mat m = instance == instance_value(id);
-  const cv::Moments mo = cv::moments(m, true);
-  if (mo.m00 == 0) return std::nullopt;
-  const double cu = mo.m10 / mo.m00, cv_ = mo.m01 / mo.m00;
-  std::optional<cv::Point> best;
-  double best_d = std::numeric_limits<double>::max();
-  for (int v = 0; v < m.rows; ++v)
-    for (int u = 0; u < m.cols; ++u)
-      if (m.at<std::uint8_t>(v, u)) {
-        const double d = (u - cu) * (u - cu) + (v - cv_) * (v - cv_);
-        if (d < best_d) best_d = d, best = cv::Point(u, v);
-      }
-  return best;
-}
-
 /// Base of the policies that plan on the observation: segmentation, candidates, feasibility.
 class PlannerPolicy : public Policy {
  public:
@@ -61,7 +44,7 @@ class PlannerPolicy : public Policy {
     in.depth = ctx.obs.depth;
     in.camera = ctx.config.world.camera;
     if (ctx.target) {
-      in.target_pixel = pixel_on(ctx.obs.instance, *ctx.target);
+      in.target_pixel = pixel_on_object(ctx.obs.instance, *ctx.target);
       if (!in.target_pixel) {
         d.reason = "target not visible";
         return d;
@@ -280,6 +263,22 @@ std::unique_ptr<Policy> make_policy(const std::string& name, const std::string& 
   if (name == "oracle") return std::make_unique<OraclePolicy>();
   throw Error("--policy: unknown policy '" + name +
               "' (network, random, nosupport, heuristic, oracle)");
+}
+
+std::optional<cv::Point> pixel_on_object(const cv::Mat& instance, int id) {
+  const cv::Mat m = instance == instance_value(id);
+  const cv::Moments mo = cv::moments(m, true);
+  if (mo.m00 == 0) return std::nullopt;
+  const double cu = mo.m10 / mo.m00, cv_ = mo.m01 / mo.m00;
+  std::optional<cv::Point> best;
+  double best_d = std::numeric_limits<double>::max();
+  for (int v = 0; v < m.rows; ++v)
+    for (int u = 0; u < m.cols; ++u)
+      if (m.at<std::uint8_t>(v, u)) {
+        const double d = (u - cu) * (u - cu) + (v - cv_) * (v - cv_);
+        if (d < best_d) best_d = d, best = cv::Point(u, v);
+      }
+  return best;
 }
 
 std::optional<int> object_of_segment(const cv::Mat& mask, const cv::Mat& instance) {

@@ -42,6 +42,7 @@ struct Decision {
   /// oracle: whether some candidate was collapse-free, and the simulated result of the choice
   std::optional<bool> any_collapse_free;
   std::optional<sim::ExtractionResult> simulated;
+  int planned_steps = 1;  ///< sequence policies: actions of the sequence this one begins
 };
 
 class Policy {
@@ -72,6 +73,10 @@ struct TrialOutcome {
 /// Scene object seen by most of a segment's pixels (at least half of them), from the
 /// renderer's instance map; nullopt if none.
 std::optional<int> object_of_segment(const cv::Mat& segment_mask, const cv::Mat& instance);
+
+/// A pixel of object `id` nearest its centroid in the instance map (what a user would click
+/// on); nullopt when the object is not visible.
+std::optional<cv::Point> pixel_on_object(const cv::Mat& instance, int id);
 
 /// Objects covering at least `min_fraction` of the image.
 std::vector<int> visible_objects(const Observation& obs, int num_objects, double min_fraction);

@@ -147,6 +147,16 @@ def test_external_mask_target_mode_and_pictures(planner, pile):
                         for p in pics.values())
 
 
+def test_call_settings_apply_on_top_of_the_planners(pile):
+    p = shelfpick.Planner(settings={"score_infeasible": False, "max_risk": 0.9})
+    obs = shelfpick.render(pile)
+    plan = p.plan(obs["depth"], obs["camera"], settings={"threshold": 0.3})
+    assert plan["threshold"] == 0.3 and plan["max_risk"] == 0.9
+    assert plan["score_infeasible"] is False
+    assert all(c["risk"] is None for c in plan["candidates"] if not c["feasible"])
+    assert p.plan(obs["depth"], obs["camera"])["threshold"] == 0.4  # the call's only
+
+
 def test_bad_inputs_raise_errors_naming_them(planner, pile):
     obs = shelfpick.render(pile)
     cam = obs["camera"]

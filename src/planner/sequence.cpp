@@ -1,0 +1,194 @@
+#include "planner/sequence.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <limits>
+#include <set>
+
+#include "camera/camera.hpp"
+#include "common/error.hpp"
+
+namespace shelfpick::planner {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+/// A predicted state: the observation with the segments of `removed` taken away.
+struct Node {
+  cv::Mat depth;
+  std::vector<int> removed;  ///< in the order taken out
+  std::vector<SequenceStep> steps;
+  double risk = 0;  ///< sum of the steps' r_c
+  double cost = 0;  ///< risk + step_cost per step
+  std::optional<Plan> plan;
+};
+
+SequenceStep step_of(const Candidate& c) { return {c.pair, c.risk, c.suction, c.support}; }
+
+}  // namespace
+
+void SequenceConfig::validate(const std::string& context) const {
+  if (max_steps < 1 || max_steps > 10)
+    throw Error(context + ": max_steps must be in 1..10, got " + std::to_string(max_steps));
+  if (beam < 1 || beam > 50)
+    throw Error(context + ": beam must be in 1..50, got " + std::to_string(beam));
+  if (!(risk_budget >= 0 && risk_budget <= 10))
+    throw Error(context + ": risk_budget must be in [0, 10], got " + number_text(risk_budget));
+  if (!(step_cost >= 0 && step_cost <= 1))
+    throw Error(context + ": step_cost must be in [0, 1], got " + number_text(step_cost));
+}
+
+cv::Mat remove_segment(const cv::Mat& depth, const cv::Mat& segment_mask,
+                       const cv::Mat& empty_shelf) {
+  if (depth.size() != segment_mask.size() || depth.size() != empty_shelf.size())
+    throw Error("remove_segment: depth, mask and shelf images differ in size");
+  cv::Mat out = depth.clone();
+  empty_shelf.copyTo(out, segment_mask);
+  return out;
+}
+
+SequencePlan plan_retrieve(const Planner& planner, const PlanInput& input,
+                           const PlannerConfig& config, const SequenceConfig& seq) {
+  const auto t0 = Clock::now();
+  seq.validate("retrieve");
+  SequencePlan out;
+  // The observation itself, every candidate (taking out another box first is a candidate too).
+  PlannerConfig root = config;
+  root.mode = Mode::kSafest;
+  root.target.reset();
+  root.target_pixel.reset();
+  PlanInput in = input;
+  in.target_pixel.reset();
+  out.first = planner.plan(in, root);
+  ++out.states_planned;
+  const std::optional<cv::Point> pixel =
+      input.target_pixel ? input.target_pixel : config.target_pixel;
+  if (pixel) {
+    const cv::Point p = *pixel;
+    const std::string where = std::to_string(p.x) + "," + std::to_string(p.y);
+    if (p.x < 0 || p.y < 0 || p.x >= in.depth.cols || p.y >= in.depth.rows)
+      throw Error("--target-pixel " + where + ": outside the " + std::to_string(in.depth.cols) +
+                  " x " + std::to_string(in.depth.rows) + " image");
+    for (const auto& s : out.first.segments)
+      if (s.mask.at<std::uint8_t>(p)) out.target = s.id;
+    if (!out.target) throw Error("--target-pixel " + where + ": no object at this pixel");
+  } else if (config.target) {
+    for (const auto& s : out.first.segments)
+      if (s.id == *config.target) out.target = s.id;
+    if (!out.target)
+      throw Error("--target " + std::to_string(*config.target) + ": no such object among the " +
+                  std::to_string(out.first.segments.size()) + " segments");
+  } else {
+    throw Error("retrieve mode needs --target ID or --target-pixel U,V");
+  }
+  const int target = *out.target;
+  out.first.target = target;
+
+  // Predicted states are planned from the camera the observation was planned with, on the
+  // remaining segments (an instance mask, so the segments keep their ids).
+  const CameraConfig& camera = out.first.frame.camera;
+  const cv::Mat shelf = render(Scene{}, camera).depth;
+  const auto mask_of = [&](int id) -> const cv::Mat& { return out.first.segment(id).mask; };
+
+  double best_cost = std::numeric_limits<double>::infinity();
+  std::vector<SequenceStep> best;
+  double best_risk = 0;
+  std::vector<Node> level(1);
+  level[0].depth = in.depth;
+  level[0].plan = out.first;
+  for (int step = 1; step <= seq.max_steps && !level.empty(); ++step) {
+    std::vector<Node> children;
+    for (const Node& n : level) {
+      for (const Candidate& c : n.plan->candidates) {
+        if (!c.feasible || !c.scored || c.risk > config.max_risk) continue;
+        const double risk = n.risk + c.risk, cost = n.cost + c.risk + seq.step_cost;
+        if (risk > seq.risk_budget || cost >= best_cost) continue;
+        if (c.pair.extract == target) {
+          best_cost = cost, best_risk = risk;
+          best = n.steps;
+          best.push_back(step_of(c));
+        } else if (step < seq.max_steps) {
+          Node child;
+          child.removed = n.removed;
+          child.removed.push_back(c.pair.extract);
+          child.steps = n.steps;
+          child.steps.push_back(step_of(c));
+          child.risk = risk, child.cost = cost;
+          child.depth = remove_segment(n.depth, mask_of(c.pair.extract), shelf);
+          children.push_back(std::move(child));
+        }
+      }
+    }
+    if (step == seq.max_steps) break;
+    // The `beam` cheapest states; one per set of removed boxes (the cheaper order).
+    std::sort(children.begin(), children.end(),
+              [](const Node& a, const Node& b) { return a.cost < b.cost; });
+    std::vector<Node> kept;
+    std::set<std::vector<int>> seen;
+    for (Node& c : children) {
+      if (static_cast<int>(kept.size()) >= seq.beam) break;
+      if (c.cost >= best_cost) break;  // cannot end cheaper than the best found
+      std::vector<int> key = c.removed;
+      std::sort(key.begin(), key.end());
+      if (!seen.insert(key).second) continue;
+      PlanInput vin;
+      vin.depth = c.depth;
+      vin.camera = camera;
+      vin.pose_known = true;
+      vin.instance = cv::Mat::zeros(in.depth.size(), CV_8UC1);
+      for (const auto& s : out.first.segments)
+        if (std::find(c.removed.begin(), c.removed.end(), s.id) == c.removed.end())
+          vin.instance.setTo(s.id + 1, s.mask);
+      PlannerConfig vc = config;
+      vc.keep_probabilities = false;
+      vc.target_pixel.reset();
+      if (step + 1 == seq.max_steps) {  // the last step can only be the target's
+        vc.mode = Mode::kTarget;
+        vc.target = target;
+      } else {
+        vc.mode = Mode::kSafest;
+        vc.target.reset();
+      }
+      try {
+        c.plan = planner.plan(vin, vc);
+      } catch (const Error&) {
+        continue;  // the predicted state cannot be planned on (the target lost, say)
+      }
+      ++out.states_planned;
+      kept.push_back(std::move(c));
+    }
+    level = std::move(kept);
+  }
+  out.steps = best;
+  out.total_risk = best_risk;
+  if (best.empty())
+    out.no_action_reason = "no sequence of at most " + std::to_string(seq.max_steps) +
+                           " feasible actions takes the target out within the risk budget " +
+                           number_text(seq.risk_budget);
+  // The first plan's chosen action is the sequence's first (for its JSON and pictures).
+  out.first.chosen.reset();
+  for (std::size_t i = 0; i < out.first.candidates.size() && !best.empty(); ++i)
+    if (out.first.candidates[i].pair == best.front().pair) out.first.chosen = i;
+  if (!out.first.chosen) out.first.no_action_reason = out.no_action_reason;
+  out.ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+  return out;
+}
+
+Json sequence_to_json(const SequencePlan& sp, const SequenceConfig& c) {
+  Json steps = Json::array();
+  for (const SequenceStep& s : sp.steps)
+    steps.push_back({{"extract", s.pair.extract},
+                     {"support", s.pair.support ? Json(*s.pair.support) : Json(nullptr)},
+                     {"risk", s.risk}});
+  return {{"found", sp.found()},
+          {"max_steps", c.max_steps},
+          {"beam", c.beam},
+          {"risk_budget", c.risk_budget},
+          {"total_risk", sp.total_risk},
+          {"states_planned", sp.states_planned},
+          {"ms", sp.ms},
+          {"steps", steps}};
+}
+
+}  // namespace shelfpick::planner

@@ -1,0 +1,397 @@
+#include "trial/sequence.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <numeric>
+
+#include <cstdio>
+#include <opencv2/imgproc.hpp>
+
+#include "common/error.hpp"
+#include "common/rng.hpp"
+#include "dataset/labels.hpp"
+#include "planner/report.hpp"
+#include "sim/pile.hpp"
+
+namespace shelfpick::trial {
+
+namespace {
+
+/// The scene after an action: every object where the extraction left it, without the target
+/// (taken out: the robot puts it away) and without objects that fell off the shelf. `kept`
+/// receives, for each object of the new scene, its id in `before`.
+Scene after_action(const Scene& before, const sim::ExtractionResult& r, std::vector<int>& kept) {
+  Scene s = before;
+  s.objects.clear();
+  kept.clear();
+  std::vector<bool> gone(before.objects.size(), false);
+  if (r.target_removed) gone[r.target] = true;
+  for (const auto& m : r.motions)
+    if (m.left_shelf) gone[m.id] = true;
+  for (std::size_t i = 0; i < before.objects.size(); ++i) {
+    if (gone[i]) continue;
+    SceneObject o = before.objects[i];
+    o.pose = r.final_poses[i];
+    s.objects.push_back(o);
+    kept.push_back(static_cast<int>(i));
+  }
+  return s;
+}
+
+/// Maps decisions in the current scene's ids to the planner's decisions.
+Decision act_on(const planner::Plan& plan, const planner::SequenceStep& step,
+                const Observation& obs) {
+  Decision d;
+  d.plan = plan;
+  const auto e = object_of_segment(plan.segment(step.pair.extract).mask, obs.instance);
+  if (!e) {
+    d.reason = "the chosen target segment is not one object";
+    return d;
+  }
+  d.extract = *e;
+  if (step.pair.support) {
+    const auto s = object_of_segment(plan.segment(*step.pair.support).mask, obs.instance);
+    if (!s || *s == *e) {
+      d.reason = "the chosen support segment is not one other object";
+      return d;
+    }
+    d.support = s;
+  }
+  d.act = true;
+  return d;
+}
+
+/// Retrieve mode with the network: the safest sequence of the beam search; its first action.
+class SequencePolicy : public Policy {
+ public:
+  SequencePolicy(std::unique_ptr<planner::CandidateScorer> scorer, planner::PlannerConfig config,
+                 planner::SequenceConfig sequence)
+      : planner_(std::move(scorer), config), config_(std::move(config)), sequence_(sequence) {}
+
+  Decision decide(const TrialContext& ctx) const override {
+    Decision d;
+    if (!ctx.target) throw Error("retrieve: the sequence policy needs a target");
+    planner::PlanInput in;
+    in.depth = ctx.obs.depth;
+    in.camera = ctx.config.world.camera;
+    in.target_pixel = pixel_on_object(ctx.obs.instance, *ctx.target);
+    if (!in.target_pixel) {
+      d.reason = "target not visible";
+      return d;
+    }
+    planner::SequencePlan sp;
+    try {
+      sp = planner::plan_retrieve(planner_, in, config_, sequence_);
+    } catch (const Error& e) {
+      d.reason = e.what();
+      return d;
+    }
+    if (!sp.found()) {
+      d.reason = "no safe sequence: " + sp.no_action_reason;
+      d.plan = sp.first;
+      return d;
+    }
+    d = act_on(sp.first, sp.steps.front(), ctx.obs);
+    d.planned_steps = static_cast<int>(sp.steps.size());
+    return d;
+  }
+
+ private:
+  planner::Planner planner_;
+  planner::PlannerConfig config_;
+  planner::SequenceConfig sequence_;
+};
+
+/// Retrieve mode with the true state: a depth-first search of simulated sequences (the target
+/// first, then one other box out before it, ...), at most `max_steps` long and `max_sims`
+/// simulations per decision; its first action.
+class OracleSequencePolicy : public Policy {
+ public:
+  OracleSequencePolicy(int max_steps, int max_sims) : max_steps_(max_steps), max_sims_(max_sims) {}
+
+  Decision decide(const TrialContext& ctx) const override {
+    Decision d;
+    if (!ctx.target) throw Error("retrieve: the oracle needs a target");
+    int sims = 0;
+    std::vector<Action> seq;
+    const bool found = search(ctx.scene, *ctx.target, max_steps_, ctx.config, sims, seq);
+    d.any_collapse_free = found;
+    if (!found) {
+      // No collapse-free sequence found: the single action that collapses least.
+      const auto single = make_policy("oracle", "", {}, model::Precision::fp32);
+      d = single->decide(ctx);
+      d.any_collapse_free = false;
+      return d;
+    }
+    d.act = true;
+    d.extract = seq.front().extract;
+    d.support = seq.front().support;
+    d.planned_steps = static_cast<int>(seq.size());
+    return d;
+  }
+
+ private:
+  struct Action {
+    int extract;
+    std::optional<int> support;
+  };
+
+  bool search(const Scene& scene, int target, int steps, const TrialConfig& cfg, int& sims,
+              std::vector<Action>& out) const {
+    const GeneratorConfig& w = cfg.world;
+    const Observation obs = render(scene, w.camera);
+    const std::vector<int> visible =
+        visible_objects(obs, static_cast<int>(scene.objects.size()), w.min_visible_fraction);
+    sim::World world(scene, w.physics);
+    auto supports_for = [&](int e) {
+      std::vector<std::optional<int>> s = {std::nullopt};
+      for (int v : visible)
+        if (v != e) s.push_back(v);
+      return s;
+    };
+    auto simulate = [&](int e,
+                        const std::optional<int>& s) -> std::optional<sim::ExtractionResult> {
+      if (sims >= max_sims_) return std::nullopt;
+      ++sims;
+      try {
+        return world.extract(e, s, w.extraction);
+      } catch (const sim::UnstableSimulation&) {
+        return std::nullopt;
+      }
+    };
+    if (std::find(visible.begin(), visible.end(), target) != visible.end())
+      for (const auto& s : supports_for(target)) {
+        const auto r = simulate(target, s);
+        if (r && r->target_removed && r->collapsed.empty()) {
+          out = {{target, s}};
+          return true;
+        }
+      }
+    if (steps <= 1) return false;
+    for (int e : visible) {
+      if (e == target) continue;
+      for (const auto& s : supports_for(e)) {
+        const auto r = simulate(e, s);
+        if (!r || !r->target_removed || !r->collapsed.empty()) continue;
+        std::vector<int> kept;
+        const Scene next = after_action(scene, *r, kept);
+        const auto it = std::find(kept.begin(), kept.end(), target);
+        if (it == kept.end()) break;  // the target fell off: not this way
+        std::vector<Action> rest;
+        if (search(next, static_cast<int>(it - kept.begin()), steps - 1, cfg, sims, rest)) {
+          out = {{e, s}};
+          // The rest in this scene's ids.
+          for (Action a : rest) {
+            a.extract = kept[a.extract];
+            if (a.support) a.support = kept[*a.support];
+            out.push_back(a);
+          }
+          return true;
+        }
+        break;  // other supports for `e` leave about the same state
+      }
+    }
+    return false;
+  }
+
+  int max_steps_, max_sims_;
+};
+
+}  // namespace
+
+std::unique_ptr<Policy> make_sequence_policy(const std::string& name, Task task,
+                                             const std::string& model,
+                                             const planner::PlannerConfig& pc,
+                                             const planner::SequenceConfig& sequence,
+                                             model::Precision precision) {
+  sequence.validate("retrieve");
+  if (task == Task::kEmpty)
+    return make_policy(name == "greedy" ? "network" : name, model, pc, precision);
+  if (name == "network")
+    return std::make_unique<SequencePolicy>(
+        planner::network_scorer(model, "cpu", pc.batch, true, precision), pc, sequence);
+  if (name == "oracle") return std::make_unique<OracleSequencePolicy>(sequence.max_steps, 300);
+  if (name == "greedy") return make_policy("network", model, pc, precision);
+  return make_policy(name, model, pc, precision);
+}
+
+SequenceOutcome run_sequence_trial(const SequenceTrialConfig& cfg, const Policy& policy,
+                                   std::uint64_t seed) {
+  if (cfg.max_actions < 1)
+    throw Error("trial: max actions must be >= 1, got " + std::to_string(cfg.max_actions));
+  SequenceOutcome t;
+  t.seed = seed;
+  const GeneratorConfig& w = cfg.trial.world;
+  Scene scene =
+      sim::make_pile(w.objects, w.shelf, w.material, w.pile, w.physics, w.settle, seed).scene;
+  t.initial = scene;
+  std::vector<int> original(scene.objects.size());  // current id -> first scene's id
+  std::iota(original.begin(), original.end(), 0);
+  if (cfg.task == Task::kRetrieve) {
+    // The target as run_trial draws it in target mode (the same pile, the same target).
+    const Observation first = render(scene, w.camera);
+    const std::vector<int> visible =
+        visible_objects(first, static_cast<int>(scene.objects.size()), w.min_visible_fraction);
+    if (visible.empty()) throw Error("trial: no visible object in pile " + std::to_string(seed));
+    Rng rng(derive_seed(seed, 0x746172676574ULL));  // "target"
+    t.target = visible[rng.below(visible.size())];
+  }
+  const int limit = cfg.task == Task::kRetrieve
+                        ? cfg.max_actions
+                        : static_cast<int>(scene.objects.size()) + cfg.max_actions;
+  bool collapsed_yet = false;
+  for (int k = 0; k < limit && !scene.objects.empty(); ++k) {
+    StepRecord r;
+    r.before = scene;
+    r.observation = render(scene, w.camera);
+    if (cfg.trial.noise.enabled()) {
+      Rng rng(derive_seed(derive_seed(seed, 0x6e6f697365ULL), k));  // "noise", per step
+      r.observation.depth = apply_noise(r.observation.depth, cfg.trial.noise, rng);
+    }
+    if (t.target) {
+      const auto it = std::find(original.begin(), original.end(), *t.target);
+      r.target = static_cast<int>(it - original.begin());
+    }
+    const TrialContext ctx{scene, r.observation, cfg.trial, r.target, derive_seed(seed, k)};
+    const auto t0 = std::chrono::steady_clock::now();
+    r.decision = policy.decide(ctx);
+    r.decision_ms =
+        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+    if (!r.decision.act) {
+      t.end = "no action: " + r.decision.reason;
+      t.steps.push_back(std::move(r));
+      break;
+    }
+    try {
+      if (r.decision.simulated) {
+        r.result = r.decision.simulated;
+      } else {
+        sim::World world(scene, w.physics);
+        r.result = world.extract(r.decision.extract, r.decision.support, w.extraction);
+      }
+    } catch (const sim::UnstableSimulation& e) {
+      t.end = std::string("simulation became unstable: ") + e.what();
+      t.steps.push_back(std::move(r));
+      break;
+    }
+    const sim::ExtractionResult& res = *r.result;
+    r.extract_original = original[res.target];
+    if (res.support) r.support_original = original[*res.support];
+    for (int c : res.collapsed) r.collapsed_original.push_back(original[c]);
+    const bool took_target = t.target && res.target == *r.target;
+    if (!res.target_removed) {
+      t.end = std::string("blocked: ") + sim::to_string(res.blocked);
+      t.steps.push_back(std::move(r));
+      break;
+    }
+    ++t.removed;
+    if (!res.collapsed.empty()) {
+      ++t.collapses;
+      collapsed_yet = true;
+    } else if (!collapsed_yet) {
+      ++t.removed_before_collapse;
+    }
+    std::vector<int> kept;
+    scene = after_action(scene, res, kept);
+    std::vector<int> next(kept.size());
+    for (std::size_t i = 0; i < kept.size(); ++i) next[i] = original[kept[i]];
+    original = std::move(next);
+    t.steps.push_back(std::move(r));
+    if (cfg.task == Task::kRetrieve) {
+      if (collapsed_yet) {
+        t.end = took_target ? "target out, with a collapse" : "collapse";
+        break;
+      }
+      if (took_target) {
+        t.success = true;
+        t.end = "target out";
+        break;
+      }
+    }
+  }
+  if (cfg.task == Task::kEmpty) {
+    t.success = scene.objects.empty() && t.collapses == 0;
+    if (t.end.empty()) t.end = scene.objects.empty() ? "shelf empty" : "action limit";
+  } else if (t.end.empty()) {
+    t.end = "action limit";
+  }
+  return t;
+}
+
+cv::Mat sequence_strip(const SequenceOutcome& t, const CameraConfig& camera, double threshold) {
+  constexpr int kSide = 256, kCaption = 22;
+  std::vector<cv::Mat> frames;
+  for (std::size_t k = 0; k < t.steps.size(); ++k) {
+    const StepRecord& s = t.steps[k];
+    cv::Mat above;
+    if (s.decision.plan) {
+      planner::PlanInput in;
+      in.depth = s.observation.depth;
+      in.camera = camera;
+      above = planner::chosen_picture(s.observation.depth, *s.decision.plan, in, threshold);
+    } else {
+      cv::cvtColor(depth_to_grey(s.observation.depth), above, cv::COLOR_GRAY2BGR);
+    }
+    Scene after = s.before;
+    if (s.result) {
+      for (std::size_t i = 0; i < after.objects.size(); ++i)
+        after.objects[i].pose = s.result->final_poses[i];
+      if (s.result->target_removed)
+        after.objects[s.result->target].pose.position = {0, -10, 0};  // carried away
+    }
+    cv::Mat below = instance_preview(render(after, camera).instance);
+    cv::resize(above, above, {kSide, kSide}, 0, 0, cv::INTER_AREA);
+    cv::resize(below, below, {kSide, kSide}, 0, 0, cv::INTER_NEAREST);
+    cv::Mat caption(kCaption, kSide, CV_8UC3, cv::Scalar(255, 255, 255));
+    std::string text = std::to_string(k + 1) + ". ";
+    if (!s.result) {
+      text += "no action";
+    } else {
+      text += "E " + std::to_string(*s.extract_original) + " S " +
+              (s.support_original ? std::to_string(*s.support_original) : std::string("-")) + ": " +
+              s.result->verdict();
+    }
+    const bool bad = !s.result || !s.result->collapse_free() || !s.result->target_removed;
+    cv::putText(caption, text, {4, 16}, cv::FONT_HERSHEY_SIMPLEX, 0.45,
+                bad ? cv::Scalar(0, 0, 200) : cv::Scalar(0, 120, 0), 1, cv::LINE_AA);
+    cv::Mat frame;
+    cv::vconcat(std::vector<cv::Mat>{caption, above, below}, frame);
+    if (!frames.empty())
+      frames.push_back(cv::Mat(frame.rows, 6, CV_8UC3, cv::Scalar(255, 255, 255)));
+    frames.push_back(frame);
+  }
+  if (frames.empty()) return cv::Mat(kSide, kSide, CV_8UC3, cv::Scalar(255, 255, 255));
+  cv::Mat strip;
+  cv::hconcat(frames, strip);
+  return strip;
+}
+
+std::string sequence_caption(const SequenceOutcome& t) {
+  std::string out;
+  if (t.target) out += "Target: object " + std::to_string(*t.target) + ".\n";
+  for (std::size_t k = 0; k < t.steps.size(); ++k) {
+    const StepRecord& s = t.steps[k];
+    char ms[32];
+    std::snprintf(ms, sizeof ms, "%.0f ms", s.decision_ms);
+    out += std::to_string(k + 1) + ". ";
+    if (!s.result) {
+      out += "no action: " + s.decision.reason;
+    } else {
+      out += "extract " + std::to_string(*s.extract_original) + ", support " +
+             (s.support_original ? std::to_string(*s.support_original) : std::string("none")) +
+             ": " + s.result->verdict();
+      if (!s.collapsed_original.empty()) {
+        out += " (";
+        for (std::size_t i = 0; i < s.collapsed_original.size(); ++i)
+          out += (i ? ", " : "") + std::to_string(s.collapsed_original[i]);
+        out += ")";
+      }
+      if (s.decision.planned_steps > 1)
+        out += "; planned as step 1 of " + std::to_string(s.decision.planned_steps);
+    }
+    out += " (" + std::string(ms) + ")\n";
+  }
+  return out;
+}
+
+}  // namespace shelfpick::trial
