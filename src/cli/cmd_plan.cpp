@@ -154,6 +154,16 @@ Command add_plan(CLI::App& root) {
         } else {
           std::fprintf(human, "plan: no safe action: %s\n", plan.no_action_reason.c_str());
         }
+        if (retrieve && j["sequence"]["found"].get<bool>()) {
+          std::fprintf(human,
+                       "sequence: %zu actions, sum of r_c %.4f:", j["sequence"]["steps"].size(),
+                       j["sequence"]["total_risk"].get<double>());
+          for (const Json& s : j["sequence"]["steps"])
+            std::fprintf(
+                human, "  E %d S %s", s["extract"].get<int>(),
+                s["support"].is_null() ? "-" : std::to_string(s["support"].get<int>()).c_str());
+          std::fprintf(human, " (%d states planned)\n", j["sequence"]["states_planned"].get<int>());
+        }
         if (a->timing) {
           const planner::Timing& t = plan.timing;
           std::fprintf(human,

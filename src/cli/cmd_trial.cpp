@@ -457,10 +457,11 @@ int run_sequences(const Args& a, const trial::TrialConfig& tc, const planner::Pl
   const double rate = double(successes) / n;
   std::printf(
       "trial: policy %s, mode %s, %d %s objects per pile (style %s), %d trials (seeds "
-      "%llu..%llu), at most %d actions\n",
+      "%llu..%llu), at most %s%d actions\n",
       a.policy.c_str(), a.mode.c_str(), a.count, tc.world.objects.name.c_str(),
       tc.world.pile.style.c_str(), n, static_cast<unsigned long long>(a.seed),
-      static_cast<unsigned long long>(a.seed + a.trials - 1), sc.max_actions);
+      static_cast<unsigned long long>(a.seed + a.trials - 1),
+      sc.task == trial::Task::kEmpty ? "the boxes + " : "", sc.max_actions);
   if (a.policy == "network" && sc.task == trial::Task::kRetrieve)
     std::printf("search        %d steps, beam %d, risk budget %s\n", a.sequence.max_steps,
                 a.sequence.beam, number_text(a.sequence.risk_budget).c_str());

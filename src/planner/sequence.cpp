@@ -13,6 +13,7 @@ namespace shelfpick::planner {
 namespace {
 
 using Clock = std::chrono::steady_clock;
+constexpr int kTargetReachPx = 8;
 
 /// A predicted state: the observation with the segments of `removed` taken away.
 struct Node {
@@ -70,9 +71,21 @@ SequencePlan plan_retrieve(const Planner& planner, const PlanInput& input,
     if (p.x < 0 || p.y < 0 || p.x >= in.depth.cols || p.y >= in.depth.rows)
       throw Error("--target-pixel " + where + ": outside the " + std::to_string(in.depth.cols) +
                   " x " + std::to_string(in.depth.rows) + " image");
+    // The segment under the pixel, else the nearest within kTargetReachPx (a click on an edge
+    // the segmentation left out, or on a seam between two faces).
+    int best_d2 = kTargetReachPx * kTargetReachPx + 1;
     for (const auto& s : out.first.segments)
-      if (s.mask.at<std::uint8_t>(p)) out.target = s.id;
-    if (!out.target) throw Error("--target-pixel " + where + ": no object at this pixel");
+      for (int dv = -kTargetReachPx; dv <= kTargetReachPx; ++dv)
+        for (int du = -kTargetReachPx; du <= kTargetReachPx; ++du) {
+          const cv::Point q(p.x + du, p.y + dv);
+          const int d2 = du * du + dv * dv;
+          if (d2 >= best_d2 || q.x < 0 || q.y < 0 || q.x >= in.depth.cols || q.y >= in.depth.rows)
+            continue;
+          if (s.mask.at<std::uint8_t>(q)) best_d2 = d2, out.target = s.id;
+        }
+    if (!out.target)
+      throw Error("--target-pixel " + where + ": no object at this pixel or within " +
+                  std::to_string(kTargetReachPx) + " px of it");
   } else if (config.target) {
     for (const auto& s : out.first.segments)
       if (s.id == *config.target) out.target = s.id;

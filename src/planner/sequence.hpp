@@ -49,8 +49,9 @@ cv::Mat remove_segment(const cv::Mat& depth, const cv::Mat& segment_mask,
                        const cv::Mat& empty_shelf);
 
 /// Searches sequences for the target: a pixel on it (input.target_pixel, else
-/// config.target_pixel) or its segment id (config.target), as target mode takes it; `config`'s
-/// mode is not used. Throws Error for an input the planner cannot plan on, or no such target.
+/// config.target_pixel; a pixel on no segment takes the nearest segment within 8 px) or its
+/// segment id (config.target), as target mode takes it; `config`'s mode is not used. Throws Error
+/// for an input the planner cannot plan on, or no such target.
 SequencePlan plan_retrieve(const Planner& planner, const PlanInput& input,
                            const PlannerConfig& config, const SequenceConfig& sequence);
 

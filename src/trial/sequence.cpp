@@ -79,9 +79,12 @@ class SequencePolicy : public Policy {
       d.reason = "target not visible";
       return d;
     }
+    // No longer than the episode allows: a sequence that cannot end in time is no plan.
+    planner::SequenceConfig sequence = sequence_;
+    sequence.max_steps = std::max(1, std::min(sequence.max_steps, ctx.actions_left));
     planner::SequencePlan sp;
     try {
-      sp = planner::plan_retrieve(planner_, in, config_, sequence_);
+      sp = planner::plan_retrieve(planner_, in, config_, sequence);
     } catch (const Error& e) {
       d.reason = e.what();
       return d;
@@ -114,7 +117,8 @@ class OracleSequencePolicy : public Policy {
     if (!ctx.target) throw Error("retrieve: the oracle needs a target");
     int sims = 0;
     std::vector<Action> seq;
-    const bool found = search(ctx.scene, *ctx.target, max_steps_, ctx.config, sims, seq);
+    const int steps = std::max(1, std::min(max_steps_, ctx.actions_left));
+    const bool found = search(ctx.scene, *ctx.target, steps, ctx.config, sims, seq);
     d.any_collapse_free = found;
     if (!found) {
       // No collapse-free sequence found: the single action that collapses least.
@@ -243,6 +247,7 @@ SequenceOutcome run_sequence_trial(const SequenceTrialConfig& cfg, const Policy&
   for (int k = 0; k < limit && !scene.objects.empty(); ++k) {
     StepRecord r;
     r.before = scene;
+    r.ids = original;
     r.observation = render(scene, w.camera);
     if (cfg.trial.noise.enabled()) {
       Rng rng(derive_seed(derive_seed(seed, 0x6e6f697365ULL), k));  // "noise", per step
@@ -252,7 +257,8 @@ SequenceOutcome run_sequence_trial(const SequenceTrialConfig& cfg, const Policy&
       const auto it = std::find(original.begin(), original.end(), *t.target);
       r.target = static_cast<int>(it - original.begin());
     }
-    const TrialContext ctx{scene, r.observation, cfg.trial, r.target, derive_seed(seed, k)};
+    const TrialContext ctx{scene,    r.observation,        cfg.trial,
+                           r.target, derive_seed(seed, k), limit - k};
     const auto t0 = std::chrono::steady_clock::now();
     r.decision = policy.decide(ctx);
     r.decision_ms =
@@ -339,7 +345,12 @@ cv::Mat sequence_strip(const SequenceOutcome& t, const CameraConfig& camera, dou
       if (s.result->target_removed)
         after.objects[s.result->target].pose.position = {0, -10, 0};  // carried away
     }
-    cv::Mat below = instance_preview(render(after, camera).instance);
+    // Objects in the colours of their first-scene ids, the same in every frame.
+    cv::Mat instance = render(after, camera).instance;
+    cv::Mat stable = instance.clone();
+    for (std::size_t i = 0; i < s.ids.size(); ++i)
+      stable.setTo(instance_value(s.ids[i]), instance == instance_value(static_cast<int>(i)));
+    cv::Mat below = instance_preview(stable);
     cv::resize(above, above, {kSide, kSide}, 0, 0, cv::INTER_AREA);
     cv::resize(below, below, {kSide, kSide}, 0, 0, cv::INTER_NEAREST);
     cv::Mat caption(kCaption, kSide, CV_8UC3, cv::Scalar(255, 255, 255));

@@ -27,6 +27,7 @@ struct SequenceTrialConfig {
 
 struct StepRecord {
   Scene before;
+  std::vector<int> ids;  ///< the first scene's id of each object of `before`
   Observation observation;
   Decision decision;
   std::optional<int> target;  ///< retrieve: the target's id in `before`

@@ -30,6 +30,8 @@ struct TrialContext {
   const TrialConfig& config;
   std::optional<int> target;  ///< target mode: the scene object to extract
   std::uint64_t seed;         ///< for randomised policies
+  /// Sequences: actions the episode still allows, this one included (no limit otherwise).
+  int actions_left = 1 << 20;
 };
 
 /// What a policy decided, in the scene's object ids (mapped from its segments).
