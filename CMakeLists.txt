@@ -241,6 +241,7 @@ if(SHELFPICK_BUILD_TESTS)
     add_test(NAME Docs.EveryCommandRuns
              COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/scripts/check_docs.py
                      --build ${CMAKE_BINARY_DIR})
-    set_tests_properties(Docs.EveryCommandRuns PROPERTIES TIMEOUT 2400)
+    # COST: started first (ctest -j runs the costliest first), not alone at the end.
+    set_tests_properties(Docs.EveryCommandRuns PROPERTIES TIMEOUT 2400 COST 10000)
   endif()
 endif()
