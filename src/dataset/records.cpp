@@ -15,13 +15,6 @@ std::string scene_folder(int index) {
 }
 
 Json to_json(const SampleRecord& r) {
-  Json motions = Json::array();
-  for (const auto& m : r.motions)
-    motions.push_back({{"id", m.id},
-                       {"translation_mm", m.translation * 1000},
-                       {"rotation_deg", m.rotation * 180 / M_PI},
-                       {"left_shelf", m.left_shelf},
-                       {"collapsed", m.collapsed}});
   return {{"scene", r.scene},
           {"extract", r.extract},
           {"support", r.support ? Json(*r.support) : Json(nullptr)},
@@ -30,7 +23,7 @@ Json to_json(const SampleRecord& r) {
           {"verdict", r.verdict()},
           {"blocked", r.blocked ? Json(r.blocked_reason) : Json(nullptr)},
           {"target_removed", r.target_removed},
-          {"motions", motions},
+          {"motions", sim::to_json(r.motions)},
           {"object_set", r.object_set},
           {"seed", r.seed},
           {"depth", r.depth},

@@ -22,14 +22,18 @@ const char* to_string(Blocked b) {
   return "?";
 }
 
+Json to_json(const std::vector<ObjectMotion>& motions) {
+  Json out = Json::array();
+  for (const auto& m : motions)
+    out.push_back({{"id", m.id},
+                   {"translation_mm", m.translation * 1000},
+                   {"rotation_deg", m.rotation * 180 / M_PI},
+                   {"left_shelf", m.left_shelf},
+                   {"collapsed", m.collapsed}});
+  return out;
+}
+
 Json to_json(const ExtractionResult& r) {
-  Json motions = Json::array();
-  for (const auto& m : r.motions)
-    motions.push_back({{"id", m.id},
-                       {"translation_mm", m.translation * 1000},
-                       {"rotation_deg", m.rotation * 180 / M_PI},
-                       {"left_shelf", m.left_shelf},
-                       {"collapsed", m.collapsed}});
   return {{"extract", r.target},
           {"support", r.support ? Json(*r.support) : Json(nullptr)},
           {"verdict", r.verdict()},
@@ -38,7 +42,7 @@ Json to_json(const ExtractionResult& r) {
           {"collapsed", r.collapsed},
           {"collapse_free", r.collapse_free()},
           {"cup_peak_force_n", r.cup_peak_force},
-          {"motions", motions}};
+          {"motions", to_json(r.motions)}};
 }
 
 void check_overlap(const World& world, const std::string& what) {

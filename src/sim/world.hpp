@@ -106,6 +106,9 @@ struct ExtractionResult {
 /// The result as `simulate --json` prints it: extract, support, verdict, blocked, target_removed,
 /// collapsed, collapse_free, cup_peak_force_n and per object motions (mm, degrees).
 Json to_json(const ExtractionResult& r);
+/// Motions as the result's and the dataset records' JSON write them: id, translation_mm,
+/// rotation_deg, left_shelf, collapsed.
+Json to_json(const std::vector<ObjectMotion>& motions);
 
 /// The deepest interpenetration in a state: two objects, or an object and the shelf.
 struct Overlap {

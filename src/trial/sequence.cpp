@@ -38,29 +38,6 @@ Scene after_action(const Scene& before, const sim::ExtractionResult& r, std::vec
   return s;
 }
 
-/// Maps decisions in the current scene's ids to the planner's decisions.
-Decision act_on(const planner::Plan& plan, const planner::SequenceStep& step,
-                const Observation& obs) {
-  Decision d;
-  d.plan = plan;
-  const auto e = object_of_segment(plan.segment(step.pair.extract).mask, obs.instance);
-  if (!e) {
-    d.reason = "the chosen target segment is not one object";
-    return d;
-  }
-  d.extract = *e;
-  if (step.pair.support) {
-    const auto s = object_of_segment(plan.segment(*step.pair.support).mask, obs.instance);
-    if (!s || *s == *e) {
-      d.reason = "the chosen support segment is not one other object";
-      return d;
-    }
-    d.support = s;
-  }
-  d.act = true;
-  return d;
-}
-
 /// Retrieve mode with the network: the safest sequence of the beam search; its first action.
 class SequencePolicy : public Policy {
  public:
@@ -94,7 +71,8 @@ class SequencePolicy : public Policy {
       d.plan = sp.first;
       return d;
     }
-    d = act_on(sp.first, sp.steps.front(), ctx.obs);
+    d.plan = sp.first;
+    act_on_segments(d, sp.steps.front().pair, ctx.obs);
     d.planned_steps = static_cast<int>(sp.steps.size());
     return d;
   }

@@ -65,22 +65,7 @@ class PlannerPolicy : public Policy {
     }
     const planner::Candidate& c = d.plan->candidates[*pick];
     d.plan->chosen = *pick;
-    // Segments are mapped to scene objects only to execute the action.
-    const auto e = object_of_segment(d.plan->segment(c.pair.extract).mask, ctx.obs.instance);
-    if (!e) {
-      d.reason = "the chosen target segment is not one object";
-      return d;
-    }
-    d.extract = *e;
-    if (c.pair.support) {
-      const auto s = object_of_segment(d.plan->segment(*c.pair.support).mask, ctx.obs.instance);
-      if (!s || *s == *e) {
-        d.reason = "the chosen support segment is not one other object";
-        return d;
-      }
-      d.support = s;
-    }
-    d.act = true;
+    act_on_segments(d, c.pair, ctx.obs);
     return d;
   }
 
@@ -279,6 +264,25 @@ std::optional<cv::Point> pixel_on_object(const cv::Mat& instance, int id) {
         if (d < best_d) best_d = d, best = cv::Point(u, v);
       }
   return best;
+}
+
+void act_on_segments(Decision& d, const planner::CandidatePair& pair, const Observation& obs) {
+  // Segments are mapped to scene objects only to execute the action.
+  const auto e = object_of_segment(d.plan->segment(pair.extract).mask, obs.instance);
+  if (!e) {
+    d.reason = "the chosen target segment is not one object";
+    return;
+  }
+  d.extract = *e;
+  if (pair.support) {
+    const auto s = object_of_segment(d.plan->segment(*pair.support).mask, obs.instance);
+    if (!s || *s == *e) {
+      d.reason = "the chosen support segment is not one other object";
+      return;
+    }
+    d.support = s;
+  }
+  d.act = true;
 }
 
 std::optional<int> object_of_segment(const cv::Mat& mask, const cv::Mat& instance) {

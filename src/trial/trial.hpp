@@ -80,6 +80,11 @@ std::optional<int> object_of_segment(const cv::Mat& segment_mask, const cv::Mat&
 /// on); nullopt when the object is not visible.
 std::optional<cv::Point> pixel_on_object(const cv::Mat& instance, int id);
 
+/// Sets d.extract / d.support to the scene objects under the segments of `pair` in d.plan (which
+/// must be set) and d.act; or leaves d.act false with the reason when a segment is not one
+/// object (or both are the same one).
+void act_on_segments(Decision& d, const planner::CandidatePair& pair, const Observation& obs);
+
 /// Objects covering at least `min_fraction` of the image.
 std::vector<int> visible_objects(const Observation& obs, int num_objects, double min_fraction);
 
