@@ -1,18 +1,29 @@
 #!/usr/bin/env bash
-# Issue 20's tables (docs/benchmarks.md, "Sequences") on pile seeds never used for training or tuning (8000000..8000199).
+# Issue 20's tables (docs/benchmarks.md, "Sequences") on pile seeds never used for training or
+# tuning (8000000..8000199); the settings were tried on 2000000..2000199 only.
 cd "$(dirname "$0")/.."
 B=build/shelfpick
 O=configs/objects
 out=runs/sequences
 mkdir -p $out
+run() {  # name, then trial's arguments
+  local name=$1
+  shift
+  echo "=== $name"
+  $B trial --trials 200 --seed 8000000 --quiet --json $out/$name.json "$@" | grep -v '^  '
+}
 for p in network greedy random oracle; do
-  $B trial --objects $O/various.json --count 5 --mode retrieve --policy $p --trials 200 --seed 8000000 --quiet --json $out/retrieve-various-$p.json
+  run retrieve-various-$p --objects $O/various.json --count 5 --mode retrieve --policy $p
 done
+run retrieve-various-network-stop --objects $O/various.json --count 5 --mode retrieve --policy network --stop-on-block
 for set in same various novel; do
-  for p in network random; do
-    $B trial --objects $O/$set.json --count 5 --mode empty --policy $p --trials 200 --seed 8000000 --quiet --json $out/empty-$set-$p.json
+  for p in network random oracle; do
+    run empty-$set-$p --objects $O/$set.json --count 5 --mode empty --policy $p
   done
 done
-$B trial --objects $O/same.json --count 10 --config configs/piles/spread-100mm.json --mode empty --policy network --trials 200 --seed 8000000 --quiet --json $out/empty-same10-network.json
-$B trial --objects $O/various.json --count 5 --mode empty --policy oracle --trials 200 --seed 8000000 --quiet --json $out/empty-various-oracle.json
+run empty-various-network-stop --objects $O/various.json --count 5 --mode empty --policy network --stop-on-block
+run empty-various-lookahead --objects $O/various.json --count 5 --mode empty --policy lookahead
+for p in network random oracle; do
+  run empty-same10-$p --objects $O/same.json --count 10 --config configs/piles/spread-100mm.json --mode empty --policy $p
+done
 echo done

@@ -15,6 +15,7 @@
 #include "common/error.hpp"
 #include "common/json_util.hpp"
 #include "planner/sequence.hpp"
+#include "scene/box_geometry.hpp"
 #include "scene/object_set.hpp"
 #include "test_util.hpp"
 #include "trial/sequence.hpp"
@@ -149,6 +150,93 @@ TEST(Sequence, BeamSearchTakesATopBoxOutBeforeTheTarget) {
   EXPECT_THROW(planner::plan_retrieve(planner, in, pc, bad), Error);
 }
 
+/// The pixel deepest inside a segment (its distance transform's maximum).
+cv::Point inside(const cv::Mat& mask) {
+  cv::Mat dist;
+  cv::distanceTransform(mask, dist, cv::DIST_L2, 3);
+  cv::Point at;
+  cv::minMaxLoc(dist, nullptr, nullptr, nullptr, &at);
+  return at;
+}
+
+TEST(Sequence, AnExcludedActionIsNotPlannedAgain) {
+  // An action the robot tried and felt blocked, given by a pixel on each of its objects, is
+  // infeasible in the next plan, and in the predicted states of a sequence search.
+  const Observation o = render(two_on_one(), CameraConfig{});
+  planner::PlannerConfig pc;
+  const planner::Planner planner(std::make_unique<RestingOnScorer>(), pc);
+  planner::PlanInput in;
+  in.depth = o.depth;
+  const planner::Plan p0 = planner.plan(in);
+  ASSERT_TRUE(p0.chosen_candidate());
+  const planner::CandidatePair chosen = p0.chosen_candidate()->pair;
+  planner::PlannerConfig ex = pc;
+  planner::ExcludedAction x;
+  x.extract = inside(p0.segment(chosen.extract).mask);
+  if (chosen.support) x.support = inside(p0.segment(*chosen.support).mask);
+  ex.excluded = {x};
+  const planner::Plan p1 = planner.plan(in, ex);
+  ASSERT_EQ(p1.candidates.size(), p0.candidates.size());
+  ASSERT_TRUE(p1.chosen_candidate());
+  EXPECT_FALSE(p1.chosen_candidate()->pair == chosen);
+  int excluded = 0;
+  for (const auto& c : p1.candidates) {
+    if (c.pair == chosen) {
+      EXPECT_FALSE(c.feasible);
+      EXPECT_NE(c.infeasible_reason.find("excluded"), std::string::npos) << c.infeasible_reason;
+      ++excluded;
+    } else {
+      // Every other candidate as before.
+      for (const auto& b : p0.candidates)
+        if (b.pair == c.pair) {
+          EXPECT_EQ(b.feasible, c.feasible);
+        }
+    }
+  }
+  EXPECT_EQ(excluded, 1);
+  // A pixel on no object excludes nothing.
+  ex.excluded = {{cv::Point(2, 2), std::nullopt}};
+  const planner::Plan p2 = planner.plan(in, ex);
+  ASSERT_TRUE(p2.chosen_candidate());
+  EXPECT_EQ(p2.chosen_candidate()->pair, chosen);
+
+  // Retrieve T with "T holding B" excluded: the only safe 2-step sequence left by the rule is
+  // B out first, then T holding A.
+  in.target_pixel = trial::pixel_on_object(o.instance, kT);
+  const int t = segment_of(p0, o, kT), a = segment_of(p0, o, kA), b = segment_of(p0, o, kB);
+  ex.excluded = {{inside(p0.segment(t).mask), inside(p0.segment(b).mask)}};
+  const planner::SequencePlan sp = planner::plan_retrieve(planner, in, ex, {});
+  ASSERT_TRUE(sp.found()) << sp.no_action_reason;
+  ASSERT_EQ(sp.steps.size(), 2u);
+  EXPECT_EQ(sp.steps[0].pair.extract, b);
+  EXPECT_EQ(sp.steps[1].pair, (planner::CandidatePair{t, a}));
+}
+
+TEST(Sequence, EmptyModeLookAheadPlansTheNextRemovals) {
+  // The same rule: T is the one box whose removal drops another (unless held, and only one is
+  // held); the safest sequence of 3 removals takes A or B out first, has no risk, and takes out
+  // every box.
+  const Observation o = render(two_on_one(), CameraConfig{});
+  planner::PlannerConfig pc;
+  const planner::Planner planner(std::make_unique<RestingOnScorer>(), pc);
+  planner::PlanInput in;
+  in.depth = o.depth;
+  const planner::SequencePlan sp = planner::plan_empty(planner, in, pc, {});
+  ASSERT_TRUE(sp.found()) << sp.no_action_reason;
+  ASSERT_EQ(sp.steps.size(), 3u);
+  const int t = segment_of(sp.first, o, kT), a = segment_of(sp.first, o, kA),
+            b = segment_of(sp.first, o, kB);
+  EXPECT_NE(sp.steps[0].pair.extract, t);
+  std::vector<int> out;
+  for (const auto& step : sp.steps) out.push_back(step.pair.extract);
+  std::sort(out.begin(), out.end());
+  std::vector<int> all = {t, a, b};
+  std::sort(all.begin(), all.end());
+  EXPECT_EQ(out, all);
+  EXPECT_DOUBLE_EQ(sp.total_risk, 0.0);
+  EXPECT_EQ(sp.first.chosen_candidate()->pair, sp.steps[0].pair);
+}
+
 trial::TrialConfig various_world() {
   trial::TrialConfig tc;
   tc.world.objects =
@@ -176,6 +264,15 @@ TEST(Trial, OracleRetrievesByASequenceWhenNoSingleActionIsSafe) {
   EXPECT_TRUE(*d2.any_collapse_free);
   EXPECT_EQ(d2.planned_steps, 2);
   EXPECT_TRUE(d2.extract == kA || d2.extract == kB);
+  // Empty mode (no target): a collapse-free order of all three exists (a top box, then T
+  // holding the other, or both top boxes first); it never begins with T.
+  const auto empty = trial::make_sequence_policy("oracle", trial::Task::kEmpty, "", {}, {},
+                                                 model::Precision::fp32);
+  const trial::Decision d3 = empty->decide({s, obs, tc, std::nullopt, 1});
+  ASSERT_TRUE(d3.act) << d3.reason;
+  EXPECT_TRUE(*d3.any_collapse_free);
+  EXPECT_EQ(d3.planned_steps, 3);
+  EXPECT_NE(d3.extract, kT);
 }
 
 TEST(Trial, RetrieveAndEmptyEpisodesKeepTheirBooks) {
@@ -220,6 +317,80 @@ TEST(Trial, RetrieveAndEmptyEpisodesKeepTheirBooks) {
   EXPECT_EQ(trial::run_sequence_trial(sc, *heuristic, 42).target, single.target);
 }
 
+/// Pulls, first, a box whose held support stands in its pull path (the geometry of the boxes
+/// says so; the simulator then refuses the pull); once anything is excluded, stops.
+class BlockedFirstPolicy : public trial::Policy {
+ public:
+  mutable std::vector<std::vector<std::pair<int, std::optional<int>>>> seen;
+  trial::Decision decide(const trial::TrialContext& ctx) const override {
+    seen.push_back(ctx.excluded);
+    trial::Decision d;
+    d.reason = "stop";
+    if (!ctx.excluded.empty()) return d;
+    const auto& objects = ctx.scene.objects;
+    for (std::size_t e = 0; e < objects.size(); ++e)
+      for (std::size_t s = 0; s < objects.size(); ++s) {
+        if (s == e || swept_penetration(oriented_box(objects[e]), oriented_box(objects[s]),
+                                        {0, -1, 0}, 0.5) < 0.002)
+          continue;
+        sim::World w(ctx.scene, ctx.config.world.physics);
+        const sim::ExtractionResult r =
+            w.extract(static_cast<int>(e), static_cast<int>(s), ctx.config.world.extraction);
+        if (r.blocked != sim::Blocked::by_support) continue;
+        d.act = true;
+        d.extract = static_cast<int>(e);
+        d.support = static_cast<int>(s);
+        d.simulated = r;
+        return d;
+      }
+    d.reason = "no blocked pair";
+    return d;
+  }
+};
+
+TEST(Trial, ABlockedPullIsPlannedAgainWithoutIt) {
+  // A held support in the target's pull path blocks the pull and moves nothing (geometry
+  // decides it before any simulation). The episode goes on: the next decision sees that
+  // (extract, support) excluded, in the ids of the same, unchanged scene. With
+  // replan_after_block off it ends there, as it did before.
+  trial::SequenceTrialConfig sc;
+  sc.trial = various_world();
+  sc.trial.world.pile.num_objects = 5;
+  sc.task = trial::Task::kEmpty;
+  const BlockedFirstPolicy policy;
+  bool found = false;
+  for (std::uint64_t seed = 1; seed < 60 && !found; ++seed) {
+    policy.seen.clear();
+    const trial::SequenceOutcome t = trial::run_sequence_trial(sc, policy, seed);
+    if (t.steps.empty() || !t.steps[0].result) continue;
+    found = true;
+    const trial::StepRecord& first = t.steps[0];
+    EXPECT_EQ(first.result->blocked, sim::Blocked::by_support);
+    EXPECT_EQ(t.blocked, 1);
+    EXPECT_EQ(t.removed, 0);
+    EXPECT_EQ(t.collapses, 0);
+    ASSERT_EQ(t.steps.size(), 2u);
+    ASSERT_EQ(policy.seen.size(), 2u);
+    EXPECT_TRUE(policy.seen[0].empty());
+    ASSERT_EQ(policy.seen[1].size(), 1u);
+    EXPECT_EQ(policy.seen[1][0].first, first.decision.extract);
+    EXPECT_EQ(policy.seen[1][0].second, first.decision.support);
+    EXPECT_EQ(t.end, "no action: stop");
+    for (std::size_t i = 0; i < t.initial.objects.size(); ++i)  // nothing moved
+      EXPECT_LT(
+          (t.steps[1].before.objects[i].pose.position - t.initial.objects[i].pose.position).norm(),
+          1e-9);
+
+    sc.replan_after_block = false;
+    policy.seen.clear();
+    const trial::SequenceOutcome stop = trial::run_sequence_trial(sc, policy, seed);
+    EXPECT_EQ(stop.steps.size(), 1u);
+    EXPECT_EQ(stop.end, "blocked: support in the pull path");
+    sc.replan_after_block = true;
+  }
+  EXPECT_TRUE(found) << "no pile of seeds 1..59 has a support in a pull path";
+}
+
 TEST(TrialCli, RetrieveAndEmptyModes) {
   const fs::path dir = test::work_dir("trial_sequences");
   const std::string objects = std::string(SHELFPICK_SOURCE_DIR) + "/configs/objects/various.json";
@@ -246,6 +417,15 @@ TEST(TrialCli, RetrieveAndEmptyModes) {
                "max_steps");
   expect_error(cli("trial --objects " + objects + " --mode empty --max-actions 0 --trials 1"),
                "--max-actions");
+  expect_error(cli("trial --objects " + objects + " --mode retrieve --policy lookahead --trials 1"),
+               "lookahead");
+  const fs::path stop = dir / "stop.json";
+  ASSERT_EQ(cli("trial --objects " + objects +
+                " --count 3 --mode empty --policy random --trials 2 --seed 9 --stop-on-block " +
+                "--json " + stop.string() + " --quiet")
+                .code,
+            0);
+  EXPECT_EQ(read_json_file(stop)["replan_after_block"], false);
 }
 
 TEST(PlanCli, RetrieveModePlansASequence) {
@@ -278,6 +458,10 @@ TEST(PlanCli, RetrieveModePlansASequence) {
             0);
   expect_error(cli("plan --depth " + (dir / "depth.png").string() + " --mode retrieve"),
                "--target");
+  expect_error(cli("plan --depth " + (dir / "depth.png").string() + " --exclude 5"),
+               "--exclude 5: expected U,V");
+  expect_error(cli("plan --depth " + (dir / "depth.png").string() + " --exclude 10,10:9999,1"),
+               "--exclude 10,10:9999,1: outside");
   expect_error(cli("plan --depth " + (dir / "depth.png").string() +
                    " --mode retrieve --target 0 --max-steps 0"),
                "max_steps");

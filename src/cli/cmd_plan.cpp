@@ -24,6 +24,7 @@ Command add_plan(CLI::App& root) {
     std::string model = SHELFPICK_DEFAULT_MODEL, depth, depth_range, camera, mask, config;
     std::string mode = "safest", target_pixel, out, images, device = "cpu", precision = "auto";
     std::string objects;
+    std::vector<std::string> excluded;
     int threads = 0;
     bool timing = false, always_support = false, feasible_only = false;
     // Given or not: every given value goes through validation (no value means "not given").
@@ -57,6 +58,9 @@ Command add_plan(CLI::App& root) {
   app->add_option("--beam", a->sequence.beam, "retrieve: predicted states kept per step (3)");
   app->add_option("--risk-budget", a->sequence.risk_budget,
                   "retrieve: the largest sum of r_c a sequence may have (0.15)");
+  app->add_option("--exclude", a->excluded,
+                  "an action not to plan again (tried and blocked): U,V on its target, and "
+                  ":U,V on its support if it had one (repeatable)");
   app->add_flag("--always-support", a->always_support, "leave out the no-support candidates");
   app->add_flag("--feasible-only", a->feasible_only,
                 "score only feasible candidates (faster; infeasible ones get no r_c)");
@@ -80,6 +84,14 @@ Command add_plan(CLI::App& root) {
         if (a->target) pc.target = *a->target;
         if (!a->target_pixel.empty())
           pc.target_pixel = perception::parse_pixel(a->target_pixel, "--target-pixel");
+        for (const std::string& x : a->excluded) {
+          const auto colon = x.find(':');
+          planner::ExcludedAction e;
+          e.extract = perception::parse_pixel(x.substr(0, colon), "--exclude " + x);
+          if (colon != std::string::npos)
+            e.support = perception::parse_pixel(x.substr(colon + 1), "--exclude " + x);
+          pc.excluded.push_back(e);
+        }
         if (a->always_support) pc.no_support = false;
         if (a->feasible_only) pc.score_infeasible = false;
         if (a->threshold) pc.threshold = *a->threshold;
@@ -113,6 +125,14 @@ Command add_plan(CLI::App& root) {
           pc.segmenter = perception::settings_for_8bit(pc.segmenter, *range);
         }
         in.depth = perception::load_depth(a->depth, range, in.camera.intrinsics);
+        for (std::size_t i = 0; i < pc.excluded.size(); ++i) {
+          const planner::ExcludedAction& e = pc.excluded[i];
+          const cv::Rect image(0, 0, in.depth.cols, in.depth.rows);
+          if (!image.contains(e.extract) || (e.support && !image.contains(*e.support)))
+            throw Error("--exclude " + a->excluded[i] + ": outside the " +
+                        std::to_string(in.depth.cols) + " x " + std::to_string(in.depth.rows) +
+                        " image");
+        }
         if (!a->mask.empty())
           in.instance = perception::load_instance_mask(a->mask, in.depth.size());
         const model::PrecisionChoice precision =

@@ -52,6 +52,39 @@ void write_example(const fs::path& dir, const std::string& p, const trial::Trial
   }
 }
 
+/// Runs `one(i, worker)` for i in 0..trials-1 on `workers` threads; an Error thrown for trial i
+/// goes into errors[i]. Shows progress on a terminal unless `quiet`. Returns the wall seconds.
+template <typename One>
+double run_pool(int trials, int workers, bool quiet, std::vector<std::string>& errors, One one) {
+  errors.assign(trials, "");
+  std::atomic<int> next{0}, done{0};
+  const auto t0 = std::chrono::steady_clock::now();
+  const auto seconds = [&] {
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  };
+  auto work = [&](int w) {
+    for (int i = next++; i < trials; i = next++) {
+      try {
+        one(i, w);
+      } catch (const Error& e) {
+        errors[i] = e.what();
+      }
+      ++done;
+    }
+  };
+  std::vector<std::thread> pool;
+  for (int w = 0; w < workers; ++w) pool.emplace_back(work, w);
+  const bool tty = !quiet && isatty(fileno(stderr));
+  while (tty && done < trials) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(500));
+    std::fprintf(stderr, "\r  trials %d/%d  %.1f trials/s   ", done.load(), trials,
+                 done / std::max(seconds(), 1e-9));
+  }
+  for (auto& t : pool) t.join();
+  if (tty) std::fprintf(stderr, "\n");
+  return seconds();
+}
+
 struct Args {
   SettingsOptions settings;
   std::string model = SHELFPICK_DEFAULT_MODEL, objects, policy = "network", mode = "safest";
@@ -63,6 +96,7 @@ struct Args {
   bool quiet = false;
   planner::SequenceConfig sequence;  ///< retrieve: the network's search
   int max_actions = -1;              ///< retrieve: max_steps; empty: boxes + 3
+  bool stop_on_block = false;        ///< retrieve, empty: a blocked pull ends the episode
 };
 
 /// --mode retrieve or empty: whole episodes (trial/sequence.hpp), their rates and decision times.
@@ -84,7 +118,7 @@ Command add_trial(CLI::App& root) {
                   "flat, spread, upright, leaning, books or mixed (docs/piles.md)");
   app->add_option("--policy", a->policy,
                   "network, random, nosupport, heuristic or oracle; retrieve and empty modes "
-                  "also greedy (today's planner, one action at a time)");
+                  "also greedy (today's planner, one action at a time), empty mode lookahead");
   app->add_option("--mode", a->mode,
                   "safest (policy picks E and S), target (E drawn), retrieve (the drawn target "
                   "by a sequence of actions) or empty (every box out)")
@@ -96,6 +130,9 @@ Command add_trial(CLI::App& root) {
                   "retrieve: the largest sum of r_c of a sequence (0.15)");
   app->add_option("--max-actions", a->max_actions,
                   "actions executed per trial at most (retrieve: --max-steps; empty: boxes + 3)");
+  app->add_flag("--stop-on-block", a->stop_on_block,
+                "retrieve, empty: a blocked pull ends the episode (default: plan again without "
+                "that action)");
   app->add_option("--seed", a->seed, "first pile seed (trial i uses seed + i; 1000000)");
   app->add_option("--workers", a->workers, "parallel trials (0 = all cores)");
   app->add_option("--noise", a->noise, "depth noise of the observation (default)");
@@ -140,36 +177,13 @@ Command add_trial(CLI::App& root) {
           policies.push_back(trial::make_policy(a->policy, a->model, pc, precision.precision));
 
         std::vector<std::optional<trial::TrialOutcome>> outcomes(a->trials);
-        std::vector<std::string> errors(a->trials);
-        std::atomic<int> next{0}, done{0};
-        const auto t0 = std::chrono::steady_clock::now();
-        auto work = [&](int w) {
-          for (int i = next++; i < a->trials; i = next++) {
-            try {
-              trial::TrialOutcome t = trial::run_trial(tc, *policies[w], a->seed + i);
-              // Keep pictures' inputs only for the examples.
-              if (i >= a->examples) t.decision.plan.reset();
-              outcomes[i] = std::move(t);
-            } catch (const Error& e) {
-              errors[i] = e.what();
-            }
-            ++done;
-          }
-        };
-        std::vector<std::thread> pool;
-        for (int w = 0; w < workers; ++w) pool.emplace_back(work, w);
-        const bool tty = !a->quiet && isatty(fileno(stderr));
-        while (tty && done < a->trials) {
-          std::this_thread::sleep_for(std::chrono::milliseconds(500));
-          const double s =
-              std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-          std::fprintf(stderr, "\r  trials %d/%d  %.1f trials/s   ", done.load(), a->trials,
-                       done / std::max(s, 1e-9));
-        }
-        for (auto& t : pool) t.join();
-        if (tty) std::fprintf(stderr, "\n");
-        const double wall =
-            std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+        std::vector<std::string> errors;
+        const double wall = run_pool(a->trials, workers, a->quiet, errors, [&](int i, int w) {
+          trial::TrialOutcome t = trial::run_trial(tc, *policies[w], a->seed + i);
+          // Keep pictures' inputs only for the examples.
+          if (i >= a->examples) t.decision.plan.reset();
+          outcomes[i] = std::move(t);
+        });
 
         Summary s;
         for (int i = 0; i < a->trials; ++i) {
@@ -381,39 +395,22 @@ int run_sequences(const Args& a, const trial::TrialConfig& tc, const planner::Pl
                    : sc.task == trial::Task::kRetrieve ? a.sequence.max_steps
                                                        : 3;
   if (sc.max_actions < 1) throw Error("--max-actions: must be >= 1");
+  sc.replan_after_block = !a.stop_on_block;
   std::vector<std::unique_ptr<trial::Policy>> policies;
   for (int w = 0; w < workers; ++w)
     policies.push_back(trial::make_sequence_policy(a.policy, sc.task, a.model, pc, a.sequence,
                                                    precision.precision));
   std::vector<std::optional<trial::SequenceOutcome>> outcomes(a.trials);
-  std::vector<std::string> errors(a.trials);
-  std::atomic<int> next{0}, done{0};
-  const auto t0 = std::chrono::steady_clock::now();
-  auto work = [&](int w) {
-    for (int i = next++; i < a.trials; i = next++) {
-      try {
-        trial::SequenceOutcome t = trial::run_sequence_trial(sc, *policies[w], a.seed + i);
-        if (i >= a.examples)
-          for (auto& s : t.steps) s.decision.plan.reset();
-        outcomes[i] = std::move(t);
-      } catch (const Error& e) {
-        errors[i] = e.what();
-      }
-      ++done;
-    }
-  };
-  std::vector<std::thread> pool;
-  for (int w = 0; w < workers; ++w) pool.emplace_back(work, w);
-  const bool tty = !a.quiet && isatty(fileno(stderr));
-  while (tty && done < a.trials) {
-    std::this_thread::sleep_for(std::chrono::milliseconds(500));
-    std::fprintf(stderr, "\r  trials %d/%d   ", done.load(), a.trials);
-  }
-  for (auto& t : pool) t.join();
-  if (tty) std::fprintf(stderr, "\n");
-  const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  std::vector<std::string> errors;
+  const double wall = run_pool(a.trials, workers, a.quiet, errors, [&](int i, int w) {
+    trial::SequenceOutcome t = trial::run_sequence_trial(sc, *policies[w], a.seed + i);
+    if (i >= a.examples)
+      for (auto& s : t.steps) s.decision.plan.reset();
+    outcomes[i] = std::move(t);
+  });
 
   int n = 0, successes = 0, removed = 0, before_collapse = 0, collapses = 0, actions = 0;
+  int blocked = 0, blocked_episodes = 0;
   std::map<std::string, int> ends, not_made;
   std::map<int, int> lengths;  // actions executed -> trials
   std::vector<double> step_ms;
@@ -428,6 +425,8 @@ int run_sequences(const Args& a, const trial::TrialConfig& tc, const planner::Pl
     removed += t.removed;
     before_collapse += t.removed_before_collapse;
     collapses += t.collapses;
+    blocked += t.blocked;
+    blocked_episodes += t.blocked > 0;
     int acted = 0;
     for (const auto& s : t.steps) {
       step_ms.push_back(s.decision_ms);
@@ -462,10 +461,13 @@ int run_sequences(const Args& a, const trial::TrialConfig& tc, const planner::Pl
       tc.world.pile.style.c_str(), n, static_cast<unsigned long long>(a.seed),
       static_cast<unsigned long long>(a.seed + a.trials - 1),
       sc.task == trial::Task::kEmpty ? "the boxes + " : "", sc.max_actions);
-  if (a.policy == "network" && sc.task == trial::Task::kRetrieve)
+  const bool searches =
+      a.policy == "lookahead" || (a.policy == "network" && sc.task == trial::Task::kRetrieve);
+  if (searches)
     std::printf("search        %d steps, beam %d, risk budget %s\n", a.sequence.max_steps,
                 a.sequence.beam, number_text(a.sequence.risk_budget).c_str());
-  if (a.policy == "network" || a.policy == "greedy" || a.policy == "nosupport")
+  if (a.policy == "network" || a.policy == "greedy" || a.policy == "nosupport" ||
+      a.policy == "lookahead")
     std::printf("precision     %s\n", precision.reason.c_str());
   std::printf("%s %d/%d = %s (95%% Wilson %s - %s)\n",
               sc.task == trial::Task::kRetrieve ? "success      " : "full clear   ", successes, n,
@@ -474,6 +476,9 @@ int run_sequences(const Args& a, const trial::TrialConfig& tc, const planner::Pl
               double(removed) / n, double(before_collapse) / n, a.count);
   std::printf("collapses     %.2f per pile (actions after which something collapsed)\n",
               double(collapses) / n);
+  std::printf("blocked       %d pulls in %d piles (%s)\n", blocked, blocked_episodes,
+              sc.replan_after_block ? "planned again without the blocked action"
+                                    : "--stop-on-block: the episode ended");
   std::printf("actions       %.2f per pile:", double(actions) / n);
   for (const auto& [k, c] : lengths) std::printf("  %d: %d", k, c);
   std::printf("\n");
@@ -500,11 +505,13 @@ int run_sequences(const Args& a, const trial::TrialConfig& tc, const planner::Pl
             {"removed_before_first_collapse", double(before_collapse) / n},
             {"collapses_per_pile", double(collapses) / n},
             {"actions_per_pile", double(actions) / n},
+            {"blocked_pulls", blocked},
+            {"replan_after_block", sc.replan_after_block},
             {"mean_decision_ms_per_step", mean_ms},
             {"p95_decision_ms_per_step", pct(0.95)},
             {"wall_s", wall},
             {"workers", workers}};
-  if (sc.task == trial::Task::kRetrieve)
+  if (searches)
     j["search"] = {{"max_steps", a.sequence.max_steps},
                    {"beam", a.sequence.beam},
                    {"risk_budget", a.sequence.risk_budget}};

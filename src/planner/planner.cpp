@@ -4,6 +4,7 @@
 
 #include <opencv2/imgproc.hpp>
 
+#include <algorithm>
 #include <chrono>
 #include <map>
 
@@ -190,6 +191,22 @@ Plan Planner::plan(const PlanInput& in, const PlannerConfig& config) const {
     support_of[s.id] = support_point(s, camera, config.feasibility);
     extent_of[s.id] = segment_extent(s, points, camera, config.feasibility);
   }
+  // Excluded actions, in segment ids (a pixel outside the image or on no segment: none).
+  const auto segment_at = [&](const cv::Point& p) -> std::optional<int> {
+    if (p.x < 0 || p.y < 0 || p.x >= in.depth.cols || p.y >= in.depth.rows) return std::nullopt;
+    for (const auto& s : plan.segments)
+      if (s.mask.at<std::uint8_t>(p)) return s.id;
+    return std::nullopt;
+  };
+  std::vector<CandidatePair> excluded;
+  for (const ExcludedAction& x : config.excluded) {
+    const std::optional<int> e = segment_at(x.extract);
+    const std::optional<int> s = x.support ? segment_at(*x.support) : std::nullopt;
+    if (e && (!x.support || s)) excluded.push_back({*e, s});
+  }
+  const auto is_excluded = [&](const CandidatePair& p) {
+    return std::find(excluded.begin(), excluded.end(), p) != excluded.end();
+  };
   std::vector<Candidate> cands;
   for (const CandidatePair& pair : pairs) {
     Candidate c;
@@ -202,6 +219,8 @@ Plan Planner::plan(const PlanInput& in, const PlannerConfig& config) const {
         support_in_pull_path(extent_of.at(pair.extract), extent_of.at(*pair.support),
                              config.feasibility))
       c.infeasible_reason = "support stands in the target's pull path";
+    if (c.infeasible_reason.empty() && is_excluded(pair))
+      c.infeasible_reason = "excluded: tried before and blocked";
     c.feasible = c.infeasible_reason.empty();
     c.scored = c.feasible || config.score_infeasible;
     cands.push_back(std::move(c));

@@ -32,6 +32,14 @@ struct PlanInput {
   std::optional<cv::Point> target_pixel;
 };
 
+/// An action not to plan again, by pixels on its objects: the robot tried it and felt the pull
+/// blocked. A candidate whose target segment holds `extract` and whose support segment holds
+/// `support` (no support: none) is infeasible. A pixel on no segment excludes nothing.
+struct ExcludedAction {
+  cv::Point extract;
+  std::optional<cv::Point> support;
+};
+
 struct PlannerConfig {
   perception::SegmenterConfig segmenter;
   FeasibilityConfig feasibility;
@@ -49,7 +57,8 @@ struct PlannerConfig {
   /// default view, `training_camera`): the photo's returns are moved into that view first and
   /// p_C is mapped back (camera/reproject.hpp). false: scored in the photo's own pixels.
   bool score_in_training_view = true;
-  CameraConfig training_camera;  ///< the generator's camera (dataset.json "camera")
+  CameraConfig training_camera;          ///< the generator's camera (dataset.json "camera")
+  std::vector<ExcludedAction> excluded;  ///< actions tried and blocked (plan --exclude)
   void validate(const std::string& context) const;
 };
 

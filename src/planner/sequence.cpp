@@ -27,6 +27,11 @@ struct Node {
 
 SequenceStep step_of(const Candidate& c) { return {c.pair, c.risk, c.suction, c.support}; }
 
+/// The beam search from out.first: sequences that end with out.target out, or (no target)
+/// sequences of min(max_steps, segments) removals; the safest into out.steps.
+void search(const Planner& planner, const PlanInput& in, const PlannerConfig& config,
+            const SequenceConfig& seq, SequencePlan& out);
+
 }  // namespace
 
 void SequenceConfig::validate(const std::string& context) const {
@@ -95,8 +100,39 @@ SequencePlan plan_retrieve(const Planner& planner, const PlanInput& input,
   } else {
     throw Error("retrieve mode needs --target ID or --target-pixel U,V");
   }
-  const int target = *out.target;
-  out.first.target = target;
+  out.first.target = *out.target;
+  search(planner, in, config, seq, out);
+  out.ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+  return out;
+}
+
+SequencePlan plan_empty(const Planner& planner, const PlanInput& input, const PlannerConfig& config,
+                        const SequenceConfig& seq) {
+  const auto t0 = Clock::now();
+  seq.validate("empty");
+  SequencePlan out;
+  PlannerConfig root = config;
+  root.mode = Mode::kSafest;
+  root.target.reset();
+  root.target_pixel.reset();
+  PlanInput in = input;
+  in.target_pixel.reset();
+  out.first = planner.plan(in, root);
+  ++out.states_planned;
+  search(planner, in, config, seq, out);
+  out.ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+  return out;
+}
+
+namespace {
+
+void search(const Planner& planner, const PlanInput& in, const PlannerConfig& config,
+            const SequenceConfig& seq, SequencePlan& out) {
+  const std::optional<int> target = out.target;
+  // Without a target: sequences of this many removals (all boxes when fewer).
+  const int length =
+      target ? seq.max_steps
+             : std::min<int>(seq.max_steps, static_cast<int>(out.first.segments.size()));
 
   // Predicted states are planned from the camera the observation was planned with, on the
   // remaining segments (an instance mask, so the segments keep their ids).
@@ -110,18 +146,18 @@ SequencePlan plan_retrieve(const Planner& planner, const PlanInput& input,
   std::vector<Node> level(1);
   level[0].depth = in.depth;
   level[0].plan = out.first;
-  for (int step = 1; step <= seq.max_steps && !level.empty(); ++step) {
+  for (int step = 1; step <= length && !level.empty(); ++step) {
     std::vector<Node> children;
     for (const Node& n : level) {
       for (const Candidate& c : n.plan->candidates) {
         if (!c.feasible || !c.scored || c.risk > config.max_risk) continue;
         const double risk = n.risk + c.risk, cost = n.cost + c.risk + seq.step_cost;
         if (risk > seq.risk_budget || cost >= best_cost) continue;
-        if (c.pair.extract == target) {
+        if (target ? c.pair.extract == *target : step == length) {
           best_cost = cost, best_risk = risk;
           best = n.steps;
           best.push_back(step_of(c));
-        } else if (step < seq.max_steps) {
+        } else if (step < length) {
           Node child;
           child.removed = n.removed;
           child.removed.push_back(c.pair.extract);
@@ -133,7 +169,7 @@ SequencePlan plan_retrieve(const Planner& planner, const PlanInput& input,
         }
       }
     }
-    if (step == seq.max_steps) break;
+    if (step == length) break;
     // The `beam` cheapest states; one per set of removed boxes (the cheaper order).
     std::sort(children.begin(), children.end(),
               [](const Node& a, const Node& b) { return a.cost < b.cost; });
@@ -156,7 +192,7 @@ SequencePlan plan_retrieve(const Planner& planner, const PlanInput& input,
       PlannerConfig vc = config;
       vc.keep_probabilities = false;
       vc.target_pixel.reset();
-      if (step + 1 == seq.max_steps) {  // the last step can only be the target's
+      if (target && step + 1 == length) {  // the last step can only be the target's
         vc.mode = Mode::kTarget;
         vc.target = target;
       } else {
@@ -173,20 +209,30 @@ SequencePlan plan_retrieve(const Planner& planner, const PlanInput& input,
     }
     level = std::move(kept);
   }
+  // Without a target and no sequence within the budget: the safest single action (as the
+  // planner chose it), so that an empty-mode robot is never worse off than without look-ahead.
+  if (!target && best.empty() && out.first.chosen) {
+    best = {step_of(*out.first.chosen_candidate())};
+    best_risk = best.front().risk;
+  }
   out.steps = best;
   out.total_risk = best_risk;
   if (best.empty())
-    out.no_action_reason = "no sequence of at most " + std::to_string(seq.max_steps) +
-                           " feasible actions takes the target out within the risk budget " +
-                           number_text(seq.risk_budget);
+    out.no_action_reason =
+        target
+            ? "no sequence of at most " + std::to_string(seq.max_steps) +
+                  " feasible actions takes the target out within the risk budget " +
+                  number_text(seq.risk_budget)
+            : "no sequence of " + std::to_string(length) +
+                  " feasible actions stays within the risk budget " + number_text(seq.risk_budget);
   // The first plan's chosen action is the sequence's first (for its JSON and pictures).
   out.first.chosen.reset();
   for (std::size_t i = 0; i < out.first.candidates.size() && !best.empty(); ++i)
     if (out.first.candidates[i].pair == best.front().pair) out.first.chosen = i;
   if (!out.first.chosen) out.first.no_action_reason = out.no_action_reason;
-  out.ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
-  return out;
 }
+
+}  // namespace
 
 Json sequence_to_json(const SequencePlan& sp, const SequenceConfig& c) {
   Json steps = Json::array();

@@ -55,6 +55,11 @@ cv::Mat remove_segment(const cv::Mat& depth, const cv::Mat& segment_mask,
 SequencePlan plan_retrieve(const Planner& planner, const PlanInput& input,
                            const PlannerConfig& config, const SequenceConfig& sequence);
 
+/// Empty mode's look-ahead: the safest sequence of min(sequence.max_steps, segments) removals
+/// of any boxes (the same beam search without a target); its first action is the one to take.
+SequencePlan plan_empty(const Planner& planner, const PlanInput& input, const PlannerConfig& config,
+                        const SequenceConfig& sequence);
+
 /// The plan JSON's "sequence" (docs/plan.schema.json): found, the search settings, total_risk,
 /// states_planned, ms and the steps (extract, support, risk), the first the action to execute.
 Json sequence_to_json(const SequencePlan& plan, const SequenceConfig& config);

@@ -38,7 +38,8 @@ Scene after_action(const Scene& before, const sim::ExtractionResult& r, std::vec
   return s;
 }
 
-/// Retrieve mode with the network: the safest sequence of the beam search; its first action.
+/// Retrieve mode with the network: the safest sequence of the beam search that takes the target
+/// out; empty mode (no target): the safest sequence of the next removals. Its first action.
 class SequencePolicy : public Policy {
  public:
   SequencePolicy(std::unique_ptr<planner::CandidateScorer> scorer, planner::PlannerConfig config,
@@ -47,21 +48,24 @@ class SequencePolicy : public Policy {
 
   Decision decide(const TrialContext& ctx) const override {
     Decision d;
-    if (!ctx.target) throw Error("retrieve: the sequence policy needs a target");
     planner::PlanInput in;
     in.depth = ctx.obs.depth;
     in.camera = ctx.config.world.camera;
-    in.target_pixel = pixel_on_object(ctx.obs.instance, *ctx.target);
-    if (!in.target_pixel) {
-      d.reason = "target not visible";
-      return d;
+    if (ctx.target) {
+      in.target_pixel = pixel_on_object(ctx.obs.instance, *ctx.target);
+      if (!in.target_pixel) {
+        d.reason = "target not visible";
+        return d;
+      }
     }
     // No longer than the episode allows: a sequence that cannot end in time is no plan.
     planner::SequenceConfig sequence = sequence_;
     sequence.max_steps = std::max(1, std::min(sequence.max_steps, ctx.actions_left));
     planner::SequencePlan sp;
     try {
-      sp = planner::plan_retrieve(planner_, in, config_, sequence);
+      const planner::PlannerConfig config = with_exclusions(config_, ctx);
+      sp = ctx.target ? planner::plan_retrieve(planner_, in, config, sequence)
+                      : planner::plan_empty(planner_, in, config, sequence);
     } catch (const Error& e) {
       d.reason = e.what();
       return d;
@@ -83,20 +87,21 @@ class SequencePolicy : public Policy {
   planner::SequenceConfig sequence_;
 };
 
-/// Retrieve mode with the true state: a depth-first search of simulated sequences (the target
-/// first, then one other box out before it, ...), at most `max_steps` long and `max_sims`
-/// simulations per decision; its first action.
+/// With the true state: a depth-first search of simulated collapse-free sequences, at most
+/// `max_steps` long and `max_sims` simulations per decision; its first action. Retrieve: the
+/// target first, then one other box out before it, ...; empty: any boxes, max_steps of them.
+/// None found: the single action that collapses least (the single-action oracle).
 class OracleSequencePolicy : public Policy {
  public:
   OracleSequencePolicy(int max_steps, int max_sims) : max_steps_(max_steps), max_sims_(max_sims) {}
 
   Decision decide(const TrialContext& ctx) const override {
     Decision d;
-    if (!ctx.target) throw Error("retrieve: the oracle needs a target");
     int sims = 0;
     std::vector<Action> seq;
-    const int steps = std::max(1, std::min(max_steps_, ctx.actions_left));
-    const bool found = search(ctx.scene, *ctx.target, steps, ctx.config, sims, seq);
+    int steps = std::max(1, std::min(max_steps_, ctx.actions_left));
+    if (!ctx.target) steps = std::min(steps, static_cast<int>(ctx.scene.objects.size()));
+    const bool found = search(ctx.scene, ctx.target, steps, ctx.config, sims, seq);
     d.any_collapse_free = found;
     if (!found) {
       // No collapse-free sequence found: the single action that collapses least.
@@ -118,8 +123,14 @@ class OracleSequencePolicy : public Policy {
     std::optional<int> support;
   };
 
-  bool search(const Scene& scene, int target, int steps, const TrialConfig& cfg, int& sims,
-              std::vector<Action>& out) const {
+  /// With a target: `steps` actions at most, the last the target's. Without: `steps` removals
+  /// of any boxes (the scene's boxes when fewer). Collapse-free, each one.
+  bool search(const Scene& scene, std::optional<int> target, int steps, const TrialConfig& cfg,
+              int& sims, std::vector<Action>& out) const {
+    if (!target && (steps <= 0 || scene.objects.empty())) {
+      out.clear();
+      return true;
+    }
     const GeneratorConfig& w = cfg.world;
     const Observation obs = render(scene, w.camera);
     const std::vector<int> visible =
@@ -141,26 +152,30 @@ class OracleSequencePolicy : public Policy {
         return std::nullopt;
       }
     };
-    if (std::find(visible.begin(), visible.end(), target) != visible.end())
-      for (const auto& s : supports_for(target)) {
-        const auto r = simulate(target, s);
+    if (target && std::find(visible.begin(), visible.end(), *target) != visible.end())
+      for (const auto& s : supports_for(*target)) {
+        const auto r = simulate(*target, s);
         if (r && r->target_removed && r->collapsed.empty()) {
-          out = {{target, s}};
+          out = {{*target, s}};
           return true;
         }
       }
-    if (steps <= 1) return false;
+    if (target && steps <= 1) return false;
     for (int e : visible) {
-      if (e == target) continue;
+      if (target && e == *target) continue;
       for (const auto& s : supports_for(e)) {
         const auto r = simulate(e, s);
         if (!r || !r->target_removed || !r->collapsed.empty()) continue;
         std::vector<int> kept;
         const Scene next = after_action(scene, *r, kept);
-        const auto it = std::find(kept.begin(), kept.end(), target);
-        if (it == kept.end()) break;  // the target fell off: not this way
+        std::optional<int> next_target;
+        if (target) {
+          const auto it = std::find(kept.begin(), kept.end(), *target);
+          if (it == kept.end()) break;  // the target fell off: not this way
+          next_target = static_cast<int>(it - kept.begin());
+        }
         std::vector<Action> rest;
-        if (search(next, static_cast<int>(it - kept.begin()), steps - 1, cfg, sims, rest)) {
+        if (search(next, next_target, steps - 1, cfg, sims, rest)) {
           out = {{e, s}};
           // The rest in this scene's ids.
           for (Action a : rest) {
@@ -186,14 +201,16 @@ std::unique_ptr<Policy> make_sequence_policy(const std::string& name, Task task,
                                              const planner::PlannerConfig& pc,
                                              const planner::SequenceConfig& sequence,
                                              model::Precision precision) {
-  sequence.validate("retrieve");
-  if (task == Task::kEmpty)
-    return make_policy(name == "greedy" ? "network" : name, model, pc, precision);
-  if (name == "network")
+  sequence.validate(task == Task::kRetrieve ? "retrieve" : "empty");
+  // Empty mode: the network one safe action at a time; the look-ahead (a sequence search over
+  // the next removals) measured worse on the tuning seeds and is "lookahead" (docs/trials.md).
+  if (name == "lookahead" && task == Task::kRetrieve)
+    throw Error("--policy lookahead: empty mode only (in retrieve mode network searches ahead)");
+  if ((name == "network" && task == Task::kRetrieve) || name == "lookahead")
     return std::make_unique<SequencePolicy>(
         planner::network_scorer(model, "cpu", pc.batch, true, precision), pc, sequence);
   if (name == "oracle") return std::make_unique<OracleSequencePolicy>(sequence.max_steps, 300);
-  if (name == "greedy") return make_policy("network", model, pc, precision);
+  if (name == "greedy" || name == "network") return make_policy("network", model, pc, precision);
   return make_policy(name, model, pc, precision);
 }
 
@@ -222,6 +239,7 @@ SequenceOutcome run_sequence_trial(const SequenceTrialConfig& cfg, const Policy&
                         ? cfg.max_actions
                         : static_cast<int>(scene.objects.size()) + cfg.max_actions;
   bool collapsed_yet = false;
+  std::vector<std::pair<int, std::optional<int>>> blocked_original;  // in the first scene's ids
   for (int k = 0; k < limit && !scene.objects.empty(); ++k) {
     StepRecord r;
     r.before = scene;
@@ -235,8 +253,19 @@ SequenceOutcome run_sequence_trial(const SequenceTrialConfig& cfg, const Policy&
       const auto it = std::find(original.begin(), original.end(), *t.target);
       r.target = static_cast<int>(it - original.begin());
     }
-    const TrialContext ctx{scene,    r.observation,        cfg.trial,
-                           r.target, derive_seed(seed, k), limit - k};
+    // Actions blocked before, in this scene's ids (both objects still on the shelf).
+    std::vector<std::pair<int, std::optional<int>>> excluded;
+    const auto now = [&](int id) -> std::optional<int> {
+      const auto it = std::find(original.begin(), original.end(), id);
+      if (it == original.end()) return std::nullopt;
+      return static_cast<int>(it - original.begin());
+    };
+    for (const auto& [e, sup] : blocked_original) {
+      const std::optional<int> ne = now(e), ns = sup ? now(*sup) : std::nullopt;
+      if (ne && (!sup || ns)) excluded.emplace_back(*ne, ns);
+    }
+    const TrialContext ctx{scene,     r.observation, cfg.trial, r.target, derive_seed(seed, k),
+                           limit - k, excluded};
     const auto t0 = std::chrono::steady_clock::now();
     r.decision = policy.decide(ctx);
     r.decision_ms =
@@ -262,17 +291,25 @@ SequenceOutcome run_sequence_trial(const SequenceTrialConfig& cfg, const Policy&
     r.extract_original = original[res.target];
     if (res.support) r.support_original = original[*res.support];
     for (int c : res.collapsed) r.collapsed_original.push_back(original[c]);
-    const bool took_target = t.target && res.target == *r.target;
+    const bool took_target = t.target && res.target_removed && res.target == *r.target;
     if (!res.target_removed) {
-      t.end = std::string("blocked: ") + sim::to_string(res.blocked);
-      t.steps.push_back(std::move(r));
-      break;
+      ++t.blocked;
+      // The robot feels the blocked pull. With nothing fallen it plans again without that
+      // action (when the config says so); a blocked pull that toppled something is a collapse.
+      if (!cfg.replan_after_block || (res.collapsed.empty() && k + 1 == limit)) {
+        t.end = std::string("blocked: ") + sim::to_string(res.blocked);
+        if (!res.collapsed.empty()) ++t.collapses;
+        t.steps.push_back(std::move(r));
+        break;
+      }
+      blocked_original.emplace_back(*r.extract_original, r.support_original);
+    } else {
+      ++t.removed;
     }
-    ++t.removed;
     if (!res.collapsed.empty()) {
       ++t.collapses;
       collapsed_yet = true;
-    } else if (!collapsed_yet) {
+    } else if (!collapsed_yet && res.target_removed) {
       ++t.removed_before_collapse;
     }
     std::vector<int> kept;
@@ -283,7 +320,10 @@ SequenceOutcome run_sequence_trial(const SequenceTrialConfig& cfg, const Policy&
     t.steps.push_back(std::move(r));
     if (cfg.task == Task::kRetrieve) {
       if (collapsed_yet) {
-        t.end = took_target ? "target out, with a collapse" : "collapse";
+        t.end = took_target ? "target out, with a collapse"
+                : res.target_removed
+                    ? "collapse"
+                    : std::string("collapse in a blocked pull: ") + sim::to_string(res.blocked);
         break;
       }
       if (took_target) {

@@ -23,6 +23,10 @@ struct SequenceTrialConfig {
   TrialConfig trial;
   Task task = Task::kRetrieve;
   int max_actions = 3;  ///< retrieve: actions executed at most; empty: boxes + this many
+  /// A blocked pull (the target did not come out) with nothing collapsed: the episode goes on,
+  /// that (extract, support) action excluded from later decisions (it counts as an action).
+  /// false: the episode ends there.
+  bool replan_after_block = true;
 };
 
 struct StepRecord {
@@ -47,13 +51,16 @@ struct SequenceOutcome {
   int removed = 0;       ///< boxes taken out by the robot
   int removed_before_collapse = 0;
   int collapses = 0;  ///< actions after which something collapsed
+  int blocked = 0;    ///< pulls that did not take their box out
   std::string end;    ///< why the episode ended
 };
 
-/// A policy for `task`: in retrieve mode "network" searches sequences (planner::plan_retrieve
-/// with `sequence`) and "oracle" simulated ones, "greedy" is today's planner (the target's
-/// safest action at once); in empty mode "network" and "greedy" are today's planner (the
-/// safest action of all) and "oracle" the single-action oracle. The others as make_policy.
+/// A policy for `task`. Retrieve: "network" searches sequences (planner::plan_retrieve with
+/// `sequence`), "greedy" is today's planner (the target's safest action at once). Empty:
+/// "network" and "greedy" are today's planner (the safest action of all, one at a time),
+/// "lookahead" searches the next removals (planner::plan_empty). Both: "oracle" searches
+/// simulated sequences on the true state; the others as make_policy. Actions in
+/// TrialContext::excluded are never chosen by the planner-based ones.
 std::unique_ptr<Policy> make_sequence_policy(const std::string& name, Task task,
                                              const std::string& model,
                                              const planner::PlannerConfig& planner_config,

@@ -51,7 +51,8 @@ class PlannerPolicy : public Policy {
       }
     }
     try {
-      d.plan = planner_.plan(in);
+      d.plan = ctx.excluded.empty() ? planner_.plan(in)
+                                    : planner_.plan(in, with_exclusions(planner_.config(), ctx));
     } catch (const Error& e) {
       d.reason = e.what();
       return d;
@@ -264,6 +265,26 @@ std::optional<cv::Point> pixel_on_object(const cv::Mat& instance, int id) {
         if (d < best_d) best_d = d, best = cv::Point(u, v);
       }
   return best;
+}
+
+planner::PlannerConfig with_exclusions(planner::PlannerConfig config, const TrialContext& ctx) {
+  // The pixel deepest inside the object's visible region: on its segment even when the
+  // segmentation trims the object's edges.
+  const auto inside = [&](int id) -> std::optional<cv::Point> {
+    const cv::Mat m = ctx.obs.instance == instance_value(id);
+    if (cv::countNonZero(m) == 0) return std::nullopt;
+    cv::Mat dist;
+    cv::distanceTransform(m, dist, cv::DIST_L2, 3);
+    cv::Point at;
+    cv::minMaxLoc(dist, nullptr, nullptr, nullptr, &at);
+    return at;
+  };
+  for (const auto& [e, s] : ctx.excluded) {
+    const std::optional<cv::Point> pe = inside(e);
+    const std::optional<cv::Point> ps = s ? inside(*s) : std::nullopt;
+    if (pe && (!s || ps)) config.excluded.push_back({*pe, ps});
+  }
+  return config;
 }
 
 void act_on_segments(Decision& d, const planner::CandidatePair& pair, const Observation& obs) {

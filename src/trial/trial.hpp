@@ -32,6 +32,9 @@ struct TrialContext {
   std::uint64_t seed;         ///< for randomised policies
   /// Sequences: actions the episode still allows, this one included (no limit otherwise).
   int actions_left = 1 << 20;
+  /// Sequences: (extract, support) actions of this scene tried before and blocked, not to be
+  /// chosen again (a real robot feels the blocked pull and plans again).
+  std::vector<std::pair<int, std::optional<int>>> excluded = {};
 };
 
 /// What a policy decided, in the scene's object ids (mapped from its segments).
@@ -84,6 +87,9 @@ std::optional<cv::Point> pixel_on_object(const cv::Mat& instance, int id);
 /// must be set) and d.act; or leaves d.act false with the reason when a segment is not one
 /// object (or both are the same one).
 void act_on_segments(Decision& d, const planner::CandidatePair& pair, const Observation& obs);
+
+/// `config` with the context's excluded actions as pixels on their objects (pixel_on_object).
+planner::PlannerConfig with_exclusions(planner::PlannerConfig config, const TrialContext& ctx);
 
 /// Objects covering at least `min_fraction` of the image.
 std::vector<int> visible_objects(const Observation& obs, int num_objects, double min_fraction);
