@@ -2,8 +2,10 @@
 // with the shared encoder (scoring every candidate, or only the feasible ones) and with one
 // plain forward pass per candidate, and with n^2 candidates as if every box were a segment.
 // "cands" is scored/all when they differ; ms/cand is (encode + score) per scored candidate.
+// Last, retrieve mode's 3-step look-ahead (planner::plan_retrieve, issue 20): ms per decision.
 // Usage: shelfpick_bench_plan [model (default: the shipped models/default)] [scenes per size (10)]
 //                             [threads (default all)] [batch (default: the planner's)]
+#include <algorithm>
 #include <cstdio>
 #include <cstdlib>
 #include <numeric>
@@ -12,6 +14,7 @@
 #include "camera/camera.hpp"
 #include "model/input.hpp"
 #include "planner/planner.hpp"
+#include "planner/sequence.hpp"
 #include "scene/object_set.hpp"
 #include "sim/pile.hpp"
 
@@ -149,6 +152,52 @@ int main(int argc, char** argv) {
           sum.scoring / n, (sum.total - sum.segmentation - sum.encoding - sum.scoring) / n,
           sum.total / n);
     }
+  }
+  // Retrieve mode's look-ahead, as `plan --mode retrieve` and `trial --mode retrieve` run it:
+  // 5-box piles, a pixel on object (i mod 5) as the target, the default search (3 steps, beam 3).
+  {
+    PileConfig p;
+    p.num_objects = 5;
+    planner::PlannerConfig pc;
+    pc.keep_probabilities = false;
+    const planner::Planner planner(planner::network_scorer(model, "cpu", batch, true), pc);
+    const planner::SequenceConfig seq;
+    std::vector<double> ms;
+    double states = 0;
+    int found = 0;
+    for (int i = 0; i <= scenes; ++i) {  // i = 0: warm-up
+      const Scene scene = sim::make_pile(set, Shelf{}, Material{}, p, PhysicsSettings{},
+                                         sim::PileSettleConfig{}, 5000 + std::max(0, i - 1))
+                              .scene;
+      planner::PlanInput in;
+      const Observation o = render(scene, in.camera);
+      in.depth = o.depth;
+      const cv::Mat mask = o.instance == instance_value(std::max(0, i - 1) % 5);
+      std::vector<cv::Point> on;
+      cv::findNonZero(mask, on);
+      if (on.empty()) continue;  // the object is hidden
+      in.target_pixel = on[on.size() / 2];
+      try {
+        const planner::SequencePlan sp = planner::plan_retrieve(planner, in, pc, seq);
+        if (i == 0) continue;
+        ms.push_back(sp.ms);
+        states += sp.states_planned;
+        found += sp.found();
+      } catch (const std::exception& e) {
+        std::printf("retrieve: pile %d: %s\n", 5000 + i - 1, e.what());
+      }
+    }
+    std::sort(ms.begin(), ms.end());
+    const double n = std::max<double>(1, ms.size());
+    const double mean = std::accumulate(ms.begin(), ms.end(), 0.0) / n;
+    const auto at = [&](double q) {
+      return ms.empty() ? 0.0
+                        : ms[std::min(ms.size() - 1, static_cast<std::size_t>(q * ms.size()))];
+    };
+    std::printf(
+        "retrieve look-ahead (%d steps, beam %d), 5 objects: %zu decisions, %.1f states planned, "
+        "%d found; %.1f ms mean, p95 %.1f, max %.1f per decision\n",
+        seq.max_steps, seq.beam, ms.size(), states / n, found, mean, at(0.95), at(1.0));
   }
   return 0;
 }

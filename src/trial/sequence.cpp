@@ -353,6 +353,17 @@ cv::Mat sequence_strip(const SequenceOutcome& t, const CameraConfig& camera, dou
       in.depth = s.observation.depth;
       in.camera = camera;
       above = planner::chosen_picture(s.observation.depth, *s.decision.plan, in, threshold);
+      // Its label names the planner's segments; the strip names the pile's objects.
+      if (const planner::Candidate* c = s.decision.plan->chosen_candidate();
+          c && s.extract_original) {
+        cv::rectangle(above, {0, 0, above.cols, 42}, cv::Scalar(255, 255, 255), cv::FILLED);
+        char label[96];
+        std::snprintf(label, sizeof label, "object %d, support %s: r_c %.4f", *s.extract_original,
+                      s.support_original ? std::to_string(*s.support_original).c_str() : "none",
+                      c->risk);
+        cv::putText(above, label, {6, 26}, cv::FONT_HERSHEY_SIMPLEX, 0.8, cv::Scalar(0, 0, 0), 2,
+                    cv::LINE_AA);
+      }
     } else {
       cv::cvtColor(depth_to_grey(s.observation.depth), above, cv::COLOR_GRAY2BGR);
     }
