@@ -24,7 +24,8 @@ done
 run empty-various-network-stop --objects $O/various.json --count 5 --mode empty --policy network --stop-on-block
 run empty-various-lookahead --objects $O/various.json --count 5 --mode empty --policy lookahead
 # (The oracle on 10 boxes is left out: its depth-first search spends up to 300 simulations per
-# decision on 10-box piles, hours for 200 episodes on 2 cores.)
+# decision on 10-box piles, about 55 min for 200 episodes on 2 cores; docs/benchmarks.md has it
+# on 20: the same command with --policy oracle --trials 20.)
 for p in network random; do
   run empty-same10-$p --objects $O/same.json --count 10 --config configs/piles/spread-100mm.json --mode empty --policy $p
 done
