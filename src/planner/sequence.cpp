@@ -27,6 +27,21 @@ struct Node {
 
 SequenceStep step_of(const Candidate& c) { return {c.pair, c.risk, c.suction, c.support}; }
 
+/// Plans the observation itself into out.first in safest mode, every candidate (taking out
+/// another box first is a candidate too); returns the input it planned (no target pixel).
+PlanInput plan_observation(const Planner& planner, const PlanInput& input,
+                           const PlannerConfig& config, SequencePlan& out) {
+  PlannerConfig root = config;
+  root.mode = Mode::kSafest;
+  root.target.reset();
+  root.target_pixel.reset();
+  PlanInput in = input;
+  in.target_pixel.reset();
+  out.first = planner.plan(in, root);
+  ++out.states_planned;
+  return in;
+}
+
 /// The beam search from out.first: sequences that end with out.target out, or (no target)
 /// sequences of min(max_steps, segments) removals; the safest into out.steps.
 void search(const Planner& planner, const PlanInput& in, const PlannerConfig& config,
@@ -59,15 +74,7 @@ SequencePlan plan_retrieve(const Planner& planner, const PlanInput& input,
   const auto t0 = Clock::now();
   seq.validate("retrieve");
   SequencePlan out;
-  // The observation itself, every candidate (taking out another box first is a candidate too).
-  PlannerConfig root = config;
-  root.mode = Mode::kSafest;
-  root.target.reset();
-  root.target_pixel.reset();
-  PlanInput in = input;
-  in.target_pixel.reset();
-  out.first = planner.plan(in, root);
-  ++out.states_planned;
+  const PlanInput in = plan_observation(planner, input, config, out);
   const std::optional<cv::Point> pixel =
       input.target_pixel ? input.target_pixel : config.target_pixel;
   if (pixel) {
@@ -111,14 +118,7 @@ SequencePlan plan_empty(const Planner& planner, const PlanInput& input, const Pl
   const auto t0 = Clock::now();
   seq.validate("empty");
   SequencePlan out;
-  PlannerConfig root = config;
-  root.mode = Mode::kSafest;
-  root.target.reset();
-  root.target_pixel.reset();
-  PlanInput in = input;
-  in.target_pixel.reset();
-  out.first = planner.plan(in, root);
-  ++out.states_planned;
+  const PlanInput in = plan_observation(planner, input, config, out);
   search(planner, in, config, seq, out);
   out.ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
   return out;
