@@ -64,6 +64,7 @@ add_library(shelfpick_core STATIC
   src/scene/box_geometry.cpp
   src/sim/model.cpp
   src/sim/world.cpp
+  src/sim/access.cpp
   src/sim/pile.cpp
   src/camera/camera.cpp
   src/camera/noise.cpp
@@ -125,6 +126,7 @@ add_library(shelfpick_plan STATIC
   src/planner/sequence.cpp
   src/trial/trial.cpp
   src/trial/sequence.cpp
+  src/trial/feasibility_audit.cpp
 )
 target_link_libraries(shelfpick_plan PUBLIC shelfpick_ml ${PCL_LIBRARIES})
 target_include_directories(shelfpick_plan SYSTEM PUBLIC ${PCL_INCLUDE_DIRS})
@@ -182,6 +184,8 @@ if(SHELFPICK_BUILD_BENCH)
   target_compile_definitions(shelfpick_bench_serve PRIVATE
     SHELFPICK_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}"
     SHELFPICK_DEFAULT_MODEL="${CMAKE_CURRENT_SOURCE_DIR}/models/default/best.model")
+  add_executable(shelfpick_bench_feasibility bench/bench_feasibility.cpp)
+  target_link_libraries(shelfpick_bench_feasibility PRIVATE shelfpick_plan)
   add_executable(shelfpick_bench_plan bench/bench_plan.cpp)
   target_link_libraries(shelfpick_bench_plan PRIVATE shelfpick_plan)
   target_compile_definitions(shelfpick_bench_plan PRIVATE

@@ -257,7 +257,8 @@ TEST(ToolPoints, LieOnTheRightFaces) {
   const perception::Segment* b = nullptr;
   for (const auto& s : segs) (s.id == 0 ? a : b) = &s;
   ASSERT_TRUE(a && b) << segs.size() << " segments";
-  const auto suction = planner::suction_point(*a, camera.intrinsics);
+  const cv::Mat points = perception::depth_to_points(obs.depth, camera.intrinsics);
+  const auto suction = planner::suction_point(*a, points, camera.intrinsics, {});
   ASSERT_TRUE(suction);
   const Vec3 ps = pose.to_shelf(suction->point);
   EXPECT_NEAR(ps.y, 0.15, 0.002);  // on A's front face
@@ -265,7 +266,7 @@ TEST(ToolPoints, LieOnTheRightFaces) {
   EXPECT_NEAR(ps.z, 0.02, 0.01);
   const Vec3 pull = pose.direction_to_shelf(suction->direction);
   EXPECT_LT(pull.y, -0.95);  // out of the shelf
-  const auto rod = planner::support_point(*b, camera, {});
+  const auto rod = planner::support_point(*b, points, camera, {});
   ASSERT_TRUE(rod);
   EXPECT_EQ(rod->face, "top");
   const Vec3 pr = pose.to_shelf(rod->point);

@@ -11,6 +11,7 @@
 
 #include "scene/box_geometry.hpp"
 #include "scene/mjcf.hpp"
+#include "sim/access.hpp"
 #include "sim/pile.hpp"
 
 namespace shelfpick {
@@ -63,9 +64,14 @@ void expect_out(const sim::ExtractionResult& r) {
   EXPECT_EQ(r.blocked, sim::Blocked::no);
 }
 
+/// The mechanics of an extraction, whether or not the tools could reach (the leaning board's
+/// 10 mm front cannot hold the 15 mm cup): these cases decide physics; the tool model has its
+/// own known answers (Access.*).
 sim::ExtractionResult extract(const Scene& s, int target, std::optional<int> support = {}) {
   sim::World w(s, PhysicsSettings{});
-  return w.extract(target, support, sim::ExtractionConfig{});
+  sim::ExtractionConfig c;
+  c.require_access = 0;
+  return w.extract(target, support, c);
 }
 
 // The scenes. Heights are exact sums, so "as built" boxes touch without overlapping.
@@ -377,6 +383,131 @@ TEST(Physics, CupLetsGoAboveItsForceLimit) {
   EXPECT_EQ(r.blocked, sim::Blocked::grip_lost);
   EXPECT_FALSE(r.target_removed);
   EXPECT_GT(r.cup_peak_force, 0.001);
+}
+
+// Tool access (sim/access.hpp): pure geometry of the true scene, so each answer follows from the
+// boxes' sizes and where they stand. Cup 15 mm, rod 10 mm, the defaults.
+
+// A disk of 15 mm does not fit on a 12 mm high front face; on a 30 mm face it fits, and the cup
+// takes the face's centre (nothing is in the way).
+TEST(Access, CupOnAFaceTooSmallForIt) {
+  const sim::ToolConfig tools;
+  const auto low =
+      sim::tool_access(make_scene({box(0, 0.2, 0.006, 0.10, 0.10, 0.012)}), 0, std::nullopt, tools);
+  EXPECT_FALSE(low.reachable);
+  EXPECT_EQ(low.tool, sim::Tool::cup);
+  EXPECT_NE(low.reason.find("cannot hold the 15 mm cup"), std::string::npos) << low.reason;
+  EXPECT_EQ(low.why().rfind("cup: ", 0), 0u);
+  const auto ok = sim::tool_access(lone(), 0, std::nullopt, tools);
+  ASSERT_TRUE(ok.reachable) << ok.why();
+  ASSERT_TRUE(ok.cup);
+  EXPECT_NEAR(ok.cup->point.x, 0.02, 1e-9);   // lone(): centre x 0.02,
+  EXPECT_NEAR(ok.cup->point.y, 0.15, 1e-9);   // front face at 0.2 - 0.05,
+  EXPECT_NEAR(ok.cup->point.z, 0.015, 1e-9);  // half of 30 mm high
+  EXPECT_EQ(ok.cup->direction.y, -1);
+  // The extraction with a cup that cannot reach is not simulated: verdict "unreachable", nothing
+  // moves. Without require_access the physics runs all the same (the dataset's labels).
+  sim::World w(make_scene({box(0, 0.2, 0.006, 0.10, 0.10, 0.012)}), PhysicsSettings{});
+  sim::ExtractionConfig c;
+  const auto judged = w.extract(0, std::nullopt, c);
+  EXPECT_STREQ(judged.verdict(), "unreachable");
+  EXPECT_FALSE(judged.simulated);
+  EXPECT_FALSE(judged.success());
+  c.require_access = 0;
+  const auto physics = w.extract(0, std::nullopt, c);
+  EXPECT_TRUE(physics.simulated);
+  EXPECT_TRUE(physics.target_removed);
+  EXPECT_FALSE(physics.access.reachable);
+}
+
+// E (0) stands behind a wider box F (1) that covers its whole front face: no straight path
+// along the pull axis reaches it. F narrower, with 25 mm of E's face free beside it: the cup
+// goes past F and seals beside it.
+TEST(Access, AFaceHiddenBehindABoxInFront) {
+  const SceneObject e = box(0, 0.2, 0.015, 0.10, 0.10, 0.03);
+  const auto hidden = sim::tool_access(make_scene({e, box(0, 0.13, 0.025, 0.12, 0.04, 0.05)}), 0,
+                                       std::nullopt, sim::ToolConfig{});
+  EXPECT_FALSE(hidden.reachable);
+  EXPECT_EQ(hidden.tool, sim::Tool::cup);
+  EXPECT_NE(hidden.reason.find("object 1 is in the way"), std::string::npos) << hidden.reason;
+  // F spans x in [-0.025, 0.05]; E's face [-0.05, 0.05]: 25 mm free on the left.
+  const auto beside = sim::tool_access(make_scene({e, box(0.0125, 0.13, 0.025, 0.075, 0.04, 0.05)}),
+                                       0, std::nullopt, sim::ToolConfig{});
+  ASSERT_TRUE(beside.reachable) << beside.why();
+  // The cup's edge left of F (touching is allowed: ToolConfig::tolerance, 0.5 mm).
+  EXPECT_LE(beside.cup->point.x + 0.0075, -0.025 + 0.0005 + 1e-9);
+  EXPECT_GE(beside.cup->point.x - 0.0075, -0.05 - 1e-9);  // and on E's face
+}
+
+// The rod on a support whose whole top face carries another box (stack2: the upper box has the
+// lower's footprint): no patch on top is free. The rod then presses the front face if allowed,
+// else it cannot hold the support. The upper box's own top is free: reachable there.
+TEST(Access, RodWithABoxOnItsSupportsTopFace) {
+  Scene s = stack2();
+  s.objects.push_back(box(0.12, 0.2, 0.015, 0.10, 0.10, 0.03));  // the target (2), beside
+  sim::ToolConfig top_only;
+  top_only.rod_front_face = 0;
+  const auto covered = sim::tool_access(s, 2, 0, top_only);
+  EXPECT_FALSE(covered.reachable);
+  EXPECT_EQ(covered.tool, sim::Tool::rod);
+  EXPECT_NE(covered.reason.find("object 1 is in the way of the support's top face"),
+            std::string::npos)
+      << covered.reason;
+  const auto front = sim::tool_access(s, 2, 0, sim::ToolConfig{});
+  ASSERT_TRUE(front.reachable) << front.why();
+  EXPECT_EQ(front.rod->face, "front");
+  EXPECT_NEAR(front.rod->point.y, 0.15, 1e-9);
+  const auto upper = sim::tool_access(s, 2, 1, top_only);
+  ASSERT_TRUE(upper.reachable) << upper.why();
+  EXPECT_EQ(upper.rod->face, "top");
+  EXPECT_NEAR(upper.rod->point.z, 0.05, 1e-9);
+}
+
+// The rod slides in 1 mm above the support's top face and is 10 mm thick: under a top board
+// 5 mm above the support it cannot pass; 20 mm above, it can.
+TEST(Access, RodPathBlockedByTheShelfsTopBoard) {
+  sim::ToolConfig top_only;
+  top_only.rod_front_face = 0;
+  for (const double gap : {0.005, 0.020}) {
+    Scene s = make_scene({box(-0.06, 0.2, 0.015, 0.10, 0.10, 0.03),
+                          box(0.06, 0.2, (0.1 - gap) / 2, 0.10, 0.10, 0.1 - gap)});
+    s.shelf.height = 0.1;
+    const auto a = sim::tool_access(s, 0, 1, top_only);
+    if (gap < 0.011) {
+      EXPECT_FALSE(a.reachable);
+      EXPECT_EQ(a.tool, sim::Tool::rod);
+      EXPECT_NE(a.reason.find("the shelf's top board"), std::string::npos) << a.reason;
+    } else {
+      EXPECT_TRUE(a.reachable) << a.why();
+    }
+  }
+}
+
+// The two tools' paths may not cross. E (0), 40 mm high, with a 10 mm high support S (1), 20 mm
+// wide, right in front of its face's middle: the rod slides over S at 11-21 mm height and x
+// within 10 mm of the middle, so the cup, 15 mm across, must seal above 28.5 mm or beside the
+// rod's path; it does (E's face is 100 x 40 mm, room enough). (With the front face allowed the
+// rod may instead push S's 10 mm high front, below the cup: also reachable.)
+TEST(Access, BothToolsReachPastEachOther) {
+  const Scene s =
+      make_scene({box(0, 0.2, 0.02, 0.10, 0.10, 0.04), box(0, 0.13, 0.005, 0.02, 0.04, 0.01)});
+  sim::ToolConfig top_only;
+  top_only.rod_front_face = 0;
+  const auto a = sim::tool_access(s, 0, 1, top_only);
+  ASSERT_TRUE(a.reachable) << a.why();
+  EXPECT_EQ(a.rod->face, "top");
+  const double touch = top_only.tolerance;  // paths may touch by this much
+  const bool above = a.cup->point.z - 0.0075 >= 0.021 - touch - 1e-9;
+  const bool beside = std::abs(a.cup->point.x - a.rod->point.x) >= 0.0125 - touch - 1e-9;
+  EXPECT_TRUE(above || beside) << "cup at x " << a.cup->point.x << " z " << a.cup->point.z;
+  EXPECT_TRUE(sim::tool_access(s, 0, 1, sim::ToolConfig{}).reachable);
+  // A support whose whole top is under a box (nothing reachable on top) and with the front
+  // face disallowed: the rod cannot hold it at all, whatever the cup does.
+  Scene covered = s;
+  covered.objects.push_back(box(0, 0.13, 0.015, 0.02, 0.04, 0.01));  // on S (2)
+  const auto no = sim::tool_access(covered, 0, 1, top_only);
+  EXPECT_FALSE(no.reachable);
+  EXPECT_EQ(no.tool, sim::Tool::rod);
 }
 
 // Box geometry: overlaps of axis-aligned boxes are known in closed form.

@@ -45,7 +45,8 @@ Command add_demo(CLI::App& root) {
   app->add_option(
       "--suction-mm", a->suction_mm,
       "suction cup diameter in mm (15, as plan: fits the 20 mm fronts of every shipped set)");
-  a->settings.add(*app);
+  a->settings.add(
+      *app, {"shelf", "material", "pile", "physics", "settle", "extraction", "camera", "labels"});
   return {app, [a] {
             const auto t0 = std::chrono::steady_clock::now();
             model::set_threads(a->threads);
@@ -61,6 +62,7 @@ Command add_demo(CLI::App& root) {
                           std::chrono::system_clock::now().time_since_epoch().count() % 1000000);
             planner::PlannerConfig pc = planner_settings(a->planner_config, a->suction_mm);
             pc.segmenter.threads = a->threads;
+            trial::use_planner_tools(tc, pc);
             const model::PrecisionChoice precision =
                 model::choose_precision(a->precision, torch::Device(torch::kCPU));
             const auto policy = trial::make_policy("network", a->model, pc, precision.precision);
@@ -104,6 +106,8 @@ Command add_demo(CLI::App& root) {
             }
             if (!d.act) {
               outcome = "not executed: " + d.reason;
+            } else if (t.result && !t.result->simulated) {
+              outcome = "failure: unreachable, not executed (" + t.result->access.why() + ")";
             } else if (t.success) {
               outcome = "success: the target is out and nothing else collapsed";
             } else {

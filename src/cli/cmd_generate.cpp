@@ -141,7 +141,7 @@ Command add_generate(CLI::App& root) {
       "--noise", a->noise,
       "also write depth_noisy.png: none, default or gaussian=MM,dropout=P,scale=S,edge=PX");
   app->add_flag("--quiet", a->quiet, "no progress line");
-  a->settings.add(*app);
+  a->settings.add(*app, all_settings_sections());
   return {app, [a] { return run_generate(*a); }};
 }
 

@@ -37,7 +37,7 @@ Command add_render(CLI::App& root) {
                   "write an 8-bit depth image instead: NEAR,FAR mm (255 = near, 0 = no data)");
   app->add_option("--camera-json", a->camera_json,
                   "also write the camera (intrinsics and pose) as JSON for plan --camera");
-  a->settings.add(*app);
+  a->settings.add(*app, {"camera", "noise"});
   return {app, [a] {
             const GeneratorConfig c = a->settings.load("render", {"camera", "noise"});
             const Scene scene = load_scene(a->scene);

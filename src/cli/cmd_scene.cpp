@@ -26,7 +26,7 @@ Command add_scene(CLI::App& root) {
   app->add_option("--pile-style", a->style,
                   "flat, spread, upright, leaning, books or mixed (docs/piles.md)");
   app->add_option("--mjcf", a->mjcf, "also write the scene as MJCF XML for MuJoCo's viewer");
-  a->settings.add(*app);
+  a->settings.add(*app, {"shelf", "material", "pile", "physics", "settle"});
   return {app, [a] {
             GeneratorConfig c =
                 a->settings.load("scene", {"shelf", "material", "pile", "physics", "settle"});

@@ -18,6 +18,7 @@ Command add_simulate(CLI::App& root) {
     int extract = -1, support = -1;
     bool json = false;
     CLI::Option* support_given = nullptr;
+    bool ignore_access = false;
   };
   auto a = std::make_shared<Args>();
   CLI::App* app = root.add_subcommand(
@@ -28,11 +29,14 @@ Command add_simulate(CLI::App& root) {
       app->add_option("--support", a->support, "id of the object to hold still (default: none)");
   app->add_option("--mjcf", a->mjcf, "also write the scene as MJCF XML");
   app->add_flag("--json", a->json, "print the result as JSON");
-  a->settings.add(*app);
+  app->add_flag("--ignore-access", a->ignore_access,
+                "simulate even when the cup or the rod cannot reach (extraction.require_access 0; "
+                "the verdict is then the physics alone)");
+  a->settings.add(*app, {"material", "physics", "extraction"});
   return {app, [a] {
             // The scene file fixes the shelf and the boxes; material, physics and extraction apply.
-            const GeneratorConfig c =
-                a->settings.load("simulate", {"material", "physics", "extraction"});
+            GeneratorConfig c = a->settings.load("simulate", {"material", "physics", "extraction"});
+            if (a->ignore_access) c.extraction.require_access = 0;
             Scene scene = load_scene(a->scene);
             if (a->settings.gives("material")) scene.material = c.material;
             check_object_id(scene, a->extract, "--extract");
@@ -55,6 +59,18 @@ Command add_simulate(CLI::App& root) {
             std::printf("extract %d, support %s, target removed: %s\n", r.target,
                         support ? std::to_string(*support).c_str() : "none",
                         r.target_removed ? "yes" : "no");
+            auto contact = [](const char* tool, const std::optional<sim::ToolContact>& t) {
+              if (t)
+                std::printf("  %s on the %s face at (%.1f, %.1f, %.1f) mm\n", tool, t->face.c_str(),
+                            t->point.x * 1000, t->point.y * 1000, t->point.z * 1000);
+            };
+            contact("cup", r.access.cup);
+            contact("rod", r.access.rod);
+            if (!r.access.reachable) std::printf("  unreachable: %s\n", r.access.why().c_str());
+            if (!r.simulated) {
+              std::printf("verdict: unreachable (%s): not simulated\n", r.access.why().c_str());
+              return 0;
+            }
             std::printf("  id  translation_mm  rotation_deg  left_shelf  collapsed\n");
             for (const auto& m : r.motions)
               std::printf("  %2d  %14.2f  %12.2f  %10s  %9s\n", m.id, m.translation * 1000,

@@ -28,9 +28,11 @@ namespace {
 
 struct Summary {
   int trials = 0, successes = 0, acted = 0, any_free = 0, oracle_known = 0;
-  std::map<int, int> collapsed;          // number of collapsed objects -> trials
-  std::map<std::string, int> no_action;  // reason -> trials
-  std::map<std::string, int> blocked;    // why the target did not come out -> trials
+  std::map<int, int> collapsed;            // number of collapsed objects -> trials
+  std::map<std::string, int> no_action;    // reason -> trials
+  std::map<std::string, int> blocked;      // why the target did not come out -> trials
+  std::map<std::string, int> unreachable;  // which tool could not reach, and why -> trials
+  int chosen_blocked = 0, chosen_unreachable = 0;
   double decision_ms = 0;
 };
 
@@ -144,7 +146,8 @@ Command add_trial(CLI::App& root) {
       ->check(at_least(0));
   app->add_option("--json", a->json, "write the results as JSON");
   app->add_flag("--quiet", a->quiet, "no progress line");
-  a->settings.add(*app);
+  a->settings.add(
+      *app, {"shelf", "material", "pile", "physics", "settle", "extraction", "camera", "labels"});
   return {
       app, [a] {
         if (a->trials < 1) throw Error("--trials: must be >= 1, got " + std::to_string(a->trials));
@@ -162,6 +165,7 @@ Command add_trial(CLI::App& root) {
         planner::PlannerConfig pc = planner_settings(a->planner_config, a->suction_mm);
         pc.segmenter.threads = 1;  // parallelism is across trials
         pc.validate("trial");
+        trial::use_planner_tools(tc, pc);
         const model::PrecisionChoice precision =
             model::choose_precision(a->precision, torch::Device(torch::kCPU));
         const int workers = std::max(
@@ -200,11 +204,16 @@ Command add_trial(CLI::App& root) {
             ++s.oracle_known;
             s.any_free += *t.decision.any_collapse_free;
           }
-          if (t.result) {
+          if (t.result && !t.result->simulated) {
+            ++s.chosen_unreachable;
+            s.unreachable[t.result->access.why()]++;
+          } else if (t.result) {
             ++s.acted;
             s.collapsed[static_cast<int>(t.result->collapsed.size())]++;
-            if (t.result->blocked != sim::Blocked::no)
+            if (t.result->blocked != sim::Blocked::no) {
+              ++s.chosen_blocked;
               s.blocked[sim::to_string(t.result->blocked)]++;
+            }
           } else {
             std::string r = t.decision.reason;
             if (r.rfind("no safe action", 0) == 0) r = "no safe action";
@@ -228,8 +237,12 @@ Command add_trial(CLI::App& root) {
         std::printf("collapsed     ");
         for (const auto& [n, k] : s.collapsed) std::printf("%d objects: %d  ", n, k);
         std::printf("(%d executed)\n", s.acted);
+        std::printf("chosen        %d blocked, %d unreachable (of %d trials)\n", s.chosen_blocked,
+                    s.chosen_unreachable, s.trials);
         for (const auto& [r, k] : s.blocked)
           std::printf("blocked       %d: %s (the target did not come out)\n", k, r.c_str());
+        for (const auto& [r, k] : s.unreachable)
+          std::printf("unreachable   %d: %s (not executed)\n", k, r.c_str());
         for (const auto& [r, k] : s.no_action) std::printf("no action     %d: %s\n", k, r.c_str());
         std::printf(
             "decision      %.1f ms mean (%.2f decisions/s per worker), wall %.1f s with %d "
@@ -264,6 +277,11 @@ Command add_trial(CLI::App& root) {
         Json bl = Json::object();
         for (const auto& [r, k] : s.blocked) bl[r] = k;
         j["blocked"] = bl;
+        Json un = Json::object();
+        for (const auto& [r, k] : s.unreachable) un[r] = k;
+        j["unreachable"] = un;
+        j["chosen_blocked"] = s.chosen_blocked;
+        j["chosen_unreachable"] = s.chosen_unreachable;
         if (s.oracle_known)
           j["scenes_with_collapse_free_candidate"] = double(s.any_free) / s.oracle_known;
         if (!a->json.empty()) write_file_atomic(a->json, j.dump(2) + "\n");
@@ -293,6 +311,8 @@ Command add_trial(CLI::App& root) {
                        {"rate", rate},
                        {"low", lo},
                        {"high", hi},
+                       {"blocked", s.chosen_blocked},
+                       {"unreachable", s.chosen_unreachable},
                        {"mean_decision_ms", mean_ms}};
           bool replaced = false;
           for (auto& c : cells)
@@ -306,8 +326,9 @@ Command add_trial(CLI::App& root) {
             if (std::find(cols.begin(), cols.end(), k) == cols.end()) cols.push_back(k);
           }
           std::string md =
-              "# shelfpick trials\n\nSuccess % [95% Wilson interval] (successes / "
-              "trials).\n\n| condition |";
+              "# shelfpick trials\n\nSuccess % [95% Wilson interval] (successes / trials; "
+              "chosen actions that were blocked, and that the tools could not reach).\n\n| "
+              "condition |";
           std::string rule = "|---|";
           for (const auto& k : cols) md += " " + k + " |", rule += "---|";
           md += "\n" + rule + "\n";
@@ -327,7 +348,12 @@ Command add_trial(CLI::App& root) {
               const Json& c = *found;
               md += " " + percent(c["rate"]) + " [" + percent(c["low"]) + ", " +
                     percent(c["high"]) + "] (" + std::to_string(c["successes"].get<int>()) + "/" +
-                    std::to_string(c["trials"].get<int>()) + ") |";
+                    std::to_string(c["trials"].get<int>()) +
+                    (c.contains("blocked")
+                         ? "; blocked " + std::to_string(c["blocked"].get<int>()) +
+                               ", unreachable " + std::to_string(c["unreachable"].get<int>())
+                         : std::string()) +
+                    ") |";
               std::string label = cols[ci];         // short in the chart: "network (lite-various)"
               const auto paren = label.find(" (");  // -> "network/various"
               if (paren != std::string::npos) {
@@ -352,7 +378,11 @@ Command add_trial(CLI::App& root) {
             write_example(dir, p, t, tc, pc.threshold);
             examples += "#### Trial " + std::to_string(i) + " (seed " + std::to_string(t.seed) +
                         "): " + (t.success ? "success" : "failure") + "\n\n";
-            if (t.result) {
+            if (t.result && !t.result->simulated) {
+              examples += "Extract object " + std::to_string(t.result->target) + ", support " +
+                          (t.result->support ? std::to_string(*t.result->support) : "none") +
+                          ": unreachable (" + t.result->access.why() + "), not executed.\n\n";
+            } else if (t.result) {
               examples += "Extract object " + std::to_string(t.result->target) + ", support " +
                           (t.result->support ? std::to_string(*t.result->support) : "none") +
                           "; collapsed: " + std::to_string(t.result->collapsed.size()) +
@@ -410,7 +440,7 @@ int run_sequences(const Args& a, const trial::TrialConfig& tc, const planner::Pl
   });
 
   int n = 0, successes = 0, removed = 0, before_collapse = 0, collapses = 0, actions = 0;
-  int blocked = 0, blocked_episodes = 0;
+  int blocked = 0, blocked_episodes = 0, unreachable = 0;
   std::map<std::string, int> ends, not_made;
   std::map<int, int> lengths;  // actions executed -> trials
   std::vector<double> step_ms;
@@ -427,10 +457,11 @@ int run_sequences(const Args& a, const trial::TrialConfig& tc, const planner::Pl
     collapses += t.collapses;
     blocked += t.blocked;
     blocked_episodes += t.blocked > 0;
+    unreachable += t.unreachable;
     int acted = 0;
     for (const auto& s : t.steps) {
       step_ms.push_back(s.decision_ms);
-      acted += s.result.has_value();
+      acted += s.result.has_value() && s.result->simulated;
     }
     actions += acted;
     lengths[acted]++;
@@ -479,6 +510,8 @@ int run_sequences(const Args& a, const trial::TrialConfig& tc, const planner::Pl
   std::printf("blocked       %d pulls in %d piles (%s)\n", blocked, blocked_episodes,
               sc.replan_after_block ? "planned again without the blocked action"
                                     : "--stop-on-block: the episode ended");
+  std::printf("unreachable   %d chosen actions (each ended its episode, not executed)\n",
+              unreachable);
   std::printf("actions       %.2f per pile:", double(actions) / n);
   for (const auto& [k, c] : lengths) std::printf("  %d: %d", k, c);
   std::printf("\n");
@@ -506,6 +539,7 @@ int run_sequences(const Args& a, const trial::TrialConfig& tc, const planner::Pl
             {"collapses_per_pile", double(collapses) / n},
             {"actions_per_pile", double(actions) / n},
             {"blocked_pulls", blocked},
+            {"unreachable_actions", unreachable},
             {"replan_after_block", sc.replan_after_block},
             {"mean_decision_ms_per_step", mean_ms},
             {"p95_decision_ms_per_step", pct(0.95)},

@@ -57,7 +57,8 @@ void add_network_options(CLI::App& app, std::string& device, int& threads, std::
 /// Options shared by commands that need generator settings.
 struct SettingsOptions {
   std::string config_file;  ///< --config: settings JSON (sections of dataset.json)
-  void add(CLI::App& app);
+  /// --config, its help naming the sections this command applies (`sections`).
+  void add(CLI::App& app, const std::vector<std::string>& sections);
   /// Defaults, then the --config file, every value checked. A section that `command` cannot
   /// apply (not in `applicable`) is an error naming the file, the section and the command.
   GeneratorConfig load(const std::string& command, const std::vector<std::string>& applicable);

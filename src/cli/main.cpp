@@ -13,10 +13,11 @@
 
 namespace shelfpick::cli {
 
-void SettingsOptions::add(CLI::App& app) {
+void SettingsOptions::add(CLI::App& app, const std::vector<std::string>& sections) {
+  std::string list;
+  for (const auto& s : sections) list += (list.empty() ? "" : ", ") + s;
   app.add_option("--config", config_file,
-                 "settings JSON: any of the sections shelf, material, pile, physics, settle, "
-                 "extraction, camera, labels (see docs/formats.md)");
+                 "settings JSON: any of the sections " + list + " (see docs/formats.md)");
 }
 
 planner::PlannerConfig planner_settings(const std::string& file,

@@ -66,7 +66,15 @@ void fields(sim::ExtractionConfig& e, V&& v) {
       v("cup_sag_m", e.cup_sag, 1e-6, 1), v("cup_lateral_hz", e.cup_lateral_hz, 0.01, 1000),
       v("cup_max_force_n", e.cup_max_force, 1e-3, 1e5), v("block_depth_m", e.block_depth, 0, 1),
       v("arm_inertia_factor", e.arm_inertia_factor, 1, 1e8),
-      v("stop_when_clear", e.stop_when_clear, 0, 1), v("clear_margin_m", e.clear_margin, 0, 1);
+      v("stop_when_clear", e.stop_when_clear, 0, 1), v("clear_margin_m", e.clear_margin, 0, 1),
+      v("cup_diameter_m", e.tools.cup_diameter, 0.001, 0.5),
+      v("cup_length_m", e.tools.cup_length, 0, 2),
+      v("rod_diameter_m", e.tools.rod_diameter, 0.001, 0.5),
+      v("tool_max_face_tilt_deg", e.tools.max_face_tilt_deg, 0, 89),
+      v("rod_front_face", e.tools.rod_front_face, 0, 1), v("rod_gap_m", e.tools.rod_gap, 0, 0.1),
+      v("tool_tolerance_m", e.tools.tolerance, 0, 0.01),
+      v("tool_patch_step_m", e.tools.patch_step, 1e-4, 0.05),
+      v("require_access", e.require_access, 0, 1);
 }
 
 struct Writer {

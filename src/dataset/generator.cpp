@@ -82,12 +82,16 @@ SceneResult simulate_scene(const GeneratorConfig& c, int index) {
   rec.folder = scene_folder(index);
 
   sim::World world(out.scene, c.physics);
+  // Every candidate is simulated, reachable or not (the labels are physics); the access is
+  // recorded beside the label.
+  sim::ExtractionConfig extraction = c.extraction;
+  extraction.require_access = 0;
   Rng pick(derive_seed(seed, 0x7069636Bull));  // "pick"
   for (const auto& [e, s] :
        pick_candidates(candidate_pairs(rec.visible), c.samples_per_scene, pick)) {
     sim::ExtractionResult r;
     try {
-      r = world.extract(e, s, c.extraction);
+      r = world.extract(e, s, extraction);
     } catch (const sim::UnstableSimulation&) {
       ++rec.unstable;
       continue;
@@ -103,6 +107,8 @@ SceneResult simulate_scene(const GeneratorConfig& c, int index) {
       sr.blocked_reason = sim::to_string(r.blocked);
       ++rec.blocked;
     }
+    sr.reachable = r.access.reachable;
+    sr.unreachable = r.access.why();
     sr.motions = r.motions;
     sr.object_set = c.objects.name;
     sr.seed = seed;

@@ -23,6 +23,8 @@ Json to_json(const SampleRecord& r) {
           {"verdict", r.verdict()},
           {"blocked", r.blocked ? Json(r.blocked_reason) : Json(nullptr)},
           {"target_removed", r.target_removed},
+          {"reachable", r.reachable},
+          {"unreachable", r.reachable ? Json(nullptr) : Json(r.unreachable)},
           {"motions", sim::to_json(r.motions)},
           {"object_set", r.object_set},
           {"seed", r.seed},
@@ -64,6 +66,13 @@ SampleRecord sample_from_json(const Json& j, const std::string& context) {
     s.blocked_reason = r.string("blocked");
   }
   s.target_removed = r.boolean("target_removed", true);
+  // Datasets written before the tool model have neither field: reachable is then unknown and
+  // taken as true (what the simulator assumed then).
+  s.reachable = r.boolean("reachable", true);
+  if (r.has("unreachable") && !r.raw("unreachable").is_null())
+    s.unreachable = r.string("unreachable");
+  if (!s.reachable && s.unreachable.empty())
+    throw Error(context + ": 'reachable' is false without an 'unreachable' reason");
   for (const Json& m : r.array("motions")) {
     const JsonReader mr(m, context + ": motions");
     sim::ObjectMotion mo;

@@ -21,7 +21,11 @@ struct SampleRecord {
   /// sample carries no collapse label and the reader leaves it out (docs/formats.md, "Dataset
   /// folder").
   bool blocked = false;
-  std::string blocked_reason;              ///< sim::to_string(Blocked) when blocked
+  std::string blocked_reason;  ///< sim::to_string(Blocked) when blocked
+  /// Could the tools reach (sim/access.hpp)? The sample is simulated either way: its collapse
+  /// label is physics; a model may learn reachability from this field.
+  bool reachable = true;
+  std::string unreachable;                 ///< Access::why() when not reachable
   std::vector<sim::ObjectMotion> motions;  ///< every object but the target
   std::string object_set;
   std::uint64_t seed = 0;                   ///< the scene's seed

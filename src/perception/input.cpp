@@ -273,14 +273,20 @@ cv::Mat instance_from_image(const cv::Mat& img, const cv::Size& size, const std:
     throw Error(what + ": mask is " + std::to_string(img.cols) + " x " + std::to_string(img.rows) +
                 " but the depth image is " + std::to_string(size.width) + " x " +
                 std::to_string(size.height));
+  // In an 8-bit map 255 is the shelf (what `render --instance` writes): no object, like 0.
+  cv::Mat objects = img;
+  if (img.depth() == CV_8U) {
+    objects = img.clone();
+    objects.setTo(0, img == kInstanceShelf);
+  }
   double hi = 0;
-  cv::minMaxLoc(img, nullptr, &hi);
-  if (hi < 1) throw Error(what + ": instance mask has no object (all 0)");
+  cv::minMaxLoc(objects, nullptr, &hi);
+  if (hi < 1) throw Error(what + ": instance mask has no object (all 0 or 255)");
   if (hi > 254)
     throw Error(what + ": object values must be 1..254 (found " +
                 std::to_string(static_cast<int>(hi)) + ")");
   cv::Mat out;
-  img.convertTo(out, CV_8UC1);
+  objects.convertTo(out, CV_8UC1);
   return out;
 }
 

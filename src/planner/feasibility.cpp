@@ -1,9 +1,14 @@
 #include "planner/feasibility.hpp"
 
+#include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdint>
 #include <cstdio>
+#include <string>
+
 #include <opencv2/imgproc.hpp>
+#include "scene/box_geometry.hpp"
 
 namespace shelfpick::planner {
 
@@ -45,6 +50,131 @@ bool inscribed_disk(const cv::Mat& full, cv::Point& centre, double& radius_px) {
   return true;
 }
 
+/// The largest disk on the face's plane, measured in metres: the segment's pixels whose points
+/// lie within `tolerance` of the face's plane and that connect to the face (edge pixels whose
+/// normals region growing mixed up, and coplanar pieces it split off, count), laid out in the
+/// plane's own coordinates with each pixel covering its footprint there.
+std::optional<ToolPoint> metric_tool_on_face(const perception::Segment& segment,
+                                             const perception::Face& face, const cv::Mat& points,
+                                             const Intrinsics& k, const char* name, bool press,
+                                             double tolerance, int edge_gap_px,
+                                             double tool_diameter) {
+  const Vec3 n = face.normal.normalized(), c = face.centroid;
+  cv::Mat on(segment.mask.size(), CV_8UC1, cv::Scalar(0));
+  for (int v = 0; v < on.rows; ++v)
+    for (int u = 0; u < on.cols; ++u) {
+      if (!segment.mask.at<std::uint8_t>(v, u)) continue;
+      const cv::Vec3f& p = points.at<cv::Vec3f>(v, u);
+      if (!std::isfinite(p[2])) continue;
+      if (std::abs(n.dot(Vec3{p[0], p[1], p[2]} - c)) <= tolerance) on.at<std::uint8_t>(v, u) = 255;
+    }
+  on |= face.mask & segment.mask;  // the face itself, also where its pixels lack a point
+  // Pixels without a return next to it: sensors lose the pixels that straddle a depth jump
+  // (an edge), so the face's edge lies there, not at its outermost return.
+  if (edge_gap_px > 0) {
+    cv::Mat grown, none(on.size(), CV_8UC1, cv::Scalar(0));
+    for (int v = 0; v < on.rows; ++v)
+      for (int u = 0; u < on.cols; ++u)
+        if (!std::isfinite(points.at<cv::Vec3f>(v, u)[2])) none.at<std::uint8_t>(v, u) = 255;
+    cv::dilate(
+        on, grown,
+        cv::getStructuringElement(cv::MORPH_RECT, {2 * edge_gap_px + 1, 2 * edge_gap_px + 1}));
+    on |= grown & none;
+  }
+  // Keep the pieces that touch the face.
+  cv::Mat labels;
+  const int count = cv::connectedComponents(on, labels, 8, CV_32S);
+  std::vector<char> keep(count, 0);
+  for (int v = 0; v < on.rows; ++v)
+    for (int u = 0; u < on.cols; ++u)
+      if (face.mask.at<std::uint8_t>(v, u)) keep[labels.at<int>(v, u)] = 1;
+  keep[0] = 0;
+  // Plane coordinates: a along the camera's x projected on the plane, b = n x a.
+  Vec3 ax = Vec3{1, 0, 0} - n * n.x;
+  if (ax.norm() < 1e-6) ax = Vec3{0, 1, 0} - n * n.y;
+  ax = ax.normalized();
+  const Vec3 bx = n.cross(ax);
+  // Each kept pixel as its footprint on the plane: the quadrilateral where the rays through its
+  // four corners meet the plane (exact for any obliquity).
+  const double nc = n.dot(c);
+  const auto on_plane = [&](double u, double v, double& a, double& b) {
+    const Vec3 ray{(u - k.cx) / k.fx, (v - k.cy) / k.fy, 1.0};
+    const double along = n.dot(ray);
+    if (std::abs(along) < 1e-6) return false;
+    const Vec3 q = ray * (nc / along) - c;
+    a = q.dot(ax), b = q.dot(bx);
+    return true;
+  };
+  std::vector<std::array<cv::Point2d, 4>> quads;
+  double a0 = 1e9, a1 = -1e9, b0 = 1e9, b1 = -1e9;
+  for (int v = 0; v < on.rows; ++v)
+    for (int u = 0; u < on.cols; ++u) {
+      if (!keep[labels.at<int>(v, u)]) continue;
+      std::array<cv::Point2d, 4> quad;
+      const double du[4] = {-0.5, 0.5, 0.5, -0.5}, dv[4] = {-0.5, -0.5, 0.5, 0.5};
+      bool ok = true;
+      for (int i = 0; i < 4 && ok; ++i) ok = on_plane(u + du[i], v + dv[i], quad[i].x, quad[i].y);
+      if (!ok) continue;
+      for (const auto& q : quad)
+        a0 = std::min(a0, q.x), a1 = std::max(a1, q.x), b0 = std::min(b0, q.y),
+        b1 = std::max(b1, q.y);
+      quads.push_back(quad);
+    }
+  if (quads.empty()) return std::nullopt;
+  constexpr double kCell = 0.0005;  // m
+  constexpr int margin = 2;
+  const int w = static_cast<int>((a1 - a0) / kCell) + 2 * margin + 1;
+  const int h = static_cast<int>((b1 - b0) / kCell) + 2 * margin + 1;
+  if (w > 4000 || h > 4000) return std::nullopt;  // not a face of a shelf box
+  cv::Mat grid(h, w, CV_8UC1, cv::Scalar(0));
+  constexpr int kShift = 4;  // sub-cell accuracy of the polygon corners
+  for (const auto& quad : quads) {
+    cv::Point corners[4];
+    for (int i = 0; i < 4; ++i)
+      corners[i] = {
+          static_cast<int>(std::lround(((quad[i].x - a0) / kCell + margin) * (1 << kShift))),
+          static_cast<int>(std::lround(((quad[i].y - b0) / kCell + margin) * (1 << kShift)))};
+    cv::fillConvexPoly(grid, corners, 4, cv::Scalar(255), cv::LINE_8, kShift);
+  }
+  cv::Mat dist;
+  cv::distanceTransform(grid, dist, cv::DIST_L2, cv::DIST_MASK_PRECISE);
+  double hi = 0;
+  cv::minMaxLoc(dist, nullptr, &hi);
+  // Of the cells within a cell of the largest radius, the one nearest the face's centroid.
+  const double ma = -a0 / kCell + margin, mb = -b0 / kCell + margin;  // the centroid's cell
+  double best = 1e18;
+  cv::Point at;
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x) {
+      if (dist.at<float>(y, x) < hi - 1) continue;
+      const double d2 = (x - ma) * (x - ma) + (y - mb) * (y - mb);
+      if (d2 < best) best = d2, at = {x, y};
+    }
+  ToolPoint t;
+  t.point = c + ax * ((at.x - margin) * kCell + a0) + bx * ((at.y - margin) * kCell + b0);
+  t.clear_diameter = 2 * std::max(0.0, hi - 0.5) * kCell;
+  t.direction = press ? n * -1.0 : n;
+  t.face = name;
+  // Other centres where the tool's disk fits, every 3 mm, nearest the chosen one first (for
+  // tool paths blocked at the chosen centre).
+  const double need = tool_diameter / 2 / kCell + 0.5;
+  const int step = std::max(1, static_cast<int>(std::lround(0.003 / kCell)));
+  std::vector<std::pair<double, cv::Point>> others;
+  for (int y = at.y % step; y < h; y += step)
+    for (int x = at.x % step; x < w; x += step)
+      if ((x != at.x || y != at.y) && dist.at<float>(y, x) >= need)
+        others.push_back({double(x - at.x) * (x - at.x) + double(y - at.y) * (y - at.y), {x, y}});
+  std::sort(others.begin(), others.end(),
+            [](const auto& p, const auto& q) { return p.first < q.first; });
+  constexpr std::size_t kMaxOthers = 160;
+  for (std::size_t i = 0; i < others.size() && i < kMaxOthers; ++i) {
+    const cv::Point& o = others[i].second;
+    t.alternatives.push_back(c + ax * ((o.x - margin) * kCell + a0) +
+                             bx * ((o.y - margin) * kCell + b0));
+  }
+  return t;
+}
+
 std::optional<ToolPoint> tool_on_face(const perception::Face& face, const Intrinsics& k,
                                       const char* name, bool press) {
   cv::Point c;
@@ -77,21 +207,34 @@ int top_face(const perception::Segment& segment, const CameraPose& pose,
 
 }  // namespace
 
-std::optional<ToolPoint> suction_point(const perception::Segment& target, const Intrinsics& k) {
+namespace {
+std::optional<ToolPoint> on_face(const perception::Segment& segment, int face,
+                                 const cv::Mat& points, const Intrinsics& k,
+                                 const FeasibilityConfig& config, const char* name, bool press) {
+  if (config.metric_faces && !points.empty())
+    return metric_tool_on_face(segment, segment.faces[face], points, k, name, press,
+                               config.face_plane_tolerance, config.face_edge_gap_px,
+                               press ? config.rod_diameter : config.suction_diameter);
+  return tool_on_face(segment.faces[face], k, name, press);
+}
+}  // namespace
+
+std::optional<ToolPoint> suction_point(const perception::Segment& target, const cv::Mat& points,
+                                       const Intrinsics& k, const FeasibilityConfig& config) {
   if (target.faces.empty()) return std::nullopt;
-  return tool_on_face(target.faces[target.front_face], k, "front", false);
+  return on_face(target, target.front_face, points, k, config, "front", false);
 }
 
-std::optional<ToolPoint> support_point(const perception::Segment& support,
+std::optional<ToolPoint> support_point(const perception::Segment& support, const cv::Mat& points,
                                        const CameraConfig& camera,
                                        const FeasibilityConfig& config) {
   const int top = top_face(support, camera_pose(camera), config);
   if (top >= 0) {
-    auto t = tool_on_face(support.faces[top], camera.intrinsics, "top", true);
+    auto t = on_face(support, top, points, camera.intrinsics, config, "top", true);
     if (t && t->clear_diameter >= config.rod_diameter) return t;
   }
   if (support.faces.empty()) return std::nullopt;
-  return tool_on_face(support.faces[support.front_face], camera.intrinsics, "front", true);
+  return on_face(support, support.front_face, points, camera.intrinsics, config, "front", true);
 }
 
 SegmentExtent segment_extent(const perception::Segment& segment, const cv::Mat& points,
@@ -150,6 +293,90 @@ bool support_in_pull_path(const SegmentExtent& target, const SegmentExtent& supp
   return false;
 }
 
+sim::ToolConfig tool_model(const FeasibilityConfig& config) {
+  sim::ToolConfig t;
+  t.cup_diameter = config.suction_diameter;
+  t.rod_diameter = config.rod_diameter;
+  t.max_face_tilt_deg = config.front_face_max_tilt_deg;
+  return t;
+}
+
+namespace {
+
+/// The first segment (other than `skip`) with at least path_min_points points inside `path`
+/// shrunk by the tool model's tolerance, or the shelf part it enters: "" when none.
+std::string obstruction(const OrientedBox& path, int skip,
+                        const std::map<int, SegmentExtent>& extents,
+                        const FeasibilityConfig& config, const sim::ToolConfig& tools) {
+  const Vec3 lo = path.centre - path.half, hi = path.centre + path.half;
+  const double t = tools.tolerance;
+  for (const auto& [id, e] : extents) {
+    if (id == skip) continue;
+    int inside = 0;
+    for (const Vec3& p : e.points)
+      if (p.x > lo.x + t && p.x < hi.x - t && p.y > lo.y + t && p.y < hi.y - t && p.z > lo.z + t &&
+          p.z < hi.z - t && ++inside >= config.path_min_points)
+        return "segment " + std::to_string(id);
+  }
+  for (const auto& [box, name] : sim::shelf_obstacles(Shelf{}))
+    if (penetration_depth(path, box) > t) return name;
+  return "";
+}
+
+}  // namespace
+
+std::string cup_path_obstruction(ToolPoint& suction, int target,
+                                 const std::map<int, SegmentExtent>& extents,
+                                 const CameraConfig& camera, const FeasibilityConfig& config) {
+  if (!config.check_tool_paths) return "";
+  const CameraPose pose = camera_pose(camera);
+  const sim::ToolConfig tools = tool_model(config);
+  const Vec3 normal = pose.direction_to_shelf(suction.direction);
+  std::string first;
+  for (std::size_t i = 0; i <= suction.alternatives.size(); ++i) {
+    const Vec3& at = i == 0 ? suction.point : suction.alternatives[i - 1];
+    const OrientedBox path = sim::front_path(pose.to_shelf(at), normal, tools.cup_diameter, tools);
+    const std::string what = obstruction(path, target, extents, config, tools);
+    if (what.empty()) {
+      suction.point = at;  // the first centre with a clear path
+      return "";
+    }
+    if (first.empty()) first = what;
+  }
+  return first + " is in the cup's path to the target's front face";
+}
+
+std::string rod_path_obstruction(ToolPoint& support, int support_id, const ToolPoint& suction,
+                                 const std::map<int, SegmentExtent>& extents,
+                                 const CameraConfig& camera, const FeasibilityConfig& config) {
+  if (!config.check_tool_paths) return "";
+  const CameraPose pose = camera_pose(camera);
+  const sim::ToolConfig tools = tool_model(config);
+  const Vec3 normal = pose.direction_to_shelf(support.direction) * -1.0;  // pressed: -normal
+  const OrientedBox cup =
+      sim::front_path(pose.to_shelf(suction.point), pose.direction_to_shelf(suction.direction),
+                      tools.cup_diameter, tools);
+  std::string first;
+  for (std::size_t i = 0; i <= support.alternatives.size(); ++i) {
+    const Vec3& at = i == 0 ? support.point : support.alternatives[i - 1];
+    const Vec3 p = pose.to_shelf(at);
+    const OrientedBox path = support.face == "top"
+                                 ? sim::top_path(p, normal, tools)
+                                 : sim::front_path(p, normal, tools.rod_diameter, tools);
+    std::string what = obstruction(path, support_id, extents, config, tools);
+    if (!what.empty()) {
+      what += " is in the rod's path to the support's " + support.face + " face";
+    } else if (penetration_depth(path, cup) > tools.tolerance) {
+      what = "the rod's path crosses the cup's";
+    } else {
+      support.point = at;
+      return "";
+    }
+    if (first.empty()) first = what;
+  }
+  return first;
+}
+
 std::string infeasibility(const std::optional<ToolPoint>& suction,
                           const std::optional<ToolPoint>& support, bool has_support,
                           const CameraConfig& camera, const FeasibilityConfig& config) {
@@ -162,6 +389,14 @@ std::string infeasibility(const std::optional<ToolPoint>& suction,
                   suction->clear_diameter * 1000, config.suction_diameter * 1000);
     return buf;
   }
+  const double front_cos = std::cos(config.front_face_max_tilt_deg * kDeg) - 1e-9;
+  const double cup_off = -pose.direction_to_shelf(suction->direction).y;  // the face's normal
+  if (cup_off < front_cos) {
+    std::snprintf(buf, sizeof buf,
+                  "target's front face is %.0f deg off the pull axis, the cup takes at most %.0f",
+                  std::acos(std::clamp(cup_off, -1.0, 1.0)) / kDeg, config.front_face_max_tilt_deg);
+    return buf;
+  }
   if (!config.tool_workspace.contains(pose.to_shelf(suction->point)))
     return "suction point outside the workspace";
   if (!has_support) return "";
@@ -171,6 +406,16 @@ std::string infeasibility(const std::optional<ToolPoint>& suction,
                   support->face.c_str(), support->clear_diameter * 1000,
                   config.rod_diameter * 1000);
     return buf;
+  }
+  if (support->face == "front") {
+    const double off = pose.direction_to_shelf(support->direction).y;  // pressed in: -normal
+    if (off < front_cos) {
+      std::snprintf(
+          buf, sizeof buf,
+          "support's front face is %.0f deg off the pull axis, the rod takes at most %.0f",
+          std::acos(std::clamp(off, -1.0, 1.0)) / kDeg, config.front_face_max_tilt_deg);
+      return buf;
+    }
   }
   if (!config.tool_workspace.contains(pose.to_shelf(support->point)))
     return "support point outside the workspace";

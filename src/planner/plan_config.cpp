@@ -69,7 +69,15 @@ PlannerConfig planner_config_from_json(const Json& j, const std::string& context
     FeasibilityConfig& q = c.feasibility;
     q.suction_diameter = f.number_in("suction_diameter_m", q.suction_diameter, 0.001, 0.5, "m");
     q.rod_diameter = f.number_in("rod_diameter_m", q.rod_diameter, 0.001, 0.5, "m");
+    q.metric_faces = f.boolean("metric_faces", q.metric_faces);
+    q.face_plane_tolerance =
+        f.number_in("face_plane_tolerance_m", q.face_plane_tolerance, 0, 0.05, "m");
+    q.face_edge_gap_px = f.int_in("face_edge_gap_px", q.face_edge_gap_px, 0, 10);
     q.min_tool_distance = f.number_in("min_tool_distance_m", q.min_tool_distance, 0, 1, "m");
+    q.front_face_max_tilt_deg =
+        f.number_in("front_face_max_tilt_deg", q.front_face_max_tilt_deg, 0, 89, "deg");
+    q.check_tool_paths = f.boolean("check_tool_paths", q.check_tool_paths);
+    q.path_min_points = f.int_in("path_min_points", q.path_min_points, 1, 10000000);
     q.top_face_max_tilt_deg =
         f.number_in("top_face_max_tilt_deg", q.top_face_max_tilt_deg, 0, 90, "deg");
     q.block_margin = f.number_in("block_margin_m", q.block_margin, 0, 1, "m");
@@ -141,7 +149,13 @@ Json to_json(const PlannerConfig& c) {
           {"feasibility",
            {{"suction_diameter_m", q.suction_diameter},
             {"rod_diameter_m", q.rod_diameter},
+            {"metric_faces", q.metric_faces},
+            {"face_plane_tolerance_m", q.face_plane_tolerance},
+            {"face_edge_gap_px", q.face_edge_gap_px},
             {"min_tool_distance_m", q.min_tool_distance},
+            {"front_face_max_tilt_deg", q.front_face_max_tilt_deg},
+            {"check_tool_paths", q.check_tool_paths},
+            {"path_min_points", q.path_min_points},
             {"top_face_max_tilt_deg", q.top_face_max_tilt_deg},
             {"block_margin_m", q.block_margin},
             {"block_contact_m", q.block_contact},

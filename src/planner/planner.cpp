@@ -187,8 +187,8 @@ Plan Planner::plan(const PlanInput& in, const PlannerConfig& config) const {
   std::map<int, SegmentExtent> extent_of;
   const cv::Mat points = perception::depth_to_points(in.depth, camera.intrinsics);
   for (const auto& s : plan.segments) {
-    suction_of[s.id] = suction_point(s, camera.intrinsics);
-    support_of[s.id] = support_point(s, camera, config.feasibility);
+    suction_of[s.id] = suction_point(s, points, camera.intrinsics, config.feasibility);
+    support_of[s.id] = support_point(s, points, camera, config.feasibility);
     extent_of[s.id] = segment_extent(s, points, camera, config.feasibility);
   }
   // Excluded actions, in segment ids (a pixel outside the image or on no segment: none).
@@ -207,6 +207,7 @@ Plan Planner::plan(const PlanInput& in, const PlannerConfig& config) const {
   const auto is_excluded = [&](const CandidatePair& p) {
     return std::find(excluded.begin(), excluded.end(), p) != excluded.end();
   };
+  std::map<int, std::optional<std::string>> cup_path_of;
   std::vector<Candidate> cands;
   for (const CandidatePair& pair : pairs) {
     Candidate c;
@@ -219,6 +220,17 @@ Plan Planner::plan(const PlanInput& in, const PlannerConfig& config) const {
         support_in_pull_path(extent_of.at(pair.extract), extent_of.at(*pair.support),
                              config.feasibility))
       c.infeasible_reason = "support stands in the target's pull path";
+    if (c.infeasible_reason.empty()) {
+      auto& cup = cup_path_of[pair.extract];  // per target, computed once (may move the point)
+      if (!cup)
+        cup = cup_path_obstruction(*suction_of[pair.extract], pair.extract, extent_of, camera,
+                                   config.feasibility);
+      c.suction = suction_of[pair.extract];
+      c.infeasible_reason = *cup;
+    }
+    if (c.infeasible_reason.empty() && pair.support)
+      c.infeasible_reason = rod_path_obstruction(*c.support, *pair.support, *c.suction, extent_of,
+                                                 camera, config.feasibility);
     if (c.infeasible_reason.empty() && is_excluded(pair))
       c.infeasible_reason = "excluded: tried before and blocked";
     c.feasible = c.infeasible_reason.empty();

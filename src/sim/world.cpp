@@ -42,7 +42,8 @@ Json to_json(const ExtractionResult& r) {
           {"collapsed", r.collapsed},
           {"collapse_free", r.collapse_free()},
           {"cup_peak_force_n", r.cup_peak_force},
-          {"motions", to_json(r.motions)}};
+          {"motions", to_json(r.motions)},
+          {"access", to_json(r.access)}};
 }
 
 void check_overlap(const World& world, const std::string& what) {
@@ -55,7 +56,15 @@ void check_overlap(const World& world, const std::string& what) {
               " by " + mm + " mm (at most 2 mm allowed)");
 }
 
+double pull_path_penetration(const Scene& scene, int target, int support, double clearance) {
+  double rear = -1e9;
+  for (const Vec3& corner : box_corners(scene.objects[target])) rear = std::max(rear, corner.y);
+  return swept_penetration(oriented_box(scene.objects[target]),
+                           oriented_box(scene.objects[support]), {0, -1, 0}, rear + clearance);
+}
+
 const char* ExtractionResult::verdict() const {
+  if (!simulated) return "unreachable";
   if (blocked != Blocked::no) return "blocked";
   return collapse_free() ? "collapse-free" : "collapse";
 }
@@ -333,13 +342,22 @@ ExtractionResult World::extract(int target, std::optional<int> support, const Ex
     }
   };
 
+  // Where the tools touch: the access test's contact patches (the cup drives the target's pose
+  // and the rod holds the support rigid, so where on the face they touch does not change the
+  // physics; it decides only whether the robot can act at all).
+  r.access = tool_access(scene_, target, support, c.tools);
+  if (!r.access.reachable && c.require_access) {
+    r.simulated = false;
+    r.target_removed = false;
+    reset();
+    record(false);
+    return r;
+  }
+
   // A held support in the pull path: the target cannot come out. Geometry decides it exactly,
   // before any simulation (the rod holds the support, the cup cannot push through it).
   if (support) {
-    const double depth =
-        swept_penetration(oriented_box(scene_.objects[target]),
-                          oriented_box(scene_.objects[*support]), {0, -1, 0}, distance);
-    if (depth > c.block_depth) {
+    if (pull_path_penetration(scene_, target, *support, c.clearance) > c.block_depth) {
       reset();
       r.blocked = Blocked::by_support;
       record(false);

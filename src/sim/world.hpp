@@ -8,6 +8,7 @@
 
 #include "scene/physics_settings.hpp"
 #include "scene/scene.hpp"
+#include "sim/access.hpp"
 #include "sim/model.hpp"
 
 namespace shelfpick::sim {
@@ -64,6 +65,12 @@ struct ExtractionConfig {
   /// 0: always pull the whole way.
   int stop_when_clear = 1;
   double clear_margin = 0.005;
+  /// The cup and the rod (sim/access.hpp): every extraction first finds where they can reach.
+  ToolConfig tools;
+  /// 1: an extraction whose tools cannot reach is not simulated (verdict "unreachable"): the
+  /// judge of simulate, trial and the oracle. 0: simulated all the same, the access recorded
+  /// (the dataset generator: the collapse labels are physics and do not depend on the tools).
+  int require_access = 1;
 };
 
 /// Why a target did not come out.
@@ -94,9 +101,14 @@ struct ExtractionResult {
   std::vector<Pose> final_poses;      ///< every object's pose at the end, by id
   double sim_time = 0;                ///< simulated s
   int phantom_contacts = 0;           ///< impossible contacts dropped (World::phantom_contacts)
+  Access access;                      ///< where the tools touch, or which cannot reach and why
+  bool simulated = true;              ///< false: unreachable and require_access (no physics)
   bool collapse_free() const { return collapsed.empty(); }
-  /// "blocked", "collapse" or "collapse-free".
+  /// "unreachable" (not simulated), "blocked", "collapse" or "collapse-free".
   const char* verdict() const;
+  /// The chosen action was done and nothing collapsed: the target came out and nothing else
+  /// moved.
+  bool success() const { return simulated && target_removed && collapsed.empty(); }
   /// The target's pose at the end of the pull.
   const Pose& target_final() const { return final_poses.at(target); }
   /// The support's pose at the end (call only with a support).
@@ -104,7 +116,8 @@ struct ExtractionResult {
 };
 
 /// The result as `simulate --json` prints it: extract, support, verdict, blocked, target_removed,
-/// collapsed, collapse_free, cup_peak_force_n and per object motions (mm, degrees).
+/// collapsed, collapse_free, cup_peak_force_n, per object motions (mm, degrees) and access
+/// (sim/access.hpp's to_json).
 Json to_json(const ExtractionResult& r);
 /// Motions as the result's and the dataset records' JSON write them: id, translation_mm,
 /// rotation_deg, left_shelf, collapsed.
@@ -116,6 +129,11 @@ struct Overlap {
   int b = -1;        ///< the other object's id, -1 for the shelf
   double depth = 0;  ///< m
 };
+
+/// How deep the target, pulled along -y until its rear is `clearance` in front of the shelf
+/// (y = 0), would enter the held support (m; > ExtractionConfig::block_depth: "blocked"). The
+/// simulator's pull-path test, exact geometry on the scene's boxes.
+double pull_path_penetration(const Scene& scene, int target, int support, double clearance);
 
 class World;
 /// Settled piles overlap by <= 0.21 mm (MuJoCo soft contacts, docs/formats.md, "Scene files");

@@ -292,6 +292,12 @@ SequenceOutcome run_sequence_trial(const SequenceTrialConfig& cfg, const Policy&
     if (res.support) r.support_original = original[*res.support];
     for (int c : res.collapsed) r.collapsed_original.push_back(original[c]);
     const bool took_target = t.target && res.target_removed && res.target == *r.target;
+    if (!res.simulated) {  // the cup or the rod cannot get there: a failure, never executed
+      ++t.unreachable;
+      t.end = "unreachable: " + res.access.why();
+      t.steps.push_back(std::move(r));
+      break;
+    }
     if (!res.target_removed) {
       ++t.blocked;
       // The robot feels the blocked pull. With nothing fallen it plans again without that

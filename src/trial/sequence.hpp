@@ -50,9 +50,10 @@ struct SequenceOutcome {
   bool success = false;  ///< retrieve: target out, no collapse; empty: every box out, none
   int removed = 0;       ///< boxes taken out by the robot
   int removed_before_collapse = 0;
-  int collapses = 0;  ///< actions after which something collapsed
-  int blocked = 0;    ///< pulls that did not take their box out
-  std::string end;    ///< why the episode ended
+  int collapses = 0;    ///< actions after which something collapsed
+  int blocked = 0;      ///< pulls that did not take their box out
+  int unreachable = 0;  ///< chosen actions the tools could not reach (the episode ends there)
+  std::string end;      ///< why the episode ended
 };
 
 /// A policy for `task`. Retrieve: "network" searches sequences (planner::plan_retrieve with

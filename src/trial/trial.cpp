@@ -195,7 +195,10 @@ class OraclePolicy : public Policy {
     sim::World world(ctx.scene, w.physics);
     std::optional<sim::ExtractionResult> best;
     auto worse = [](const sim::ExtractionResult& a, const sim::ExtractionResult& b) {
-      // a worse than b: not removed, or more collapsed objects.
+      // a worse than b: out of the tools' reach, not removed, or more collapsed objects. An
+      // unreachable candidate is never simulated (extraction.require_access), so the oracle
+      // chooses among what the cup and the rod can reach.
+      if (a.simulated != b.simulated) return !a.simulated;
       if (a.target_removed != b.target_removed) return !a.target_removed;
       return a.collapsed.size() > b.collapsed.size();
     };
@@ -211,7 +214,7 @@ class OraclePolicy : public Policy {
         } catch (const sim::UnstableSimulation&) {
           continue;
         }
-        const bool ok = r.target_removed && r.collapsed.empty();
+        const bool ok = r.success();
         if (!best || worse(*best, r)) best = r;
         if (ok) {
           any_free = true;
@@ -265,6 +268,11 @@ std::optional<cv::Point> pixel_on_object(const cv::Mat& instance, int id) {
         if (d < best_d) best_d = d, best = cv::Point(u, v);
       }
   return best;
+}
+
+void use_planner_tools(TrialConfig& config, const planner::PlannerConfig& planner) {
+  config.world.extraction.tools.cup_diameter = planner.feasibility.suction_diameter;
+  config.world.extraction.tools.rod_diameter = planner.feasibility.rod_diameter;
 }
 
 planner::PlannerConfig with_exclusions(planner::PlannerConfig config, const TrialContext& ctx) {
@@ -370,7 +378,7 @@ TrialOutcome run_trial(const TrialConfig& cfg, const Policy& policy, std::uint64
   }
   for (std::size_t i = 0; i < t.after.objects.size(); ++i)
     t.after.objects[i].pose = t.result->final_poses[i];
-  t.success = t.result->target_removed && t.result->collapsed.empty();
+  t.success = t.result->success();
   return t;
 }
 

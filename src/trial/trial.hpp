@@ -88,6 +88,10 @@ std::optional<cv::Point> pixel_on_object(const cv::Mat& instance, int id);
 /// object (or both are the same one).
 void act_on_segments(Decision& d, const planner::CandidatePair& pair, const Observation& obs);
 
+/// One tool model: the judge's cup and rod (extraction.tools) get the planner's diameters
+/// (feasibility.suction_diameter_m / --suction-mm, rod_diameter_m).
+void use_planner_tools(TrialConfig& config, const planner::PlannerConfig& planner);
+
 /// `config` with the context's excluded actions as pixels on their objects (pixel_on_object).
 planner::PlannerConfig with_exclusions(planner::PlannerConfig config, const TrialContext& ctx);
 
