@@ -5,6 +5,7 @@
 // Last, retrieve mode's 3-step look-ahead (planner::plan_retrieve, issue 20): ms per decision.
 // Usage: shelfpick_bench_plan [model (default: the shipped models/default)] [scenes per size (10)]
 //                             [threads (default all)] [batch (default: the planner's)]
+//                             [planner settings JSON (plan --config) for every row]
 #include <algorithm>
 #include <cstdio>
 #include <cstdlib>
@@ -13,6 +14,7 @@
 
 #include "camera/camera.hpp"
 #include "model/input.hpp"
+#include "planner/plan_config.hpp"
 #include "planner/planner.hpp"
 #include "planner/sequence.hpp"
 #include "scene/object_set.hpp"
@@ -25,6 +27,9 @@ int main(int argc, char** argv) {
   const int scenes = argc > 2 ? std::atoi(argv[2]) : 10;
   model::set_threads(argc > 3 ? std::atoi(argv[3]) : 0);
   const int batch = argc > 4 ? std::atoi(argv[4]) : planner::PlannerConfig{}.batch;
+  // Planner settings for every row (plan --config), e.g. to compare feasibility rules.
+  const planner::PlannerConfig base =
+      argc > 5 ? planner::planner_config_from_file(argv[5]) : planner::PlannerConfig{};
   const ObjectSet set =
       load_object_set(std::string(SHELFPICK_SOURCE_DIR) + "/configs/objects/various.json");
   const std::string blas = model::blas_library();
@@ -63,7 +68,7 @@ int main(int argc, char** argv) {
     };
     for (const Row& row :
          {Row{"shared", true, true}, Row{"shared+feas", true, false}, Row{"plain", false, true}}) {
-      planner::PlannerConfig pc;
+      planner::PlannerConfig pc = base;
       pc.keep_probabilities = false;
       pc.score_infeasible = row.score_infeasible;
       planner::Planner planner(planner::network_scorer(model, "cpu", batch, row.shared), pc);
@@ -90,7 +95,7 @@ int main(int argc, char** argv) {
     // As if every box were a segment (n^2 candidates: 36 for 6, 100 for 10): the network scores
     // `objects` masks (the pile's segment masks, repeated where fewer were found) in every
     // ordered pair plus no support; segmentation and the rest as measured by the plans.
-    planner::PlannerConfig pc;
+    planner::PlannerConfig pc = base;
     pc.keep_probabilities = false;
     const planner::Planner planner(planner::network_scorer(model, "cpu", batch, true), pc);
     const auto scorer = planner::network_scorer(model, "cpu", batch, true);
@@ -130,7 +135,7 @@ int main(int argc, char** argv) {
     p.num_objects = 6;
     const std::vector<planner::PlanInput> inputs =
         pile_inputs(p, Intrinsics{1280, 1024, 1100, 1100, 639.5, 511.5});
-    planner::PlannerConfig pc;
+    planner::PlannerConfig pc = base;
     planner::Planner planner(planner::network_scorer(model, "cpu", batch, true), pc);
     planner.plan(inputs[0]);  // warm-up
     // The pose given, then estimated from the image (intrinsics only: segment includes it).
@@ -158,7 +163,7 @@ int main(int argc, char** argv) {
   {
     PileConfig p;
     p.num_objects = 5;
-    planner::PlannerConfig pc;
+    planner::PlannerConfig pc = base;
     pc.keep_probabilities = false;
     const planner::Planner planner(planner::network_scorer(model, "cpu", batch, true), pc);
     const planner::SequenceConfig seq;

@@ -241,6 +241,33 @@ TEST(HoleFilling, HolesInsideOnePlaneTakeItsDepthGapsBetweenSurfacesStay) {
 namespace shelfpick {
 namespace {
 
+// A `same` box's front face is 100 x 20 mm. Measured on its fitted plane (each pixel's
+// footprint there, the pixels a noisy sensor loses at the edges counted back) the face holds a
+// disk of about its height (20 mm: from 16 to 22 mm allows for the noise and the 0.5 mm cells),
+// so the 15 mm cup fits, centred at half its height. The segment is the renderer's own, so
+// segmentation plays no part.
+TEST(ToolPoints, ATwentyMillimetreFaceHoldsTheFifteenMillimetreCupUnderNoise) {
+  Scene scene;
+  scene.objects.push_back({"a", {0.10, 0.10, 0.02}, {{-0.04, 0.2, 0.01}, Quat{}}});
+  scene.objects.push_back({"b", {0.10, 0.10, 0.02}, {{0.07, 0.2, 0.01}, Quat{}}});
+  const CameraConfig camera;
+  const Observation obs = render(scene, camera);
+  for (std::uint64_t seed = 1; seed <= 4; ++seed) {
+    Rng rng(seed);
+    const cv::Mat depth = apply_noise(obs.depth, parse_noise("default", "noise"), rng);
+    const auto segs = perception::segments_from_mask(depth, obs.instance, camera, {}, "noisy");
+    const cv::Mat points = perception::depth_to_points(depth, camera.intrinsics);
+    for (const auto& s : segs) {
+      planner::FeasibilityConfig metric;
+      const auto t = planner::suction_point(s, points, camera.intrinsics, metric);
+      ASSERT_TRUE(t);
+      EXPECT_GE(t->clear_diameter, 0.016) << "seed " << seed << " segment " << s.id;
+      EXPECT_LE(t->clear_diameter, 0.022) << "seed " << seed << " segment " << s.id;
+      EXPECT_NEAR(camera_pose(camera).to_shelf(t->point).z, 0.01, 0.003);
+    }
+  }
+}
+
 TEST(ToolPoints, LieOnTheRightFaces) {
   // Box A (front face at y = 0.15, 120 mm wide, 40 mm high) with box B (set back, 30 mm high)
   // on top of it: suction on A's front face centre, the rod on B's top face.

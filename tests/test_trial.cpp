@@ -67,6 +67,36 @@ TEST(Trial, OracleFindsTheSafeActionOfABridge) {
   EXPECT_TRUE(d.simulated->collapsed.empty());
 }
 
+// T (0), 12 mm high, beside a 30 mm box: its front face cannot hold the 15 mm cup, so no action
+// on it is reachable and the oracle's choice in target mode is "unreachable", not simulated, a
+// failure. With the planner's cup at 10 mm (one tool model: use_planner_tools) the judge's cup
+// fits, and T, which nothing rests on, comes out alone.
+TEST(Trial, TheOracleChoosesOnlyWhatTheToolsReach) {
+  trial::TrialConfig tc;
+  tc.world.objects =
+      load_object_set(fs::path(SHELFPICK_SOURCE_DIR) / "configs/objects/various.json");
+  Scene s;
+  s.objects.push_back({"t", {0.10, 0.10, 0.012}, {{-0.06, 0.20, 0.006}, Quat{}}});
+  s.objects.push_back({"n", {0.10, 0.10, 0.03}, {{0.06, 0.20, 0.015}, Quat{}}});
+  const Observation obs = render(s, tc.world.camera);
+  const auto oracle = trial::make_policy("oracle", "", {});
+  const trial::Decision d = oracle->decide({s, obs, tc, std::optional<int>(0), 7});
+  ASSERT_TRUE(d.simulated);
+  EXPECT_FALSE(d.simulated->simulated);
+  EXPECT_STREQ(d.simulated->verdict(), "unreachable");
+  EXPECT_EQ(d.simulated->access.tool, sim::Tool::cup);
+  EXPECT_FALSE(d.simulated->success());
+  EXPECT_FALSE(*d.any_collapse_free);
+  planner::PlannerConfig small;
+  small.feasibility.suction_diameter = 0.010;
+  trial::use_planner_tools(tc, small);
+  EXPECT_DOUBLE_EQ(tc.world.extraction.tools.cup_diameter, 0.010);
+  const trial::Decision e = oracle->decide({s, obs, tc, std::optional<int>(0), 7});
+  ASSERT_TRUE(e.simulated);
+  EXPECT_TRUE(e.simulated->success()) << e.simulated->verdict();
+  EXPECT_EQ(e.extract, 0);
+}
+
 TEST(TrialCli, RunsEveryPolicyAndWritesTheReport) {
   const fs::path dir = test::work_dir("trial_cli");
   const std::string base =
@@ -118,8 +148,7 @@ TEST(TrialCli, BadInputs) {
                "larger than the shelf");
   // The planner settings file of plan --config, shared by trial and demo (issue 19).
   std::ofstream(dir / "typo.json") << R"({"feasibility": {"suction_diameter": 0.02}})";
-  expect_error(cli(base + " --planner-config " + (dir / "typo.json").string()),
-               "suction_diameter");
+  expect_error(cli(base + " --planner-config " + (dir / "typo.json").string()), "suction_diameter");
   expect_error(cli("demo --planner-config " + (dir / "typo.json").string() + " --out " +
                    (dir / "demo").string()),
                "suction_diameter");
