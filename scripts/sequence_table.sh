@@ -4,13 +4,13 @@
 cd "$(dirname "$0")/.."
 B=build/shelfpick
 O=configs/objects
-out=runs/sequences
+out=${OUT:-runs/sequences}
 mkdir -p $out
 run() {  # name, then trial's arguments
   local name=$1
   shift
   echo "=== $name"
-  $B trial --trials 200 --seed 8000000 --quiet --json $out/$name.json "$@" | grep -v '^  '
+  $B trial --trials 200 --seed ${SEED:-8000000} --quiet --json $out/$name.json "$@" | grep -v '^  '
 }
 for p in network greedy random oracle; do
   run retrieve-various-$p --objects $O/various.json --count 5 --mode retrieve --policy $p

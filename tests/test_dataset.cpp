@@ -1,5 +1,7 @@
 #include <gtest/gtest.h>
 
+#include "sim/access.hpp"
+
 #include <fstream>
 #include <map>
 #include <set>
@@ -139,6 +141,13 @@ TEST(Dataset, EverySceneHasEachVisibleCandidateOnce) {
     total += s.samples;
   }
   EXPECT_EQ(total, data.size());
+  // Every sample is simulated, reachable or not, and records what the tool model says of it.
+  for (const SampleRecord& r : data.records()) {
+    const sim::Access a =
+        sim::tool_access(load_scene(dir / r.scene_file), r.extract, r.support, sim::ToolConfig{});
+    EXPECT_EQ(r.reachable, a.reachable) << r.scene << " " << r.extract;
+    EXPECT_EQ(r.unreachable, a.why());
+  }
 }
 
 TEST(Dataset, ExportWritesEveryFile) {

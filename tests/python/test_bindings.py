@@ -78,6 +78,16 @@ def test_simulate_known_answers(pile):
     assert held["support"] == 0
     other = [m for m in held["motions"] if m["id"] == 2][0]
     assert other["translation_mm"] < 1.0
+    # The tools reach: the cup on the pillar's 80 mm high front face, the rod on the bridge's top.
+    assert held["access"]["reachable"]
+    assert held["access"]["rod"]["face"] == "top"
+    # A 12 mm high target cannot hold the 15 mm cup: unreachable, not simulated.
+    low = bridge(pile)
+    low["objects"] = [box(0, 0.2, 0.006, 0.10, 0.10, 0.012)]
+    out = shelfpick.simulate(low, extract=0)
+    assert out["verdict"] == "unreachable"
+    assert out["access"]["tool"] == "cup"
+    assert not out["target_removed"]
 
 
 def test_render_sees_every_box(pile):
