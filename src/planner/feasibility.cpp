@@ -60,22 +60,31 @@ std::optional<ToolPoint> metric_tool_on_face(const perception::Segment& segment,
                                              double tolerance, int edge_gap_px,
                                              double tool_diameter) {
   const Vec3 n = face.normal.normalized(), c = face.centroid;
-  cv::Mat on(segment.mask.size(), CV_8UC1, cv::Scalar(0));
+  // Worked out on the segment's bounding box grown by the edge gap: every pixel used lies
+  // there, so this equals the whole image (and costs far less at 1280 x 1024).
+  const cv::Rect box = cv::boundingRect(segment.mask);
+  if (box.area() == 0) return std::nullopt;
+  const int grow = std::max(edge_gap_px, 0) + 1;
+  const cv::Rect roi =
+      cv::Rect(box.x - grow, box.y - grow, box.width + 2 * grow, box.height + 2 * grow) &
+      cv::Rect(0, 0, segment.mask.cols, segment.mask.rows);
+  const cv::Mat seg = segment.mask(roi), fmask = face.mask(roi), pts = points(roi);
+  cv::Mat on(roi.size(), CV_8UC1, cv::Scalar(0));
   for (int v = 0; v < on.rows; ++v)
     for (int u = 0; u < on.cols; ++u) {
-      if (!segment.mask.at<std::uint8_t>(v, u)) continue;
-      const cv::Vec3f& p = points.at<cv::Vec3f>(v, u);
+      if (!seg.at<std::uint8_t>(v, u)) continue;
+      const cv::Vec3f& p = pts.at<cv::Vec3f>(v, u);
       if (!std::isfinite(p[2])) continue;
       if (std::abs(n.dot(Vec3{p[0], p[1], p[2]} - c)) <= tolerance) on.at<std::uint8_t>(v, u) = 255;
     }
-  on |= face.mask & segment.mask;  // the face itself, also where its pixels lack a point
+  on |= fmask & seg;  // the face itself, also where its pixels lack a point
   // Pixels without a return next to it: sensors lose the pixels that straddle a depth jump
   // (an edge), so the face's edge lies there, not at its outermost return.
   if (edge_gap_px > 0) {
     cv::Mat grown, none(on.size(), CV_8UC1, cv::Scalar(0));
     for (int v = 0; v < on.rows; ++v)
       for (int u = 0; u < on.cols; ++u)
-        if (!std::isfinite(points.at<cv::Vec3f>(v, u)[2])) none.at<std::uint8_t>(v, u) = 255;
+        if (!std::isfinite(pts.at<cv::Vec3f>(v, u)[2])) none.at<std::uint8_t>(v, u) = 255;
     cv::dilate(
         on, grown,
         cv::getStructuringElement(cv::MORPH_RECT, {2 * edge_gap_px + 1, 2 * edge_gap_px + 1}));
@@ -87,7 +96,7 @@ std::optional<ToolPoint> metric_tool_on_face(const perception::Segment& segment,
   std::vector<char> keep(count, 0);
   for (int v = 0; v < on.rows; ++v)
     for (int u = 0; u < on.cols; ++u)
-      if (face.mask.at<std::uint8_t>(v, u)) keep[labels.at<int>(v, u)] = 1;
+      if (fmask.at<std::uint8_t>(v, u)) keep[labels.at<int>(v, u)] = 1;
   keep[0] = 0;
   // Plane coordinates: a along the camera's x projected on the plane, b = n x a.
   Vec3 ax = Vec3{1, 0, 0} - n * n.x;
@@ -113,7 +122,8 @@ std::optional<ToolPoint> metric_tool_on_face(const perception::Segment& segment,
       std::array<cv::Point2d, 4> quad;
       const double du[4] = {-0.5, 0.5, 0.5, -0.5}, dv[4] = {-0.5, -0.5, 0.5, 0.5};
       bool ok = true;
-      for (int i = 0; i < 4 && ok; ++i) ok = on_plane(u + du[i], v + dv[i], quad[i].x, quad[i].y);
+      for (int i = 0; i < 4 && ok; ++i)
+        ok = on_plane(u + roi.x + du[i], v + roi.y + dv[i], quad[i].x, quad[i].y);
       if (!ok) continue;
       for (const auto& q : quad)
         a0 = std::min(a0, q.x), a1 = std::max(a1, q.x), b0 = std::min(b0, q.y),
@@ -257,6 +267,7 @@ SegmentExtent segment_extent(const perception::Segment& segment, const cv::Mat& 
       e.x_min = std::min(e.x_min, p.x), e.x_max = std::max(e.x_max, p.x);
       e.z_min = std::min(e.z_min, p.z), e.z_max = std::max(e.z_max, p.z);
       e.y_front = std::min(e.y_front, p.y);
+      e.y_back = std::max(e.y_back, p.y);
       if (top >= 0 && segment.faces[top].mask.at<std::uint8_t>(v, u))
         e.top_y_max = std::max(e.top_y_max, p.y);
     }
@@ -312,6 +323,10 @@ std::string obstruction(const OrientedBox& path, int skip,
   const double t = tools.tolerance;
   for (const auto& [id, e] : extents) {
     if (id == skip) continue;
+    // None of its points can be inside when its points' box is not (the same answer, faster).
+    if (e.x_max <= lo.x + t || e.x_min >= hi.x - t || e.y_front >= hi.y - t ||
+        e.y_back <= lo.y + t || e.z_max <= lo.z + t || e.z_min >= hi.z - t)
+      continue;
     int inside = 0;
     for (const Vec3& p : e.points)
       if (p.x > lo.x + t && p.x < hi.x - t && p.y > lo.y + t && p.y < hi.y - t && p.z > lo.z + t &&

@@ -57,6 +57,7 @@ struct FeasibilityConfig {
 struct SegmentExtent {
   double x_min = 1e9, x_max = -1e9, z_min = 1e9, z_max = -1e9;
   double y_front = 1e9;        ///< the nearest point to the open front (smallest y)
+  double y_back = -1e9;        ///< the farthest (largest y)
   std::vector<Vec3> points;    ///< shelf frame, m
   bool has_top = false;        ///< a face within top_face_max_tilt_deg of horizontal
   Vec3 top_point, top_normal;  ///< its plane (shelf frame; normal upward)
