@@ -172,6 +172,10 @@ TEST(PlanInputs, ExternalMaskGivesTheSameSegments) {
       perception::segments_from_mask(f.obs.depth, loaded, f.camera, {}, "external mask");
   // The mask also holds crease and step pixels the region growing leaves out: IoU >= 0.85.
   expect_same_segments(f.segments, from_mask, 0.85, "external mask");
+  // The renderer's own map (`render --instance`: 255 = the shelf) reads as the same mask.
+  write_png_atomic(f.dir / "instance.png", f.obs.instance);
+  const cv::Mat rendered = perception::load_instance_mask(f.dir / "instance.png", mask.size());
+  EXPECT_EQ(cv::countNonZero(rendered != loaded), 0);
 }
 
 TEST(PlanInputs, CameraInfoJson) {
