@@ -16,21 +16,11 @@
 #include "scene/object_set.hpp"
 #include "sim/pile.hpp"
 #include "trial/feasibility_audit.hpp"
+#include "trial/zero_scorer.hpp"
 
 using namespace shelfpick;
 
 namespace {
-
-/// Feasibility needs no network: every candidate gets p_C = 0.
-class NoScores : public planner::CandidateScorer {
- public:
-  std::vector<cv::Mat> score(const cv::Mat& depth, const std::vector<cv::Mat>&,
-                             const std::vector<std::pair<int, int>>& pairs,
-                             planner::Timing&) override {
-    return std::vector<cv::Mat>(pairs.size(), cv::Mat::zeros(depth.size(), CV_32FC1));
-  }
-  std::string name() const override { return "none"; }
-};
 
 std::string pct(double x) {
   char b[16];
@@ -52,7 +42,8 @@ int main(int argc, char** argv) {
   pc.keep_probabilities = false;
   pc.score_infeasible = false;
   pc.segmenter.threads = 1;
-  const planner::Planner planner(std::make_unique<NoScores>(), pc);
+  // Feasibility needs no network: every candidate gets p_C = 0.
+  const planner::Planner planner(trial::zero_scorer(), pc);
   std::printf("%d piles per cell (seeds %llu..), default depth noise; cup %.0f mm, rod %.0f mm\n",
               piles, static_cast<unsigned long long>(seed0), pc.feasibility.suction_diameter * 1000,
               pc.feasibility.rod_diameter * 1000);

@@ -13,6 +13,7 @@
 #include "dataset/labels.hpp"
 #include "perception/segmenter.hpp"
 #include "sim/pile.hpp"
+#include "trial/zero_scorer.hpp"
 
 namespace shelfpick::trial {
 
@@ -21,7 +22,6 @@ const std::vector<std::string> kPolicies = {"network", "random", "nosupport", "h
 
 namespace {
 
-/// p_C = 0 everywhere: the planner's segmentation and feasibility without the network.
 class ZeroScorer : public planner::CandidateScorer {
  public:
   std::vector<cv::Mat> score(const cv::Mat& depth, const std::vector<cv::Mat>&,
@@ -238,6 +238,8 @@ class OraclePolicy : public Policy {
 
 }  // namespace
 
+std::unique_ptr<planner::CandidateScorer> zero_scorer() { return std::make_unique<ZeroScorer>(); }
+
 std::unique_ptr<Policy> make_policy(const std::string& name, const std::string& model,
                                     const planner::PlannerConfig& pc, model::Precision precision) {
   if (name == "network")
@@ -246,9 +248,8 @@ std::unique_ptr<Policy> make_policy(const std::string& name, const std::string& 
   if (name == "nosupport")
     return std::make_unique<NoSupportPolicy>(
         planner::network_scorer(model, "cpu", 16, true, precision), pc);
-  if (name == "random") return std::make_unique<RandomPolicy>(std::make_unique<ZeroScorer>(), pc);
-  if (name == "heuristic")
-    return std::make_unique<HeuristicPolicy>(std::make_unique<ZeroScorer>(), pc);
+  if (name == "random") return std::make_unique<RandomPolicy>(zero_scorer(), pc);
+  if (name == "heuristic") return std::make_unique<HeuristicPolicy>(zero_scorer(), pc);
   if (name == "oracle") return std::make_unique<OraclePolicy>();
   throw Error("--policy: unknown policy '" + name +
               "' (network, random, nosupport, heuristic, oracle)");
