@@ -113,66 +113,54 @@ struct Reach {
   std::string reason;  ///< when no contact
 };
 
+/// The first patch of diameter `d` on `face` (`label`: "the target's front face", ...) whose
+/// swept volume `path(centre, margin)` is clear, nearest the face's centre first; `tilt_reach`
+/// grows the obstacle search region up and down (a tilted face's patches lie higher or lower).
+template <class Path>
+Reach reach_face(const Face& face, double d, const std::vector<Obstacle>& obstacles,
+                 const ToolConfig& c, const std::string& label, const char* tool,
+                 const Vec3& direction, const char* face_name, double tilt_reach, Path path) {
+  Reach out;
+  const double r = d / 2;
+  if (face.hu < r - 1e-9 || face.hv < r - 1e-9) {
+    out.reason = label + " (" + mm(2 * face.hu) + " x " + mm(2 * face.hv) +
+                 " mm) cannot hold the " + mm(d) + " mm " + tool;
+    return out;
+  }
+  const std::vector<std::pair<double, double>> patches = patch_centres(face, r, c.patch_step);
+  OrientedBox region = path(face.centre, std::max(face.hu, face.hv) + 2 * r);  // every patch's
+  region.half.z += tilt_reach;
+  const std::vector<const Obstacle*> candidates = near(obstacles, region, c.tolerance);
+  for (const auto& [a, b] : patches) {
+    const Vec3 p = face.centre + face.u * a + face.v * b;
+    const OrientedBox prism = path(p, 0);
+    const Obstacle* hit = first_hit(prism, candidates, c.tolerance);
+    if (!hit) {
+      out.contact = ToolContact{p, direction, face_name};
+      out.swept = prism;
+      return out;
+    }
+    if (out.reason.empty()) out.reason = hit->name + " is in the way of " + label;
+  }
+  return out;
+}
+
 /// A tool of diameter d pushed along +y (toward `face`, whose normal points to the opening) to
 /// a patch on it: the swept prism runs from outside the shelf to the face.
 Reach reach_front(const Face& face, double d, const std::vector<Obstacle>& obstacles,
                   const ToolConfig& c, const char* what, const char* tool, const Vec3& direction) {
-  Reach out;
-  const double r = d / 2;
-  if (face.hu < r - 1e-9 || face.hv < r - 1e-9) {
-    out.reason = what + std::string(" front face (") + mm(2 * face.hu) + " x " + mm(2 * face.hv) +
-                 " mm) cannot hold the " + mm(d) + " mm " + tool;
-    return out;
-  }
-  auto prism_at = [&](const Vec3& p, double margin) {
-    return front_path(p, face.normal, d, c, margin);
-  };
-  const std::vector<std::pair<double, double>> patches = patch_centres(face, r, c.patch_step);
-  const OrientedBox region =
-      prism_at(face.centre, std::max(face.hu, face.hv) + 2 * r);  // holds every patch's prism
-  const std::vector<const Obstacle*> candidates = near(obstacles, region, c.tolerance);
-  for (const auto& [a, b] : patches) {
-    const Vec3 p = face.centre + face.u * a + face.v * b;
-    const OrientedBox prism = prism_at(p, 0);
-    const Obstacle* hit = first_hit(prism, candidates, c.tolerance);
-    if (!hit) {
-      out.contact = ToolContact{p, direction, "front"};
-      out.swept = prism;
-      return out;
-    }
-    if (out.reason.empty()) out.reason = hit->name + " is in the way of " + what + " front face";
-  }
-  return out;
+  return reach_face(
+      face, d, obstacles, c, what + std::string(" front face"), tool, direction, "front", 0,
+      [&](const Vec3& p, double margin) { return front_path(p, face.normal, d, c, margin); });
 }
 
 /// The rod slid in horizontally along +y just above the support's top face, its tip over a
 /// patch there, then pressed down.
 Reach reach_top(const Face& face, const std::vector<Obstacle>& obstacles, const ToolConfig& c) {
-  Reach out;
-  const double d = c.rod_diameter, r = d / 2;
-  if (face.hu < r - 1e-9 || face.hv < r - 1e-9) {
-    out.reason = "the support's top face (" + mm(2 * face.hu) + " x " + mm(2 * face.hv) +
-                 " mm) cannot hold the " + mm(d) + " mm rod";
-    return out;
-  }
-  const Vec3& n = face.normal;
-  auto prism_at = [&](const Vec3& p, double margin) { return top_path(p, n, c, margin); };
-  const std::vector<std::pair<double, double>> patches = patch_centres(face, r, c.patch_step);
-  OrientedBox region = prism_at(face.centre, std::max(face.hu, face.hv) + 2 * r);
-  region.half.z += std::max(face.hu, face.hv);  // a tilted face's patches lie higher or lower
-  const std::vector<const Obstacle*> candidates = near(obstacles, region, c.tolerance);
-  for (const auto& [a, b] : patches) {
-    const Vec3 p = face.centre + face.u * a + face.v * b;
-    const OrientedBox prism = prism_at(p, 0);
-    const Obstacle* hit = first_hit(prism, candidates, c.tolerance);
-    if (!hit) {
-      out.contact = ToolContact{p, n * -1.0, "top"};
-      out.swept = prism;
-      return out;
-    }
-    if (out.reason.empty()) out.reason = hit->name + " is in the way of the support's top face";
-  }
-  return out;
+  return reach_face(
+      face, c.rod_diameter, obstacles, c, "the support's top face", "rod", face.normal * -1.0,
+      "top", std::max(face.hu, face.hv),
+      [&](const Vec3& p, double margin) { return top_path(p, face.normal, c, margin); });
 }
 
 }  // namespace
