@@ -117,6 +117,7 @@ add_library(shelfpick_plan STATIC
   src/perception/lccp.cpp
   src/perception/cloud_header.cpp
   src/perception/input.cpp
+  src/perception/box_estimate.cpp
   src/planner/selection.cpp
   src/planner/feasibility.cpp
   src/planner/planner.cpp
@@ -186,6 +187,8 @@ if(SHELFPICK_BUILD_BENCH)
     SHELFPICK_DEFAULT_MODEL="${CMAKE_CURRENT_SOURCE_DIR}/models/default/best.model")
   add_executable(shelfpick_bench_feasibility bench/bench_feasibility.cpp)
   target_link_libraries(shelfpick_bench_feasibility PRIVATE shelfpick_plan)
+  add_executable(shelfpick_bench_estimate bench/bench_estimate.cpp)
+  target_link_libraries(shelfpick_bench_estimate PRIVATE shelfpick_plan)
   add_executable(shelfpick_bench_plan bench/bench_plan.cpp)
   target_link_libraries(shelfpick_bench_plan PRIVATE shelfpick_plan)
   target_compile_definitions(shelfpick_bench_plan PRIVATE
