@@ -125,6 +125,7 @@ add_library(shelfpick_plan STATIC
   src/planner/report.cpp
   src/planner/warm.cpp
   src/planner/sequence.cpp
+  src/planner/verify.cpp
   src/trial/trial.cpp
   src/trial/sequence.cpp
   src/trial/feasibility_audit.cpp
@@ -187,6 +188,10 @@ if(SHELFPICK_BUILD_BENCH)
     SHELFPICK_DEFAULT_MODEL="${CMAKE_CURRENT_SOURCE_DIR}/models/default/best.model")
   add_executable(shelfpick_bench_feasibility bench/bench_feasibility.cpp)
   target_link_libraries(shelfpick_bench_feasibility PRIVATE shelfpick_plan)
+  add_executable(shelfpick_bench_verify bench/bench_verify.cpp)
+  target_link_libraries(shelfpick_bench_verify PRIVATE shelfpick_plan)
+  target_compile_definitions(shelfpick_bench_verify PRIVATE
+    SHELFPICK_DEFAULT_MODEL="${CMAKE_CURRENT_SOURCE_DIR}/models/default/best.model")
   add_executable(shelfpick_bench_estimate bench/bench_estimate.cpp)
   target_link_libraries(shelfpick_bench_estimate PRIVATE shelfpick_plan)
   add_executable(shelfpick_bench_plan bench/bench_plan.cpp)

@@ -6,8 +6,11 @@
 //   arm x10      arm_inertia_factor 1e4 -> 1e5 (the arms are rigid either way)
 //   iterations   the solver's 50 -> 100 iterations
 //   cup 20 Hz    the cup's lateral compliance 10 -> 20 Hz
-//   full pull    stop_when_clear off: the whole pull is simulated (the speed-up's check);
-//                its simulation time against the default's is printed too
+//   full pull    stop_when_clear and ignore_fallen off: the whole pull is simulated and the
+//                settling waits for every box (the speed-ups' check); its simulation time
+//                against the default's is printed too
+//   issue-31 rules  stop_when_clear 1 (only once the target is in front of every box) and
+//                ignore_fallen off: the settings before issue 32's speed-up
 // A verdict is one of collapse-free / collapse / blocked; a flip is a change of verdict, a
 // set change a change of which boxes collapsed. Also counted: MuJoCo blow-ups ("unstable")
 // and the phantom box-box contacts dropped. Two threads.
@@ -99,7 +102,15 @@ int main(int argc, char** argv) {
       {"cup 20 Hz",
        [](Scene&, PhysicsSettings&, sim::ExtractionConfig& e) { e.cup_lateral_hz = 20; }},
       {"full pull",
-       [](Scene&, PhysicsSettings&, sim::ExtractionConfig& e) { e.stop_when_clear = 0; }},
+       [](Scene&, PhysicsSettings&, sim::ExtractionConfig& e) {
+         e.stop_when_clear = 0;
+         e.ignore_fallen = 0;
+       }},
+      {"issue-31 rules",
+       [](Scene&, PhysicsSettings&, sim::ExtractionConfig& e) {
+         e.stop_when_clear = 1;
+         e.ignore_fallen = 0;
+       }},
   };
   std::printf(
       "label stability: %zu piles (%d same, %d various, 6 boxes, style %s, seeds %llu..), "

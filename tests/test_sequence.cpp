@@ -1,5 +1,7 @@
 // Retrieve and empty modes (issue 20): virtual removal, the beam search over predicted states,
-// the oracle's simulated sequences, whole episodes, and the CLI.
+// the oracle's simulated sequences, whole episodes, and the CLI. Issue 32 on the same known
+// situation: the scene estimated from its depth image, physics verification of a plan, and the
+// look-ahead by simulation.
 //
 // The known situation: a long box T lies on the floor and two boxes A and B stand side by side
 // on it. Pulling T out drops whatever rests on it that the rod does not hold, and the rod holds
@@ -12,13 +14,17 @@
 #include <opencv2/imgproc.hpp>
 
 #include "camera/camera.hpp"
+#include "camera/noise.hpp"
 #include "common/error.hpp"
 #include "common/json_util.hpp"
+#include "common/rng.hpp"
+#include "perception/box_estimate.hpp"
 #include "planner/sequence.hpp"
 #include "scene/box_geometry.hpp"
 #include "scene/object_set.hpp"
 #include "test_util.hpp"
 #include "trial/sequence.hpp"
+#include "trial/zero_scorer.hpp"
 
 namespace shelfpick {
 namespace {
@@ -428,6 +434,118 @@ TEST(TrialCli, RetrieveAndEmptyModes) {
   EXPECT_EQ(read_json_file(stop)["replan_after_block"], false);
 }
 
+/// The planner's settings for issue 32's tests: the catalogue (the three boxes' sizes) known.
+planner::PlannerConfig known_sizes_config() {
+  planner::PlannerConfig pc;
+  for (const auto& o : two_on_one().objects) pc.verify.estimate.box_sizes.push_back(o.size);
+  return pc;
+}
+
+TEST(Estimate, ARenderedPileIsEstimatedWithinTheStatedErrors) {
+  // The three boxes seen by the simulator's camera with the default depth noise, segmented by
+  // the planner: each estimated box within 10 mm of its true centre and 5 degrees of its yaw
+  // (issue 32's targets), its size the catalogue's, and the estimate at rest in the simulator
+  // (it settles by less than 5 mm: the scene the camera saw was at rest).
+  const Scene truth = two_on_one();
+  const Observation o = render(truth, CameraConfig{});
+  Rng rng(7);
+  planner::PlanInput in;
+  in.depth = apply_noise(o.depth, parse_noise("default", "noise"), rng);
+  const planner::PlannerConfig pc = known_sizes_config();
+  const planner::Planner planner(trial::zero_scorer(), pc);
+  const planner::Plan plan = planner.plan(in);
+  ASSERT_EQ(plan.segments.size(), 3u);
+  const perception::SceneEstimate est = perception::estimate_scene(
+      plan.segments, in.depth, plan.frame.camera, Shelf{}, pc.verify.estimate);
+  const auto errors = perception::estimate_errors(est, truth, plan.segments, o.instance);
+  ASSERT_EQ(errors.size(), 3u);
+  for (const auto& e : errors) {
+    EXPECT_LE(e.centre_mm, 10) << "object " << e.object;
+    EXPECT_LE(e.yaw_deg, 5) << "object " << e.object;
+    EXPECT_LE(e.extent_mm, 1) << "object " << e.object;
+  }
+  const planner::SettledHypothesis h = planner::settle_hypothesis(est, pc.verify, 0);
+  EXPECT_TRUE(h.usable);
+  EXPECT_LT(h.moved_m, 0.005);
+  // Its render covers what the camera saw.
+  cv::Mat objects = cv::Mat::zeros(in.depth.size(), CV_8UC1);
+  for (const auto& s : plan.segments) objects.setTo(255, s.mask);
+  EXPECT_GT(perception::depth_iou(in.depth, objects, render(est.scene, CameraConfig{})), 0.8);
+}
+
+TEST(Verify, APlanRejectsWhatTheSimulationShowsCollapsingThoughRcIsZero) {
+  // Every r_c is 0 (the zero scorer), so r_c alone cannot tell T out from A out. Mechanics:
+  // pulling T drops the top box the rod does not hold; nothing rests on A or B. Verified on
+  // the estimated scene, every T candidate collapses in every hypothesis and one of the top
+  // boxes is chosen.
+  const Observation o = render(two_on_one(), CameraConfig{});
+  planner::PlannerConfig pc = known_sizes_config();
+  pc.verify.candidates = 20;  // all of them
+  const planner::Planner planner(trial::zero_scorer(), pc);
+  planner::PlanInput in;
+  in.depth = o.depth;
+  const planner::Plan plan = planner.plan(in);
+  ASSERT_TRUE(plan.verification);
+  ASSERT_GE(plan.verification->hypotheses, 1);
+  const int t = segment_of(plan, o, kT);
+  int t_checked = 0;
+  for (const auto& c : plan.candidates) {
+    if (!c.sim_risk || c.pair.extract != t) continue;
+    ++t_checked;
+    EXPECT_EQ(c.risk, 0.0);
+    EXPECT_EQ(*c.sim_risk, 1.0) << "T with support " << c.pair.support.value_or(-1);
+  }
+  EXPECT_GE(t_checked, 1);
+  const planner::Candidate* chosen = plan.chosen_candidate();
+  ASSERT_TRUE(chosen);
+  EXPECT_NE(chosen->pair.extract, t);
+  EXPECT_EQ(chosen->sim_risk, std::optional<double>(0.0));
+  // The judge agrees: the chosen action is collapse-free in the true scene.
+  sim::World world(two_on_one(), PhysicsSettings{});
+  const auto e = trial::object_of_segment(plan.segment(chosen->pair.extract).mask, o.instance);
+  ASSERT_TRUE(e);
+  std::optional<int> s;
+  if (chosen->pair.support)
+    s = trial::object_of_segment(plan.segment(*chosen->pair.support).mask, o.instance);
+  EXPECT_TRUE(world.extract(*e, s, sim::ExtractionConfig{}).success());
+}
+
+TEST(Sequence, SimulatedLookAheadPredictsTheKnownTwoStepSequence) {
+  // Retrieve T with every r_c 0: virtual removal sees nothing wrong with taking T at once (one
+  // step, the cheapest), while the simulation of the estimated scene shows the unheld top box
+  // falling; it predicts the known safe sequence: one top box out, then T holding the other.
+  const Observation o = render(two_on_one(), CameraConfig{});
+  const planner::PlannerConfig pc = known_sizes_config();
+  const planner::Planner planner(trial::zero_scorer(), pc);
+  planner::PlanInput in;
+  in.depth = o.depth;
+  in.target_pixel = trial::pixel_on_object(o.instance, kT);
+  planner::SequenceConfig sc;
+  const planner::SequencePlan virt = planner::plan_retrieve(planner, in, pc, sc);
+  ASSERT_TRUE(virt.found());
+  EXPECT_EQ(virt.steps.size(), 1u);
+  sc.predict = "simulate";
+  const planner::SequencePlan sp = planner::plan_retrieve(planner, in, pc, sc);
+  ASSERT_TRUE(sp.found()) << sp.no_action_reason;
+  const int t = segment_of(sp.first, o, kT), a = segment_of(sp.first, o, kA),
+            b = segment_of(sp.first, o, kB);
+  ASSERT_EQ(sp.steps.size(), 2u);
+  const int first = sp.steps[0].pair.extract;
+  EXPECT_TRUE(first == a || first == b);
+  EXPECT_EQ(sp.steps[1].pair.extract, t);
+  EXPECT_EQ(sp.steps[1].pair.support, std::optional<int>(first == a ? b : a));
+  for (const auto& step : sp.steps) EXPECT_EQ(step.sim_verdict, "collapse-free");
+  EXPECT_GT(sp.simulated, 1);
+  // The state the simulation predicts after the first step: the other top box still on T.
+  Scene scene = two_on_one();
+  std::vector<int> ids = {0, 1, 2};
+  const sim::ExtractionResult r =
+      planner::simulate_removal(scene, ids, kA, std::nullopt, planner::VerifyConfig{});
+  EXPECT_TRUE(r.success());
+  ASSERT_EQ(ids, (std::vector<int>{0, 2}));
+  EXPECT_NEAR(scene.objects[1].pose.position.z, two_on_one().objects[kB].pose.position.z, 0.002);
+}
+
 TEST(PlanCli, RetrieveModePlansASequence) {
   const fs::path dir = test::work_dir("plan_retrieve");
   const Scene s = two_on_one();
@@ -465,6 +583,26 @@ TEST(PlanCli, RetrieveModePlansASequence) {
   expect_error(cli("plan --depth " + (dir / "depth.png").string() +
                    " --mode retrieve --target 0 --max-steps 0"),
                "max_steps");
+
+  // plan --verify K: the verification in the JSON (valid), the estimated scene and its MJCF.
+  const fs::path verified = dir / "verified.json", est = dir / "estimate.json";
+  const test::CliResult v =
+      cli("plan --depth " + (dir / "depth.png").string() + " --verify 2 --hypotheses 2 --out " +
+          verified.string() + " --scene-out " + est.string());
+  ASSERT_TRUE(v.code == 0 || v.code == 4) << v.out;
+  const Json jv = read_json_file(verified);
+  ASSERT_TRUE(jv.contains("verification"));
+  EXPECT_EQ(jv["verification"]["boxes"].size(), 3u);
+  EXPECT_EQ(jv["verification"]["hypotheses"], 2);
+  EXPECT_TRUE(jv["candidates"][0].contains("sim_risk"));
+  EXPECT_EQ(load_scene(est).objects.size(), 3u);
+  EXPECT_TRUE(fs::exists(dir / "estimate.xml"));
+  EXPECT_EQ(std::system(("/usr/bin/python3 -m jsonschema -i " + verified.string() + " " +
+                         SHELFPICK_SOURCE_DIR + "/docs/plan.schema.json")
+                            .c_str()),
+            0);
+  expect_error(cli("plan --depth " + (dir / "depth.png").string() + " --hypotheses 3"), "--verify");
+  expect_error(cli("plan --depth " + (dir / "depth.png").string() + " --verify 500"), "candidates");
 }
 
 }  // namespace

@@ -10,11 +10,13 @@
 #include "common/atomic_file.hpp"
 #include "common/error.hpp"
 #include "model/input.hpp"
+#include "perception/box_estimate.hpp"
 #include "perception/input.hpp"
 #include "planner/plan_config.hpp"
 #include "planner/planner.hpp"
 #include "planner/report.hpp"
 #include "planner/sequence.hpp"
+#include "scene/mjcf.hpp"
 #include "scene/object_set.hpp"
 
 namespace shelfpick::cli {
@@ -23,7 +25,8 @@ Command add_plan(CLI::App& root) {
   struct Args {
     std::string model = SHELFPICK_DEFAULT_MODEL, depth, depth_range, camera, mask, config;
     std::string mode = "safest", target_pixel, out, images, device = "cpu", precision = "auto";
-    std::string objects;
+    std::string objects, scene_out;
+    std::optional<int> verify, hypotheses;
     std::vector<std::string> excluded;
     int threads = 0;
     bool timing = false, always_support = false, feasible_only = false;
@@ -55,12 +58,23 @@ Command add_plan(CLI::App& root) {
                   "target and retrieve modes: a pixel U,V on the target");
   app->add_option("--max-steps", a->sequence.max_steps,
                   "retrieve: actions in a sequence, the target's included (3)");
+  app->add_option("--predict", a->sequence.predict,
+                  "retrieve/empty look-ahead: virtual (removed pixels become empty shelf) or "
+                  "simulate (the estimated scene simulated and rendered; docs/planner.md)")
+      ->check(CLI::IsMember({"virtual", "simulate"}));
   app->add_option("--beam", a->sequence.beam, "retrieve: predicted states kept per step (3)");
   app->add_option("--risk-budget", a->sequence.risk_budget,
                   "retrieve: the largest sum of r_c a sequence may have (0.15)");
   app->add_option("--exclude", a->excluded,
                   "an action not to plan again (tried and blocked): U,V on its target, and "
                   ":U,V on its support if it had one (repeatable)");
+  app->add_option("--verify", a->verify,
+                  "simulate the K best candidates on hypotheses of the scene estimated from the "
+                  "depth image and choose by the simulated risk (docs/planner.md)");
+  app->add_option("--hypotheses", a->hypotheses, "--verify: hypotheses of the scene (4)");
+  app->add_option("--scene-out", a->scene_out,
+                  "write the scene estimated from the depth image (scene JSON; MJCF beside it, "
+                  ".xml) for simulate or MuJoCo's viewer");
   app->add_flag("--always-support", a->always_support, "leave out the no-support candidates");
   app->add_flag("--feasible-only", a->feasible_only,
                 "score only feasible candidates (faster; infeasible ones get no r_c)");
@@ -98,6 +112,9 @@ Command add_plan(CLI::App& root) {
         if (a->max_risk) pc.max_risk = *a->max_risk;
         if (a->batch) pc.batch = *a->batch;
         pc.segmenter.threads = a->threads;
+        if (a->verify) pc.verify.candidates = *a->verify;
+        if (a->hypotheses) pc.verify.hypotheses.count = *a->hypotheses;
+        if (a->hypotheses && !pc.verify.enabled()) throw Error("--hypotheses needs --verify K");
         if (!a->objects.empty())
           for (const BoxType& b : load_object_set(a->objects).boxes)
             pc.segmenter.box_sizes.push_back(b.size);
@@ -162,6 +179,19 @@ Command add_plan(CLI::App& root) {
         if (!a->out.empty()) files.add(a->out, j.dump(2) + "\n");
         if (!a->images.empty())
           planner::add_plan_pictures(files, a->images, plan, in, pc.threshold);
+        if (!a->scene_out.empty()) {
+          perception::BoxEstimateConfig ec = pc.verify.estimate;
+          if (ec.box_sizes.empty()) ec.box_sizes = pc.segmenter.box_sizes;
+          const Scene estimated = plan.verification
+                                      ? plan.verification->estimate.scene
+                                      : perception::estimate_scene(plan.segments, in.depth,
+                                                                   plan.frame.camera, Shelf{}, ec)
+                                            .scene;
+          std::filesystem::path mjcf = a->scene_out;
+          mjcf.replace_extension(".xml");
+          files.add(a->scene_out, scene_file_text(estimated));
+          files.add(mjcf, to_mjcf(estimated, pc.verify.physics));
+        }
         files.commit();
         if (a->out.empty()) std::cout << j.dump(2) << "\n";
         // A one-line summary for people (stderr when the JSON goes to stdout).
@@ -171,6 +201,11 @@ Command add_plan(CLI::App& root) {
               human, "plan: extract %d, support %s, r_c %.4f (%zu objects, %zu candidates)\n",
               c->pair.extract, c->pair.support ? std::to_string(*c->pair.support).c_str() : "none",
               c->risk, plan.segments.size(), plan.candidates.size());
+          if (plan.verification)
+            std::fprintf(human,
+                         "verify: simulated risk %.2f (%d candidates on %d hypotheses, %.0f ms)\n",
+                         c->sim_risk.value_or(1.0), plan.verification->simulated,
+                         plan.verification->hypotheses, plan.verification->ms);
         } else {
           std::fprintf(human, "plan: no safe action: %s\n", plan.no_action_reason.c_str());
         }
@@ -188,8 +223,8 @@ Command add_plan(CLI::App& root) {
           const planner::Timing& t = plan.timing;
           std::fprintf(human,
                        "timing ms: load %.1f  segmentation %.1f  encoding %.1f  scoring %.1f  "
-                       "total %.1f\n",
-                       t.load, t.segmentation, t.encoding, t.scoring, t.total);
+                       "verify %.1f  total %.1f\n",
+                       t.load, t.segmentation, t.encoding, t.scoring, t.verify, t.total);
           std::fprintf(human, "precision %s\n", precision.reason.c_str());
         }
         return plan.chosen ? 0 : kExitNoSafeAction;

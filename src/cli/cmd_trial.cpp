@@ -119,7 +119,9 @@ Command add_trial(CLI::App& root) {
   app->add_option("--pile-style", a->style,
                   "flat, spread, upright, leaning, books or mixed (docs/piles.md)");
   app->add_option("--policy", a->policy,
-                  "network, random, nosupport, heuristic or oracle; retrieve and empty modes "
+                  "network, verify (the network's best candidates simulated on the scene estimated "
+                  "from the observation), random, nosupport, heuristic or oracle; retrieve and "
+                  "empty modes "
                   "also greedy (today's planner, one action at a time), empty mode lookahead");
   app->add_option("--mode", a->mode,
                   "safest (policy picks E and S), target (E drawn), retrieve (the drawn target "
@@ -127,6 +129,10 @@ Command add_trial(CLI::App& root) {
       ->check(CLI::IsMember({"safest", "target", "retrieve", "empty"}));
   app->add_option("--max-steps", a->sequence.max_steps,
                   "retrieve: the network's look-ahead, actions per sequence (3)");
+  app->add_option("--predict", a->sequence.predict,
+                  "retrieve/empty look-ahead: virtual (removed pixels become empty shelf) or "
+                  "simulate (the estimated scene simulated and rendered; docs/planner.md)")
+      ->check(CLI::IsMember({"virtual", "simulate"}));
   app->add_option("--beam", a->sequence.beam, "retrieve: predicted states kept per step (3)");
   app->add_option("--risk-budget", a->sequence.risk_budget,
                   "retrieve: the largest sum of r_c of a sequence (0.15)");
@@ -166,6 +172,7 @@ Command add_trial(CLI::App& root) {
         pc.segmenter.threads = 1;  // parallelism is across trials
         pc.validate("trial");
         trial::use_planner_tools(tc, pc);
+        trial::use_trial_world(pc, tc);
         const model::PrecisionChoice precision =
             model::choose_precision(a->precision, torch::Device(torch::kCPU));
         const int workers = std::max(

@@ -66,7 +66,8 @@ void fields(sim::ExtractionConfig& e, V&& v) {
       v("cup_sag_m", e.cup_sag, 1e-6, 1), v("cup_lateral_hz", e.cup_lateral_hz, 0.01, 1000),
       v("cup_max_force_n", e.cup_max_force, 1e-3, 1e5), v("block_depth_m", e.block_depth, 0, 1),
       v("arm_inertia_factor", e.arm_inertia_factor, 1, 1e8),
-      v("stop_when_clear", e.stop_when_clear, 0, 1), v("clear_margin_m", e.clear_margin, 0, 1),
+      v("stop_when_clear", e.stop_when_clear, 0, 2), v("clear_margin_m", e.clear_margin, 0, 1),
+      v("ignore_fallen", e.ignore_fallen, 0, 1),
       v("cup_diameter_m", e.tools.cup_diameter, 0.001, 0.5),
       v("cup_length_m", e.tools.cup_length, 0, 2),
       v("rod_diameter_m", e.tools.rod_diameter, 0.001, 0.5),
@@ -235,8 +236,9 @@ void validate_settings(const GeneratorConfig& c0) {
   require(e.cup_lateral_hz > 0 && e.cup_lateral_hz * p.timestep <= 0.05,
           "extraction.cup_lateral_hz must be > 0 and at most 0.05 / timestep_s (stability)");
   require(e.block_depth >= 0, "extraction.block_depth_m must be >= 0");
-  require(e.stop_when_clear == 0 || e.stop_when_clear == 1,
-          "extraction.stop_when_clear must be 0 or 1");
+  require(e.stop_when_clear >= 0 && e.stop_when_clear <= 2,
+          "extraction.stop_when_clear must be 0, 1 or 2");
+  require(e.ignore_fallen == 0 || e.ignore_fallen == 1, "extraction.ignore_fallen must be 0 or 1");
   require(e.clear_margin >= 0, "extraction.clear_margin_m must be >= 0");
   require(c.min_visible_fraction > 0 && c.min_visible_fraction < 1,
           "labels.min_visible_fraction must be in (0, 1)");

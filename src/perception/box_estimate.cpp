@@ -356,12 +356,16 @@ SceneEstimate estimate_scene(const std::vector<Segment>& segments, const cv::Mat
         const double w = e[p[0]], d = e[p[1]], h = e[p[2]];
         const double tol = config.size_tolerance_m;
         if (box.seen.x > w + tol || box.seen.z > h + tol || box.seen.y > d + tol) continue;
-        // Shortfalls where the side is not hidden count fully, hidden ones a quarter.
+        // Overshoots (the view is larger than the box, within the tolerance) count three
+        // times, shortfalls where the side is not hidden fully, hidden ones a quarter.
         const bool w_hidden = box.occluded[0] || box.occluded[1];
         const bool h_hidden = box.occluded[2] || box.occluded[3];
-        const double cost = (w - box.seen.x) * (w_hidden ? 0.25 : 1) +
-                            (h - box.seen.z) * (h_hidden ? 0.25 : 1) +
-                            0.1 * std::max(0.0, d - room);
+        auto miss = [](double seen, double size, bool hidden) {
+          return seen > size ? 3 * (seen - size) : (size - seen) * (hidden ? 0.25 : 1);
+        };
+        const double cost = miss(box.seen.x, w, w_hidden) + miss(box.seen.z, h, h_hidden) +
+                            0.1 * std::max(0.0, d - room) +
+                            (box.seen.y > d ? 3 * (box.seen.y - d) : 0.0);
         if (cost < best) best = cost, width = w, height = h, depth = d;
       }
     }

@@ -89,6 +89,27 @@ PlannerConfig planner_config_from_json(const Json& j, const std::string& context
     read_box(f, "tool_workspace", q.tool_workspace);
     f.finish();
   }
+  if (r.has("verify")) {
+    const JsonReader v = r.child("verify");
+    VerifyConfig& q = c.verify;
+    q.candidates = v.int_in("candidates", q.candidates, 0, 100);
+    q.max_candidates = v.int_in("max_candidates", q.max_candidates, 0, 200);
+    q.hypotheses.count = v.int_in("hypotheses", q.hypotheses.count, 1, 64);
+    q.hypotheses.position_sigma_m =
+        v.number_in("position_sigma_m", q.hypotheses.position_sigma_m, 0, 0.049, "m");
+    q.hypotheses.yaw_sigma_deg =
+        v.number_in("yaw_sigma_deg", q.hypotheses.yaw_sigma_deg, 0, 29, "deg");
+    q.settle_time_s = v.number_in("settle_time_s", q.settle_time_s, 0, 10, "s");
+    q.max_risk = v.number_in("max_risk", q.max_risk, 0, 1);
+    q.max_settle_motion_m = v.number_in("max_settle_motion_m", q.max_settle_motion_m, 0, 1, "m");
+    q.threads = v.int_in("threads", q.threads, 1, 64);
+    q.seed = static_cast<std::uint64_t>(v.int_in("seed", static_cast<int>(q.seed), 0, 2147483647));
+    q.estimate.size_tolerance_m =
+        v.number_in("size_tolerance_m", q.estimate.size_tolerance_m, 0, 0.099, "m");
+    q.extraction.require_access =
+        v.boolean("check_access", q.extraction.require_access != 0) ? 1 : 0;
+    v.finish();
+  }
   c.threshold = r.number_in("threshold", c.threshold, 0, 1);
   c.max_risk = r.number_in("max_risk", c.max_risk, 0, 1);
   c.score_infeasible = r.boolean("score_infeasible", c.score_infeasible);
@@ -163,6 +184,19 @@ Json to_json(const PlannerConfig& c) {
             {"block_min_points", q.block_min_points},
             {"block_min_wedge_points", q.block_min_wedge_points},
             {"tool_workspace", box_json(q.tool_workspace)}}},
+          {"verify",
+           {{"candidates", c.verify.candidates},
+            {"max_candidates", c.verify.max_candidates},
+            {"hypotheses", c.verify.hypotheses.count},
+            {"position_sigma_m", c.verify.hypotheses.position_sigma_m},
+            {"yaw_sigma_deg", c.verify.hypotheses.yaw_sigma_deg},
+            {"settle_time_s", c.verify.settle_time_s},
+            {"max_risk", c.verify.max_risk},
+            {"max_settle_motion_m", c.verify.max_settle_motion_m},
+            {"threads", c.verify.threads},
+            {"seed", c.verify.seed},
+            {"size_tolerance_m", c.verify.estimate.size_tolerance_m},
+            {"check_access", c.verify.extraction.require_access != 0}}},
           {"threshold", c.threshold},
           {"max_risk", c.max_risk},
           {"score_infeasible", c.score_infeasible},

@@ -98,6 +98,7 @@ std::unique_ptr<CandidateScorer> network_scorer(const std::string& model_path,
 
 void PlannerConfig::validate(const std::string& context) const {
   segmenter.validate(context);
+  verify.validate(context);
   if (!(threshold > 0 && threshold < 1))
     throw Error(context + ": threshold must be in (0, 1), got " + number_text(threshold));
   if (!(max_risk >= 0 && max_risk <= 1))
@@ -289,6 +290,11 @@ Plan Planner::plan(const PlanInput& in, const PlannerConfig& config) const {
     for (std::size_t k = 0; k < choice.order.size(); ++k)
       if (choice.order[k] == *choice.chosen) plan.chosen = k;
   plan.no_action_reason = choice.no_action_reason;
+  if (config.verify.enabled()) {
+    const auto tv = Clock::now();
+    verify_plan(plan, in.depth, config);
+    plan.timing.verify = ms_since(tv);
+  }
   plan.timing.total = ms_since(t0);
   return plan;
 }

@@ -17,6 +17,7 @@
 #include "perception/shelf_frame.hpp"
 #include "planner/feasibility.hpp"
 #include "planner/selection.hpp"
+#include "planner/verify.hpp"
 
 namespace shelfpick::planner {
 
@@ -59,12 +60,14 @@ struct PlannerConfig {
   bool score_in_training_view = true;
   CameraConfig training_camera;          ///< the generator's camera (dataset.json "camera")
   std::vector<ExcludedAction> excluded;  ///< actions tried and blocked (plan --exclude)
+  /// Physics verification of the best candidates (plan --verify K; off by default).
+  VerifyConfig verify;
   void validate(const std::string& context) const;
 };
 
 /// Milliseconds per stage.
 struct Timing {
-  double load = 0, segmentation = 0, encoding = 0, scoring = 0, total = 0;
+  double load = 0, segmentation = 0, encoding = 0, scoring = 0, verify = 0, total = 0;
 };
 
 /// Scores candidates of one scene: p_C images (CV_32FC1) at the scorer's own resolution (the
@@ -100,6 +103,19 @@ struct Candidate {
   /// CV_32FC1 at the scorer's output size, in Plan::scoring_view's `to` view (when kept;
   /// pictures map it back with unwarp_image).
   cv::Mat p_collapse;
+  /// Verified (plan --verify): the fraction of hypotheses in which it was not collapse-free,
+  /// and each hypothesis' verdict.
+  std::optional<double> sim_risk;
+  std::vector<std::string> sim_verdicts;
+};
+
+/// What the verification did (Plan::verification).
+struct PlanVerification {
+  perception::SceneEstimate estimate;
+  int hypotheses = 0;                           ///< settled hypotheses simulated (usable ones)
+  int simulated = 0;                            ///< candidates simulated
+  std::optional<CandidatePair> network_choice;  ///< what r_c alone would have chosen
+  double ms = 0;
 };
 
 struct Plan {
@@ -113,10 +129,16 @@ struct Plan {
   /// The view the network scored (identity when the photo's camera is the training camera, or
   /// with score_in_training_view off); Candidate::p_collapse is in its `to` pixels.
   ViewWarp scoring_view;
+  std::optional<PlanVerification> verification;  ///< with config.verify enabled
   Timing timing;
   const Candidate* chosen_candidate() const { return chosen ? &candidates[*chosen] : nullptr; }
   const perception::Segment& segment(int id) const;
 };
+
+/// Simulates plan's best candidates on hypotheses of the scene estimated from `depth_mm`
+/// (config.verify) and re-ranks them: the verified first, by simulated risk then r_c; the
+/// choice the first of them within verify.max_risk. Planner::plan calls it when enabled.
+void verify_plan(Plan& plan, const cv::Mat& depth_mm, const PlannerConfig& config);
 
 class Planner {
  public:

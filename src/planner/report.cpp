@@ -38,6 +38,10 @@ Json candidate_json(const Candidate& c, std::size_t rank, const CameraPose* pose
             {"infeasible_reason", c.feasible ? Json(nullptr) : Json(c.infeasible_reason)}};
   j["suction"] = c.suction ? tool_json(*c.suction, pose) : Json(nullptr);
   j["support_tool"] = c.support ? tool_json(*c.support, pose) : Json(nullptr);
+  if (c.sim_risk) {
+    j["sim_risk"] = *c.sim_risk;
+    j["sim_verdicts"] = c.sim_verdicts;
+  }
   return j;
 }
 
@@ -98,6 +102,7 @@ Json plan_to_json(const Plan& plan, const PlanInput& in, const PlannerConfig& co
               {"support", chosen->pair.support ? Json(*chosen->pair.support) : Json(nullptr)},
               {"risk", chosen->risk},
               {"mean_p_collapse", chosen->mean_pc}};
+    if (chosen->sim_risk) a["sim_risk"] = *chosen->sim_risk;
     a["suction"] = tool_json(*chosen->suction, pose);
     a["support_tool"] = chosen->support ? tool_json(*chosen->support, pose) : Json(nullptr);
     j["action"] = a;
@@ -124,13 +129,37 @@ Json plan_to_json(const Plan& plan, const PlanInput& in, const PlannerConfig& co
   for (std::size_t i = 0; i < plan.candidates.size(); ++i)
     cands.push_back(candidate_json(plan.candidates[i], i + 1, pose));
   j["candidates"] = cands;
+  if (plan.verification) {
+    const PlanVerification& v = *plan.verification;
+    Json boxes = Json::array();
+    for (const auto& b : v.estimate.boxes)
+      boxes.push_back({{"segment", b.segment},
+                       {"size_m", vec3_json(b.object.size)},
+                       {"centre_shelf_m", vec3_json(b.object.pose.position)},
+                       {"quat_wxyz",
+                        {b.object.pose.orientation.w, b.object.pose.orientation.x,
+                         b.object.pose.orientation.y, b.object.pose.orientation.z}},
+                       {"size_source", b.size_source},
+                       {"hidden_depth_m", {b.depth_min, b.depth_max}}});
+    j["verification"] = {
+        {"candidates", config.verify.candidates},
+        {"hypotheses", config.verify.hypotheses.count},
+        {"hypotheses_usable", v.hypotheses},
+        {"simulated", v.simulated},
+        {"network_choice",
+         v.network_choice
+             ? Json({{"extract", v.network_choice->extract},
+                     {"support", v.network_choice->support ? Json(*v.network_choice->support)
+                                                           : Json(nullptr)}})
+             : Json(nullptr)},
+        {"ms", v.ms},
+        {"boxes", boxes}};
+  }
   if (info.with_timing) {
     const Timing& t = plan.timing;
-    j["timing_ms"] = {{"load", t.load},
-                      {"segmentation", t.segmentation},
-                      {"encoding", t.encoding},
-                      {"scoring", t.scoring},
-                      {"total", t.total}};
+    j["timing_ms"] = {{"load", t.load},         {"segmentation", t.segmentation},
+                      {"encoding", t.encoding}, {"scoring", t.scoring},
+                      {"verify", t.verify},     {"total", t.total}};
   }
   return j;
 }
@@ -242,6 +271,10 @@ std::vector<std::pair<std::string, cv::Mat>> plan_pictures(const Plan& plan, con
   out.emplace_back("candidates.png", candidates_grid(in.depth, plan, in, threshold));
   if (!plan.scoring_view.identity)
     out.emplace_back("scoring_view.png", scoring_view_picture(plan, threshold));
+  if (plan.verification)
+    out.emplace_back("estimate.png",
+                     scaled(perception::estimate_preview(in.depth, plan.verification->estimate,
+                                                         plan.segments, plan.frame.camera)));
   return out;
 }
 

@@ -22,6 +22,16 @@ struct SequenceConfig {
   double risk_budget = 0.15;
   /// Added to a sequence's cost per action: between equally safe sequences, the shorter.
   double step_cost = 0.002;
+  /// How the next state is predicted: "virtual" (the removed box's pixels become empty shelf;
+  /// nothing moves) or "simulate" (the scene estimated from the observation, the action
+  /// simulated in it, the rest settled, the new state rendered by the observation's camera and
+  /// planned on: planner.config().verify's simulator, estimate and tools).
+  std::string predict = "virtual";
+  /// With predict "simulate": a step the simulation shows not collapse-free (collapse, blocked,
+  /// unreachable) costs this much more than its r_c (0: r_c alone decides).
+  double sim_penalty = 1.0;
+  /// With predict "simulate": children simulated per state kept (the cheapest by r_c first).
+  int simulate_per_state = 2;
   void validate(const std::string& context) const;
 };
 
@@ -29,6 +39,8 @@ struct SequenceConfig {
 struct SequenceStep {
   CandidatePair pair;
   double risk = 0;  ///< r_c predicted for this action in its (predicted) state
+  /// predict "simulate": the simulated verdict of this action in its predicted state.
+  std::string sim_verdict;
   std::optional<ToolPoint> suction, support;
 };
 
@@ -39,6 +51,7 @@ struct SequencePlan {
   double total_risk = 0;            ///< sum of the steps' r_c
   std::string no_action_reason;
   int states_planned = 0;  ///< plans run (the observation's and the predicted states')
+  int simulated = 0;       ///< predict "simulate": actions simulated
   double ms = 0;           ///< the whole search
   bool found() const { return !steps.empty(); }
 };
@@ -54,6 +67,12 @@ cv::Mat remove_segment(const cv::Mat& depth, const cv::Mat& segment_mask,
 /// for an input the planner cannot plan on, or no such target.
 SequencePlan plan_retrieve(const Planner& planner, const PlanInput& input,
                            const PlannerConfig& config, const SequenceConfig& sequence);
+
+/// The state after `extract` (held `support`) is taken out of `scene` in the simulator: the
+/// other boxes where the extraction left them (settled), the target gone. `ids` follows the
+/// objects (the removed one erased). Returns the extraction's result.
+sim::ExtractionResult simulate_removal(Scene& scene, std::vector<int>& ids, int extract,
+                                       std::optional<int> support, const VerifyConfig& config);
 
 /// Empty mode's look-ahead: the safest sequence of min(sequence.max_steps, segments) removals
 /// of any boxes (the same beam search without a target); its first action is the one to take.

@@ -421,14 +421,40 @@ ExtractionResult World::extract(int target, std::optional<int> support, const Ex
   };
 
   // Foremost point of every other object (they may move: checked against the current pose).
+  SceneObject start_box = scene_.objects[target];
+  double start_bottom = 1e9;
+  for (const Vec3& corner : box_corners(start_box)) start_bottom = std::min(start_bottom, corner.z);
   auto clear_of_others = [&] {
     const double rear = rear_at(pose(target));
+    SceneObject t = scene_.objects[target];
+    t.pose = pose(target);
+    Vec3 lo{1e9, 1e9, 1e9}, hi{-1e9, -1e9, -1e9};
+    for (const Vec3& p : box_corners(t))
+      lo = {std::min(lo.x, p.x), std::min(lo.y, p.y), std::min(lo.z, p.z)},
+      hi = {std::max(hi.x, p.x), std::max(hi.y, p.y), std::max(hi.z, p.z)};
+    // The cup never lets the target sink below its start (less cup_sag): its lowest point on
+    // the rest of the pull.
+    const double bottom = std::min(lo.z, start_bottom - c.cup_sag);
     for (int i = 0; i < n; ++i) {
       if (i == target) continue;
       SceneObject o = scene_.objects[i];
       o.pose = pose(i);
-      for (const Vec3& corner : box_corners(o))
-        if (corner.y < rear + c.clear_margin) return false;
+      Vec3 olo{1e9, 1e9, 1e9}, ohi{-1e9, -1e9, -1e9};
+      for (const Vec3& p : box_corners(o))
+        olo = {std::min(olo.x, p.x), std::min(olo.y, p.y), std::min(olo.z, p.z)},
+        ohi = {std::max(ohi.x, p.x), std::max(ohi.y, p.y), std::max(ohi.z, p.z)};
+      if (olo.y >= rear + c.clear_margin) continue;  // wholly behind the target
+      if (c.stop_when_clear >= 2) {
+        // Wholly below the target's path (a box fallen out of the shelf): it cannot rise into it.
+        if (ohi.z < bottom - c.clear_margin) continue;
+        // Wholly beside the path and at rest: nothing can move it into the path but the target
+        // itself, which no longer touches it.
+        const bool beside = ohi.x < lo.x - c.clear_margin || olo.x > hi.x + c.clear_margin;
+        if (beside && linear_speed(i) < c.rest.linear_speed &&
+            angular_speed(i) < c.rest.angular_speed)
+          continue;
+      }
+      return false;
     }
     const int g = bodies_[target].geom;
     for (int k = 0; k < data_->ncon; ++k) {  // the shelf below it does not count
@@ -472,6 +498,7 @@ ExtractionResult World::extract(int target, std::optional<int> support, const Ex
     m->jnt_limited[bodies_[target].z_joint] = 0;
     m->geom_contype[bodies_[target].geom] = m->geom_conaffinity[bodies_[target].geom] = 0;
   }
+  r.pull_time = data_->time;
   const Pose held = pose(target);
   auto hold_after = [&] {
     if (out) hold(target, held);
@@ -486,8 +513,17 @@ ExtractionResult World::extract(int target, std::optional<int> support, const Ex
     step();
     bool calm = true;
     for (int i = 0; i < n && calm; ++i) {
-      // Boxes that left the shelf count too: they land on the room floor.
+      // Boxes that left the shelf count too: they land on the room floor. With
+      // ignore_fallen, not once wholly below the shelf floor's top: from there nothing can
+      // bring them back or let them touch a box in the shelf, and they count as collapsed.
       if (i == target || (support && i == *support)) continue;
+      if (c.ignore_fallen) {
+        SceneObject o = scene_.objects[i];
+        o.pose = pose(i);
+        double top = -1e9;
+        for (const Vec3& p : box_corners(o)) top = std::max(top, p.z);
+        if (top < -c.clear_margin) continue;
+      }
       calm = linear_speed(i) < c.rest.linear_speed && angular_speed(i) < c.rest.angular_speed;
     }
     if (!calm) calm_since = data_->time;

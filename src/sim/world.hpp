@@ -63,8 +63,14 @@ struct ExtractionConfig {
   /// cup's force (sliding on the floor) stays as it is, so the rest of the pull cannot change
   /// the outcome; the target is taken out at once (docs/physics.md has the measured flips).
   /// 0: always pull the whole way.
-  int stop_when_clear = 1;
+  /// 2: also once every other object lies wholly below the target's path (fallen out of the
+  /// shelf: it cannot rise into it) or wholly beside it and at rest (nothing but the target,
+  /// which touches nothing, could move it into the path).
+  int stop_when_clear = 2;
   double clear_margin = 0.005;
+  /// 1: settling after the pull does not wait for boxes wholly below the shelf floor's top
+  /// (fallen out: they cannot come back or touch a box inside; they count as collapsed).
+  int ignore_fallen = 1;
   /// The cup and the rod (sim/access.hpp): every extraction first finds where they can reach.
   ToolConfig tools;
   /// 1: an extraction whose tools cannot reach is not simulated (verdict "unreachable"): the
@@ -100,6 +106,7 @@ struct ExtractionResult {
   std::vector<int> collapsed;         ///< ids of collapsed objects (sorted)
   std::vector<Pose> final_poses;      ///< every object's pose at the end, by id
   double sim_time = 0;                ///< simulated s
+  double pull_time = 0;               ///< simulated s of the pull phase (the rest: settling)
   int phantom_contacts = 0;           ///< impossible contacts dropped (World::phantom_contacts)
   Access access;                      ///< where the tools touch, or which cannot reach and why
   bool simulated = true;              ///< false: unreachable and require_access (no physics)

@@ -17,8 +17,8 @@
 
 namespace shelfpick::trial {
 
-const std::vector<std::string> kPolicies = {"network", "random", "nosupport", "heuristic",
-                                            "oracle"};
+const std::vector<std::string> kPolicies = {"network",   "verify",    "random",
+                                            "nosupport", "heuristic", "oracle"};
 
 namespace {
 
@@ -245,6 +245,13 @@ std::unique_ptr<Policy> make_policy(const std::string& name, const std::string& 
   if (name == "network")
     return std::make_unique<NetworkPolicy>(
         planner::network_scorer(model, "cpu", 16, true, precision), pc);
+  if (name == "verify") {
+    // The network's best candidates simulated on the scene estimated from the observation.
+    planner::PlannerConfig c = pc;
+    if (!c.verify.enabled()) c.verify.candidates = 3;
+    return std::make_unique<NetworkPolicy>(
+        planner::network_scorer(model, "cpu", 16, true, precision), c);
+  }
   if (name == "nosupport")
     return std::make_unique<NoSupportPolicy>(
         planner::network_scorer(model, "cpu", 16, true, precision), pc);
@@ -252,7 +259,18 @@ std::unique_ptr<Policy> make_policy(const std::string& name, const std::string& 
   if (name == "heuristic") return std::make_unique<HeuristicPolicy>(zero_scorer(), pc);
   if (name == "oracle") return std::make_unique<OraclePolicy>();
   throw Error("--policy: unknown policy '" + name +
-              "' (network, random, nosupport, heuristic, oracle)");
+              "' (network, verify, random, nosupport, heuristic, oracle)");
+}
+
+void use_trial_world(planner::PlannerConfig& pc, const TrialConfig& config) {
+  pc.verify.physics = config.world.physics;
+  const int access = pc.verify.extraction.require_access;  // the planner's settings decide
+  pc.verify.extraction = config.world.extraction;
+  pc.verify.extraction.require_access = access;
+  pc.verify.threads = 1;  // parallelism is across trials
+  if (pc.verify.estimate.box_sizes.empty())
+    for (const BoxType& b : config.world.objects.boxes)
+      pc.verify.estimate.box_sizes.push_back(b.size);
 }
 
 std::optional<cv::Point> pixel_on_object(const cv::Mat& instance, int id) {

@@ -56,8 +56,10 @@ class Policy {
   virtual Decision decide(const TrialContext& ctx) const = 0;
 };
 
-/// "network", "random", "nosupport", "heuristic" or "oracle"; the planner-based ones use
-/// `planner_config` and (network, nosupport) the model file, run in `precision`.
+/// "network", "verify" (the network's best candidates simulated on the scene estimated from the
+/// observation: planner_config.verify, K = 3 unless set), "random", "nosupport", "heuristic" or
+/// "oracle"; the planner-based ones use `planner_config` and (network, verify, nosupport) the
+/// model file, run in `precision`.
 std::unique_ptr<Policy> make_policy(const std::string& name, const std::string& model,
                                     const planner::PlannerConfig& planner_config,
                                     model::Precision precision = model::Precision::fp32);
@@ -91,6 +93,10 @@ void act_on_segments(Decision& d, const planner::CandidatePair& pair, const Obse
 /// One tool model: the judge's cup and rod (extraction.tools) get the planner's diameters
 /// (feasibility.suction_diameter_m / --suction-mm, rod_diameter_m).
 void use_planner_tools(TrialConfig& config, const planner::PlannerConfig& planner);
+
+/// The verification's simulator is the judge's (physics, extraction, one thread per trial) and
+/// the robot knows its catalogue: the object set's sizes for the scene estimate.
+void use_trial_world(planner::PlannerConfig& planner, const TrialConfig& config);
 
 /// `config` with the context's excluded actions as pixels on their objects (pixel_on_object).
 planner::PlannerConfig with_exclusions(planner::PlannerConfig config, const TrialContext& ctx);

@@ -1,0 +1,61 @@
+// Physics verification of a plan (plan --verify K): the K candidates the network ranks safest
+// are simulated on H hypotheses of the scene estimated from the depth image
+// (perception/box_estimate.hpp), each settled first; a candidate's simulated risk is the
+// fraction of hypotheses in which it collapses, is blocked or cannot be reached by the tools
+// (sim/access.hpp). The plan then chooses by that risk, r_c breaking ties.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "perception/box_estimate.hpp"
+#include "scene/physics_settings.hpp"
+#include "sim/world.hpp"
+
+namespace shelfpick::planner {
+
+struct VerifyConfig {
+  int candidates = 0;  ///< K: the network's best feasible candidates simulated (0 = off)
+  /// When none of the K is safe in every hypothesis, the next K are simulated too, up to this
+  /// many in all (0: 2 K).
+  int max_candidates = 0;
+  perception::HypothesisConfig hypotheses;  ///< H and the spread of the poses
+  perception::BoxEstimateConfig estimate;   ///< box sizes (plan --objects), tolerances
+  double settle_time_s = 0.5;               ///< each hypothesis settles at most this long (s) first
+  /// A hypothesis in which a box moves farther than this (m) while settling is not the scene
+  /// the camera saw (that one was at rest): it is left out. 0: kept whatever moved.
+  double max_settle_motion_m = 0.005;
+  /// A candidate whose simulated risk is above this is never chosen (1: the least risky is).
+  double max_risk = 1.0;
+  int threads = 2;         ///< hypotheses simulated in parallel
+  std::uint64_t seed = 0;  ///< of the hypotheses' draws
+  PhysicsSettings physics;
+  sim::ExtractionConfig extraction;  ///< its tools: the planner's (tool_model of feasibility)
+  bool enabled() const { return candidates > 0; }
+  void validate(const std::string& context) const;
+};
+
+/// One hypothesis settled: the scene the candidates start from.
+struct SettledHypothesis {
+  Scene scene;
+  bool at_rest = false;
+  double moved_m = 0;  ///< the farthest a box moved while settling
+  bool usable = true;  ///< false: it blew up, a box left the shelf or moved too far settling
+};
+
+/// Hypothesis `index` of `estimate` (perception::hypothesis), settled in the simulator.
+SettledHypothesis settle_hypothesis(const perception::SceneEstimate& estimate,
+                                    const VerifyConfig& config, int index);
+
+/// The simulated outcome of one action on one settled scene: "collapse-free", "collapse",
+/// "blocked" or "unreachable" (the extraction's verdict; "unstable" if MuJoCo blew up).
+struct SimulatedAction {
+  std::string verdict;
+  std::vector<int> collapsed;  ///< estimated object ids
+  bool safe() const { return verdict == "collapse-free"; }
+};
+SimulatedAction simulate_action(const Scene& scene, int extract, std::optional<int> support,
+                                const VerifyConfig& config);
+
+}  // namespace shelfpick::planner
