@@ -9,8 +9,8 @@
 //   full pull    stop_when_clear and ignore_fallen off: the whole pull is simulated and the
 //                settling waits for every box (the speed-ups' check); its simulation time
 //                against the default's is printed too
-//   issue-31 rules  stop_when_clear 1 (only once the target is in front of every box) and
-//                ignore_fallen off: the settings before issue 32's speed-up
+//   issue-31 rules  stop_when_clear 1 (only once the target is in front of every box),
+//                ignore_fallen off and rest hold 0.2 s: the settings before issue 32's speed-up
 // A verdict is one of collapse-free / collapse / blocked; a flip is a change of verdict, a
 // set change a change of which boxes collapsed. Also counted: MuJoCo blow-ups ("unstable")
 // and the phantom box-box contacts dropped. Two threads.
@@ -110,6 +110,7 @@ int main(int argc, char** argv) {
        [](Scene&, PhysicsSettings&, sim::ExtractionConfig& e) {
          e.stop_when_clear = 1;
          e.ignore_fallen = 0;
+         e.rest.hold_time = 0.2;
        }},
   };
   std::printf(

@@ -24,6 +24,7 @@ conditions=(
 )
 policies=(
   "network (default model)|--policy network --model models/default/best.model"
+  "verify (default model)|--policy verify --model models/default/best.model"
   "network (various model)|--policy network --model models/lite-various/best.model"
   "network (same model)|--policy network --model models/lite-same/best.model"
   "nosupport (default model)|--policy nosupport --model models/default/best.model"

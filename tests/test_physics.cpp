@@ -346,10 +346,16 @@ TEST(Physics, StepEqualsMujocoStepBitForBit) {
 }
 
 // A box that leaves the shelf lands on the room floor below it instead of falling forever.
+// (Settled to the end: extraction.ignore_fallen 0. By default the settling stops waiting for it
+// once it is wholly below the shelf floor, where it cannot come back: the same verdict.)
 TEST(Physics, BoxPushedOffTheFrontStopsOnTheRoomFloor) {
   const Scene s = make_scene(
       {box(0, 0.06, 0.015, 0.10, 0.10, 0.03), box(0, 0.06, 0.03 + 0.01, 0.10, 0.10, 0.02)});
-  const auto r = extract(s, 0);
+  sim::World w(s, PhysicsSettings{});
+  sim::ExtractionConfig c;
+  c.require_access = 0;
+  c.ignore_fallen = 0;
+  const auto r = w.extract(0, std::nullopt, c);
   ASSERT_EQ(r.motions.size(), 1u);
   EXPECT_TRUE(r.motions[0].left_shelf);
   EXPECT_TRUE(r.motions[0].collapsed);
@@ -358,6 +364,10 @@ TEST(Physics, BoxPushedOffTheFrontStopsOnTheRoomFloor) {
   const double drop = s.objects[1].pose.position.z - r.final_poses[1].position.z;
   EXPECT_GT(drop, 0.3);
   EXPECT_LT(drop, 0.3 + 0.05);
+  const auto quick = extract(s, 0);
+  EXPECT_EQ(quick.collapsed, r.collapsed);
+  EXPECT_TRUE(quick.motions[0].left_shelf);
+  EXPECT_LT(quick.sim_time, r.sim_time);
 }
 
 TEST(Physics, ExtractionIsRepeatableAndLeavesTheWorldUnchanged) {

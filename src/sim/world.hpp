@@ -38,7 +38,9 @@ struct ExtractionConfig {
   double ramp_time = 0.05;   ///< s to accelerate to pull_speed (constant acceleration)
   double clearance = 0.01;   ///< m the target's rearmost point ends in front of the shelf
   double settle_time = 1.0;  ///< max s the others may settle after the target has left
-  RestCriteria rest{0.002, 0.02, 0.2};  ///< settling ends early once everything is at rest
+  /// Settling ends early once everything is at rest for hold_time (0.1 s; 0.2 s before issue
+  /// 32: 0 of 1080 verdicts flip, docs/physics.md).
+  RestCriteria rest{0.002, 0.02, 0.1};
   double collapse_translation = 0.010;  ///< m
   double collapse_rotation_deg = 10;    ///< degrees
   /// The suction cup drives the target's y and orientation and lets it rise freely; it

@@ -167,6 +167,18 @@ def test_call_settings_apply_on_top_of_the_planners(pile):
     assert p.plan(obs["depth"], obs["camera"])["threshold"] == 0.4  # the call's only
 
 
+def test_verify_settings_simulate_the_best_candidates(planner, pile):
+    obs = shelfpick.render(pile)
+    plan = planner.plan(obs["depth"], obs["camera"],
+                        settings={"verify": {"candidates": 2, "hypotheses": 2}})
+    v = plan["verification"]
+    assert v["candidates"] == 2 and v["hypotheses"] == 2
+    assert len(v["boxes"]) == len(plan["segments"])
+    if v["hypotheses_usable"]:
+        assert "sim_risk" in plan["candidates"][0]
+    assert "verification" not in planner.plan(obs["depth"], obs["camera"])
+
+
 def test_bad_inputs_raise_errors_naming_them(planner, pile):
     obs = shelfpick.render(pile)
     cam = obs["camera"]
