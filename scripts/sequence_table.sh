@@ -1,6 +1,9 @@
 #!/usr/bin/env bash
 # Issue 20's tables (docs/benchmarks.md, "Sequences") on pile seeds never used for training or
-# tuning (8000000..8000199); the settings were tried on 2000000..2000199 only.
+# tuning (8000000..8000199); the settings were tried on 2000000..2000199 only. Issue 32 added the
+# look-ahead by simulation (--predict simulate) and the verify policy (tried on 8800000..).
+# SEED=N: first pile seed; OUT=DIR: where the JSON goes; ONLY=REGEX: only the runs so named;
+# TRIALS=N: episodes per run (200).
 cd "$(dirname "$0")/.."
 B=build/shelfpick
 O=configs/objects
@@ -9,8 +12,9 @@ mkdir -p $out
 run() {  # name, then trial's arguments
   local name=$1
   shift
+  if [[ -n "${ONLY:-}" && ! "$name" =~ ${ONLY} ]]; then return; fi
   echo "=== $name"
-  $B trial --trials 200 --seed ${SEED:-8000000} --quiet --json $out/$name.json "$@" | grep -v '^  '
+  $B trial --trials ${TRIALS:-200} --seed ${SEED:-8000000} --quiet --json $out/$name.json "$@" | grep -v '^  '
 }
 for p in network greedy random oracle; do
   run retrieve-various-$p --objects $O/various.json --count 5 --mode retrieve --policy $p
@@ -29,4 +33,10 @@ run empty-various-lookahead --objects $O/various.json --count 5 --mode empty --p
 for p in network random; do
   run empty-same10-$p --objects $O/same.json --count 10 --config configs/piles/spread-100mm.json --mode empty --policy $p
 done
+# Issue 32: the simulated look-ahead and the verified planner.
+run retrieve-various-network-simulate --objects $O/various.json --count 5 --mode retrieve --policy network --predict simulate
+run retrieve-various-verify --objects $O/various.json --count 5 --mode retrieve --policy verify
+run empty-various-lookahead-simulate --objects $O/various.json --count 5 --mode empty --policy lookahead --predict simulate
+run empty-various-verify --objects $O/various.json --count 5 --mode empty --policy verify
+run empty-same10-verify --objects $O/same.json --count 10 --config configs/piles/spread-100mm.json --mode empty --policy verify
 echo done

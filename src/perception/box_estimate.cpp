@@ -421,6 +421,34 @@ double separate_boxes(Scene& scene, const std::vector<bool>& trimmable, double g
         worst = std::max(worst, penetration_depth(a, oriented_box(scene.objects[j])) + gap_m);
     return worst;
   };
+  // First inside the shelf: a box's corners through a wall, the back or the floor move it back
+  // in (a trimmable box loses hidden depth at the back instead of moving forward).
+  const Shelf& shelf = scene.shelf;
+  for (std::size_t i = 0; i < n; ++i) {
+    SceneObject& o = scene.objects[i];
+    for (int pass = 0; pass < 2; ++pass) {
+      Vec3 lo{1e9, 1e9, 1e9}, hi{-1e9, -1e9, -1e9};
+      for (const Vec3& c : box_corners(o))
+        lo = {std::min(lo.x, c.x), std::min(lo.y, c.y), std::min(lo.z, c.z)},
+        hi = {std::max(hi.x, c.x), std::max(hi.y, c.y), std::max(hi.z, c.z)};
+      const double g = gap_m;
+      if (lo.x < -shelf.width / 2 + g) o.pose.position.x += -shelf.width / 2 + g - lo.x;
+      if (hi.x > shelf.width / 2 - g) o.pose.position.x -= hi.x - (shelf.width / 2 - g);
+      if (lo.z < g) o.pose.position.z += g - lo.z;
+      const double back = hi.y - (shelf.depth - g);
+      if (back > 0) {
+        const Vec3 y_axis = o.pose.orientation.rotate({0, 1, 0});
+        if (i < trimmable.size() && trimmable[i] &&
+            o.size.y - back / std::max(0.5, y_axis.y) > 0.01) {
+          const double t = back / std::max(0.5, y_axis.y);
+          o.size.y -= t;
+          o.pose.position = o.pose.position - y_axis * (t / 2);
+        } else {
+          o.pose.position.y -= back;
+        }
+      }
+    }
+  }
   for (int round = 0; round < rounds; ++round) {
     std::fill(placed.begin(), placed.end(), false);
     bool moved = false;
@@ -475,12 +503,14 @@ double separate_boxes(Scene& scene, const std::vector<bool>& trimmable, double g
           try_fix([&](SceneObject& b, double t) { b.pose.position = b.pose.position + dir * t; },
                   0.01, 1.5);
         if (best_cost >= 1e9) {
-          // Nothing clears: the box shrinks (to 85 % at most) about its centre.
+          // Nothing clears: the box shrinks about its centre (once per box, to 90 % at most;
+          // the simulator's soft contacts take what is left).
           best = original;
-          for (int it = 0; it < 5 && overlap_of(i, false) > 0; ++it) {
-            obj.size = obj.size * 0.97;
-            best = obj;
-          }
+          if (round == 0)
+            for (int it = 0; it < 3 && overlap_of(i, false) > 0; ++it) {
+              obj.size = obj.size * 0.965;
+              best = obj;
+            }
         }
         obj = best;
       }
