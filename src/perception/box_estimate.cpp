@@ -392,6 +392,24 @@ SceneEstimate estimate_scene(const std::vector<Segment>& segments, const cv::Mat
     trimmable.push_back(!box.size_from_set);
   }
   separate_boxes(est.scene, trimmable, config.gap_m);
+  // Boxes still overlapping by more than the simulator allows (2 mm; two segments of one box,
+  // say): the one seen less is left out (its segment's candidates are then not estimated).
+  for (;;) {
+    double worst = 0.0015;
+    std::size_t drop = est.boxes.size();
+    for (std::size_t i = 0; i < est.boxes.size(); ++i)
+      for (std::size_t j = i + 1; j < est.boxes.size(); ++j) {
+        const double d = penetration_depth(oriented_box(est.scene.objects[i]),
+                                           oriented_box(est.scene.objects[j]));
+        if (d <= worst) continue;
+        worst = d;
+        const auto seen = [&](std::size_t k) { return est.boxes[k].seen.x * est.boxes[k].seen.z; };
+        drop = seen(i) < seen(j) ? i : j;
+      }
+    if (drop == est.boxes.size()) break;
+    est.boxes.erase(est.boxes.begin() + static_cast<std::ptrdiff_t>(drop));
+    est.scene.objects.erase(est.scene.objects.begin() + static_cast<std::ptrdiff_t>(drop));
+  }
   for (std::size_t i = 0; i < est.boxes.size(); ++i) {
     est.boxes[i].object = est.scene.objects[i];
     if (!est.boxes[i].size_from_set)

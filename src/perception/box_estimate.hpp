@@ -62,8 +62,10 @@ struct SceneEstimate {
   int object_of_segment(int id) const;
 };
 
-/// Estimates one box per segment. `depth_mm` is the image the segments came from (16-bit mm),
-/// `camera` the frame planned with (the pose given or estimated).
+/// Estimates one box per segment (a segment with fewer than 10 points, or whose box still
+/// overlaps another by more than 1.5 mm after the overlaps are removed and is the less seen of
+/// the two, gets none). `depth_mm` is the image the segments came from (16-bit mm), `camera`
+/// the frame planned with (the pose given or estimated).
 SceneEstimate estimate_scene(const std::vector<Segment>& segments, const cv::Mat& depth_mm,
                              const CameraConfig& camera, const Shelf& shelf,
                              const BoxEstimateConfig& config);
