@@ -74,6 +74,8 @@ add_library(shelfpick_core STATIC
   src/dataset/records.cpp
   src/dataset/shard.cpp
   src/dataset/generator.cpp
+  src/dataset/writer.cpp
+  src/dataset/segdata.cpp
   src/dataset/reader.cpp
   src/dataset/merge.cpp
   src/dataset/store.cpp
@@ -228,6 +230,7 @@ if(SHELFPICK_BUILD_TESTS)
     tests/test_reproject.cpp
     tests/test_scoring_view.cpp
     tests/test_sequence.cpp
+    tests/test_segdata.cpp
     tests/test_service.cpp
     tests/test_trial.cpp
     tests/test_util.cpp

@@ -1,6 +1,8 @@
 #include "camera/noise.hpp"
 
+#include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <opencv2/imgproc.hpp>
 #include <sstream>
 #include <tuple>
@@ -170,6 +172,34 @@ cv::Mat apply_artefacts(const cv::Mat& depth_mm, const cv::Mat& instance, double
       out.setTo(0, patch & obj);
     }
   }
+  return out;
+}
+
+cv::Mat depth_from_8bit(const cv::Mat& grey, const DepthRange& r) {
+  cv::Mat out(grey.size(), CV_16UC1);
+  for (int v = 0; v < grey.rows; ++v)
+    for (int u = 0; u < grey.cols; ++u) {
+      const int g = grey.at<std::uint8_t>(v, u);
+      out.at<std::uint16_t>(v, u) =
+          g == 0 ? 0
+                 : static_cast<std::uint16_t>(
+                       std::lround(r.far_mm - (g - 1) / 254.0 * (r.far_mm - r.near_mm)));
+    }
+  return out;
+}
+
+cv::Mat depth_to_8bit(const cv::Mat& depth, const DepthRange& r, bool outside_is_no_return) {
+  cv::Mat out(depth.size(), CV_8UC1);
+  for (int v = 0; v < depth.rows; ++v)
+    for (int u = 0; u < depth.cols; ++u) {
+      const int d = depth.at<std::uint16_t>(v, u);
+      if (d == 0 || (outside_is_no_return && (d < r.near_mm || d > r.far_mm))) {
+        out.at<std::uint8_t>(v, u) = 0;
+        continue;
+      }
+      const double t = std::clamp((r.far_mm - d) / (r.far_mm - r.near_mm), 0.0, 1.0);
+      out.at<std::uint8_t>(v, u) = static_cast<std::uint8_t>(1 + std::lround(t * 254));
+    }
   return out;
 }
 

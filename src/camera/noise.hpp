@@ -46,4 +46,16 @@ SensorArtefacts parse_artefacts(const std::string& spec, const std::string& cont
 cv::Mat apply_artefacts(const cv::Mat& depth_mm, const cv::Mat& instance, double fx,
                         const SensorArtefacts& artefacts, Rng& rng);
 
+/// Depth range of an 8-bit image: 255 = near, 1 = far, 0 = no data (mm).
+struct DepthRange {
+  double near_mm = 0, far_mm = 0;
+};
+
+/// 8-bit grey (bright = near) -> 16-bit mm: v in 1..255 maps linearly onto FAR..NEAR, 0 stays 0.
+cv::Mat depth_from_8bit(const cv::Mat& grey, const DepthRange& range);
+/// The inverse (for making such images): 0 stays 0, depths outside the range are clamped, or
+/// with `outside_is_no_return` 0 (as a sensor configured for that range stores them).
+cv::Mat depth_to_8bit(const cv::Mat& depth_mm, const DepthRange& range,
+                      bool outside_is_no_return = false);
+
 }  // namespace shelfpick

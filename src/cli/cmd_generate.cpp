@@ -10,6 +10,7 @@
 #include "cli/commands.hpp"
 #include "common/error.hpp"
 #include "dataset/generator.hpp"
+#include "dataset/segdata.hpp"
 #include "dataset/shard.hpp"
 
 namespace shelfpick::cli {
@@ -110,6 +111,54 @@ int run_generate(GenerateArgs& a) {
   return 0;
 }
 
+struct SegDataArgs {
+  std::string config, out;
+  int piles = 3000, views = -1, workers = 0;
+  std::string shard = "0";
+  std::optional<int> num_shards;
+  std::uint64_t seed = 1;
+  bool quiet = false;
+};
+
+int run_segdata(SegDataArgs& a) {
+  SegDataConfig c = default_segdata_config(SHELFPICK_SOURCE_DIR);
+  if (!a.config.empty()) apply_segdata_settings(c, read_json_file(a.config), a.config);
+  c.piles = a.piles;
+  c.seed = a.seed;
+  if (a.views > 0) c.views = a.views;
+  const ShardChoice shard = choose_shard(a.shard, a.num_shards, [](const char* name) {
+    return static_cast<const char*>(std::getenv(name));
+  });
+  c.shard = shard.shard;
+  c.num_shards = shard.num_shards;
+  SegDataOptions opt;
+  opt.workers = a.workers;
+  opt.stop = &g_stop_requested;
+  const bool tty = isatty(STDERR_FILENO) && !a.quiet;
+  if (tty) {
+    opt.progress = [](int done, int total, double elapsed_s) {
+      std::fprintf(stderr, "\r  piles %d/%d  %.1f s   ", done, total, elapsed_s);
+      std::fflush(stderr);
+    };
+  }
+  std::signal(SIGINT, on_stop_signal);
+  std::signal(SIGTERM, on_stop_signal);
+  const SegDataSummary s = generate_segdata(c, a.out, opt);
+  if (tty) std::fprintf(stderr, "\n");
+  std::printf("dataset      %s (segmentation images)\n", a.out.c_str());
+  std::printf("piles        %d of %d (%d new, %d from an earlier run), shard %d/%d, seed %llu\n",
+              s.piles_before + s.piles_new, s.piles_total, s.piles_new, s.piles_before, c.shard,
+              c.num_shards, (unsigned long long)c.seed);
+  std::printf("images       %lld (%d per pile)\n", s.images, c.views);
+  std::printf("wall time    %s, %.1f images/s\n", duration(s.wall_s).c_str(),
+              s.wall_s > 0 ? s.piles_new * c.views / s.wall_s : 0.0);
+  if (!s.complete) {
+    std::printf("stopped before the end: run the same command again to continue\n");
+    return 3;
+  }
+  return 0;
+}
+
 }  // namespace
 
 Command add_generate(CLI::App& root) {
@@ -143,6 +192,25 @@ Command add_generate(CLI::App& root) {
   app->add_flag("--quiet", a->quiet, "no progress line");
   a->settings.add(*app, all_settings_sections());
   return {app, [a] { return run_generate(*a); }};
+}
+
+Command add_segdata(CLI::App& root) {
+  auto a = std::make_shared<SegDataArgs>();
+  CLI::App* app = root.add_subcommand(
+      "segdata", "generate training images for the learned segmenter (settled piles, random cameras)");
+  app->add_option("--out", a->out, "output folder (created; an existing one is resumed)")
+      ->required();
+  app->add_option("--config", a->config,
+                  "settings JSON (docs/segmenter.md: sets, styles, camera and sensor ranges)");
+  app->add_option("--piles", a->piles, "number of piles (3000)")->check(at_least(1));
+  app->add_option("--views", a->views, "images per pile (10)")->check(at_least(1));
+  app->add_option("--seed", a->seed, "random seed");
+  app->add_option("--workers", a->workers, "worker threads (default: all cores)")
+      ->check(at_least(0));
+  app->add_option("--shard", a->shard, "this job's shard index K (0-based), or auto (SLURM)");
+  app->add_option("--num-shards", a->num_shards, "number of shards N (1)")->check(at_least(1));
+  app->add_flag("--quiet", a->quiet, "no progress line");
+  return {app, [a] { return run_segdata(*a); }};
 }
 
 }  // namespace shelfpick::cli

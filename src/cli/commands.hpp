@@ -26,6 +26,7 @@ Command add_scene(CLI::App& root);
 Command add_simulate(CLI::App& root);
 Command add_render(CLI::App& root);
 Command add_generate(CLI::App& root);
+Command add_segdata(CLI::App& root);
 Command add_merge(CLI::App& root);
 Command add_pack(CLI::App& root);
 Command add_export(CLI::App& root);

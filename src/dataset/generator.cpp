@@ -1,19 +1,14 @@
 #include "dataset/generator.hpp"
 
 #include <chrono>
-#include <condition_variable>
-#include <exception>
-#include <fstream>
-#include <map>
-#include <mutex>
 #include <set>
 #include <thread>
 
 #include "common/atomic_file.hpp"
 #include "common/error.hpp"
-#include "common/file_lock.hpp"
 #include "common/rng.hpp"
 #include "dataset/reader.hpp"
+#include "dataset/writer.hpp"
 #include "sim/pile.hpp"
 
 namespace shelfpick {
@@ -131,98 +126,15 @@ void write_scene_files(const SceneResult& r, const fs::path& folder) {
   if (!r.noisy_depth.empty()) write_png_atomic(folder / "depth_noisy.png", r.noisy_depth);
 }
 
-namespace {
-
-/// Read complete lines of a JSON Lines file (a trailing partial line is dropped).
-std::vector<std::string> complete_lines(const fs::path& path, bool* had_partial) {
-  std::vector<std::string> lines;
-  *had_partial = false;
-  if (!fs::exists(path)) return lines;
-  const std::string text = read_file(path);
-  std::size_t start = 0;
-  while (start < text.size()) {
-    const std::size_t end = text.find('\n', start);
-    if (end == std::string::npos) {
-      *had_partial = true;
-      break;
-    }
-    lines.push_back(text.substr(start, end - start));
-    start = end + 1;
-  }
-  return lines;
-}
-
-std::string join_lines(const std::vector<std::string>& lines) {
-  std::string s;
-  for (const auto& l : lines) s += l + "\n";
-  return s;
-}
-
-/// Name the first top-level section in which two configs differ.
-std::string first_difference(const Json& a, const Json& b) {
-  for (const auto& item : a.items())
-    if (!b.contains(item.key()) || b.at(item.key()) != item.value()) return item.key();
-  for (const auto& item : b.items())
-    if (!a.contains(item.key())) return item.key();
-  return "?";
-}
-
-class Appender {
- public:
-  explicit Appender(const fs::path& path)
-      : path_(path), out_(path, std::ios::app | std::ios::binary) {
-    if (!out_) throw Error(path.string() + ": cannot open for appending");
-  }
-  void append(const std::string& text) {
-    out_ << text;
-    out_.flush();
-    if (!out_) throw Error(path_.string() + ": write failed (disk full?)");
-  }
-
- private:
-  fs::path path_;
-  std::ofstream out_;
-};
-
-}  // namespace
-
 GenerateSummary generate_dataset(const GeneratorConfig& c, const fs::path& folder,
                                  const GenerateOptions& opt) {
   validate(c);
   const auto t0 = std::chrono::steady_clock::now();
   const Json config_json = to_json(c);
-  const fs::path config_path = folder / "dataset.json";
   const fs::path manifest_path = folder / "manifest.jsonl";
   const fs::path scenes_path = folder / "scenes.jsonl";
 
-  std::error_code ec;
-  if (fs::exists(folder) && !fs::is_directory(folder))
-    throw Error(folder.string() + ": exists and is not a folder");
-  const bool existed = fs::exists(folder);
-  auto empty_but_lock = [&] {
-    for (const auto& e : fs::directory_iterator(folder))
-      if (e.path().filename() != FolderLock::kFileName) return false;
-    return true;
-  };
-  if (existed && !fs::exists(config_path) && !empty_but_lock())
-    throw Error(folder.string() +
-                ": folder is not empty and holds no dataset.json; refusing to write into it");
-  fs::create_directories(folder, ec);
-  if (ec) throw Error(folder.string() + ": cannot create output folder (" + ec.message() + ")");
-  // One writer per folder: a second generate into it is refused (and nothing is touched).
-  const FolderLock lock(folder, "a generate run");
-  if (fs::exists(config_path)) {
-    const Json existing = read_json_file(config_path);
-    if (existing != config_json)
-      throw Error(folder.string() + ": holds a dataset made with a different config (section '" +
-                  first_difference(existing, config_json) +
-                  "' differs); use another --out folder or the same settings");
-  } else {
-    if (!empty_but_lock())  // another writer was here first, between the check and the lock
-      throw Error(folder.string() +
-                  ": folder is not empty and holds no dataset.json; refusing to write into it");
-    write_file_atomic(config_path, config_json.dump(2) + "\n");
-  }
+  const auto lock = open_dataset_folder(folder, config_json, "dataset.json", "a generate run");
 
   // Resume: the scenes in scenes.jsonl are complete; drop anything after them.
   bool partial_scenes = false, partial_manifest = false;
@@ -267,73 +179,25 @@ GenerateSummary generate_dataset(const GeneratorConfig& c, const fs::path& folde
   sum.folder = folder;
 
   Appender manifest(manifest_path), scenes(scenes_path);
-  int workers =
+  const int workers =
       opt.workers > 0 ? opt.workers : static_cast<int>(std::thread::hardware_concurrency());
-  workers = std::max(1, std::min<int>(workers, static_cast<int>(todo.size())));
-
-  std::mutex mu;
-  std::condition_variable cv;
-  std::map<std::size_t, SceneResult> ready;  // by position in todo
-  std::size_t next_claim = 0;
-  int running = todo.empty() ? 0 : workers;  // threads started below (none: nothing to do)
-  std::exception_ptr failure;
-  bool abort = false;
-  auto stopping = [&] { return abort || (opt.stop && opt.stop->load()); };
-
-  auto work = [&] {
-    for (;;) {
-      std::size_t k;
-      {
-        std::lock_guard<std::mutex> lock(mu);
-        if (stopping() || next_claim >= todo.size()) break;
-        k = next_claim++;
-      }
-      try {
-        SceneResult r = simulate_scene(c, todo[k]);
-        write_scene_files(r, folder / r.record.folder);
-        r.view = {};
-        r.noisy_depth = cv::Mat();
-        std::lock_guard<std::mutex> lock(mu);
-        ready.emplace(k, std::move(r));
-      } catch (...) {
-        std::lock_guard<std::mutex> lock(mu);
-        if (!failure) failure = std::current_exception();
-        abort = true;
-      }
-      cv.notify_all();
-    }
-    std::lock_guard<std::mutex> lock(mu);
-    --running;
-    cv.notify_all();
+  const std::function<SceneResult(std::size_t)> work = [&](std::size_t k) {
+    SceneResult r = simulate_scene(c, todo[k]);
+    write_scene_files(r, folder / r.record.folder);
+    r.view = {};
+    r.noisy_depth = cv::Mat();
+    return r;
   };
-  std::vector<std::thread> pool;
-  for (int i = 0; i < workers && !todo.empty(); ++i) pool.emplace_back(work);
-
-  // Commit scenes strictly in order, so the manifest does not depend on the worker count.
-  std::size_t next_commit = 0;
-  for (;;) {
-    SceneResult r;
-    {
-      std::unique_lock<std::mutex> lock(mu);
-      cv.wait(lock, [&] { return ready.count(next_commit) || running == 0 || abort; });
-      if (abort || !ready.count(next_commit)) break;
-      r = std::move(ready.at(next_commit));
-      ready.erase(next_commit);
-    }
+  const std::function<void(std::size_t, SceneResult&)> commit = [&](std::size_t, SceneResult& r) {
     std::string lines;
+    long long free = 0;
     for (const auto& s : r.samples) {
       lines += to_json(s).dump() + "\n";
-      sum.collapse_free += !s.blocked && s.collapse_free();
+      free += !s.blocked && s.collapse_free();
     }
-    try {  // a full disk: stop the workers and join them before the error leaves
-      manifest.append(lines);
-      scenes.append(to_json(r.record).dump() + "\n");
-    } catch (...) {
-      std::lock_guard<std::mutex> lock(mu);
-      if (!failure) failure = std::current_exception();
-      abort = true;
-      break;
-    }
+    manifest.append(lines);
+    scenes.append(to_json(r.record).dump() + "\n");
+    sum.collapse_free += free;
     sum.samples += r.record.samples;
     sum.samples_new += r.record.samples;
     sum.steps_new += r.steps;
@@ -343,7 +207,6 @@ GenerateSummary generate_dataset(const GeneratorConfig& c, const fs::path& folde
     sum.blocked += r.record.blocked;
     sum.phantom_contacts += r.record.phantom_contacts;
     ++sum.scenes_new;
-    ++next_commit;
     if (opt.progress) {
       GenerateProgress p;
       p.done = sum.scenes_before + sum.scenes_new;
@@ -352,9 +215,8 @@ GenerateSummary generate_dataset(const GeneratorConfig& c, const fs::path& folde
       p.elapsed_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
       opt.progress(p);
     }
-  }
-  for (auto& t : pool) t.join();
-  if (failure) std::rethrow_exception(failure);
+  };
+  run_in_order(todo.size(), workers, work, commit, opt.stop);
   sum.scenes = sum.scenes_before + sum.scenes_new;
   sum.complete = sum.scenes == sum.scenes_total;
   sum.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

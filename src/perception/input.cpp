@@ -49,34 +49,6 @@ DepthRange parse_depth_range(const std::string& text, const std::string& what) {
   return r;
 }
 
-cv::Mat depth_from_8bit(const cv::Mat& grey, const DepthRange& r) {
-  cv::Mat out(grey.size(), CV_16UC1);
-  for (int v = 0; v < grey.rows; ++v)
-    for (int u = 0; u < grey.cols; ++u) {
-      const int g = grey.at<std::uint8_t>(v, u);
-      out.at<std::uint16_t>(v, u) =
-          g == 0 ? 0
-                 : static_cast<std::uint16_t>(
-                       std::lround(r.far_mm - (g - 1) / 254.0 * (r.far_mm - r.near_mm)));
-    }
-  return out;
-}
-
-cv::Mat depth_to_8bit(const cv::Mat& depth, const DepthRange& r, bool outside_is_no_return) {
-  cv::Mat out(depth.size(), CV_8UC1);
-  for (int v = 0; v < depth.rows; ++v)
-    for (int u = 0; u < depth.cols; ++u) {
-      const int d = depth.at<std::uint16_t>(v, u);
-      if (d == 0 || (outside_is_no_return && (d < r.near_mm || d > r.far_mm))) {
-        out.at<std::uint8_t>(v, u) = 0;
-        continue;
-      }
-      const double t = std::clamp((r.far_mm - d) / (r.far_mm - r.near_mm), 0.0, 1.0);
-      out.at<std::uint8_t>(v, u) = static_cast<std::uint8_t>(1 + std::lround(t * 254));
-    }
-  return out;
-}
-
 SegmenterConfig settings_for_8bit(SegmenterConfig c, const DepthRange& r) {
   const double step = (r.far_mm - r.near_mm) / 254;
   if (c.smooth_radius_px < 0) {  // auto: the 8-bit smoothing

@@ -9,24 +9,18 @@
 #include <opencv2/core.hpp>
 
 #include "camera/camera.hpp"
+#include "camera/noise.hpp"
 #include "perception/segmenter.hpp"
 
 namespace shelfpick::perception {
 
-/// Depth range of an 8-bit image: 255 = near, 1 = far, 0 = no data (mm).
-struct DepthRange {
-  double near_mm = 0, far_mm = 0;
-};
+// DepthRange, depth_from_8bit and depth_to_8bit are the sensor model's (camera/noise.hpp).
+using shelfpick::DepthRange;
+using shelfpick::depth_from_8bit;
+using shelfpick::depth_to_8bit;
 
 /// "NEAR,FAR" in mm, 0 < NEAR < FAR; throws Error naming `what`.
 DepthRange parse_depth_range(const std::string& text, const std::string& what);
-
-/// 8-bit grey (bright = near) -> 16-bit mm: v in 1..255 maps linearly onto FAR..NEAR, 0 stays 0.
-cv::Mat depth_from_8bit(const cv::Mat& grey, const DepthRange& range);
-/// The inverse (for making such images): 0 stays 0, depths outside the range are clamped, or
-/// with `outside_is_no_return` 0 (as a sensor configured for that range stores them).
-cv::Mat depth_to_8bit(const cv::Mat& depth_mm, const DepthRange& range,
-                      bool outside_is_no_return = false);
 
 /// Segmentation settings for 8-bit depth, which comes in steps of (FAR - NEAR) / 254 mm:
 /// with `smooth_radius_px` auto (-1), an edge-preserving mean of radius 3 px within 3 steps

@@ -1,0 +1,389 @@
+#include "dataset/segdata.hpp"
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <opencv2/imgcodecs.hpp>
+#include <set>
+#include <thread>
+
+#include "common/atomic_file.hpp"
+#include "common/error.hpp"
+#include "common/rng.hpp"
+#include "dataset/writer.hpp"
+
+namespace shelfpick {
+
+namespace fs = std::filesystem;
+
+SegDataConfig default_segdata_config(const fs::path& source_dir) {
+  SegDataConfig c;
+  for (const char* name : {"same", "various"})
+    c.sets.push_back(load_object_set(source_dir / "configs/objects" / (std::string(name) + ".json")));
+  for (const char* s : kPileStyles) c.styles.push_back(s);
+  c.noise = parse_noise("default", "segdata noise");
+  return c;
+}
+
+Json to_json(const SegDataConfig& c) {
+  Json sets = Json::array();
+  for (const auto& s : c.sets) sets.push_back(to_json(s));
+  return Json{
+      {"sets", sets},
+      {"styles", c.styles},
+      {"min_objects", c.min_objects},
+      {"max_objects", c.max_objects},
+      {"views", c.views},
+      {"min_distance_m", c.pose.min_distance_m},
+      {"max_distance_m", c.pose.max_distance_m},
+      {"lateral_m", c.pose.lateral_m},
+      {"height_m", c.pose.height_m},
+      {"height_jitter_m", c.height_jitter_m},
+      {"aim", vec3_json(c.pose.aim)},
+      {"yaw_deg", c.pose.yaw_deg},
+      {"pitch_deg", c.pose.pitch_deg},
+      {"min_width", c.min_width},
+      {"max_width", c.max_width},
+      {"min_hfov_deg", c.min_hfov_deg},
+      {"max_hfov_deg", c.max_hfov_deg},
+      {"shadow_probability", c.shadow_probability},
+      {"min_baseline_m", c.min_baseline_m},
+      {"max_baseline_m", c.max_baseline_m},
+      {"max_labels", c.max_labels},
+      {"dark_shelf_probability", c.dark_shelf_probability},
+      {"eight_bit_probability", c.eight_bit_probability},
+      {"jpeg_probability", c.jpeg_probability},
+      {"hand_probability", c.hand_probability},
+      {"noise", to_string(c.noise)},
+      {"seed", c.seed},
+      {"piles", c.piles},
+      {"shard", c.shard},
+      {"num_shards", c.num_shards},
+  };
+}
+
+void apply_segdata_settings(SegDataConfig& c, const Json& j, const std::string& context) {
+  if (!j.is_object()) throw Error(context + ": must be a JSON object");
+  const auto num = [&](const std::string& key, const Json& v) {
+    if (!v.is_number()) throw Error(context + ": '" + key + "' must be a number");
+    return v.get<double>();
+  };
+  const auto integer = [&](const std::string& key, const Json& v) {
+    if (!v.is_number_integer()) throw Error(context + ": '" + key + "' must be an integer");
+    return v.get<int>();
+  };
+  for (const auto& [key, v] : j.items()) {
+    if (key == "sets") {
+      if (!v.is_array() || v.empty())
+        throw Error(context + ": 'sets' must be a non-empty list of object-set files");
+      c.sets.clear();
+      for (const auto& p : v) {
+        if (!p.is_string()) throw Error(context + ": 'sets' must list file paths (strings)");
+        c.sets.push_back(load_object_set(p.get<std::string>()));
+      }
+    } else if (key == "styles") {
+      if (!v.is_array() || v.empty())
+        throw Error(context + ": 'styles' must be a non-empty list of pile styles");
+      c.styles.clear();
+      for (const auto& s : v) {
+        if (!s.is_string()) throw Error(context + ": 'styles' must list style names");
+        c.styles.push_back(s.get<std::string>());
+      }
+    } else if (key == "min_objects") c.min_objects = integer(key, v);
+    else if (key == "max_objects") c.max_objects = integer(key, v);
+    else if (key == "views") c.views = integer(key, v);
+    else if (key == "min_distance_m") c.pose.min_distance_m = num(key, v);
+    else if (key == "max_distance_m") c.pose.max_distance_m = num(key, v);
+    else if (key == "lateral_m") c.pose.lateral_m = num(key, v);
+    else if (key == "height_m") c.pose.height_m = num(key, v);
+    else if (key == "height_jitter_m") c.height_jitter_m = num(key, v);
+    else if (key == "aim") c.pose.aim = vec3_from_json(v, context + ": 'aim'");
+    else if (key == "yaw_deg") c.pose.yaw_deg = num(key, v);
+    else if (key == "pitch_deg") c.pose.pitch_deg = num(key, v);
+    else if (key == "min_width") c.min_width = integer(key, v);
+    else if (key == "max_width") c.max_width = integer(key, v);
+    else if (key == "min_hfov_deg") c.min_hfov_deg = num(key, v);
+    else if (key == "max_hfov_deg") c.max_hfov_deg = num(key, v);
+    else if (key == "shadow_probability") c.shadow_probability = num(key, v);
+    else if (key == "min_baseline_m") c.min_baseline_m = num(key, v);
+    else if (key == "max_baseline_m") c.max_baseline_m = num(key, v);
+    else if (key == "max_labels") c.max_labels = integer(key, v);
+    else if (key == "dark_shelf_probability") c.dark_shelf_probability = num(key, v);
+    else if (key == "eight_bit_probability") c.eight_bit_probability = num(key, v);
+    else if (key == "jpeg_probability") c.jpeg_probability = num(key, v);
+    else if (key == "hand_probability") c.hand_probability = num(key, v);
+    else if (key == "noise") {
+      if (!v.is_string()) throw Error(context + ": 'noise' must be a noise spec string");
+      c.noise = parse_noise(v.get<std::string>(), context + ": 'noise'");
+    } else
+      throw Error(context + ": unknown field '" + key + "'");
+  }
+  validate(c);
+}
+
+void validate(const SegDataConfig& c) {
+  const auto fail = [](const std::string& field, const std::string& why) {
+    throw Error("segdata config: '" + field + "' " + why);
+  };
+  if (c.sets.empty()) fail("sets", "must name at least one object set");
+  if (c.styles.empty()) fail("styles", "must name at least one pile style");
+  for (const auto& s : c.styles) {
+    bool known = false;
+    for (const char* k : kPileStyles) known = known || s == k;
+    if (!known) fail("styles", "has an unknown pile style '" + s + "'");
+  }
+  if (c.min_objects < 1 || c.max_objects < c.min_objects || c.max_objects > 20)
+    fail("min_objects/max_objects", "must satisfy 1 <= min <= max <= 20");
+  if (c.views < 1 || c.views > 100) fail("views", "must be in 1..100");
+  if (!(c.pose.min_distance_m >= 0.2 && c.pose.max_distance_m >= c.pose.min_distance_m &&
+        c.pose.max_distance_m <= 2.0))
+    fail("min_distance_m/max_distance_m", "must satisfy 0.2 <= min <= max <= 2");
+  if (!(c.pose.yaw_deg >= 0 && c.pose.yaw_deg <= 45 && c.pose.pitch_deg >= 0 &&
+        c.pose.pitch_deg <= 45))
+    fail("yaw_deg/pitch_deg", "must be in 0..45");
+  if (c.pose.lateral_m < 0 || c.height_jitter_m < 0) fail("lateral_m/height_jitter_m", "must be >= 0");
+  if (c.min_width < 64 || c.max_width < c.min_width || c.max_width > 2048)
+    fail("min_width/max_width", "must satisfy 64 <= min <= max <= 2048");
+  if (!(c.min_hfov_deg >= 20 && c.max_hfov_deg >= c.min_hfov_deg && c.max_hfov_deg <= 120))
+    fail("min_hfov_deg/max_hfov_deg", "must satisfy 20 <= min <= max <= 120");
+  for (const auto& [name, p] :
+       {std::pair{"shadow_probability", c.shadow_probability},
+        {"dark_shelf_probability", c.dark_shelf_probability},
+        {"eight_bit_probability", c.eight_bit_probability},
+        {"jpeg_probability", c.jpeg_probability}, {"hand_probability", c.hand_probability}})
+    if (!(p >= 0 && p <= 1)) fail(name, "must be a probability in 0..1");
+  if (!(c.min_baseline_m > 0 && c.max_baseline_m >= c.min_baseline_m && c.max_baseline_m <= 0.3))
+    fail("min_baseline_m/max_baseline_m", "must satisfy 0 < min <= max <= 0.3");
+  if (c.max_labels < 0 || c.max_labels > 20) fail("max_labels", "must be in 0..20");
+  if (c.piles < 1) fail("piles", "must be at least 1");
+  if (c.num_shards < 1 || c.shard < 0 || c.shard >= c.num_shards)
+    fail("shard", "must be in 0..num_shards-1");
+}
+
+Json to_json(const SegImageRecord& r) {
+  return Json{{"pile", r.pile},
+              {"view", r.view},
+              {"depth", r.depth},
+              {"instance", r.instance},
+              {"camera", to_json(r.camera)},
+              {"object_set", r.object_set},
+              {"style", r.style},
+              {"objects", r.objects},
+              {"shadow_baseline_m", r.shadow_baseline_m},
+              {"labels", r.labels},
+              {"dark_shelf", r.dark_shelf},
+              {"eight_bit", r.eight_bit},
+              {"jpeg", r.jpeg},
+              {"hand", r.hand}};
+}
+
+SegImageRecord seg_image_from_json(const Json& j, const std::string& context) {
+  try {
+    SegImageRecord r;
+    r.pile = j.at("pile").get<int>();
+    r.view = j.at("view").get<int>();
+    r.depth = j.at("depth").get<std::string>();
+    r.instance = j.at("instance").get<std::string>();
+    r.camera = camera_from_json(j.at("camera"), context + ": camera");
+    r.object_set = j.at("object_set").get<std::string>();
+    r.style = j.at("style").get<std::string>();
+    r.objects = j.at("objects").get<int>();
+    r.shadow_baseline_m = j.at("shadow_baseline_m").get<double>();
+    r.labels = j.at("labels").get<int>();
+    r.dark_shelf = j.at("dark_shelf").get<bool>();
+    r.eight_bit = j.at("eight_bit").get<bool>();
+    r.jpeg = j.at("jpeg").get<bool>();
+    r.hand = j.at("hand").get<bool>();
+    return r;
+  } catch (const Json::exception& e) {
+    throw Error(context + ": not a segdata image record (" + e.what() + ")");
+  }
+}
+
+std::pair<cv::Mat, cv::Mat> render_sensor_view(const Scene& scene, const CameraConfig& camera,
+                                               const SegDataConfig& c, Rng& rng,
+                                               SegImageRecord& rec) {
+  Scene seen = scene;
+  rec.hand = rng.uniform() < c.hand_probability;
+  if (rec.hand) {  // a gripper-sized block 6-12 cm in front of the opening, before the pile
+    SceneObject h;
+    h.type = "hand";
+    h.size = {0.07, 0.05, 0.10};
+    h.pose.position = {rng.uniform(-0.08, 0.08), -rng.uniform(0.06, 0.12) - 0.025,
+                       rng.uniform(0.06, 0.2)};
+    seen.objects.push_back(h);
+  }
+  const Observation obs = render(seen, camera);
+  cv::Mat instance = obs.instance.clone();
+  if (rec.hand) instance.setTo(kInstanceHand, obs.instance == instance_value(static_cast<int>(scene.objects.size())));
+  SensorArtefacts a;
+  if (rng.uniform() < c.shadow_probability)
+    a.shadow_baseline_m = rng.uniform(c.min_baseline_m, c.max_baseline_m);
+  a.labels = static_cast<int>(rng.below(static_cast<std::uint64_t>(c.max_labels) + 1));
+  a.dark_shelf = rng.uniform() < c.dark_shelf_probability;
+  rec.shadow_baseline_m = a.shadow_baseline_m;
+  rec.labels = a.labels;
+  rec.dark_shelf = a.dark_shelf;
+  cv::Mat depth = apply_artefacts(obs.depth, obs.instance, camera.intrinsics.fx, a, rng);
+  depth = apply_noise(depth, c.noise, rng);
+  rec.eight_bit = rng.uniform() < c.eight_bit_probability;
+  rec.jpeg = false;
+  if (rec.eight_bit) {
+    // A sensor set for the shelf: from 2 cm before its opening to 40 cm behind it.
+    const double front_mm = -camera.position.y * 1000;
+    const DepthRange range{front_mm - 20, front_mm + 400};
+    cv::Mat grey = depth_to_8bit(depth, range, true);
+    rec.jpeg = rng.uniform() < c.jpeg_probability;
+    if (rec.jpeg) {
+      std::vector<uchar> bytes;
+      const int quality = 80 + static_cast<int>(rng.below(16));
+      cv::imencode(".jpg", grey, bytes, {cv::IMWRITE_JPEG_QUALITY, quality});
+      grey = cv::imdecode(bytes, cv::IMREAD_GRAYSCALE);
+      grey.setTo(0, grey < 8);  // what load_depth reads as no return
+    }
+    depth = depth_from_8bit(grey, range);
+  }
+  return {depth, instance};
+}
+
+SegPile make_seg_pile(const SegDataConfig& c, int index) {
+  SegPile out;
+  out.seed = derive_seed(c.seed, static_cast<std::uint64_t>(index), 0x736567ull);  // "seg"
+  Rng rng(out.seed);
+  const ObjectSet& set = c.sets[rng.below(c.sets.size())];
+  out.style = c.styles[rng.below(c.styles.size())];
+  out.object_set = set.name;
+  PileConfig pile;
+  pile.style = out.style;
+  // Flat and spread piles drop boxes at even intervals: 10 of the tallest do not fit (make_corpus.sh).
+  const int max_n =
+      (out.style == "flat" || out.style == "spread") ? std::min(c.max_objects, 9) : c.max_objects;
+  const int min_n = std::min(c.min_objects, max_n);
+  pile.num_objects = min_n + static_cast<int>(rng.below(static_cast<std::uint64_t>(max_n - min_n + 1)));
+  const sim::PileResult settled = sim::make_pile(set, Shelf{}, Material{}, pile, PhysicsSettings{},
+                                                 sim::PileSettleConfig{}, derive_seed(out.seed, 1));
+  out.scene = settled.scene;
+  out.objects = static_cast<int>(out.scene.objects.size());
+  char folder[32];
+  std::snprintf(folder, sizeof folder, "piles/%06d", index);
+  for (int v = 0; v < c.views; ++v) {
+    Rng view_rng(derive_seed(out.seed, 2, static_cast<std::uint64_t>(v)));
+    Intrinsics k;
+    k.width = 8 * static_cast<int>(std::lround(view_rng.uniform(c.min_width, c.max_width) / 8));
+    k.height = 8 * static_cast<int>(std::lround(k.width * (view_rng.uniform() < 0.5 ? 0.75 : 0.8) / 8));
+    const double hfov = view_rng.uniform(c.min_hfov_deg, c.max_hfov_deg) * M_PI / 180;
+    k.fx = k.fy = k.width / 2.0 / std::tan(hfov / 2);
+    k.cx = (k.width - 1) / 2.0 + view_rng.uniform(-0.02, 0.02) * k.width;
+    k.cy = (k.height - 1) / 2.0 + view_rng.uniform(-0.02, 0.02) * k.height;
+    FrontPoseRange pose = c.pose;
+    pose.height_m += view_rng.uniform(-c.height_jitter_m, c.height_jitter_m);
+    SegImageRecord rec;
+    rec.pile = index;
+    rec.view = v;
+    rec.camera = random_front_camera(k, pose, view_rng);
+    rec.object_set = out.object_set;
+    rec.style = out.style;
+    rec.objects = out.objects;
+    rec.depth = std::string(folder) + "/v" + std::to_string(v) + "-depth.png";
+    rec.instance = std::string(folder) + "/v" + std::to_string(v) + "-instance.png";
+    auto [depth, instance] = render_sensor_view(out.scene, rec.camera, c, view_rng, rec);
+    out.depth.push_back(depth);
+    out.instance.push_back(instance);
+    out.records.push_back(std::move(rec));
+  }
+  return out;
+}
+
+SegDataSummary generate_segdata(const SegDataConfig& c, const fs::path& folder,
+                                const SegDataOptions& opt) {
+  validate(c);
+  const auto t0 = std::chrono::steady_clock::now();
+  Json config_json = to_json(c);
+  config_json.erase("shard");  // shards of one dataset share the config
+  config_json.erase("num_shards");
+  const auto lock = open_dataset_folder(folder, config_json, "segdata.json", "a segdata run");
+  const fs::path manifest_path = folder / "manifest.jsonl";
+  const fs::path piles_path = folder / "piles.jsonl";
+
+  // Resume: the piles in piles.jsonl are complete; manifest lines of others are dropped.
+  bool partial_piles = false, partial_manifest = false;
+  const std::vector<std::string> pile_lines = complete_lines(piles_path, &partial_piles);
+  std::set<int> done;
+  for (std::size_t i = 0; i < pile_lines.size(); ++i) {
+    const std::string where = piles_path.string() + ":" + std::to_string(i + 1);
+    const Json j = parse_json(pile_lines[i], where);
+    if (!j.is_object() || !j.contains("pile") || !j.at("pile").is_number_integer())
+      throw Error(where + ": not a pile record");
+    done.insert(j.at("pile").get<int>());
+  }
+  std::vector<std::string> kept;
+  for (const std::string& line : complete_lines(manifest_path, &partial_manifest)) {
+    const SegImageRecord r =
+        seg_image_from_json(parse_json(line, manifest_path.string()), manifest_path.string());
+    if (done.count(r.pile)) kept.push_back(line);
+  }
+  write_file_atomic(manifest_path, join_lines(kept));
+  if (partial_piles || !fs::exists(piles_path))
+    write_file_atomic(piles_path, join_lines(pile_lines));
+
+  SegDataSummary sum;
+  sum.images = static_cast<long long>(kept.size());
+  std::vector<int> todo;
+  for (int i = c.shard; i < c.piles; i += c.num_shards) {
+    ++sum.piles_total;
+    if (!done.count(i)) todo.push_back(i);
+  }
+  sum.piles_before = sum.piles_total - static_cast<int>(todo.size());
+  Appender manifest(manifest_path), piles(piles_path);
+  const int workers =
+      opt.workers > 0 ? opt.workers : static_cast<int>(std::thread::hardware_concurrency());
+  const std::function<SegPile(std::size_t)> work = [&](std::size_t k) {
+    SegPile p = make_seg_pile(c, todo[k]);
+    if (!p.records.empty()) create_folder(folder / fs::path(p.records[0].depth).parent_path());
+    for (std::size_t v = 0; v < p.records.size(); ++v) {
+      write_png_atomic(folder / p.records[v].depth, p.depth[v]);
+      write_png_atomic(folder / p.records[v].instance, p.instance[v]);
+    }
+    p.depth.clear();
+    p.instance.clear();
+    p.scene = {};
+    return p;
+  };
+  const std::function<void(std::size_t, SegPile&)> commit = [&](std::size_t k, SegPile& p) {
+    std::string lines;
+    for (const auto& r : p.records) lines += to_json(r).dump() + "\n";
+    manifest.append(lines);
+    piles.append(Json{{"pile", todo[k]},
+                      {"seed", p.seed},
+                      {"object_set", p.object_set},
+                      {"style", p.style},
+                      {"objects", p.objects},
+                      {"images", p.records.size()}}
+                     .dump() +
+                 "\n");
+    sum.images += static_cast<long long>(p.records.size());
+    ++sum.piles_new;
+    if (opt.progress)
+      opt.progress(sum.piles_before + sum.piles_new, sum.piles_total,
+                   std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+  };
+  run_in_order(todo.size(), workers, work, commit, opt.stop);
+  sum.complete = sum.piles_before + sum.piles_new == sum.piles_total;
+  sum.wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return sum;
+}
+
+std::vector<SegImageRecord> read_segdata_manifest(const fs::path& folder) {
+  const fs::path path = folder / "manifest.jsonl";
+  if (!fs::exists(path)) throw Error(path.string() + ": no such file (not a segdata folder?)");
+  bool partial = false;
+  std::vector<SegImageRecord> out;
+  const std::vector<std::string> lines = complete_lines(path, &partial);
+  for (std::size_t i = 0; i < lines.size(); ++i) {
+    const std::string where = path.string() + ":" + std::to_string(i + 1);
+    out.push_back(seg_image_from_json(parse_json(lines[i], where), where));
+  }
+  return out;
+}
+
+}  // namespace shelfpick

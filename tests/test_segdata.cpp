@@ -1,0 +1,107 @@
+// The segmentation training images (dataset/segdata): what the records say is what was
+// rendered, and a cut run resumes to the same files.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+
+#include "common/atomic_file.hpp"
+#include "common/error.hpp"
+#include "dataset/segdata.hpp"
+#include "test_util.hpp"
+
+namespace shelfpick {
+namespace {
+
+namespace fs = std::filesystem;
+
+SegDataConfig small_config() {
+  SegDataConfig c = default_segdata_config(SHELFPICK_SOURCE_DIR);
+  c.piles = 3;
+  c.views = 2;
+  c.min_objects = 3;
+  c.max_objects = 5;
+  c.min_width = c.max_width = 256;
+  return c;
+}
+
+// With every artefact and the noise off, each image is the exact render of the pile by the
+// camera its record names: a record that does not describe its image would train the network
+// on wrong intrinsics. The pile is remade from its seed the way make_seg_pile makes it.
+TEST(SegData, RecordsDescribeTheirImagesAndArtefactsOnlyRemoveReturns) {
+  SegDataConfig c = small_config();
+  c.shadow_probability = c.dark_shelf_probability = c.eight_bit_probability = 0;
+  c.hand_probability = 0;
+  c.max_labels = 0;
+  c.noise = parse_noise("none", "noise");
+  const SegPile exact = make_seg_pile(c, 1);
+  ASSERT_EQ(exact.records.size(), 2u);
+  for (std::size_t v = 0; v < 2; ++v) {
+    const CameraConfig& cam = exact.records[v].camera;
+    EXPECT_EQ(exact.depth[v].cols, cam.intrinsics.width);
+    EXPECT_EQ(exact.depth[v].rows, cam.intrinsics.height);
+    const Observation truth = render(exact.scene, cam);
+    EXPECT_EQ(cv::norm(truth.depth, exact.depth[v], cv::NORM_INF), 0);
+    EXPECT_EQ(cv::norm(truth.instance, exact.instance[v], cv::NORM_INF), 0);
+    // Objects fill some of the image, and the shelf is seen around them.
+    EXPECT_GT(cv::countNonZero((exact.instance[v] > 0) & (exact.instance[v] < kInstanceHand)), 100);
+    EXPECT_GT(cv::countNonZero(exact.instance[v] == kInstanceShelf), 100);
+  }
+  // The same pile with the sensor model on: the same cameras and masks; the artefacts only
+  // take returns away (shadows, labels, a dark shelf) and move the rest by noise.
+  SegDataConfig noisy = small_config();
+  noisy.shadow_probability = noisy.dark_shelf_probability = 1;
+  noisy.hand_probability = 0;
+  noisy.eight_bit_probability = 0;
+  const SegPile seen = make_seg_pile(noisy, 1);
+  for (std::size_t v = 0; v < 2; ++v) {
+    EXPECT_EQ(cv::norm(seen.instance[v], exact.instance[v], cv::NORM_INF), 0);
+    const cv::Mat lost = (seen.depth[v] == 0) & (exact.depth[v] > 0);
+    EXPECT_GT(cv::countNonZero(lost), 0) << "a dark shelf and shadows lose returns";
+    EXPECT_EQ(cv::countNonZero((seen.depth[v] > 0) & (exact.depth[v] == 0)), 0);
+    // No return on the shelf at all (dark shelf).
+    EXPECT_EQ(cv::countNonZero((seen.depth[v] > 0) & (seen.instance[v] == kInstanceShelf)), 0);
+  }
+}
+
+// A run cut after a pile and its manifest lines (files of the next pile half written) gives,
+// run again, the same manifest and the same images as one uncut run, whatever the workers.
+TEST(SegData, ACutRunResumesToTheSameFiles) {
+  const SegDataConfig c = small_config();
+  const fs::path a = test::work_dir("segdata_whole"), b = test::work_dir("segdata_cut");
+  SegDataOptions two;
+  two.workers = 2;
+  const SegDataSummary whole = generate_segdata(c, a, two);
+  EXPECT_TRUE(whole.complete);
+  EXPECT_EQ(whole.images, 6);
+  SegDataOptions one;
+  one.workers = 1;
+  generate_segdata(c, b, one);
+  // Cut: the last pile's line is gone, its manifest lines half there, one image missing.
+  std::string piles = read_file(b / "piles.jsonl");
+  piles.erase(piles.rfind('\n', piles.size() - 2) + 1);
+  write_file_atomic(b / "piles.jsonl", piles);
+  std::string manifest = read_file(b / "manifest.jsonl");
+  manifest.resize(manifest.size() - 40);
+  write_file_atomic(b / "manifest.jsonl", manifest);
+  fs::remove(b / "piles/000002/v1-depth.png");
+  const SegDataSummary resumed = generate_segdata(c, b, one);
+  EXPECT_EQ(resumed.piles_before, 2);
+  EXPECT_EQ(resumed.piles_new, 1);
+  EXPECT_EQ(read_file(a / "manifest.jsonl"), read_file(b / "manifest.jsonl"));
+  for (const auto& r : read_segdata_manifest(b)) {
+    EXPECT_EQ(read_file(a / r.depth), read_file(b / r.depth)) << r.depth;
+    EXPECT_EQ(read_file(a / r.instance), read_file(b / r.instance)) << r.instance;
+  }
+  // Another config into the same folder is refused, naming what differs.
+  SegDataConfig other = c;
+  other.views = 3;
+  try {
+    generate_segdata(other, b, one);
+    FAIL() << "a different config was accepted";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("'views' differs"), std::string::npos) << e.what();
+  }
+}
+
+}  // namespace
+}  // namespace shelfpick
