@@ -95,6 +95,8 @@ add_library(shelfpick_ml STATIC
   src/model/model_file.cpp
   src/model/input.cpp
   src/model/precision.cpp
+  src/model/segnet.cpp
+  src/train/segtrain.cpp
   src/train/metrics.cpp
   src/train/data.cpp
   src/train/plot.cpp
@@ -120,6 +122,7 @@ add_library(shelfpick_plan STATIC
   src/perception/cloud_header.cpp
   src/perception/input.cpp
   src/perception/box_estimate.cpp
+  src/perception/learned.cpp
   src/planner/selection.cpp
   src/planner/feasibility.cpp
   src/planner/planner.cpp
@@ -194,6 +197,8 @@ if(SHELFPICK_BUILD_BENCH)
   target_link_libraries(shelfpick_bench_verify PRIVATE shelfpick_plan)
   target_compile_definitions(shelfpick_bench_verify PRIVATE
     SHELFPICK_DEFAULT_MODEL="${CMAKE_CURRENT_SOURCE_DIR}/models/default/best.model")
+  add_executable(shelfpick_bench_segment bench/bench_segment.cpp tests/real_photo.cpp)
+  target_link_libraries(shelfpick_bench_segment PRIVATE shelfpick_plan)
   add_executable(shelfpick_bench_estimate bench/bench_estimate.cpp)
   target_link_libraries(shelfpick_bench_estimate PRIVATE shelfpick_plan)
   add_executable(shelfpick_bench_plan bench/bench_plan.cpp)

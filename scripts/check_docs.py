@@ -10,7 +10,8 @@ this interpreter and the module on PYTHONPATH.
 
 The commands run as written except for what this file says below, command by command:
 - sizes: generate --scenes at most 2 (8 with --num-shards, one pile per shard), trial --trials
-  2, train --epochs 1 (added when absent), make_corpus.sh with PILES=1;
+  2, train --epochs 1 (added when absent), make_corpus.sh with PILES=1, segdata --piles 2
+  --views 2, train-segmenter --steps 2;
 - files the docs assume the reader has (a photo, a point cloud, a mask from another segmenter,
   a test set) are made first, by shelfpick itself, from a pile;
 - serve's port becomes a free one (curl follows it) and curl gets --fail, so that an HTTP
@@ -260,6 +261,13 @@ class Page:
                 note.append("--scenes %d" % scenes)
             if "--num-shards" in tokens:
                 self.shard_command = list(tokens)
+        elif sub == "segdata":
+            tokens = set_option(set_option(tokens, "--piles", 2), "--views", 2)
+            note.append("--piles 2 --views 2")
+        elif sub == "train-segmenter":
+            tokens = set_option(set_option(set_option(tokens, "--steps", 2), "--eval-every", 2),
+                                "--val-images", 2)
+            note.append("--steps 2 --eval-every 2 --val-images 2")
         elif sub == "trial":
             tokens = set_option(tokens, "--trials", 2)
             note.append("--trials 2")

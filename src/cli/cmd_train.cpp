@@ -6,6 +6,7 @@
 
 #include "cli/commands.hpp"
 #include "common/error.hpp"
+#include "train/segtrain.hpp"
 #include "train/trainer.hpp"
 
 namespace shelfpick::cli {
@@ -97,6 +98,64 @@ Command add_train(CLI::App& root) {
                   "recall %.3f  IoU %.3f  %.0f s\n",
                   e.epoch, e.lr, e.train_loss, e.val_loss, e.precision, e.recall, e.iou, e.seconds);
             std::printf("best epoch %d -> %s/best.model\n", r.best_epoch, c.run.string().c_str());
+            return 0;
+          }};
+}
+
+Command add_train_segmenter(CLI::App& root) {
+  struct Args {
+    train::SegTrainConfig c;
+    std::vector<std::string> data;
+    std::string run;
+    bool quiet = false;
+  };
+  auto a = std::make_shared<Args>();
+  CLI::App* app = root.add_subcommand(
+      "train-segmenter", "train the learned depth-only segmenter on segdata folders (resumable)");
+  app->add_option("--data", a->data, "segdata folder; repeat for several")->required();
+  app->add_option("--run", a->run, "run folder (created; an existing one is resumed)")->required();
+  app->add_option("--max-piles", a->c.max_piles,
+                  "use only the piles with an index below this (0: every pile in the manifests)")
+      ->check(at_least(0));
+  app->add_option("--steps", a->c.steps, "training steps (batches)")->check(at_least(1));
+  app->add_option("--batch", a->c.batch, "images per step")->check(at_least(1));
+  app->add_option("--lr", a->c.lr, "first learning rate (cosine decay to --lr-final)");
+  app->add_option("--lr-final", a->c.lr_final, "last learning rate");
+  app->add_option("--channels", a->c.model.channels, "first level's channels (16)");
+  app->add_option("--input-width", a->c.model.input_width, "working width, px (320)");
+  app->add_option("--eval-every", a->c.eval_every, "steps between validation and checkpoints")
+      ->check(at_least(1));
+  app->add_option("--val-images", a->c.val_images, "validation images")->check(at_least(1));
+  app->add_option("--seed", a->c.seed, "random seed");
+  app->add_option("--device", a->c.device, "cpu, cuda or cuda:N");
+  app->add_option("--precision", a->c.precision, "auto, fp32 or bf16");
+  app->add_option("--threads", a->c.threads, "LibTorch threads (0: all cores)")->check(at_least(0));
+  app->add_option("--minutes", a->c.max_minutes,
+                  "stop (checkpointed) after this many minutes; run again to continue");
+  app->add_flag("--quiet", a->quiet, "no line per validation");
+  return {app, [a] {
+            for (const auto& d : a->data) a->c.data.emplace_back(d);
+            a->c.run = a->run;
+            const bool quiet = a->quiet;
+            const train::SegTrainResult r =
+                train::train_segmenter(a->c, [quiet](const train::SegEval& e) {
+                  if (quiet) return;
+                  std::printf(
+                      "step %6d  train %.4f  val %.4f  fg IoU %.3f  offset %.2f cm  boundary F1 "
+                      "%.3f  %.0f s\n",
+                      e.step, e.train_loss, e.val_loss, e.fg_iou, e.offset_cm, e.boundary_f1,
+                      e.seconds);
+                  std::fflush(stdout);
+                });
+            std::printf("precision    %s\n", r.precision.c_str());
+            std::printf("images       %zu training, %zu validation\n", r.train_images,
+                        r.val_images);
+            std::printf("steps        %d of %d\n", r.steps_done, a->c.steps);
+            std::printf("model        %s/best.segmenter\n", a->run.c_str());
+            if (!r.complete) {
+              std::printf("stopped before the end: run the same command again to continue\n");
+              return 3;
+            }
             return 0;
           }};
 }

@@ -31,6 +31,7 @@ Command add_merge(CLI::App& root);
 Command add_pack(CLI::App& root);
 Command add_export(CLI::App& root);
 Command add_train(CLI::App& root);
+Command add_train_segmenter(CLI::App& root);
 Command add_evaluate(CLI::App& root);
 Command add_plan(CLI::App& root);
 Command add_calibrate(CLI::App& root);

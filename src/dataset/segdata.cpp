@@ -260,9 +260,18 @@ SegPile make_seg_pile(const SegDataConfig& c, int index) {
       (out.style == "flat" || out.style == "spread") ? std::min(c.max_objects, 9) : c.max_objects;
   const int min_n = std::min(c.min_objects, max_n);
   pile.num_objects = min_n + static_cast<int>(rng.below(static_cast<std::uint64_t>(max_n - min_n + 1)));
-  const sim::PileResult settled = sim::make_pile(set, Shelf{}, Material{}, pile, PhysicsSettings{},
-                                                 sim::PileSettleConfig{}, derive_seed(out.seed, 1));
-  out.scene = settled.scene;
+  // A count that never comes to rest (ten tall boxes upright, say) is tried one box fewer.
+  for (;;) {
+    try {
+      out.scene = sim::make_pile(set, Shelf{}, Material{}, pile, PhysicsSettings{},
+                                 sim::PileSettleConfig{}, derive_seed(out.seed, 1))
+                      .scene;
+      break;
+    } catch (const Error&) {
+      if (pile.num_objects <= 1) throw;
+      --pile.num_objects;
+    }
+  }
   out.objects = static_cast<int>(out.scene.objects.size());
   char folder[32];
   std::snprintf(folder, sizeof folder, "piles/%06d", index);

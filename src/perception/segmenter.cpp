@@ -7,6 +7,7 @@
 
 #include "common/error.hpp"
 #include "dataset/labels.hpp"
+#include "perception/learned.hpp"
 #include "perception/stages.hpp"
 
 namespace shelfpick::perception {
@@ -65,13 +66,21 @@ const char* projector_side_name(ProjectorSide side) {
 }
 
 SegmenterBackend parse_segmenter_backend(const std::string& text, const std::string& what) {
-  for (const SegmenterBackend b : {SegmenterBackend::kRegionGrowing, SegmenterBackend::kLccp})
+  for (const SegmenterBackend b :
+       {SegmenterBackend::kRegionGrowing, SegmenterBackend::kLccp, SegmenterBackend::kLearned})
     if (text == segmenter_backend_name(b)) return b;
-  throw Error(what + ": must be region-growing or lccp, got '" + text + "'");
+  throw Error(what + ": must be region-growing, lccp or learned, got '" + text + "'");
 }
 
 const char* segmenter_backend_name(SegmenterBackend backend) {
-  return backend == SegmenterBackend::kLccp ? "lccp" : "region-growing";
+  switch (backend) {
+    case SegmenterBackend::kLccp:
+      return "lccp";
+    case SegmenterBackend::kLearned:
+      return "learned";
+    default:
+      return "region-growing";
+  }
 }
 
 void SegmenterConfig::validate(const std::string& context) const {
@@ -124,10 +133,17 @@ std::vector<Segment> segment_working(const cv::Mat& depth_mm, const CameraConfig
                       static_cast<int>(cfg.max_hole_fraction * static_cast<double>(depth.total())));
   const cv::Mat points = depth_to_points(depth, camera.intrinsics);
   const cv::Mat inside = inside_workspace(points, camera, cfg.workspace);
-  if (cfg.backend == SegmenterBackend::kLccp) {
-    // The objects from LCCP, their faces as for an external mask.
-    std::vector<Segment> segments = segments_from_mask_working(
-        depth_mm, lccp_instances(points, inside, cfg), camera, cfg, nullptr);
+  if (cfg.backend == SegmenterBackend::kLccp || cfg.backend == SegmenterBackend::kLearned) {
+    // The objects from LCCP or the network, their faces as for an external mask.
+    if (cfg.backend == SegmenterBackend::kLearned && !cfg.learned)
+      throw Error("segmentation: backend learned has no model loaded (segmentation.model)");
+    const cv::Mat instance =
+        cfg.backend == SegmenterBackend::kLccp
+            ? lccp_instances(points, inside, cfg)
+            : cfg.learned->instances(depth_mm, camera.intrinsics, cfg.learned_grouping,
+                                     "segmentation");
+    std::vector<Segment> segments =
+        segments_from_mask_working(depth_mm, instance, camera, cfg, nullptr);
     segments.erase(
         std::remove_if(segments.begin(), segments.end(),
                        [&](const Segment& seg) { return seg.area < cfg.min_segment_pixels; }),

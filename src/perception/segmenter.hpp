@@ -2,6 +2,7 @@
 // the shelf's planes) -> PCL region growing on normals -> faces merged into boxes -> masks.
 #pragma once
 
+#include <memory>
 #include <opencv2/core.hpp>
 #include <string>
 #include <vector>
@@ -11,6 +12,16 @@
 #include "scene/shelf.hpp"
 
 namespace shelfpick::perception {
+
+class LearnedSegmenter;
+
+/// The learned backend's grouping of the network's outputs (learned.hpp has the steps).
+struct LearnedGrouping {
+  int min_seed_px = 8;          ///< smaller seed components are not seeds
+  double merge_m = 0.015;       ///< seeds whose centres are this close are one object
+  double split_m = 0.04;        ///< an object voting for two centres this far apart is two ...
+  double split_fraction = 0.25;  ///< ... when each has this fraction of its votes
+};
 
 /// Axis-aligned box in the shelf frame, m.
 struct Workspace {
@@ -32,10 +43,10 @@ enum class ProjectorSide { kNone, kLeft, kRight, kAbove, kBelow };
 ProjectorSide parse_projector_side(const std::string& text, const std::string& what);
 const char* projector_side_name(ProjectorSide side);
 
-/// Which segmentation runs: PCL region growing and the face joins (faces.cpp, joins.cpp), or
-/// PCL supervoxels + LCCP (lccp.cpp).
-enum class SegmenterBackend { kRegionGrowing, kLccp };
-/// "region-growing", "lccp"; throws Error naming `what` otherwise.
+/// Which segmentation runs: PCL region growing and the face joins (faces.cpp, joins.cpp), PCL
+/// supervoxels + LCCP (lccp.cpp), or the learned depth-only network (learned.hpp).
+enum class SegmenterBackend { kRegionGrowing, kLccp, kLearned };
+/// "region-growing", "lccp", "learned"; throws Error naming `what` otherwise.
 SegmenterBackend parse_segmenter_backend(const std::string& text, const std::string& what);
 const char* segmenter_backend_name(SegmenterBackend backend);
 
@@ -47,6 +58,10 @@ struct SegmenterConfig {
   /// LCCP only: supervoxel voxel and seed sizes (mm, in 3-D at any depth) and the concavity
   /// tolerance (degrees: an edge this much concave still joins).
   double lccp_voxel_mm = 4, lccp_seed_mm = 20, lccp_concavity_deg = 10;
+  /// Learned only: the loaded network (settings "model": its file, default the shipped
+  /// models/segmenter) and its grouping.
+  std::shared_ptr<const LearnedSegmenter> learned;
+  LearnedGrouping learned_grouping;
   /// Depth smoothing window radius: 0 = off, -1 = from the image's measured depth noise
   /// (`auto_smooth_radius`, averaging neighbours within 2.5 times the noise; plan uses 3 for 8-bit
   /// input) ...

@@ -1,6 +1,7 @@
 #include "planner/plan_config.hpp"
 
 #include "common/error.hpp"
+#include "perception/learned.hpp"
 
 namespace shelfpick::planner {
 
@@ -59,6 +60,12 @@ PlannerConfig planner_config_from_json(const Json& j, const std::string& context
     if (s.has("backend"))
       g.backend = perception::parse_segmenter_backend(s.string("backend", "region-growing"),
                                                       s.where("backend"));
+    if (s.has("model") || (g.backend == perception::SegmenterBackend::kLearned && !g.learned)) {
+      const std::string path =
+          s.string("model", perception::default_segmenter_path().string());
+      if (!g.learned || g.learned->path() != path)
+        g.learned = std::make_shared<const perception::LearnedSegmenter>(path);
+    }
     g.lccp_voxel_mm = s.number_in("lccp_voxel_mm", g.lccp_voxel_mm, 0.1, 100, "mm");
     g.lccp_seed_mm = s.number_in("lccp_seed_mm", g.lccp_seed_mm, 0.2, 1000, "mm");
     g.lccp_concavity_deg = s.number_in("lccp_concavity_deg", g.lccp_concavity_deg, 0.1, 89, "deg");
@@ -132,7 +139,16 @@ PlannerConfig planner_config_from_file(const std::filesystem::path& path, Planne
   return planner_config_from_json(read_json_file(path), path.string(), std::move(base));
 }
 
+/// Every setting but the learned segmenter's model file.
+static Json settings_json(const PlannerConfig& c);
+
 Json to_json(const PlannerConfig& c) {
+  Json j = settings_json(c);
+  if (c.segmenter.learned) j["segmentation"]["model"] = c.segmenter.learned->path().string();
+  return j;
+}
+
+static Json settings_json(const PlannerConfig& c) {
   const perception::SegmenterConfig& g = c.segmenter;
   const FeasibilityConfig& q = c.feasibility;
   return {{"segmentation",

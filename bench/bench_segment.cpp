@@ -1,0 +1,201 @@
+// Segmentation backends side by side (issue 33): for each backend, the fraction of objects
+// matched one-to-one by a segment at IoU >= 0.5 and >= 0.75, and merges and splits counted
+// separately, on three image sets:
+//   photos  issue 18's real-like photos (1280 x 1024 8-bit/JPEG structured light, shadows,
+//           labels, hands; tests/real_photo.cpp, seeds 400..), 6 boxes each;
+//   sim     fresh renders by the simulator's own camera (256 x 256, default noise), every pile
+//           style, same and various (seeds 9400000..);
+//   poses   renders at real-sensor poses and intrinsics with the sensor artefacts (segdata's
+//           camera and sensor model, seeds never used for training: 9500000..).
+// The true camera pose is given to every backend (the comparison is of the segmenters). An
+// object counts when it covers at least 0.25 % of the image. Match: its best segment's IoU
+// (one-to-one above 0.5). Merge: an object with at least half its pixels in a segment that
+// also holds at least half of another object. Split: an object of which two or more segments
+// each hold at least 20 %. Last, the learned backend's inference time at 640 x 512.
+//
+// Usage: shelfpick_bench_segment [model (models/segmenter/best.segmenter)] [photos (16)]
+//                                [sim piles per style and set (4)] [poses images (48)]
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <map>
+#include <string>
+#include <vector>
+
+#include "camera/noise.hpp"
+#include "common/rng.hpp"
+#include "dataset/segdata.hpp"
+#include "perception/input.hpp"
+#include "perception/learned.hpp"
+#include "perception/segmenter.hpp"
+#include "scene/object_set.hpp"
+#include "sim/pile.hpp"
+#include "../tests/real_photo.hpp"
+
+using namespace shelfpick;
+namespace fs = std::filesystem;
+
+namespace {
+
+struct Image {
+  cv::Mat depth, instance;  ///< instance: segdata's values (objects id + 1)
+  CameraConfig camera;
+  int objects = 0;
+  std::vector<Vec3> sizes;  ///< the object set's
+  perception::DepthRange range;  ///< 8-bit photos: their range (else 0)
+};
+
+struct Counts {
+  int objects = 0, at50 = 0, at75 = 0, merged = 0, split = 0, segments = 0;
+  double ms = 0;
+  int images = 0;
+};
+
+void score(const Image& im, const std::vector<perception::Segment>& segs, Counts& c) {
+  c.segments += static_cast<int>(segs.size());
+  for (int id = 0; id < im.objects; ++id) {
+    const cv::Mat truth = im.instance == instance_value(id);
+    const int area = cv::countNonZero(truth);
+    if (area < 0.0025 * im.depth.total()) continue;
+    ++c.objects;
+    double best = 0;
+    int big_parts = 0;
+    bool merged = false;
+    for (const auto& s : segs) {
+      const int inter = cv::countNonZero(truth & s.mask);
+      const int uni = cv::countNonZero(truth | s.mask);
+      best = std::max(best, uni ? double(inter) / uni : 0.0);
+      if (inter >= 0.2 * area) ++big_parts;
+      if (inter >= 0.5 * area)
+        for (int other = 0; other < im.objects && !merged; ++other) {
+          if (other == id) continue;
+          const cv::Mat t2 = im.instance == instance_value(other);
+          const int a2 = cv::countNonZero(t2);
+          merged = a2 > 0 && cv::countNonZero(t2 & s.mask) >= 0.5 * a2;
+        }
+    }
+    c.at50 += best >= 0.5;
+    c.at75 += best >= 0.75;
+    c.merged += merged;
+    c.split += big_parts >= 2;
+  }
+}
+
+std::vector<Vec3> sizes_of(const std::string& set) {
+  std::vector<Vec3> out;
+  for (const BoxType& b :
+       load_object_set(fs::path(SHELFPICK_SOURCE_DIR) / "configs/objects" / (set + ".json")).boxes)
+    out.push_back(b.size);
+  return out;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  const fs::path model = argc > 1 ? fs::path(argv[1]) : perception::default_segmenter_path();
+  const int photos = argc > 2 ? std::atoi(argv[2]) : 16;
+  const int sim_piles = argc > 3 ? std::atoi(argv[3]) : 4;
+  const int pose_images = argc > 4 ? std::atoi(argv[4]) : 48;
+  std::shared_ptr<const perception::LearnedSegmenter> learned;
+  if (fs::exists(model)) learned = std::make_shared<const perception::LearnedSegmenter>(model);
+  else std::printf("no model at %s: the learned backend is left out\n", model.string().c_str());
+
+  std::map<std::string, std::vector<Image>> sets;
+  for (int i = 0; i < photos; ++i) {  // as tests/test_real_photos.cpp makes them
+    const std::uint64_t seed = 400 + i;
+    const std::string style = test::kStyles[seed % 4];
+    const std::string set = style[0] == 'b' ? "same" : "various";
+    const test::Photo ph = test::real_like_photo(set, style, seed, false, seed % 2, seed % 4 == 2);
+    Image im{ph.depth, ph.instance, ph.truth, static_cast<int>(ph.scene.objects.size()),
+             sizes_of(set), ph.range};
+    sets["photos"].push_back(im);
+  }
+  const char* names[] = {"same", "various"};
+  for (int s = 0; s < 2; ++s)
+    for (const char* style : kPileStyles)
+      for (int p = 0; p < sim_piles; ++p) {
+        PileConfig pile;
+        pile.style = style;
+        pile.num_objects = 6;
+        const std::uint64_t seed = 9400000 + 1000 * s + 100 * (&style - kPileStyles) + p;
+        const Scene scene = sim::make_pile(load_object_set(fs::path(SHELFPICK_SOURCE_DIR) /
+                                                           "configs/objects" /
+                                                           (std::string(names[s]) + ".json")),
+                                           Shelf{}, Material{}, pile, PhysicsSettings{},
+                                           sim::PileSettleConfig{}, seed)
+                                .scene;
+        const CameraConfig cam;
+        const Observation obs = render(scene, cam);
+        Rng rng(seed);
+        Image im{apply_noise(obs.depth, parse_noise("default", "noise"), rng), obs.instance, cam,
+                 static_cast<int>(scene.objects.size()), sizes_of(names[s]), {}};
+        sets["sim"].push_back(im);
+      }
+  {
+    SegDataConfig c = default_segdata_config(SHELFPICK_SOURCE_DIR);
+    c.seed = 9500000;
+    c.views = 4;
+    c.eight_bit_probability = 0;  // the 8-bit photos are the first set; these stay 16-bit
+    for (int p = 0; p * c.views < pose_images; ++p) {
+      const SegPile pile = make_seg_pile(c, p);
+      for (std::size_t v = 0; v < pile.records.size(); ++v) {
+        Image im{pile.depth[v], pile.instance[v], pile.records[v].camera, pile.objects,
+                 sizes_of(pile.object_set), {}};
+        sets["poses"].push_back(im);
+      }
+    }
+  }
+
+  std::printf("%-7s %-15s | %6s %7s %7s %7s %6s %8s %8s\n", "set", "backend", "images", "objects",
+              "IoU>=.5", "IoU>=.75", "merged", "split", "ms");
+  for (const char* set : {"photos", "sim", "poses"}) {
+    for (const auto backend :
+         {perception::SegmenterBackend::kRegionGrowing, perception::SegmenterBackend::kLccp,
+          perception::SegmenterBackend::kLearned}) {
+      if (backend == perception::SegmenterBackend::kLearned && !learned) continue;
+      Counts c;
+      for (const Image& im : sets[set]) {
+        perception::SegmenterConfig cfg;
+        if (im.range.far_mm > 0) {
+          cfg = perception::settings_for_8bit(cfg, im.range);
+          cfg.projector = perception::ProjectorSide::kRight;
+        }
+        cfg.box_sizes = im.sizes;
+        cfg.backend = backend;
+        cfg.learned = learned;
+        const auto t0 = std::chrono::steady_clock::now();
+        const auto segs = perception::segment_depth(im.depth, im.camera, cfg, set);
+        c.ms += std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0)
+                    .count();
+        ++c.images;
+        score(im, segs, c);
+      }
+      const double n = std::max(1, c.objects);
+      std::printf("%-7s %-15s | %6d %7d %6.1f%% %7.1f%% %6d %8d %8.1f\n", set,
+                  perception::segmenter_backend_name(backend), c.images, c.objects,
+                  100 * c.at50 / n, 100 * c.at75 / n, c.merged, c.split, c.ms / c.images);
+      std::fflush(stdout);
+    }
+  }
+  if (learned) {  // the network and its grouping alone, at 640 x 512
+    const test::Photo ph = test::real_like_photo("various", "flat", 500, false, false, false);
+    cv::Mat depth;
+    cv::resize(ph.depth, depth, {640, 512}, 0, 0, cv::INTER_NEAREST);
+    Intrinsics k = ph.truth.intrinsics;
+    k.width = 640, k.height = 512, k.fx /= 2, k.fy /= 2, k.cx = (k.cx + 0.5) / 2 - 0.5,
+    k.cy = (k.cy + 0.5) / 2 - 0.5;
+    learned->instances(depth, k, {}, "warm-up");
+    std::vector<double> ms;
+    for (int i = 0; i < 20; ++i) {
+      const auto t0 = std::chrono::steady_clock::now();
+      learned->instances(depth, k, {}, "timing");
+      ms.push_back(
+          std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
+    }
+    std::sort(ms.begin(), ms.end());
+    std::printf("learned inference + grouping at 640 x 512: %.1f ms median, %.1f ms p95 (%s)\n",
+                ms[ms.size() / 2], ms[ms.size() * 95 / 100], model.string().c_str());
+  }
+  return 0;
+}
