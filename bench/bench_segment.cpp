@@ -23,6 +23,7 @@
 #include <string>
 #include <vector>
 
+#include "../tests/real_photo.hpp"
 #include "camera/noise.hpp"
 #include "common/rng.hpp"
 #include "dataset/segdata.hpp"
@@ -31,7 +32,6 @@
 #include "perception/segmenter.hpp"
 #include "scene/object_set.hpp"
 #include "sim/pile.hpp"
-#include "../tests/real_photo.hpp"
 
 using namespace shelfpick;
 namespace fs = std::filesystem;
@@ -42,7 +42,7 @@ struct Image {
   cv::Mat depth, instance;  ///< instance: segdata's values (objects id + 1)
   CameraConfig camera;
   int objects = 0;
-  std::vector<Vec3> sizes;  ///< the object set's
+  std::vector<Vec3> sizes;       ///< the object set's
   perception::DepthRange range;  ///< 8-bit photos: their range (else 0)
 };
 
@@ -98,8 +98,10 @@ int main(int argc, char** argv) {
   const int sim_piles = argc > 3 ? std::atoi(argv[3]) : 4;
   const int pose_images = argc > 4 ? std::atoi(argv[4]) : 48;
   std::shared_ptr<const perception::LearnedSegmenter> learned;
-  if (fs::exists(model)) learned = std::make_shared<const perception::LearnedSegmenter>(model);
-  else std::printf("no model at %s: the learned backend is left out\n", model.string().c_str());
+  if (fs::exists(model))
+    learned = std::make_shared<const perception::LearnedSegmenter>(model);
+  else
+    std::printf("no model at %s: the learned backend is left out\n", model.string().c_str());
 
   std::map<std::string, std::vector<Image>> sets;
   for (int i = 0; i < photos; ++i) {  // as tests/test_real_photos.cpp makes them
@@ -107,7 +109,7 @@ int main(int argc, char** argv) {
     const std::string style = test::kStyles[seed % 4];
     const std::string set = style[0] == 'b' ? "same" : "various";
     const test::Photo ph = test::real_like_photo(set, style, seed, false, seed % 2, seed % 4 == 2);
-    Image im{ph.depth, ph.instance, ph.truth, static_cast<int>(ph.scene.objects.size()),
+    Image im{ph.depth,      ph.instance, ph.truth, static_cast<int>(ph.scene.objects.size()),
              sizes_of(set), ph.range};
     sets["photos"].push_back(im);
   }
@@ -119,17 +121,21 @@ int main(int argc, char** argv) {
         pile.style = style;
         pile.num_objects = 6;
         const std::uint64_t seed = 9400000 + 1000 * s + 100 * (&style - kPileStyles) + p;
-        const Scene scene = sim::make_pile(load_object_set(fs::path(SHELFPICK_SOURCE_DIR) /
-                                                           "configs/objects" /
-                                                           (std::string(names[s]) + ".json")),
-                                           Shelf{}, Material{}, pile, PhysicsSettings{},
-                                           sim::PileSettleConfig{}, seed)
-                                .scene;
+        const Scene scene =
+            sim::make_pile(load_object_set(fs::path(SHELFPICK_SOURCE_DIR) / "configs/objects" /
+                                           (std::string(names[s]) + ".json")),
+                           Shelf{}, Material{}, pile, PhysicsSettings{}, sim::PileSettleConfig{},
+                           seed)
+                .scene;
         const CameraConfig cam;
         const Observation obs = render(scene, cam);
         Rng rng(seed);
-        Image im{apply_noise(obs.depth, parse_noise("default", "noise"), rng), obs.instance, cam,
-                 static_cast<int>(scene.objects.size()), sizes_of(names[s]), {}};
+        Image im{apply_noise(obs.depth, parse_noise("default", "noise"), rng),
+                 obs.instance,
+                 cam,
+                 static_cast<int>(scene.objects.size()),
+                 sizes_of(names[s]),
+                 {}};
         sets["sim"].push_back(im);
       }
   {
@@ -140,8 +146,8 @@ int main(int argc, char** argv) {
     for (int p = 0; p * c.views < pose_images; ++p) {
       const SegPile pile = make_seg_pile(c, p);
       for (std::size_t v = 0; v < pile.records.size(); ++v) {
-        Image im{pile.depth[v], pile.instance[v], pile.records[v].camera, pile.objects,
-                 sizes_of(pile.object_set), {}};
+        Image im{pile.depth[v], pile.instance[v],          pile.records[v].camera,
+                 pile.objects,  sizes_of(pile.object_set), {}};
         sets["poses"].push_back(im);
       }
     }

@@ -197,7 +197,8 @@ Command add_generate(CLI::App& root) {
 Command add_segdata(CLI::App& root) {
   auto a = std::make_shared<SegDataArgs>();
   CLI::App* app = root.add_subcommand(
-      "segdata", "generate training images for the learned segmenter (settled piles, random cameras)");
+      "segdata",
+      "generate training images for the learned segmenter (settled piles, random cameras)");
   app->add_option("--out", a->out, "output folder (created; an existing one is resumed)")
       ->required();
   app->add_option("--config", a->config,

@@ -90,10 +90,12 @@ int main(int argc, char** argv) {
   app.require_subcommand(1);
   app.set_version_flag("--version", "shelfpick 0.1.0");
   std::vector<cli::Command> commands = {
-      cli::add_generate(app), cli::add_segdata(app), cli::add_train_segmenter(app), cli::add_scene(app), cli::add_simulate(app),  cli::add_render(app),
-      cli::add_export(app),   cli::add_merge(app), cli::add_pack(app),      cli::add_train(app),
-      cli::add_evaluate(app), cli::add_plan(app),  cli::add_calibrate(app), cli::add_demo(app),
-      cli::add_trial(app),    cli::add_serve(app)};
+      cli::add_generate(app),  cli::add_segdata(app),  cli::add_train_segmenter(app),
+      cli::add_scene(app),     cli::add_simulate(app), cli::add_render(app),
+      cli::add_export(app),    cli::add_merge(app),    cli::add_pack(app),
+      cli::add_train(app),     cli::add_evaluate(app), cli::add_plan(app),
+      cli::add_calibrate(app), cli::add_demo(app),     cli::add_trial(app),
+      cli::add_serve(app)};
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

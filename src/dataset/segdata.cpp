@@ -19,7 +19,8 @@ namespace fs = std::filesystem;
 SegDataConfig default_segdata_config(const fs::path& source_dir) {
   SegDataConfig c;
   for (const char* name : {"same", "various"})
-    c.sets.push_back(load_object_set(source_dir / "configs/objects" / (std::string(name) + ".json")));
+    c.sets.push_back(
+        load_object_set(source_dir / "configs/objects" / (std::string(name) + ".json")));
   for (const char* s : kPileStyles) c.styles.push_back(s);
   c.noise = parse_noise("default", "segdata noise");
   return c;
@@ -89,29 +90,52 @@ void apply_segdata_settings(SegDataConfig& c, const Json& j, const std::string& 
         if (!s.is_string()) throw Error(context + ": 'styles' must list style names");
         c.styles.push_back(s.get<std::string>());
       }
-    } else if (key == "min_objects") c.min_objects = integer(key, v);
-    else if (key == "max_objects") c.max_objects = integer(key, v);
-    else if (key == "views") c.views = integer(key, v);
-    else if (key == "min_distance_m") c.pose.min_distance_m = num(key, v);
-    else if (key == "max_distance_m") c.pose.max_distance_m = num(key, v);
-    else if (key == "lateral_m") c.pose.lateral_m = num(key, v);
-    else if (key == "height_m") c.pose.height_m = num(key, v);
-    else if (key == "height_jitter_m") c.height_jitter_m = num(key, v);
-    else if (key == "aim") c.pose.aim = vec3_from_json(v, context + ": 'aim'");
-    else if (key == "yaw_deg") c.pose.yaw_deg = num(key, v);
-    else if (key == "pitch_deg") c.pose.pitch_deg = num(key, v);
-    else if (key == "min_width") c.min_width = integer(key, v);
-    else if (key == "max_width") c.max_width = integer(key, v);
-    else if (key == "min_hfov_deg") c.min_hfov_deg = num(key, v);
-    else if (key == "max_hfov_deg") c.max_hfov_deg = num(key, v);
-    else if (key == "shadow_probability") c.shadow_probability = num(key, v);
-    else if (key == "min_baseline_m") c.min_baseline_m = num(key, v);
-    else if (key == "max_baseline_m") c.max_baseline_m = num(key, v);
-    else if (key == "max_labels") c.max_labels = integer(key, v);
-    else if (key == "dark_shelf_probability") c.dark_shelf_probability = num(key, v);
-    else if (key == "eight_bit_probability") c.eight_bit_probability = num(key, v);
-    else if (key == "jpeg_probability") c.jpeg_probability = num(key, v);
-    else if (key == "hand_probability") c.hand_probability = num(key, v);
+    } else if (key == "min_objects")
+      c.min_objects = integer(key, v);
+    else if (key == "max_objects")
+      c.max_objects = integer(key, v);
+    else if (key == "views")
+      c.views = integer(key, v);
+    else if (key == "min_distance_m")
+      c.pose.min_distance_m = num(key, v);
+    else if (key == "max_distance_m")
+      c.pose.max_distance_m = num(key, v);
+    else if (key == "lateral_m")
+      c.pose.lateral_m = num(key, v);
+    else if (key == "height_m")
+      c.pose.height_m = num(key, v);
+    else if (key == "height_jitter_m")
+      c.height_jitter_m = num(key, v);
+    else if (key == "aim")
+      c.pose.aim = vec3_from_json(v, context + ": 'aim'");
+    else if (key == "yaw_deg")
+      c.pose.yaw_deg = num(key, v);
+    else if (key == "pitch_deg")
+      c.pose.pitch_deg = num(key, v);
+    else if (key == "min_width")
+      c.min_width = integer(key, v);
+    else if (key == "max_width")
+      c.max_width = integer(key, v);
+    else if (key == "min_hfov_deg")
+      c.min_hfov_deg = num(key, v);
+    else if (key == "max_hfov_deg")
+      c.max_hfov_deg = num(key, v);
+    else if (key == "shadow_probability")
+      c.shadow_probability = num(key, v);
+    else if (key == "min_baseline_m")
+      c.min_baseline_m = num(key, v);
+    else if (key == "max_baseline_m")
+      c.max_baseline_m = num(key, v);
+    else if (key == "max_labels")
+      c.max_labels = integer(key, v);
+    else if (key == "dark_shelf_probability")
+      c.dark_shelf_probability = num(key, v);
+    else if (key == "eight_bit_probability")
+      c.eight_bit_probability = num(key, v);
+    else if (key == "jpeg_probability")
+      c.jpeg_probability = num(key, v);
+    else if (key == "hand_probability")
+      c.hand_probability = num(key, v);
     else if (key == "noise") {
       if (!v.is_string()) throw Error(context + ": 'noise' must be a noise spec string");
       c.noise = parse_noise(v.get<std::string>(), context + ": 'noise'");
@@ -141,16 +165,17 @@ void validate(const SegDataConfig& c) {
   if (!(c.pose.yaw_deg >= 0 && c.pose.yaw_deg <= 45 && c.pose.pitch_deg >= 0 &&
         c.pose.pitch_deg <= 45))
     fail("yaw_deg/pitch_deg", "must be in 0..45");
-  if (c.pose.lateral_m < 0 || c.height_jitter_m < 0) fail("lateral_m/height_jitter_m", "must be >= 0");
+  if (c.pose.lateral_m < 0 || c.height_jitter_m < 0)
+    fail("lateral_m/height_jitter_m", "must be >= 0");
   if (c.min_width < 64 || c.max_width < c.min_width || c.max_width > 2048)
     fail("min_width/max_width", "must satisfy 64 <= min <= max <= 2048");
   if (!(c.min_hfov_deg >= 20 && c.max_hfov_deg >= c.min_hfov_deg && c.max_hfov_deg <= 120))
     fail("min_hfov_deg/max_hfov_deg", "must satisfy 20 <= min <= max <= 120");
-  for (const auto& [name, p] :
-       {std::pair{"shadow_probability", c.shadow_probability},
-        {"dark_shelf_probability", c.dark_shelf_probability},
-        {"eight_bit_probability", c.eight_bit_probability},
-        {"jpeg_probability", c.jpeg_probability}, {"hand_probability", c.hand_probability}})
+  for (const auto& [name, p] : {std::pair{"shadow_probability", c.shadow_probability},
+                                {"dark_shelf_probability", c.dark_shelf_probability},
+                                {"eight_bit_probability", c.eight_bit_probability},
+                                {"jpeg_probability", c.jpeg_probability},
+                                {"hand_probability", c.hand_probability}})
     if (!(p >= 0 && p <= 1)) fail(name, "must be a probability in 0..1");
   if (!(c.min_baseline_m > 0 && c.max_baseline_m >= c.min_baseline_m && c.max_baseline_m <= 0.3))
     fail("min_baseline_m/max_baseline_m", "must satisfy 0 < min <= max <= 0.3");
@@ -215,7 +240,9 @@ std::pair<cv::Mat, cv::Mat> render_sensor_view(const Scene& scene, const CameraC
   }
   const Observation obs = render(seen, camera);
   cv::Mat instance = obs.instance.clone();
-  if (rec.hand) instance.setTo(kInstanceHand, obs.instance == instance_value(static_cast<int>(scene.objects.size())));
+  if (rec.hand)
+    instance.setTo(kInstanceHand,
+                   obs.instance == instance_value(static_cast<int>(scene.objects.size())));
   SensorArtefacts a;
   if (rng.uniform() < c.shadow_probability)
     a.shadow_baseline_m = rng.uniform(c.min_baseline_m, c.max_baseline_m);
@@ -255,11 +282,13 @@ SegPile make_seg_pile(const SegDataConfig& c, int index) {
   out.object_set = set.name;
   PileConfig pile;
   pile.style = out.style;
-  // Flat and spread piles drop boxes at even intervals: 10 of the tallest do not fit (make_corpus.sh).
+  // Flat and spread piles drop boxes at even intervals: 10 of the tallest do not fit
+  // (make_corpus.sh).
   const int max_n =
       (out.style == "flat" || out.style == "spread") ? std::min(c.max_objects, 9) : c.max_objects;
   const int min_n = std::min(c.min_objects, max_n);
-  pile.num_objects = min_n + static_cast<int>(rng.below(static_cast<std::uint64_t>(max_n - min_n + 1)));
+  pile.num_objects =
+      min_n + static_cast<int>(rng.below(static_cast<std::uint64_t>(max_n - min_n + 1)));
   // A count that never comes to rest (ten tall boxes upright, say) is tried one box fewer.
   for (;;) {
     try {
@@ -279,7 +308,8 @@ SegPile make_seg_pile(const SegDataConfig& c, int index) {
     Rng view_rng(derive_seed(out.seed, 2, static_cast<std::uint64_t>(v)));
     Intrinsics k;
     k.width = 8 * static_cast<int>(std::lround(view_rng.uniform(c.min_width, c.max_width) / 8));
-    k.height = 8 * static_cast<int>(std::lround(k.width * (view_rng.uniform() < 0.5 ? 0.75 : 0.8) / 8));
+    k.height =
+        8 * static_cast<int>(std::lround(k.width * (view_rng.uniform() < 0.5 ? 0.75 : 0.8) / 8));
     const double hfov = view_rng.uniform(c.min_hfov_deg, c.max_hfov_deg) * M_PI / 180;
     k.fx = k.fy = k.width / 2.0 / std::tan(hfov / 2);
     k.cx = (k.width - 1) / 2.0 + view_rng.uniform(-0.02, 0.02) * k.width;

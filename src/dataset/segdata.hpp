@@ -34,23 +34,23 @@ namespace shelfpick {
 constexpr int kInstanceHand = 254;
 
 struct SegDataConfig {
-  std::vector<ObjectSet> sets;      ///< one drawn per pile (default: same and various)
-  std::vector<std::string> styles;  ///< one drawn per pile (default: every pile style)
+  std::vector<ObjectSet> sets;            ///< one drawn per pile (default: same and various)
+  std::vector<std::string> styles;        ///< one drawn per pile (default: every pile style)
   int min_objects = 3, max_objects = 10;  ///< boxes per pile, uniform (flat/spread: at most 9)
-  int views = 10;  ///< images per pile
+  int views = 10;                         ///< images per pile
   /// Camera: distance from the shelf's opening, lateral offset, height, aim, yaw and pitch.
   FrontPoseRange pose{0.4, 1.2, 0.08, 0.17, {0, 0.15, 0.08}, 15, 15};
-  double height_jitter_m = 0.08;       ///< camera height drawn in pose.height_m +- this
-  int min_width = 256, max_width = 640;  ///< image width in px (height: 3/4 or 4/5 of it)
+  double height_jitter_m = 0.08;                ///< camera height drawn in pose.height_m +- this
+  int min_width = 256, max_width = 640;         ///< image width in px (height: 3/4 or 4/5 of it)
   double min_hfov_deg = 55, max_hfov_deg = 75;  ///< horizontal field of view (real sensors)
   double shadow_probability = 0.6;              ///< projector shadows in an image
   double min_baseline_m = 0.04, max_baseline_m = 0.10;
-  int max_labels = 3;                  ///< dark labels: 0..max_labels per image
+  int max_labels = 3;  ///< dark labels: 0..max_labels per image
   double dark_shelf_probability = 0.3;
   double eight_bit_probability = 0.5;  ///< depth stored as 8 bits over the shelf's range
   double jpeg_probability = 0.5;       ///< of the 8-bit images: JPEG-compressed (quality 80-95)
   double hand_probability = 0.3;       ///< a gripper-sized block in front of the pile
-  NoiseModel noise;  ///< default_segdata_config: the planner's "default" noise
+  NoiseModel noise;                    ///< default_segdata_config: the planner's "default" noise
   std::uint64_t seed = 1;
   int piles = 3000;
   int shard = 0, num_shards = 1;

@@ -165,10 +165,9 @@ SegNet load_segnet(const fs::path& path) {
     throw Error(what + ": not a LibTorch archive (not a segmenter model)");
   }
   c10::IValue format, config;
-  if (!archive.try_read("format", format) || !format.isString() ||
-      format.toStringRef() != kFormat)
-    throw Error(what + ": not a shelfpick segmenter model (format is not '" +
-                std::string(kFormat) + "')");
+  if (!archive.try_read("format", format) || !format.isString() || format.toStringRef() != kFormat)
+    throw Error(what + ": not a shelfpick segmenter model (format is not '" + std::string(kFormat) +
+                "')");
   if (!archive.try_read("config", config) || !config.isString())
     throw Error(what + ": segmenter model has no config");
   SegNet net(segnet_config_from_json(parse_json(config.toStringRef(), what), what));

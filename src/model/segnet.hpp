@@ -46,11 +46,11 @@ TORCH_MODULE(SegNet);
 
 /// What segnet_input made of an image: the tensor and how it maps back.
 struct SegInput {
-  torch::Tensor x;          ///< [1, 4, H, W]
-  cv::Mat points;           ///< CV_32FC3 at the working size, camera frame, m (NaN: no return)
-  cv::Size scaled;          ///< the image's size at the working width (H may be padded beyond)
-  Vec3 centre;              ///< the median valid point, m
-  double factor = 1;        ///< working width / input width
+  torch::Tensor x;    ///< [1, 4, H, W]
+  cv::Mat points;     ///< CV_32FC3 at the working size, camera frame, m (NaN: no return)
+  cv::Size scaled;    ///< the image's size at the working width (H may be padded beyond)
+  Vec3 centre;        ///< the median valid point, m
+  double factor = 1;  ///< working width / input width
 };
 /// `depth_mm` 16-bit mm (0 = no return) of the intrinsics' size. Throws Error naming `what` if
 /// it has no valid pixel.

@@ -15,9 +15,9 @@
 namespace shelfpick::perception {
 
 // DepthRange, depth_from_8bit and depth_to_8bit are the sensor model's (camera/noise.hpp).
-using shelfpick::DepthRange;
 using shelfpick::depth_from_8bit;
 using shelfpick::depth_to_8bit;
+using shelfpick::DepthRange;
 
 /// "NEAR,FAR" in mm, 0 < NEAR < FAR; throws Error naming `what`.
 DepthRange parse_depth_range(const std::string& text, const std::string& what);

@@ -163,8 +163,7 @@ cv::Mat group_instances(const LearnedOutputs& out, const LearnedGrouping& g) {
     for (int v = 0; v < label.rows; ++v)
       for (int u = 0; u < label.cols; ++u)
         if (label.at<int>(v, u) == o) label.at<int>(v, u) = -1;
-    for (std::size_t i = 0; i < vs.size(); ++i)
-      label.at<int>(at[i]) = side[i] ? objects : o;
+    for (std::size_t i = 0; i < vs.size(); ++i) label.at<int>(at[i]) = side[i] ? objects : o;
     ++objects;
   }
   // 5. The rest of the foreground joins the nearest object in the image (breadth first).
@@ -206,7 +205,8 @@ cv::Mat LearnedSegmenter::instances(const cv::Mat& depth_mm, const Intrinsics& k
   for (int v = 0; v < label.rows; ++v)
     for (int u = 0; u < label.cols; ++u) {
       const int l = label.at<int>(v, u);
-      if (l >= 0) instance8.at<std::uint8_t>(v, u) = static_cast<std::uint8_t>(std::min(l + 1, 254));
+      if (l >= 0)
+        instance8.at<std::uint8_t>(v, u) = static_cast<std::uint8_t>(std::min(l + 1, 254));
     }
   cv::Mat full;
   cv::resize(instance8, full, out.input, 0, 0, cv::INTER_NEAREST);

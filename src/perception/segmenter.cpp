@@ -137,11 +137,10 @@ std::vector<Segment> segment_working(const cv::Mat& depth_mm, const CameraConfig
     // The objects from LCCP or the network, their faces as for an external mask.
     if (cfg.backend == SegmenterBackend::kLearned && !cfg.learned)
       throw Error("segmentation: backend learned has no model loaded (segmentation.model)");
-    const cv::Mat instance =
-        cfg.backend == SegmenterBackend::kLccp
-            ? lccp_instances(points, inside, cfg)
-            : cfg.learned->instances(depth_mm, camera.intrinsics, cfg.learned_grouping,
-                                     "segmentation");
+    const cv::Mat instance = cfg.backend == SegmenterBackend::kLccp
+                                 ? lccp_instances(points, inside, cfg)
+                                 : cfg.learned->instances(depth_mm, camera.intrinsics,
+                                                          cfg.learned_grouping, "segmentation");
     std::vector<Segment> segments =
         segments_from_mask_working(depth_mm, instance, camera, cfg, nullptr);
     segments.erase(

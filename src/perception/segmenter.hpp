@@ -17,9 +17,9 @@ class LearnedSegmenter;
 
 /// The learned backend's grouping of the network's outputs (learned.hpp has the steps).
 struct LearnedGrouping {
-  int min_seed_px = 8;          ///< smaller seed components are not seeds
-  double merge_m = 0.015;       ///< seeds whose centres are this close are one object
-  double split_m = 0.04;        ///< an object voting for two centres this far apart is two ...
+  int min_seed_px = 8;           ///< smaller seed components are not seeds
+  double merge_m = 0.015;        ///< seeds whose centres are this close are one object
+  double split_m = 0.04;         ///< an object voting for two centres this far apart is two ...
   double split_fraction = 0.25;  ///< ... when each has this fraction of its votes
 };
 

@@ -61,8 +61,7 @@ PlannerConfig planner_config_from_json(const Json& j, const std::string& context
       g.backend = perception::parse_segmenter_backend(s.string("backend", "region-growing"),
                                                       s.where("backend"));
     if (s.has("model") || (g.backend == perception::SegmenterBackend::kLearned && !g.learned)) {
-      const std::string path =
-          s.string("model", perception::default_segmenter_path().string());
+      const std::string path = s.string("model", perception::default_segmenter_path().string());
       if (!g.learned || g.learned->path() != path)
         g.learned = std::make_shared<const perception::LearnedSegmenter>(path);
     }

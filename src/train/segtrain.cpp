@@ -124,8 +124,7 @@ Losses losses(const torch::Tensor& out_any, const Batch& b, const SegTrainConfig
   // Boundaries are learned on object pixels only (elsewhere the foreground decides).
   const torch::Tensor on = b.fg;
   const torch::Tensor l_b =
-      (torch::binary_cross_entropy_with_logits(boundary, b.boundary, {}, pos,
-                                               at::Reduction::None) *
+      (torch::binary_cross_entropy_with_logits(boundary, b.boundary, {}, pos, at::Reduction::None) *
        on)
           .sum() /
       on.sum().clamp_min(1);
@@ -199,7 +198,8 @@ SegTrainResult train_segmenter(const SegTrainConfig& c,
           .push_back({folder / r.depth, folder / r.instance, r.camera.intrinsics});
     }
   if (train_set.empty()) throw Error(c.data.front().string() + ": no training images");
-  if (val_set.empty()) throw Error(c.data.front().string() + ": no validation images (piles 0, 20, ...)");
+  if (val_set.empty())
+    throw Error(c.data.front().string() + ": no validation images (piles 0, 20, ...)");
   if (static_cast<int>(val_set.size()) > c.val_images) {
     std::vector<Image> every;  // an even spread over the validation piles
     for (int i = 0; i < c.val_images; ++i)

@@ -37,10 +37,10 @@ struct SegTrainConfig {
 
 /// The per-pixel targets of one image at the working size (SegInput's).
 struct SegTargets {
-  torch::Tensor fg;        ///< [1, 1, H, W] 1 on an object
-  torch::Tensor offset;    ///< [1, 3, H, W] (centre - point) / scale_m
+  torch::Tensor fg;          ///< [1, 1, H, W] 1 on an object
+  torch::Tensor offset;      ///< [1, 3, H, W] (centre - point) / scale_m
   torch::Tensor has_offset;  ///< [1, 1, H, W] 1 where the offset is defined (an object's return)
-  torch::Tensor boundary;  ///< [1, 1, H, W] 1 on an object pixel next to another object
+  torch::Tensor boundary;    ///< [1, 1, H, W] 1 on an object pixel next to another object
 };
 /// `instance` the image's instance map (segdata's values), of the depth's size.
 SegTargets seg_targets(const model::SegInput& in, const cv::Mat& instance,
@@ -49,10 +49,10 @@ SegTargets seg_targets(const model::SegInput& in, const cv::Mat& instance,
 struct SegEval {
   int step = 0;
   double train_loss = 0, val_loss = 0;
-  double fg_iou = 0;        ///< foreground IoU over the validation images
-  double offset_cm = 0;     ///< mean |offset error| on object returns, cm
-  double boundary_f1 = 0;   ///< boundary pixels at p > 0.5
-  double seconds = 0;       ///< training time so far (all runs)
+  double fg_iou = 0;       ///< foreground IoU over the validation images
+  double offset_cm = 0;    ///< mean |offset error| on object returns, cm
+  double boundary_f1 = 0;  ///< boundary pixels at p > 0.5
+  double seconds = 0;      ///< training time so far (all runs)
 };
 
 struct SegTrainResult {
