@@ -236,6 +236,7 @@ if(SHELFPICK_BUILD_TESTS)
     tests/test_scoring_view.cpp
     tests/test_sequence.cpp
     tests/test_segdata.cpp
+    tests/test_learned.cpp
     tests/test_service.cpp
     tests/test_trial.cpp
     tests/test_util.cpp

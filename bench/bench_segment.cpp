@@ -20,6 +20,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <map>
+#include <opencv2/imgproc.hpp>
 #include <string>
 #include <vector>
 
@@ -115,12 +116,12 @@ int main(int argc, char** argv) {
   }
   const char* names[] = {"same", "various"};
   for (int s = 0; s < 2; ++s)
-    for (const char* style : kPileStyles)
+    for (int st = 0; st < 6; ++st)
       for (int p = 0; p < sim_piles; ++p) {
         PileConfig pile;
-        pile.style = style;
+        pile.style = kPileStyles[st];
         pile.num_objects = 6;
-        const std::uint64_t seed = 9400000 + 1000 * s + 100 * (&style - kPileStyles) + p;
+        const std::uint64_t seed = 9400000 + 1000 * s + 100 * st + p;
         const Scene scene =
             sim::make_pile(load_object_set(fs::path(SHELFPICK_SOURCE_DIR) / "configs/objects" /
                                            (std::string(names[s]) + ".json")),

@@ -122,7 +122,7 @@ Command add_train_segmenter(CLI::App& root) {
   app->add_option("--lr", a->c.lr, "first learning rate (cosine decay to --lr-final)");
   app->add_option("--lr-final", a->c.lr_final, "last learning rate");
   app->add_option("--channels", a->c.model.channels, "first level's channels (16)");
-  app->add_option("--input-width", a->c.model.input_width, "working width, px (320)");
+  app->add_option("--focal-px", a->c.model.focal_px, "working focal length, px (250)");
   app->add_option("--eval-every", a->c.eval_every, "steps between validation and checkpoints")
       ->check(at_least(1));
   app->add_option("--val-images", a->c.val_images, "validation images")->check(at_least(1));

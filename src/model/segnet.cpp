@@ -13,21 +13,25 @@ namespace shelfpick::model {
 
 namespace fs = std::filesystem;
 
+namespace {
+constexpr int kMaxWorkingPx = 2048;  ///< a larger working image is refused (memory, time)
+}
+
 void SegNetConfig::validate(const std::string& context) const {
-  if (input_width < 64 || input_width > 1280 || input_width % 16 != 0)
-    throw Error(context + ": input_width must be a multiple of 16 in 64..1280");
+  if (!(focal_px >= 50 && focal_px <= 2000))
+    throw Error(context + ": focal_px must be in 50..2000");
   if (channels < 4 || channels > 64) throw Error(context + ": channels must be in 4..64");
   if (!(scale_m > 0.01 && scale_m < 10)) throw Error(context + ": scale_m must be in 0.01..10");
 }
 
 Json to_json(const SegNetConfig& c) {
-  return Json{{"input_width", c.input_width}, {"channels", c.channels}, {"scale_m", c.scale_m}};
+  return Json{{"focal_px", c.focal_px}, {"channels", c.channels}, {"scale_m", c.scale_m}};
 }
 
 SegNetConfig segnet_config_from_json(const Json& j, const std::string& context) {
   SegNetConfig c;
   try {
-    c.input_width = j.at("input_width").get<int>();
+    c.focal_px = j.at("focal_px").get<double>();
     c.channels = j.at("channels").get<int>();
     c.scale_m = j.at("scale_m").get<double>();
   } catch (const Json::exception& e) {
@@ -83,9 +87,10 @@ torch::Tensor SegNetImpl::forward(const torch::Tensor& x) {
   return head_->forward(h);
 }
 
-cv::Size segnet_working_size(int width, int height, const SegNetConfig& c) {
-  const double f = double(c.input_width) / width;
-  return {c.input_width, std::max(1, static_cast<int>(std::lround(height * f)))};
+cv::Size segnet_working_size(int width, int height, double fx, const SegNetConfig& c) {
+  const double f = c.focal_px / fx;
+  return {std::max(1, static_cast<int>(std::lround(width * f))),
+          std::max(1, static_cast<int>(std::lround(height * f)))};
 }
 
 SegInput segnet_input(const cv::Mat& depth_mm, const Intrinsics& k, const SegNetConfig& c,
@@ -93,11 +98,18 @@ SegInput segnet_input(const cv::Mat& depth_mm, const Intrinsics& k, const SegNet
   if (depth_mm.empty() || depth_mm.type() != CV_16UC1)
     throw Error(what + ": depth must be a 16-bit single-channel image (mm)");
   SegInput in;
-  in.scaled = segnet_working_size(depth_mm.cols, depth_mm.rows, c);
+  if (!(k.fx > 0)) throw Error(what + ": focal length must be > 0");
+  in.scaled = segnet_working_size(depth_mm.cols, depth_mm.rows, k.fx, c);
+  if (in.scaled.width > kMaxWorkingPx || in.scaled.height > kMaxWorkingPx)
+    throw Error(what + ": at the segmenter's focal length (" + std::to_string(c.focal_px) +
+                " px) the image would be " + std::to_string(in.scaled.width) + " x " +
+                std::to_string(in.scaled.height) + " px, more than " +
+                std::to_string(kMaxWorkingPx));
   in.factor = double(in.scaled.width) / depth_mm.cols;
   cv::Mat small;
   cv::resize(depth_mm, small, in.scaled, 0, 0, cv::INTER_NEAREST);
   const int padded = (in.scaled.height + 15) / 16 * 16;
+  const int padded_w = (in.scaled.width + 15) / 16 * 16;
   // The working camera: pixel (u, v) of the scaled image looks along the input's pixel centre
   // ((u + 0.5) / f - 0.5, ...).
   const double fx = k.fx * in.factor, fy = k.fy * in.factor;
@@ -120,7 +132,7 @@ SegInput segnet_input(const cv::Mat& depth_mm, const Intrinsics& k, const SegNet
     return double(a[a.size() / 2]);
   };
   in.centre = {median(xs), median(ys), median(zs)};
-  torch::Tensor x = torch::zeros({1, 4, padded, small.cols});
+  torch::Tensor x = torch::zeros({1, 4, padded, padded_w});
   auto a = x.accessor<float, 4>();
   const float s = static_cast<float>(1.0 / c.scale_m);
   for (int v = 0; v < small.rows; ++v)

@@ -4,10 +4,11 @@
 // then grouped bottom-up from these (perception/learned.cpp), so the network has no detection
 // head and no fixed number of objects.
 //
-// Input (segnet_input): the image scaled to `input_width` px wide (nearest neighbour: no depth
-// is blended across an edge), its points in the camera frame from the intrinsics, centred on
-// the median valid point and divided by `scale_m`, and a validity channel (1 = a return):
-// [B, 4, H, W], H the scaled height rounded up to a multiple of 16 (padded with no return).
+// Input (segnet_input): the image scaled to the working focal length `focal_px` (nearest
+// neighbour: no depth is blended across an edge), so that an object spans as many pixels at any
+// sensor resolution and field of view, its points in the camera frame from the intrinsics, centred
+// on the median valid point and divided by `scale_m`, and a validity channel (1 = a return): [B, 4,
+// H, W], both rounded up to a multiple of 16 (padded with no return).
 #pragma once
 
 #include <torch/torch.h>
@@ -21,7 +22,7 @@
 namespace shelfpick::model {
 
 struct SegNetConfig {
-  int input_width = 320;  ///< working width, px (multiple of 16)
+  double focal_px = 250;  ///< working focal length, px (the image is scaled to it)
   int channels = 16;      ///< first level's channels; x2 per level, 4 levels
   double scale_m = 0.2;   ///< points and offsets are in units of this many metres
   void validate(const std::string& context) const;
@@ -56,8 +57,8 @@ struct SegInput {
 /// it has no valid pixel.
 SegInput segnet_input(const cv::Mat& depth_mm, const Intrinsics& k, const SegNetConfig& c,
                       const std::string& what);
-/// The working size of an image `width` x `height` px.
-cv::Size segnet_working_size(int width, int height, const SegNetConfig& c);
+/// The working size of an image `width` x `height` px whose focal length is `fx` px.
+cv::Size segnet_working_size(int width, int height, double fx, const SegNetConfig& c);
 
 /// Model files: a LibTorch archive with "format" = "shelfpick-segmenter", "version" = 1,
 /// "config" (JSON text of SegNetConfig) and "net". Written atomically.

@@ -43,6 +43,7 @@ LearnedOutputs LearnedSegmenter::predict(const cv::Mat& depth_mm, const Intrinsi
   o.foreground = cv::Mat(h, w, CV_32FC1);
   o.boundary = cv::Mat(h, w, CV_32FC1);
   o.votes = cv::Mat(h, w, CV_32FC3);
+  o.depth = cv::Mat(h, w, CV_32FC1, cv::Scalar(0));
   const torch::Tensor fg = torch::sigmoid(out[0][0]), bd = torch::sigmoid(out[0][4]);
   auto f = fg.accessor<float, 2>(), b = bd.accessor<float, 2>();
   auto a = out.accessor<float, 4>();
@@ -52,6 +53,7 @@ LearnedOutputs LearnedSegmenter::predict(const cv::Mat& depth_mm, const Intrinsi
       o.foreground.at<float>(v, u) = f[v][u];
       o.boundary.at<float>(v, u) = b[v][u];
       const cv::Vec3f& p = in.points.at<cv::Vec3f>(v, u);
+      if (std::isfinite(p[2])) o.depth.at<float>(v, u) = p[2];
       o.votes.at<cv::Vec3f>(v, u) = {p[0] + a[0][1][v][u] * s, p[1] + a[0][2][v][u] * s,
                                      p[2] + a[0][3][v][u] * s};
     }
@@ -201,15 +203,30 @@ cv::Mat LearnedSegmenter::instances(const cv::Mat& depth_mm, const Intrinsics& k
                                     const std::string& what) const {
   const LearnedOutputs out = predict(depth_mm, k, what);
   const cv::Mat label = group_instances(out, grouping);
-  cv::Mat instance8(label.size(), CV_8UC1, cv::Scalar(0));
-  for (int v = 0; v < label.rows; ++v)
-    for (int u = 0; u < label.cols; ++u) {
-      const int l = label.at<int>(v, u);
-      if (l >= 0)
-        instance8.at<std::uint8_t>(v, u) = static_cast<std::uint8_t>(std::min(l + 1, 254));
+  cv::Mat full(depth_mm.size(), CV_8UC1, cv::Scalar(0));
+  const double fx = double(label.cols) / depth_mm.cols, fy = double(label.rows) / depth_mm.rows;
+  for (int v = 0; v < full.rows; ++v)
+    for (int u = 0; u < full.cols; ++u) {
+      const double uw = (u + 0.5) * fx - 0.5, vw = (v + 0.5) * fy - 0.5;
+      const int u0 = std::clamp(static_cast<int>(std::lround(uw)), 0, label.cols - 1);
+      const int v0 = std::clamp(static_cast<int>(std::lround(vw)), 0, label.rows - 1);
+      int l = label.at<int>(v0, u0);
+      const int d = depth_mm.at<std::uint16_t>(v, u);
+      if (d > 0) {  // the neighbour on the same surface
+        double best = 1e9;
+        for (int dv = -1; dv <= 1; ++dv)
+          for (int du = -1; du <= 1; ++du) {
+            const int uu = u0 + du, vv = v0 + dv;
+            if (uu < 0 || vv < 0 || uu >= label.cols || vv >= label.rows) continue;
+            const float z = out.depth.at<float>(vv, uu);
+            if (z <= 0) continue;
+            const double e =
+                std::abs(z * 1000.0 - d) + 0.5 * (std::abs(uu - uw) + std::abs(vv - vw));
+            if (e < best) best = e, l = label.at<int>(vv, uu);
+          }
+      }
+      if (l >= 0) full.at<std::uint8_t>(v, u) = static_cast<std::uint8_t>(std::min(l + 1, 254));
     }
-  cv::Mat full;
-  cv::resize(instance8, full, out.input, 0, 0, cv::INTER_NEAREST);
   return full;
 }
 

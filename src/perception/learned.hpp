@@ -30,6 +30,7 @@ namespace shelfpick::perception {
 struct LearnedOutputs {
   cv::Mat foreground, boundary;  ///< CV_32FC1 probabilities
   cv::Mat votes;                 ///< CV_32FC3 camera frame, m (NaN where no return)
+  cv::Mat depth;                 ///< CV_32FC1 the working image's depth, m (0 = no return)
   cv::Size input;                ///< the image's size
 };
 
@@ -43,7 +44,10 @@ class LearnedSegmenter {
 
   LearnedOutputs predict(const cv::Mat& depth_mm, const Intrinsics& k,
                          const std::string& what) const;
-  /// Instances of an image: CV_8UC1 at the input's size, 0 none, k = object k (1..254).
+  /// Instances of an image: CV_8UC1 at the input's size, 0 none, k = object k (1..254). Each
+  /// input pixel takes the label of the working pixel, among the 3 x 3 around it, whose depth
+  /// is nearest its own (so masks follow depth edges at the input's resolution); a pixel
+  /// without a return takes the nearest working pixel's.
   cv::Mat instances(const cv::Mat& depth_mm, const Intrinsics& k, const LearnedGrouping& grouping,
                     const std::string& what) const;
 

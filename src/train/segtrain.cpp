@@ -7,6 +7,7 @@
 #include <map>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
+#include <optional>
 #include <sstream>
 
 #include "common/atomic_file.hpp"
@@ -66,13 +67,16 @@ struct Example {
   torch::Tensor x, fg, offset, has_offset, boundary;
 };
 
-Example load_example(const Image& im, const model::SegNetConfig& mc) {
+/// An image without any return (a camera turned away from the shelf, a range that cut
+/// everything) teaches nothing: nullopt, and another image is drawn.
+std::optional<Example> load_example(const Image& im, const model::SegNetConfig& mc) {
   const cv::Mat depth = read_png(im.depth), instance = read_png(im.instance);
   if (depth.type() != CV_16UC1 || instance.type() != CV_8UC1 || depth.size() != instance.size())
     throw Error(im.depth.string() + ": not a 16-bit depth with an 8-bit instance map of its size");
+  if (cv::countNonZero(depth) == 0) return std::nullopt;
   const model::SegInput in = model::segnet_input(depth, im.k, mc, im.depth.string());
   const SegTargets t = seg_targets(in, instance, mc);
-  return {in.x[0], t.fg[0], t.offset[0], t.has_offset[0], t.boundary[0]};
+  return Example{in.x[0], t.fg[0], t.offset[0], t.has_offset[0], t.boundary[0]};
 }
 
 /// A crop (or zero padding) of `e` to w x h at (x0, y0), mirrored left-right when asked.
@@ -290,8 +294,11 @@ SegTrainResult train_segmenter(const SegTrainConfig& c,
     for (auto& g : opt.param_groups()) static_cast<torch::optim::AdamOptions&>(g.options()).lr(lr);
     Rng rng(derive_seed(c.seed, static_cast<std::uint64_t>(step), 0x736567ull));
     std::vector<Example> ex;
-    for (int i = 0; i < c.batch; ++i) {
-      const Example e = load_example(train_set[rng.below(train_set.size())], c.model);
+    while (static_cast<int>(ex.size()) < c.batch) {
+      const std::optional<Example> loaded =
+          load_example(train_set[rng.below(train_set.size())], c.model);
+      if (!loaded) continue;
+      const Example& e = *loaded;
       const int H = static_cast<int>(e.x.size(1)), W = static_cast<int>(e.x.size(2));
       const int x0 = W > c.crop_width ? static_cast<int>(rng.below(W - c.crop_width + 1)) : 0;
       const int y0 = H > c.crop_height ? static_cast<int>(rng.below(H - c.crop_height + 1)) : 0;
@@ -318,8 +325,9 @@ SegTrainResult train_segmenter(const SegTrainConfig& c,
       e.train_loss = train_n ? train_sum / train_n : 0;
       double inter = 0, uni = 0, off_sum = 0, off_n = 0, tp = 0, fp = 0, fn = 0;
       for (const Image& im : val_set) {
-        const Example ve = load_example(im, c.model);
-        const Batch vb = stack({ve}, device);
+        const std::optional<Example> ve = load_example(im, c.model);
+        if (!ve) continue;
+        const Batch vb = stack({*ve}, device);
         torch::Tensor vo;
         {
           const model::PrecisionGuard autocast(precision.precision, device);
