@@ -424,25 +424,26 @@ ExtractionResult World::extract(int target, std::optional<int> support, const Ex
   SceneObject start_box = scene_.objects[target];
   double start_bottom = 1e9;
   for (const Vec3& corner : box_corners(start_box)) start_bottom = std::min(start_bottom, corner.z);
-  auto clear_of_others = [&] {
-    const double rear = rear_at(pose(target));
-    SceneObject t = scene_.objects[target];
-    t.pose = pose(target);
-    Vec3 lo{1e9, 1e9, 1e9}, hi{-1e9, -1e9, -1e9};
-    for (const Vec3& p : box_corners(t))
+  // Axis-aligned bounds of object i at its current pose.
+  auto bounds_now = [&](int i, Vec3& lo, Vec3& hi) {
+    SceneObject o = scene_.objects[i];
+    o.pose = pose(i);
+    lo = {1e9, 1e9, 1e9}, hi = {-1e9, -1e9, -1e9};
+    for (const Vec3& p : box_corners(o))
       lo = {std::min(lo.x, p.x), std::min(lo.y, p.y), std::min(lo.z, p.z)},
       hi = {std::max(hi.x, p.x), std::max(hi.y, p.y), std::max(hi.z, p.z)};
+  };
+  auto clear_of_others = [&] {
+    const double rear = rear_at(pose(target));
+    Vec3 lo, hi;
+    bounds_now(target, lo, hi);
     // The cup never lets the target sink below its start (less cup_sag): its lowest point on
     // the rest of the pull.
     const double bottom = std::min(lo.z, start_bottom - c.cup_sag);
     for (int i = 0; i < n; ++i) {
       if (i == target) continue;
-      SceneObject o = scene_.objects[i];
-      o.pose = pose(i);
-      Vec3 olo{1e9, 1e9, 1e9}, ohi{-1e9, -1e9, -1e9};
-      for (const Vec3& p : box_corners(o))
-        olo = {std::min(olo.x, p.x), std::min(olo.y, p.y), std::min(olo.z, p.z)},
-        ohi = {std::max(ohi.x, p.x), std::max(ohi.y, p.y), std::max(ohi.z, p.z)};
+      Vec3 olo, ohi;
+      bounds_now(i, olo, ohi);
       if (olo.y >= rear + c.clear_margin) continue;  // wholly behind the target
       if (c.stop_when_clear >= 2) {
         // Wholly below the target's path (a box fallen out of the shelf): it cannot rise into it.
