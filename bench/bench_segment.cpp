@@ -33,6 +33,7 @@
 #include "perception/segmenter.hpp"
 #include "scene/object_set.hpp"
 #include "sim/pile.hpp"
+#include "train/segtrain.hpp"
 
 using namespace shelfpick;
 namespace fs = std::filesystem;
@@ -91,6 +92,44 @@ std::vector<Vec3> sizes_of(const std::string& set) {
   return out;
 }
 
+/// An instance map (0 none, k object k) as segments with masks only (what score reads).
+std::vector<perception::Segment> mask_segments(const cv::Mat& instance) {
+  std::vector<perception::Segment> out;
+  for (int k = 1; k < 255; ++k) {
+    perception::Segment s;
+    s.mask = instance == k;
+    if (cv::countNonZero(s.mask) > 0) out.push_back(std::move(s));
+  }
+  return out;
+}
+
+/// What a perfect network would output for `im`: the true foreground, boundaries and votes
+/// (every return votes for its object's true centre), at the model's working size.
+perception::LearnedOutputs true_outputs(const Image& im, const model::SegNetConfig& mc) {
+  const model::SegInput in = model::segnet_input(im.depth, im.camera.intrinsics, mc, "truth");
+  const train::SegTargets t = train::seg_targets(in, im.instance, mc);
+  const int h = in.scaled.height, w = in.scaled.width;
+  perception::LearnedOutputs o;
+  o.input = im.depth.size();
+  o.foreground = cv::Mat(h, w, CV_32FC1);
+  o.boundary = cv::Mat(h, w, CV_32FC1);
+  o.votes = cv::Mat(h, w, CV_32FC3);
+  o.depth = cv::Mat(h, w, CV_32FC1, cv::Scalar(0));
+  auto fg = t.fg.accessor<float, 4>(), off = t.offset.accessor<float, 4>(),
+       bd = t.boundary.accessor<float, 4>();
+  const float sc = static_cast<float>(mc.scale_m);
+  for (int v = 0; v < h; ++v)
+    for (int u = 0; u < w; ++u) {
+      o.foreground.at<float>(v, u) = fg[0][0][v][u];
+      o.boundary.at<float>(v, u) = bd[0][0][v][u];
+      const cv::Vec3f& p = in.points.at<cv::Vec3f>(v, u);
+      if (std::isfinite(p[2])) o.depth.at<float>(v, u) = p[2];
+      o.votes.at<cv::Vec3f>(v, u) = {p[0] + off[0][0][v][u] * sc, p[1] + off[0][1][v][u] * sc,
+                                     p[2] + off[0][2][v][u] * sc};
+    }
+  return o;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -143,6 +182,8 @@ int main(int argc, char** argv) {
     SegDataConfig c = default_segdata_config(SHELFPICK_SOURCE_DIR);
     c.seed = 9500000;
     c.views = 4;
+    c.noise = parse_noise("default", "noise");  // issue 33's first set of poses, unchanged
+    c.noise_from_zero = false;
     c.eight_bit_probability = 0;  // the 8-bit photos are the first set; these stay 16-bit
     for (int p = 0; p * c.views < pose_images; ++p) {
       const SegPile pile = make_seg_pile(c, p);
@@ -182,6 +223,31 @@ int main(int argc, char** argv) {
       std::printf("%-7s %-15s | %6d %7d %6.1f%% %7.1f%% %6d %8d %8.1f\n", set,
                   perception::segmenter_backend_name(backend), c.images, c.objects,
                   100 * c.at50 / n, 100 * c.at75 / n, c.merged, c.split, c.ms / c.images);
+      std::fflush(stdout);
+    }
+    if (!learned) continue;
+    // Where the learned backend loses: its network and grouping alone (no face analysis, fills
+    // or size splits), and the same grouping on a perfect network's outputs.
+    for (const bool truth : {false, true}) {
+      Counts c;
+      for (const Image& im : sets[set]) {
+        const auto t0 = std::chrono::steady_clock::now();
+        cv::Mat inst;
+        if (truth) {
+          const perception::LearnedOutputs o = true_outputs(im, learned->config());
+          inst = perception::labels_at_input(perception::group_instances(o, {}), o, im.depth);
+        } else {
+          inst = learned->instances(im.depth, im.camera.intrinsics, {}, set);
+        }
+        c.ms += std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0)
+                    .count();
+        ++c.images;
+        score(im, mask_segments(inst), c);
+      }
+      const double n = std::max(1, c.objects);
+      std::printf("%-7s %-15s | %6d %7d %6.1f%% %7.1f%% %6d %8d %8.1f\n", set,
+                  truth ? "true heads, raw" : "learned, raw", c.images, c.objects, 100 * c.at50 / n,
+                  100 * c.at75 / n, c.merged, c.split, c.ms / c.images);
       std::fflush(stdout);
     }
   }

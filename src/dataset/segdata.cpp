@@ -22,7 +22,7 @@ SegDataConfig default_segdata_config(const fs::path& source_dir) {
     c.sets.push_back(
         load_object_set(source_dir / "configs/objects" / (std::string(name) + ".json")));
   for (const char* s : kPileStyles) c.styles.push_back(s);
-  c.noise = parse_noise("default", "segdata noise");
+  c.noise = parse_noise("gaussian=3,dropout=0.02,scale=0.003,edge=2", "segdata noise");
   return c;
 }
 
@@ -56,6 +56,7 @@ Json to_json(const SegDataConfig& c) {
       {"jpeg_probability", c.jpeg_probability},
       {"hand_probability", c.hand_probability},
       {"noise", to_string(c.noise)},
+      {"noise_from_zero", c.noise_from_zero},
       {"seed", c.seed},
       {"piles", c.piles},
       {"shard", c.shard},
@@ -139,6 +140,9 @@ void apply_segdata_settings(SegDataConfig& c, const Json& j, const std::string& 
     else if (key == "noise") {
       if (!v.is_string()) throw Error(context + ": 'noise' must be a noise spec string");
       c.noise = parse_noise(v.get<std::string>(), context + ": 'noise'");
+    } else if (key == "noise_from_zero") {
+      if (!v.is_boolean()) throw Error(context + ": 'noise_from_zero' must be true or false");
+      c.noise_from_zero = v.get<bool>();
     } else
       throw Error(context + ": unknown field '" + key + "'");
   }
@@ -199,7 +203,8 @@ Json to_json(const SegImageRecord& r) {
               {"dark_shelf", r.dark_shelf},
               {"eight_bit", r.eight_bit},
               {"jpeg", r.jpeg},
-              {"hand", r.hand}};
+              {"hand", r.hand},
+              {"noise", r.noise}};
 }
 
 SegImageRecord seg_image_from_json(const Json& j, const std::string& context) {
@@ -219,6 +224,7 @@ SegImageRecord seg_image_from_json(const Json& j, const std::string& context) {
     r.eight_bit = j.at("eight_bit").get<bool>();
     r.jpeg = j.at("jpeg").get<bool>();
     r.hand = j.at("hand").get<bool>();
+    r.noise = j.value("noise", std::string());  // datasets before noise_from_zero: absent
     return r;
   } catch (const Json::exception& e) {
     throw Error(context + ": not a segdata image record (" + e.what() + ")");
@@ -252,7 +258,15 @@ std::pair<cv::Mat, cv::Mat> render_sensor_view(const Scene& scene, const CameraC
   rec.labels = a.labels;
   rec.dark_shelf = a.dark_shelf;
   cv::Mat depth = apply_artefacts(obs.depth, obs.instance, camera.intrinsics.fx, a, rng);
-  depth = apply_noise(depth, c.noise, rng);
+  NoiseModel noise = c.noise;
+  if (c.noise_from_zero) {
+    noise.gaussian_mm *= rng.uniform();
+    noise.dropout *= rng.uniform();
+    noise.scale *= rng.uniform();
+    noise.edge_px = static_cast<int>(rng.below(static_cast<std::uint64_t>(c.noise.edge_px) + 1));
+  }
+  rec.noise = to_string(noise);
+  depth = apply_noise(depth, noise, rng);
   rec.eight_bit = rng.uniform() < c.eight_bit_probability;
   rec.jpeg = false;
   if (rec.eight_bit) {

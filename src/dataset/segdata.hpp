@@ -50,7 +50,12 @@ struct SegDataConfig {
   double eight_bit_probability = 0.5;  ///< depth stored as 8 bits over the shelf's range
   double jpeg_probability = 0.5;       ///< of the 8-bit images: JPEG-compressed (quality 80-95)
   double hand_probability = 0.3;       ///< a gripper-sized block in front of the pile
-  NoiseModel noise;                    ///< default_segdata_config: the planner's "default" noise
+  /// The sensor noise's largest terms (default_segdata_config: gaussian 3 mm, 2 % dropouts,
+  /// scale 0.003, edge dropouts 2 px).
+  NoiseModel noise;
+  /// Each image draws every term of `noise` uniformly from zero up to it (edge: 0..edge_px), so
+  /// that exact and clean renders are in the data too; false: every image gets `noise` itself.
+  bool noise_from_zero = true;
   std::uint64_t seed = 1;
   int piles = 3000;
   int shard = 0, num_shards = 1;
@@ -78,6 +83,7 @@ struct SegImageRecord {
   double shadow_baseline_m = 0;
   int labels = 0;
   bool dark_shelf = false, eight_bit = false, jpeg = false, hand = false;
+  std::string noise;  ///< the noise this image got (a noise spec)
 };
 Json to_json(const SegImageRecord& r);
 SegImageRecord seg_image_from_json(const Json& j, const std::string& context);

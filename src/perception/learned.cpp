@@ -202,7 +202,10 @@ cv::Mat LearnedSegmenter::instances(const cv::Mat& depth_mm, const Intrinsics& k
                                     const LearnedGrouping& grouping,
                                     const std::string& what) const {
   const LearnedOutputs out = predict(depth_mm, k, what);
-  const cv::Mat label = group_instances(out, grouping);
+  return labels_at_input(group_instances(out, grouping), out, depth_mm);
+}
+
+cv::Mat labels_at_input(const cv::Mat& label, const LearnedOutputs& out, const cv::Mat& depth_mm) {
   cv::Mat full(depth_mm.size(), CV_8UC1, cv::Scalar(0));
   const double fx = double(label.cols) / depth_mm.cols, fy = double(label.rows) / depth_mm.rows;
   for (int v = 0; v < full.rows; ++v)

@@ -62,6 +62,10 @@ class LearnedSegmenter {
 /// The grouping alone (steps 1-5), at the outputs' working size: CV_32SC1, -1 none, 0.. objects.
 cv::Mat group_instances(const LearnedOutputs& out, const LearnedGrouping& grouping);
 
+/// The grouping's labels (group_instances) brought to the input image `depth_mm` (16-bit mm) as
+/// LearnedSegmenter::instances does: CV_8UC1, 0 none, k = object k.
+cv::Mat labels_at_input(const cv::Mat& label, const LearnedOutputs& out, const cv::Mat& depth_mm);
+
 /// The shipped model: models/segmenter/best.segmenter in the source tree.
 std::filesystem::path default_segmenter_path();
 

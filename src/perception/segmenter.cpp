@@ -143,6 +143,13 @@ std::vector<Segment> segment_working(const cv::Mat& depth_mm, const CameraConfig
                                                           cfg.learned_grouping, "segmentation");
     std::vector<Segment> segments =
         segments_from_mask_working(depth_mm, instance, camera, cfg, nullptr);
+    if (cfg.backend == SegmenterBackend::kLearned)
+      for (Segment& seg : segments) {
+        // The network labels pixels without a return too (edge dropouts, labels, shadows):
+        // its mask is the object's, as the rules' fills make theirs.
+        seg.mask = instance == seg.id + 1;
+        seg.area = cv::countNonZero(seg.mask);
+      }
     segments.erase(
         std::remove_if(segments.begin(), segments.end(),
                        [&](const Segment& seg) { return seg.area < cfg.min_segment_pixels; }),

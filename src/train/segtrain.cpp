@@ -39,20 +39,22 @@ namespace {
 Json config_json(const SegTrainConfig& c) {
   Json data = Json::array();
   for (const auto& d : c.data) data.push_back(d.string());
-  return Json{{"data", data},
-              {"max_piles", c.max_piles},
-              {"model", model::to_json(c.model)},
-              {"steps", c.steps},
-              {"batch", c.batch},
-              {"crop", {c.crop_width, c.crop_height}},
-              {"lr", c.lr},
-              {"lr_final", c.lr_final},
-              {"offset_weight", c.offset_weight},
-              {"boundary_weight", c.boundary_weight},
-              {"boundary_pos_weight", c.boundary_pos_weight},
-              {"eval_every", c.eval_every},
-              {"val_images", c.val_images},
-              {"seed", c.seed}};
+  Json j{{"data", data},
+         {"max_piles", c.max_piles},
+         {"model", model::to_json(c.model)},
+         {"steps", c.steps},
+         {"batch", c.batch},
+         {"crop", {c.crop_width, c.crop_height}},
+         {"lr", c.lr},
+         {"lr_final", c.lr_final},
+         {"offset_weight", c.offset_weight},
+         {"boundary_weight", c.boundary_weight},
+         {"boundary_pos_weight", c.boundary_pos_weight},
+         {"eval_every", c.eval_every},
+         {"val_images", c.val_images},
+         {"seed", c.seed}};
+  if (!c.init.empty()) j["init"] = c.init.string();  // absent in runs from random weights
+  return j;
 }
 
 bool is_object(int v) { return v > 0 && v < kInstanceHand; }
@@ -229,6 +231,14 @@ SegTrainResult train_segmenter(const SegTrainConfig& c,
   torch::manual_seed(c.seed);
   const model::PrecisionChoice precision = model::choose_precision(c.precision, device);
   model::SegNet net(c.model);
+  if (!c.init.empty()) {
+    model::SegNet start = model::load_segnet(c.init);
+    if (model::to_json(start->config()) != model::to_json(c.model))
+      throw Error(c.init.string() + ": --init model has the config " +
+                  model::to_json(start->config()).dump() + ", this run " +
+                  model::to_json(c.model).dump());
+    net = start;
+  }
   net->to(device);
   torch::optim::Adam opt(net->parameters(), torch::optim::AdamOptions(c.lr));
 

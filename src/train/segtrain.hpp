@@ -18,6 +18,9 @@ struct SegTrainConfig {
   std::filesystem::path run;                ///< run folder
   int max_piles = 0;  ///< use only piles with an index below this (0: all in the manifests)
   model::SegNetConfig model;
+  /// Start from this model's weights (a .segmenter file of the same model config) instead of
+  /// random ones; the optimizer and the schedule start afresh. Empty: random weights.
+  std::filesystem::path init;
   int steps = 6000;
   int batch = 8;
   int crop_width = 192, crop_height = 160;  ///< training crops of the working-size image
