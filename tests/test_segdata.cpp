@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <filesystem>
+#include <set>
 
 #include "common/atomic_file.hpp"
 #include "common/error.hpp"
@@ -61,6 +62,33 @@ TEST(SegData, RecordsDescribeTheirImagesAndArtefactsOnlyRemoveReturns) {
     // No return on the shelf at all (dark shelf).
     EXPECT_EQ(cv::countNonZero((seen.depth[v] > 0) & (seen.instance[v] == kInstanceShelf)), 0);
   }
+}
+
+// Each image draws every noise term uniformly from zero up to the configured one (so the data
+// has clean images as well as noisy ones); with noise_from_zero off every image gets the
+// configured noise itself. The record names the noise its image got.
+TEST(SegData, EachImageDrawsItsNoiseFromZeroUpToTheConfiguredTerms) {
+  SegDataConfig c = small_config();
+  c.views = 12;
+  c.min_width = c.max_width = 64;
+  c.noise = parse_noise("gaussian=3,dropout=0.02,scale=0.003,edge=2", "noise");
+  const SegPile drawn = make_seg_pile(c, 0);
+  std::set<double> gaussians;
+  std::set<int> edges;
+  for (const auto& r : drawn.records) {
+    const NoiseModel n = parse_noise(r.noise, r.depth);
+    EXPECT_GE(n.gaussian_mm, 0);
+    EXPECT_LE(n.gaussian_mm, 3);
+    EXPECT_LE(n.dropout, 0.02);
+    EXPECT_LE(n.scale, 0.003);
+    EXPECT_LE(n.edge_px, 2);
+    gaussians.insert(n.gaussian_mm);
+    edges.insert(n.edge_px);
+  }
+  EXPECT_EQ(gaussians.size(), drawn.records.size()) << "each image draws its own";
+  EXPECT_TRUE(edges.count(0)) << "some images have no edge dropouts";
+  c.noise_from_zero = false;
+  for (const auto& r : make_seg_pile(c, 0).records) EXPECT_EQ(r.noise, to_string(c.noise));
 }
 
 // A run cut after a pile and its manifest lines (files of the next pile half written) gives,

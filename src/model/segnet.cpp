@@ -126,7 +126,10 @@ SegInput segnet_input(const cv::Mat& depth_mm, const Intrinsics& k, const SegNet
       in.points.at<cv::Vec3f>(v, u) = p;
       xs.push_back(p[0]), ys.push_back(p[1]), zs.push_back(p[2]);
     }
-  if (zs.empty()) throw Error(what + ": depth image has no valid pixel (all 0)");
+  if (zs.empty())
+    throw Error(what + ": depth image has no valid pixel at the segmenter's working size (" +
+                std::to_string(in.scaled.width) + " x " + std::to_string(in.scaled.height) +
+                " px): all 0, or too few returns");
   const auto median = [](std::vector<float>& a) {
     std::nth_element(a.begin(), a.begin() + a.size() / 2, a.end());
     return double(a[a.size() / 2]);

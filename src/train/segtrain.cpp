@@ -69,13 +69,19 @@ struct Example {
   torch::Tensor x, fg, offset, has_offset, boundary;
 };
 
-/// An image without any return (a camera turned away from the shelf, a range that cut
-/// everything) teaches nothing: nullopt, and another image is drawn.
+/// An image without any return at the working size (a camera turned away from the shelf, a
+/// range that cut everything) teaches nothing: nullopt, and another image is drawn.
 std::optional<Example> load_example(const Image& im, const model::SegNetConfig& mc) {
   const cv::Mat depth = read_png(im.depth), instance = read_png(im.instance);
   if (depth.type() != CV_16UC1 || instance.type() != CV_8UC1 || depth.size() != instance.size())
     throw Error(im.depth.string() + ": not a 16-bit depth with an 8-bit instance map of its size");
   if (cv::countNonZero(depth) == 0) return std::nullopt;
+  {  // a few returns can all fall between the working size's samples
+    cv::Mat small;
+    cv::resize(depth, small, model::segnet_working_size(depth.cols, depth.rows, im.k.fx, mc), 0, 0,
+               cv::INTER_NEAREST);
+    if (cv::countNonZero(small) == 0) return std::nullopt;
+  }
   const model::SegInput in = model::segnet_input(depth, im.k, mc, im.depth.string());
   const SegTargets t = seg_targets(in, instance, mc);
   return Example{in.x[0], t.fg[0], t.offset[0], t.has_offset[0], t.boundary[0]};
