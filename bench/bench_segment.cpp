@@ -184,6 +184,7 @@ int main(int argc, char** argv) {
     c.views = 4;
     c.noise = parse_noise("default", "noise");  // issue 33's first set of poses, unchanged
     c.noise_from_zero = false;
+    c.random_set_probability = 0;
     c.eight_bit_probability = 0;  // the 8-bit photos are the first set; these stay 16-bit
     for (int p = 0; p * c.views < pose_images; ++p) {
       const SegPile pile = make_seg_pile(c, p);

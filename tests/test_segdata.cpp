@@ -91,6 +91,31 @@ TEST(SegData, EachImageDrawsItsNoiseFromZeroUpToTheConfiguredTerms) {
   for (const auto& r : make_seg_pile(c, 0).records) EXPECT_EQ(r.noise, to_string(c.noise));
 }
 
+// A pile may draw a box set of its own: then every box's size lies in the configured range,
+// and the record names the set "random"; with the probability 0 no pile does.
+TEST(SegData, RandomSetsDrawBoxSizesInTheirRange) {
+  SegDataConfig c = small_config();
+  c.views = 1;
+  c.min_width = c.max_width = 64;
+  c.random_set_probability = 1;
+  c.random_box_min_m = {0.05, 0.06, 0.02};
+  c.random_box_max_m = {0.08, 0.09, 0.04};
+  const SegPile p = make_seg_pile(c, 0);
+  EXPECT_EQ(p.object_set, "random");
+  EXPECT_EQ(p.records.at(0).object_set, "random");
+  ASSERT_FALSE(p.scene.objects.empty());
+  for (const auto& o : p.scene.objects) {
+    EXPECT_GE(o.size.x, 0.05 - 1e-9);
+    EXPECT_LE(o.size.x, 0.08 + 1e-9);
+    EXPECT_GE(o.size.y, 0.06 - 1e-9);
+    EXPECT_LE(o.size.y, 0.09 + 1e-9);
+    EXPECT_GE(o.size.z, 0.02 - 1e-9);
+    EXPECT_LE(o.size.z, 0.04 + 1e-9);
+  }
+  c.random_set_probability = 0;
+  EXPECT_NE(make_seg_pile(c, 0).object_set, "random");
+}
+
 // A run cut after a pile and its manifest lines (files of the next pile half written) gives,
 // run again, the same manifest and the same images as one uncut run, whatever the workers.
 TEST(SegData, ACutRunResumesToTheSameFiles) {

@@ -32,6 +32,9 @@ Json to_json(const SegDataConfig& c) {
   return Json{
       {"sets", sets},
       {"styles", c.styles},
+      {"random_set_probability", c.random_set_probability},
+      {"random_box_min_m", vec3_json(c.random_box_min_m)},
+      {"random_box_max_m", vec3_json(c.random_box_max_m)},
       {"min_objects", c.min_objects},
       {"max_objects", c.max_objects},
       {"views", c.views},
@@ -91,7 +94,13 @@ void apply_segdata_settings(SegDataConfig& c, const Json& j, const std::string& 
         if (!s.is_string()) throw Error(context + ": 'styles' must list style names");
         c.styles.push_back(s.get<std::string>());
       }
-    } else if (key == "min_objects")
+    } else if (key == "random_set_probability")
+      c.random_set_probability = num(key, v);
+    else if (key == "random_box_min_m")
+      c.random_box_min_m = vec3_from_json(v, context + ": 'random_box_min_m'");
+    else if (key == "random_box_max_m")
+      c.random_box_max_m = vec3_from_json(v, context + ": 'random_box_max_m'");
+    else if (key == "min_objects")
       c.min_objects = integer(key, v);
     else if (key == "max_objects")
       c.max_objects = integer(key, v);
@@ -175,7 +184,15 @@ void validate(const SegDataConfig& c) {
     fail("min_width/max_width", "must satisfy 64 <= min <= max <= 2048");
   if (!(c.min_hfov_deg >= 20 && c.max_hfov_deg >= c.min_hfov_deg && c.max_hfov_deg <= 120))
     fail("min_hfov_deg/max_hfov_deg", "must satisfy 20 <= min <= max <= 120");
-  for (const auto& [name, p] : {std::pair{"shadow_probability", c.shadow_probability},
+  for (double lo : {c.random_box_min_m.x, c.random_box_min_m.y, c.random_box_min_m.z})
+    if (!(lo >= 0.01)) fail("random_box_min_m", "must be at least 0.01 m in each dimension");
+  if (!(c.random_box_max_m.x >= c.random_box_min_m.x &&
+        c.random_box_max_m.y >= c.random_box_min_m.y &&
+        c.random_box_max_m.z >= c.random_box_min_m.z && c.random_box_max_m.x <= 0.4 &&
+        c.random_box_max_m.y <= 0.4 && c.random_box_max_m.z <= 0.4))
+    fail("random_box_max_m", "must be >= random_box_min_m and <= 0.4 m in each dimension");
+  for (const auto& [name, p] : {std::pair{"random_set_probability", c.random_set_probability},
+                                {"shadow_probability", c.shadow_probability},
                                 {"dark_shelf_probability", c.dark_shelf_probability},
                                 {"eight_bit_probability", c.eight_bit_probability},
                                 {"jpeg_probability", c.jpeg_probability},
@@ -291,7 +308,18 @@ SegPile make_seg_pile(const SegDataConfig& c, int index) {
   SegPile out;
   out.seed = derive_seed(c.seed, static_cast<std::uint64_t>(index), 0x736567ull);  // "seg"
   Rng rng(out.seed);
-  const ObjectSet& set = c.sets[rng.below(c.sets.size())];
+  // (No draw when random sets are off, so that such datasets stay as they were made.)
+  ObjectSet drawn;
+  if (c.random_set_probability > 0 && rng.uniform() < c.random_set_probability) {
+    drawn.name = "random";
+    const int types = 2 + static_cast<int>(rng.below(4));
+    for (int t = 0; t < types; ++t)
+      drawn.boxes.push_back({"R" + std::to_string(t + 1),
+                             {rng.uniform(c.random_box_min_m.x, c.random_box_max_m.x),
+                              rng.uniform(c.random_box_min_m.y, c.random_box_max_m.y),
+                              rng.uniform(c.random_box_min_m.z, c.random_box_max_m.z)}});
+  }
+  const ObjectSet& set = drawn.boxes.empty() ? c.sets[rng.below(c.sets.size())] : drawn;
   out.style = c.styles[rng.below(c.styles.size())];
   out.object_set = set.name;
   PileConfig pile;

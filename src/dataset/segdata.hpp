@@ -34,8 +34,13 @@ namespace shelfpick {
 constexpr int kInstanceHand = 254;
 
 struct SegDataConfig {
-  std::vector<ObjectSet> sets;            ///< one drawn per pile (default: same and various)
-  std::vector<std::string> styles;        ///< one drawn per pile (default: every pile style)
+  std::vector<ObjectSet> sets;      ///< one drawn per pile (default: same and various)
+  std::vector<std::string> styles;  ///< one drawn per pile (default: every pile style)
+  /// A pile draws, with this probability, a set of its own instead: 2-5 box types whose width,
+  /// depth and height are each uniform in random_box_min_m..random_box_max_m (object_set
+  /// "random"), so that the network meets sizes beyond the named sets'.
+  double random_set_probability = 0.5;
+  Vec3 random_box_min_m{0.06, 0.06, 0.015}, random_box_max_m{0.16, 0.17, 0.06};
   int min_objects = 3, max_objects = 10;  ///< boxes per pile, uniform (flat/spread: at most 9)
   int views = 10;                         ///< images per pile
   /// Camera: distance from the shelf's opening, lateral offset, height, aim, yaw and pitch.
