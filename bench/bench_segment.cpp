@@ -108,26 +108,8 @@ std::vector<perception::Segment> mask_segments(const cv::Mat& instance) {
 perception::LearnedOutputs true_outputs(const Image& im, const model::SegNetConfig& mc) {
   const model::SegInput in = model::segnet_input(im.depth, im.camera.intrinsics, mc, "truth");
   const train::SegTargets t = train::seg_targets(in, im.instance, mc);
-  const int h = in.scaled.height, w = in.scaled.width;
-  perception::LearnedOutputs o;
-  o.input = im.depth.size();
-  o.foreground = cv::Mat(h, w, CV_32FC1);
-  o.boundary = cv::Mat(h, w, CV_32FC1);
-  o.votes = cv::Mat(h, w, CV_32FC3);
-  o.depth = cv::Mat(h, w, CV_32FC1, cv::Scalar(0));
-  auto fg = t.fg.accessor<float, 4>(), off = t.offset.accessor<float, 4>(),
-       bd = t.boundary.accessor<float, 4>();
-  const float sc = static_cast<float>(mc.scale_m);
-  for (int v = 0; v < h; ++v)
-    for (int u = 0; u < w; ++u) {
-      o.foreground.at<float>(v, u) = fg[0][0][v][u];
-      o.boundary.at<float>(v, u) = bd[0][0][v][u];
-      const cv::Vec3f& p = in.points.at<cv::Vec3f>(v, u);
-      if (std::isfinite(p[2])) o.depth.at<float>(v, u) = p[2];
-      o.votes.at<cv::Vec3f>(v, u) = {p[0] + off[0][0][v][u] * sc, p[1] + off[0][1][v][u] * sc,
-                                     p[2] + off[0][2][v][u] * sc};
-    }
-  return o;
+  return perception::learned_outputs(in, im.depth.size(), t.fg[0][0], t.boundary[0][0], t.offset[0],
+                                     mc.scale_m);
 }
 
 }  // namespace
@@ -155,7 +137,7 @@ int main(int argc, char** argv) {
   }
   const char* names[] = {"same", "various"};
   for (int s = 0; s < 2; ++s)
-    for (int st = 0; st < 6; ++st)
+    for (std::size_t st = 0; st < std::size(kPileStyles); ++st)
       for (int p = 0; p < sim_piles; ++p) {
         PileConfig pile;
         pile.style = kPileStyles[st];

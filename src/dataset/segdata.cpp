@@ -184,13 +184,14 @@ void validate(const SegDataConfig& c) {
     fail("min_width/max_width", "must satisfy 64 <= min <= max <= 2048");
   if (!(c.min_hfov_deg >= 20 && c.max_hfov_deg >= c.min_hfov_deg && c.max_hfov_deg <= 120))
     fail("min_hfov_deg/max_hfov_deg", "must satisfy 20 <= min <= max <= 120");
-  for (double lo : {c.random_box_min_m.x, c.random_box_min_m.y, c.random_box_min_m.z})
+  const std::pair<double, double> sides[] = {{c.random_box_min_m.x, c.random_box_max_m.x},
+                                             {c.random_box_min_m.y, c.random_box_max_m.y},
+                                             {c.random_box_min_m.z, c.random_box_max_m.z}};
+  for (const auto& [lo, hi] : sides)
     if (!(lo >= 0.01)) fail("random_box_min_m", "must be at least 0.01 m in each dimension");
-  if (!(c.random_box_max_m.x >= c.random_box_min_m.x &&
-        c.random_box_max_m.y >= c.random_box_min_m.y &&
-        c.random_box_max_m.z >= c.random_box_min_m.z && c.random_box_max_m.x <= 0.4 &&
-        c.random_box_max_m.y <= 0.4 && c.random_box_max_m.z <= 0.4))
-    fail("random_box_max_m", "must be >= random_box_min_m and <= 0.4 m in each dimension");
+  for (const auto& [lo, hi] : sides)
+    if (!(hi >= lo && hi <= 0.4))
+      fail("random_box_max_m", "must be >= random_box_min_m and <= 0.4 m in each dimension");
   for (const auto& [name, p] : {std::pair{"random_set_probability", c.random_set_probability},
                                 {"shadow_probability", c.shadow_probability},
                                 {"dark_shelf_probability", c.dark_shelf_probability},

@@ -93,8 +93,8 @@ cv::Size segnet_working_size(int width, int height, double fx, const SegNetConfi
           std::max(1, static_cast<int>(std::lround(height * f)))};
 }
 
-SegInput segnet_input(const cv::Mat& depth_mm, const Intrinsics& k, const SegNetConfig& c,
-                      const std::string& what) {
+std::optional<SegInput> segnet_input_if_any(const cv::Mat& depth_mm, const Intrinsics& k,
+                                            const SegNetConfig& c, const std::string& what) {
   if (depth_mm.empty() || depth_mm.type() != CV_16UC1)
     throw Error(what + ": depth must be a 16-bit single-channel image (mm)");
   SegInput in;
@@ -126,10 +126,7 @@ SegInput segnet_input(const cv::Mat& depth_mm, const Intrinsics& k, const SegNet
       in.points.at<cv::Vec3f>(v, u) = p;
       xs.push_back(p[0]), ys.push_back(p[1]), zs.push_back(p[2]);
     }
-  if (zs.empty())
-    throw Error(what + ": depth image has no valid pixel at the segmenter's working size (" +
-                std::to_string(in.scaled.width) + " x " + std::to_string(in.scaled.height) +
-                " px): all 0, or too few returns");
+  if (zs.empty()) return std::nullopt;
   const auto median = [](std::vector<float>& a) {
     std::nth_element(a.begin(), a.begin() + a.size() / 2, a.end());
     return double(a[a.size() / 2]);
@@ -149,6 +146,18 @@ SegInput segnet_input(const cv::Mat& depth_mm, const Intrinsics& k, const SegNet
     }
   in.x = x;
   return in;
+}
+
+SegInput segnet_input(const cv::Mat& depth_mm, const Intrinsics& k, const SegNetConfig& c,
+                      const std::string& what) {
+  std::optional<SegInput> in = segnet_input_if_any(depth_mm, k, c, what);
+  if (!in) {
+    const cv::Size scaled = segnet_working_size(depth_mm.cols, depth_mm.rows, k.fx, c);
+    throw Error(what + ": depth image has no valid pixel at the segmenter's working size (" +
+                std::to_string(scaled.width) + " x " + std::to_string(scaled.height) +
+                " px): all 0, or too few returns");
+  }
+  return std::move(*in);
 }
 
 namespace {

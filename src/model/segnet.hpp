@@ -14,6 +14,7 @@
 #include <torch/torch.h>
 
 #include <filesystem>
+#include <optional>
 #include <string>
 
 #include "camera/camera.hpp"
@@ -57,6 +58,10 @@ struct SegInput {
 /// it has no valid pixel.
 SegInput segnet_input(const cv::Mat& depth_mm, const Intrinsics& k, const SegNetConfig& c,
                       const std::string& what);
+/// segnet_input, or nullopt where it would throw for want of a valid pixel at the working size
+/// (an image whose few returns all fall between the working size's samples).
+std::optional<SegInput> segnet_input_if_any(const cv::Mat& depth_mm, const Intrinsics& k,
+                                            const SegNetConfig& c, const std::string& what);
 /// The working size of an image `width` x `height` px whose focal length is `fx` px.
 cv::Size segnet_working_size(int width, int height, double fx, const SegNetConfig& c);
 

@@ -36,26 +36,35 @@ LearnedOutputs LearnedSegmenter::predict(const cv::Mat& depth_mm, const Intrinsi
                                          torch::kCPU);
     out = net_->forward(in.x);
   }
-  out = out.to(torch::kFloat).contiguous();
+  out = out.to(torch::kFloat);
+  return learned_outputs(in, depth_mm.size(), torch::sigmoid(out[0][0]), torch::sigmoid(out[0][4]),
+                         out[0].narrow(0, 1, 3), config_.scale_m);
+}
+
+LearnedOutputs learned_outputs(const model::SegInput& in, const cv::Size& input,
+                               const torch::Tensor& foreground, const torch::Tensor& boundary,
+                               const torch::Tensor& offset, double scale_m) {
   const int h = in.scaled.height, w = in.scaled.width;
   LearnedOutputs o;
-  o.input = depth_mm.size();
+  o.input = input;
   o.foreground = cv::Mat(h, w, CV_32FC1);
   o.boundary = cv::Mat(h, w, CV_32FC1);
   o.votes = cv::Mat(h, w, CV_32FC3);
   o.depth = cv::Mat(h, w, CV_32FC1, cv::Scalar(0));
-  const torch::Tensor fg = torch::sigmoid(out[0][0]), bd = torch::sigmoid(out[0][4]);
+  const torch::Tensor fg = foreground.to(torch::kFloat).contiguous(),
+                      bd = boundary.to(torch::kFloat).contiguous(),
+                      off = offset.to(torch::kFloat).contiguous();
   auto f = fg.accessor<float, 2>(), b = bd.accessor<float, 2>();
-  auto a = out.accessor<float, 4>();
-  const float s = static_cast<float>(config_.scale_m);
+  auto a = off.accessor<float, 3>();
+  const float s = static_cast<float>(scale_m);
   for (int v = 0; v < h; ++v)
     for (int u = 0; u < w; ++u) {
       o.foreground.at<float>(v, u) = f[v][u];
       o.boundary.at<float>(v, u) = b[v][u];
       const cv::Vec3f& p = in.points.at<cv::Vec3f>(v, u);
       if (std::isfinite(p[2])) o.depth.at<float>(v, u) = p[2];
-      o.votes.at<cv::Vec3f>(v, u) = {p[0] + a[0][1][v][u] * s, p[1] + a[0][2][v][u] * s,
-                                     p[2] + a[0][3][v][u] * s};
+      o.votes.at<cv::Vec3f>(v, u) = {p[0] + a[0][v][u] * s, p[1] + a[1][v][u] * s,
+                                     p[2] + a[2][v][u] * s};
     }
   return o;
 }

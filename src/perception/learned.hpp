@@ -34,6 +34,14 @@ struct LearnedOutputs {
   cv::Size input;                ///< the image's size
 };
 
+/// The outputs of one image from per-pixel heads at the working size of `in` (tensors may be
+/// padded beyond it): `foreground` and `boundary` [H, W] probabilities, `offset` [3, H, W] to the
+/// centre in units of `scale_m`; `input` the image's size. The network's (predict) and a
+/// perfect network's (the benchmark's true heads) go through this.
+LearnedOutputs learned_outputs(const model::SegInput& in, const cv::Size& input,
+                               const torch::Tensor& foreground, const torch::Tensor& boundary,
+                               const torch::Tensor& offset, double scale_m);
+
 /// A loaded segmenter, shared by the configs that use it; thread-safe (one pass at a time).
 class LearnedSegmenter {
  public:

@@ -75,16 +75,11 @@ std::optional<Example> load_example(const Image& im, const model::SegNetConfig& 
   const cv::Mat depth = read_png(im.depth), instance = read_png(im.instance);
   if (depth.type() != CV_16UC1 || instance.type() != CV_8UC1 || depth.size() != instance.size())
     throw Error(im.depth.string() + ": not a 16-bit depth with an 8-bit instance map of its size");
-  if (cv::countNonZero(depth) == 0) return std::nullopt;
-  {  // a few returns can all fall between the working size's samples
-    cv::Mat small;
-    cv::resize(depth, small, model::segnet_working_size(depth.cols, depth.rows, im.k.fx, mc), 0, 0,
-               cv::INTER_NEAREST);
-    if (cv::countNonZero(small) == 0) return std::nullopt;
-  }
-  const model::SegInput in = model::segnet_input(depth, im.k, mc, im.depth.string());
-  const SegTargets t = seg_targets(in, instance, mc);
-  return Example{in.x[0], t.fg[0], t.offset[0], t.has_offset[0], t.boundary[0]};
+  const std::optional<model::SegInput> in =
+      model::segnet_input_if_any(depth, im.k, mc, im.depth.string());
+  if (!in) return std::nullopt;
+  const SegTargets t = seg_targets(*in, instance, mc);
+  return Example{in->x[0], t.fg[0], t.offset[0], t.has_offset[0], t.boundary[0]};
 }
 
 /// A crop (or zero padding) of `e` to w x h at (x0, y0), mirrored left-right when asked.
