@@ -134,6 +134,7 @@ add_library(shelfpick_plan STATIC
   src/trial/trial.cpp
   src/trial/sequence.cpp
   src/trial/feasibility_audit.cpp
+  src/trial/decisions.cpp
 )
 target_link_libraries(shelfpick_plan PUBLIC shelfpick_ml ${PCL_LIBRARIES})
 target_include_directories(shelfpick_plan SYSTEM PUBLIC ${PCL_INCLUDE_DIRS})
@@ -193,6 +194,8 @@ if(SHELFPICK_BUILD_BENCH)
     SHELFPICK_DEFAULT_MODEL="${CMAKE_CURRENT_SOURCE_DIR}/models/default/best.model")
   add_executable(shelfpick_bench_feasibility bench/bench_feasibility.cpp)
   target_link_libraries(shelfpick_bench_feasibility PRIVATE shelfpick_plan)
+  add_executable(shelfpick_bench_decisions bench/bench_decisions.cpp)
+  target_link_libraries(shelfpick_bench_decisions PRIVATE shelfpick_plan)
   add_executable(shelfpick_bench_verify bench/bench_verify.cpp)
   target_link_libraries(shelfpick_bench_verify PRIVATE shelfpick_plan)
   target_compile_definitions(shelfpick_bench_verify PRIVATE

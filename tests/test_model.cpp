@@ -268,6 +268,50 @@ TEST(Model, PairScoringFromSegmentMasksEqualsPlainForward) {
   }
 }
 
+TEST(Model, OutcomeHeadsOfTheSharedEncodingEqualThePlainForward) {
+  // The heads ride on the decoder's first stage: the inference form (split decoder, folded
+  // batch norms) gives the sigmoid of forward_all's outcome logits, candidate by candidate.
+  torch::manual_seed(14);
+  torch::set_num_threads(1);
+  ModelConfig mc = tiny_config();
+  mc.outcomes = 3;
+  CollapseNet net(mc);
+  net->train();
+  {
+    torch::NoGradGuard ng;  // move the batch-norm statistics
+    net->forward(torch::randn({2, 3, 64, 64}), torch::rand({2, 1, 64, 64}).round(),
+                 torch::rand({2, 1, 64, 64}).round());
+  }
+  net->eval();
+  const auto depth = torch::randn({1, 3, 64, 64});
+  const auto masks = (torch::rand({3, 1, 64, 64}) > 0.7).to(torch::kFloat32);
+  const std::vector<std::pair<int, int>> pairs = {{0, 1}, {1, 2}, {2, -1}, {0, -1}};
+  torch::Tensor heads;
+  model::score_pairs(model::InferenceNet(*net), depth, masks, pairs, 3, true, nullptr, nullptr,
+                     &heads);
+  ASSERT_TRUE(heads.defined());
+  ASSERT_EQ(heads.sizes(), (std::vector<std::int64_t>{4, 3}));
+  torch::NoGradGuard ng;
+  const auto none = torch::zeros({1, 1, 64, 64});
+  for (std::size_t i = 0; i < pairs.size(); ++i) {
+    const auto [e, s] = pairs[i];
+    const auto plain =
+        net->forward_all(depth, masks[e].unsqueeze(0), s < 0 ? none : masks[s].unsqueeze(0))
+            .outcome.sigmoid();
+    EXPECT_LE((plain[0] - heads[i]).abs().max().item<double>(), 1e-4) << "candidate " << i;
+  }
+  // A model without heads gives none; one with heads starts from it keeping every other weight.
+  CollapseNet plain_net(tiny_config());
+  torch::Tensor no_heads;
+  model::score_pairs(model::InferenceNet(*plain_net), depth, masks, pairs, 3, true, nullptr,
+                     nullptr, &no_heads);
+  EXPECT_FALSE(no_heads.defined());
+  model::copy_weights(plain_net, net, "test");
+  const auto a = plain_net->named_parameters(), b = net->named_parameters();
+  for (const auto& p : a) EXPECT_TRUE(torch::equal(p.value(), b[p.key()])) << p.key();
+  EXPECT_THROW(model::copy_weights(net, plain_net, "test"), Error);  // heads cannot be dropped
+}
+
 TEST(Metrics, HandMadeMasks) {
   // 10 x 10 image. Truth C: rows 0-3, cols 0-3 (16 px). Predicted C: rows 2-4, cols 0-3
   // (12 px): 8 true positives, 4 false positives, 8 false negatives.
@@ -529,6 +573,74 @@ TEST(Training, InitStartsFromATrainedModelsWeights) {
     EXPECT_NE(std::string(e.what()).find("--init"), std::string::npos) << e.what();
   }
   EXPECT_THROW(model::load_model(test::fresh_dir("train_init_empty")), Error);
+}
+
+// Pile batching is a regrouping of the same sums: each pile's depth encoded once and each mask
+// once, then gathered per candidate, gives the gradients of the per-candidate forward passes.
+// (Batch norm in eval mode, where it is a fixed affine map: in training mode its statistics
+// are the batch's, which no regrouping can keep.) fp32 to float rounding; bf16 autocast to its
+// 8-bit mantissa.
+TEST(Training, APileBatchedStepGivesThePerSampleGradients) {
+  ModelConfig mc = tiny_config(32, 32);
+  mc.outcomes = 3;
+  torch::manual_seed(21);
+  torch::set_num_threads(1);
+  CollapseNet net(mc);
+  const train::SampleCache cache(Dataset(tiny_dataset()), mc);
+  // The first two piles' samples, contiguous by pile (the manifest's order).
+  std::vector<std::size_t> idx;
+  for (std::size_t i = 0; i < cache.size(); ++i)
+    if (cache.record(i).scene <= 1) idx.push_back(i);
+  ASSERT_GE(idx.size(), 6u);
+  const train::PileBatch pb = cache.pile_batch(idx, {}, 0);
+  EXPECT_EQ(pb.pairs.depth3.size(0), 2);                        // one depth per pile
+  EXPECT_LT(pb.pairs.masks.size(0), std::int64_t(idx.size()));  // a mask per object
+  // The training loss with class weight 1 (a weighted mean over a batch is not the mean of
+  // the samples' weighted means).
+  auto loss_of = [&](const model::NetOutput& o, const torch::Tensor& label,
+                     const torch::Tensor& outcome) {
+    return torch::nn::functional::cross_entropy(o.logits.to(torch::kFloat32), label) +
+           torch::binary_cross_entropy_with_logits(o.outcome.to(torch::kFloat32), outcome);
+  };
+  auto grads = [&]() {
+    std::vector<torch::Tensor> g;
+    for (auto& p : net->parameters()) {
+      g.push_back(p.grad().defined() ? p.grad().clone() : torch::zeros_like(p));
+      p.mutable_grad() = torch::Tensor();
+    }
+    return g;
+  };
+  for (const model::Precision precision : {model::Precision::fp32, model::Precision::bf16}) {
+    net->eval();
+    {
+      const model::PrecisionGuard autocast(precision, torch::Device(torch::kCPU));
+      loss_of(net->forward_pairs(pb.pairs), pb.label, pb.outcome).backward();
+    }
+    const std::vector<torch::Tensor> piled = grads();
+    // Per sample: one forward pass each; the batch's mean loss is the mean of theirs.
+    const train::Batch b = cache.batch(idx, {}, 0);
+    const auto n = static_cast<double>(idx.size());
+    for (std::int64_t k = 0; k < b.depth.size(0); ++k) {
+      const model::PrecisionGuard autocast(precision, torch::Device(torch::kCPU));
+      const auto one = [&](const torch::Tensor& t) { return t.narrow(0, k, 1); };
+      (loss_of(net->forward_all(one(b.depth), one(b.extract), one(b.support)), one(b.label),
+               one(b.outcome)) /
+       n)
+          .backward();
+    }
+    const std::vector<torch::Tensor> single = grads();
+    ASSERT_EQ(piled.size(), single.size());
+    // Each tensor's difference relative to its size: float rounding in fp32, bf16's 2^-8
+    // per operation (accumulated over the layers) under autocast.
+    const bool fp32 = precision == model::Precision::fp32;
+    double worst = 0;
+    for (std::size_t i = 0; i < piled.size(); ++i) {
+      const double size = single[i].norm().item<double>();
+      if (size < 1e-8) continue;
+      worst = std::max(worst, (piled[i] - single[i]).norm().item<double>() / size);
+    }
+    EXPECT_LT(worst, fp32 ? 1e-4 : 5e-2) << (fp32 ? "fp32" : "bf16");
+  }
 }
 
 TEST(Training, Bf16TrainingKeepsFp32WeightsAndLearns) {

@@ -2,6 +2,7 @@
 // bad inputs.
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <fstream>
 
 #include "camera/camera.hpp"
@@ -9,6 +10,7 @@
 #include "common/json_util.hpp"
 #include "scene/object_set.hpp"
 #include "test_util.hpp"
+#include "trial/decisions.hpp"
 #include "trial/trial.hpp"
 
 namespace shelfpick {
@@ -95,6 +97,139 @@ TEST(Trial, TheOracleChoosesOnlyWhatTheToolsReach) {
   ASSERT_TRUE(e.simulated);
   EXPECT_TRUE(e.simulated->success()) << e.simulated->verdict();
   EXPECT_EQ(e.extract, 0);
+}
+
+// The decision benchmark's classification (trial/decisions.hpp) on piles whose answers are
+// known. A plan is built by hand over the true objects' segments, so that the choice and the
+// rules' verdicts are set and the classification alone is under test.
+planner::Plan plan_over_objects(const Observation& obs, int objects,
+                                const std::vector<planner::CandidatePair>& ranked,
+                                std::optional<std::size_t> chosen,
+                                const std::vector<bool>& feasible = {}) {
+  planner::Plan plan;
+  for (int id = 0; id < objects; ++id) {
+    perception::Segment seg;
+    seg.id = id;
+    seg.mask = obs.instance == instance_value(id);
+    plan.segments.push_back(seg);
+  }
+  for (std::size_t i = 0; i < ranked.size(); ++i) {
+    planner::Candidate c;
+    c.pair = ranked[i];
+    c.risk = 0.01 * static_cast<double>(i);  // ranked as given
+    c.feasible = feasible.empty() || feasible[i];
+    plan.candidates.push_back(c);
+  }
+  plan.chosen = chosen;
+  return plan;
+}
+
+// A lies across B and C: pulling B drops A unless A is held (holding C does not keep A up), so
+// in target mode B's only collapse-free action is (B, A).
+TEST(Decisions, ABridgeHasOneFreeCandidateAndTheLossesAreNamed) {
+  trial::TrialConfig tc;
+  Scene s;
+  s.objects.push_back({"a", {0.20, 0.10, 0.02}, {{0.0, 0.20, 0.05}, Quat{}}});
+  s.objects.push_back({"b", {0.06, 0.10, 0.04}, {{-0.06, 0.20, 0.02}, Quat{}}});
+  s.objects.push_back({"c", {0.06, 0.10, 0.04}, {{0.06, 0.20, 0.02}, Quat{}}});
+  const Observation obs = render(s, tc.world.camera);
+  const auto truth = trial::simulate_candidates(s, {1}, {0, 1, 2}, tc);
+  ASSERT_EQ(truth.size(), 3u);  // (B, -), (B, A), (B, C)
+  int free = 0;
+  for (const auto& t : truth) {
+    free += t.free();
+    if (t.free()) EXPECT_EQ(t.support, std::optional<int>(0));
+  }
+  EXPECT_EQ(free, 1);
+  const planner::CandidatePair bare{1, std::nullopt}, held_a{1, 0}, held_c{1, 2};
+  // Chosen (B, A): free.
+  auto r =
+      trial::classify_decision(plan_over_objects(obs, 3, {held_a, bare, held_c}, 0), obs, truth);
+  EXPECT_TRUE(r.any_free);
+  EXPECT_EQ(r.outcome, "free");
+  EXPECT_EQ(r.chosen, "free");
+  // (B, -) ranked above a feasible (B, A): a ranking loss, and the choice collapses.
+  r = trial::classify_decision(plan_over_objects(obs, 3, {bare, held_a, held_c}, 0), obs, truth);
+  EXPECT_EQ(r.outcome, "ranking");
+  EXPECT_EQ(r.chosen, "collapse");
+  // The rules rejected (B, A): a feasibility loss.
+  r = trial::classify_decision(
+      plan_over_objects(obs, 3, {held_a, bare, held_c}, 1, {false, true, true}), obs, truth);
+  EXPECT_EQ(r.outcome, "feasibility");
+  // A and B one segment: no candidate holds A apart from B, a segmentation loss.
+  planner::Plan merged = plan_over_objects(obs, 3, {bare, held_c}, 0);
+  merged.segments[1].mask |= merged.segments[0].mask;
+  merged.segments.erase(merged.segments.begin());
+  r = trial::classify_decision(merged, obs, truth);
+  EXPECT_EQ(r.outcome, "segmentation");
+  // The AUC of the scores: the free one ranked first scores 1, last 0.
+  trial::DecisionCell cell;
+  cell.add(
+      trial::classify_decision(plan_over_objects(obs, 3, {held_a, bare, held_c}, 0), obs, truth));
+  EXPECT_DOUBLE_EQ(cell.auc_all(), 1.0);
+  trial::DecisionCell worst;
+  worst.add(
+      trial::classify_decision(plan_over_objects(obs, 3, {bare, held_c, held_a}, 0), obs, truth));
+  EXPECT_DOUBLE_EQ(worst.auc_all(), 0.0);
+  EXPECT_EQ(worst.losses.at("ranking"), 1);
+}
+
+// The cup's force limit below the floor friction of either box (mu W = 0.9 x 0.3 g x 9.81 =
+// 2.6 mN against a 1 mN limit, as Physics.CupLetsGoAboveItsForceLimit): the cup lets go in
+// every pull, so every candidate is blocked, none is free, and the blocked choice is counted.
+TEST(Decisions, WhereEveryPullIsBlockedNoCandidateIsFree) {
+  trial::TrialConfig tc;
+  tc.world.extraction.cup_max_force = 0.001;
+  Scene s;
+  s.objects.push_back({"a", {0.08, 0.10, 0.04}, {{-0.06, 0.20, 0.02}, Quat{}}});
+  s.objects.push_back({"b", {0.08, 0.10, 0.04}, {{0.06, 0.20, 0.02}, Quat{}}});
+  const Observation obs = render(s, tc.world.camera);
+  const auto truth = trial::simulate_candidates(s, {0, 1}, {0, 1}, tc);
+  ASSERT_EQ(truth.size(), 4u);
+  for (const auto& t : truth) EXPECT_EQ(t.verdict, "blocked") << t.extract;
+  const auto r = trial::classify_decision(
+      plan_over_objects(obs, 2, {{0, std::nullopt}, {0, 1}, {1, std::nullopt}, {1, 0}}, 0), obs,
+      truth);
+  EXPECT_FALSE(r.any_free);
+  EXPECT_EQ(r.outcome, "no free candidate");
+  trial::DecisionCell cell;
+  cell.add(r);
+  EXPECT_EQ(cell.chosen_blocked, 1);
+  EXPECT_EQ(cell.with_free, 0);
+  EXPECT_TRUE(std::isnan(cell.auc_all()));  // no free candidate to tell apart
+}
+
+// T, 12 mm high: its front face cannot hold the 15 mm cup (as
+// Trial.TheOracleChoosesOnlyWhatTheToolsReach), so none of its candidates is free: each is
+// unreachable, and the choice is counted so.
+TEST(Decisions, ATargetTheCupCannotHoldHasNoFreeCandidate) {
+  trial::TrialConfig tc;
+  Scene s;
+  s.objects.push_back({"t", {0.10, 0.10, 0.012}, {{-0.06, 0.20, 0.006}, Quat{}}});
+  s.objects.push_back({"n", {0.10, 0.10, 0.03}, {{0.06, 0.20, 0.015}, Quat{}}});
+  const Observation obs = render(s, tc.world.camera);
+  const auto truth = trial::simulate_candidates(s, {0}, {0, 1}, tc);
+  ASSERT_EQ(truth.size(), 2u);
+  for (const auto& t : truth) EXPECT_EQ(t.verdict, "unreachable");
+  trial::DecisionCell cell;
+  cell.add(trial::classify_decision(plan_over_objects(obs, 2, {{0, std::nullopt}, {0, 1}}, 0), obs,
+                                    truth));
+  EXPECT_EQ(cell.no_free, 1);
+  EXPECT_EQ(cell.chosen_unreachable, 1);
+  // Nothing chosen: still no free candidate, and a no-action.
+  trial::DecisionCell none;
+  none.add(trial::classify_decision(
+      plan_over_objects(obs, 2, {{0, std::nullopt}, {0, 1}}, std::nullopt), obs, truth));
+  EXPECT_EQ(none.no_action, 1);
+  EXPECT_EQ(none.no_free, 1);
+}
+
+TEST(Decisions, AucCountsTiesAsHalf) {
+  // Free (positive) scores 0, 0.2; not free 0, 0.5, 0.9: pairs (0 vs 0) tie, (0 vs 0.5, 0.9)
+  // win, (0.2 vs 0) lose, (0.2 vs 0.5, 0.9) win -> (0.5 + 2 + 0 + 2) / 6.
+  const double auc = trial::auc_lower_is_positive(
+      {{0, true}, {0.2, true}, {0, false}, {0.5, false}, {0.9, false}});
+  EXPECT_DOUBLE_EQ(auc, 4.5 / 6);
 }
 
 TEST(TrialCli, RunsEveryPolicyAndWritesTheReport) {

@@ -62,6 +62,15 @@ NoiseModel parse_noise(const std::string& spec, const std::string& context) {
   return m;
 }
 
+NoiseModel noise_from_zero(const NoiseModel& max, Rng& rng) {
+  NoiseModel n = max;
+  n.gaussian_mm *= rng.uniform();
+  n.dropout *= rng.uniform();
+  n.scale *= rng.uniform();
+  n.edge_px = static_cast<int>(rng.below(static_cast<std::uint64_t>(max.edge_px) + 1));
+  return n;
+}
+
 std::string to_string(const NoiseModel& m) {
   if (!m.enabled()) return "none";
   std::ostringstream s;

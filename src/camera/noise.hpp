@@ -20,6 +20,10 @@ struct NoiseModel {
 };
 
 NoiseModel parse_noise(const std::string& spec, const std::string& context);
+
+/// A noise model with every term of `max` drawn uniformly from zero up to it (edge: 0..edge_px),
+/// so that exact and clean depth are drawn too (segdata's images, train --noise-from-zero).
+NoiseModel noise_from_zero(const NoiseModel& max, Rng& rng);
 std::string to_string(const NoiseModel& model);
 
 /// A noisy copy of a 16-bit depth image (mm, 0 = no return).

@@ -40,6 +40,7 @@ struct GenerateArgs {
   std::string shard = "0";
   std::optional<int> num_shards;
   int samples_per_scene = -1;
+  double random_sets = -1;
   std::string style;
   std::uint64_t seed = 1;
   bool quiet = false;
@@ -59,6 +60,7 @@ int run_generate(GenerateArgs& a) {
   if (a.min_objects >= 0) c.pile.min_objects = a.min_objects;
   if (!a.style.empty()) c.pile.style = a.style;
   if (a.samples_per_scene >= 0) c.samples_per_scene = a.samples_per_scene;
+  if (a.random_sets >= 0) c.random_set_probability = a.random_sets;
   if (!a.noise.empty()) c.noise = parse_noise(a.noise, "--noise");
 
   GenerateOptions opt;
@@ -186,6 +188,10 @@ Command add_generate(CLI::App& root) {
   app->add_option("--samples-per-scene", a->samples_per_scene,
                   "candidates simulated per pile, one without support among them (0 = all)")
       ->check(at_least(0));
+  app->add_option("--random-sets", a->random_sets,
+                  "probability that a pile draws a random box set of its own (2-5 types, "
+                  "sides 60-160 x 60-170 x 15-60 mm) instead of --objects (0)")
+      ->check(CLI::Range(0.0, 1.0));
   app->add_option(
       "--noise", a->noise,
       "also write depth_noisy.png: none, default or gaussian=MM,dropout=P,scale=S,edge=PX");

@@ -33,6 +33,7 @@ Command add_plan(CLI::App& root) {
     // Given or not: every given value goes through validation (no value means "not given").
     std::optional<int> target, batch;
     std::optional<double> threshold, max_risk, suction_mm;
+    std::optional<std::string> ranking;
     planner::SequenceConfig sequence;
   };
   auto a = std::make_shared<Args>();
@@ -80,6 +81,9 @@ Command add_plan(CLI::App& root) {
                 "score only feasible candidates (faster; infeasible ones get no r_c)");
   app->add_option("--threshold", a->threshold, "predicted C: p_C > threshold (0.4)");
   app->add_option("--max-risk", a->max_risk, "never choose r_c above this (1 = no limit)");
+  app->add_option("--ranking", a->ranking,
+                  "auto (the outcome risk where the model has outcome heads, else r_c), rc (the "
+                  "paper's r_c) or outcome");
   app->add_option("--suction-mm", a->suction_mm, "suction cup diameter in mm (15)");
   app->add_option(
       "--config", a->config,
@@ -110,6 +114,7 @@ Command add_plan(CLI::App& root) {
         if (a->feasible_only) pc.score_infeasible = false;
         if (a->threshold) pc.threshold = *a->threshold;
         if (a->max_risk) pc.max_risk = *a->max_risk;
+        if (a->ranking) pc.ranking = *a->ranking;
         if (a->batch) pc.batch = *a->batch;
         pc.segmenter.threads = a->threads;
         if (a->verify) pc.verify.candidates = *a->verify;

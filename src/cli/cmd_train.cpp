@@ -18,6 +18,7 @@ Command add_train(CLI::App& root) {
     std::string run, preset = "lite", noise = "none";
     std::optional<double> width;  // given: overrides the preset (and is validated)
     std::optional<int> input;
+    int outcomes = 3;
     bool resume = false, no_flip = false, quiet = false;
   };
   auto a = std::make_shared<Args>();
@@ -56,6 +57,18 @@ Command add_train(CLI::App& root) {
   app->add_option("--device", a->c.device, "cpu, cuda or cuda:N");
   app->add_option("--noise", a->noise,
                   "depth augmentation: none, default or dropout=P,gaussian=MM,scale=S,edge=PX");
+  app->add_flag("--noise-from-zero", a->c.noise_from_zero,
+                "each image (each pile with --pile-batch) draws every --noise term from zero up "
+                "to the value given, so exact and rough depth are both trained on");
+  app->add_option("--outcomes", a->outcomes,
+                  "outcome heads: 3 (collapse, blocked, unreachable), 2, 1 or 0 (C alone, the "
+                  "models before issue 38)")
+      ->check(CLI::Range(0, 3));
+  app->add_option("--outcome-weight", a->c.outcome_weight,
+                  "weight of the outcome heads' cross-entropy beside the pixels' (1)");
+  app->add_flag("--pile-batch", a->c.pile_batch,
+                "pile-batched steps: up to --batch candidates of whole piles, each pile's depth "
+                "and each object's mask encoded once");
   app->add_option("--collapse-weight", a->c.collapse_weight, "cross-entropy weight of class C (1)");
   app->add_option("--threshold", a->c.threshold, "p_C threshold for validation metrics (0.4)");
   app->add_option("--samples-per-epoch", a->c.samples_per_epoch,
@@ -77,6 +90,7 @@ Command add_train(CLI::App& root) {
             if (a->width) c.model.width = *a->width, c.model.preset = "custom";
             if (a->input)
               c.model.input_height = c.model.input_width = *a->input, c.model.preset = "custom";
+            c.model.outcomes = a->outcomes;
             c.model.validate("--preset/--width/--input-size");
             c.flip = !a->no_flip;
             c.noise = parse_noise(a->noise, "--noise");

@@ -142,17 +142,23 @@ void require(bool ok, const std::string& what) {
 
 Json settings_to_json(const GeneratorConfig& c0) {
   GeneratorConfig c = c0;  // the field lists take non-const references
-  return {{"shelf", section_json(c.shelf)},
-          {"material", section_json(c.material)},
-          {"pile", section_json(c.pile)},
-          {"physics", section_json(c.physics)},
-          {"settle", section_json(c.settle)},
-          {"extraction", section_json(c.extraction)},
-          {"camera", to_json(c.camera)},
-          {"labels",
-           {{"min_visible_fraction", c.min_visible_fraction},
-            {"samples_per_scene", c.samples_per_scene}}},
-          {"noise", to_string(c.noise)}};
+  Json j = {{"shelf", section_json(c.shelf)},
+            {"material", section_json(c.material)},
+            {"pile", section_json(c.pile)},
+            {"physics", section_json(c.physics)},
+            {"settle", section_json(c.settle)},
+            {"extraction", section_json(c.extraction)},
+            {"camera", to_json(c.camera)},
+            {"labels",
+             {{"min_visible_fraction", c.min_visible_fraction},
+              {"samples_per_scene", c.samples_per_scene}}},
+            {"noise", to_string(c.noise)}};
+  if (c.random_set_probability > 0)  // absent when off, so older dataset folders still resume
+    j["random_sets"] = {
+        {"probability", c.random_set_probability},
+        {"min_m", {c.random_box_min_m.x, c.random_box_min_m.y, c.random_box_min_m.z}},
+        {"max_m", {c.random_box_max_m.x, c.random_box_max_m.y, c.random_box_max_m.z}}};
+  return j;
 }
 
 Json to_json(const GeneratorConfig& c) {
@@ -182,6 +188,20 @@ void apply_settings(GeneratorConfig& c, const Json& settings, const std::string&
   c.samples_per_scene = labels.int_in("samples_per_scene", c.samples_per_scene, 0, 10000);
   labels.finish();
   if (r.has("noise")) c.noise = parse_noise(r.string("noise"), context + ".noise");
+  if (r.has("random_sets")) {
+    const JsonReader rs = r.child("random_sets");
+    c.random_set_probability = rs.number_in("probability", c.random_set_probability, 0, 1);
+    auto vec = [&](const char* key, Vec3& v) {
+      if (!rs.has(key)) return;
+      const Json& a = rs.array(key);
+      if (a.size() != 3 || !a[0].is_number() || !a[1].is_number() || !a[2].is_number())
+        throw Error(rs.where(key) + ": must be [x, y, z] in metres");
+      v = {a[0].get<double>(), a[1].get<double>(), a[2].get<double>()};
+    };
+    vec("min_m", c.random_box_min_m);
+    vec("max_m", c.random_box_max_m);
+    rs.finish();
+  }
   r.finish();
 }
 
@@ -245,6 +265,12 @@ void validate_settings(const GeneratorConfig& c0) {
   require(c.samples_per_scene >= 0 && c.samples_per_scene <= 10000,
           "labels.samples_per_scene (--samples-per-scene) must be in [0, 10000]");
   validate(c.camera, "config: camera");
+  require(c.random_set_probability >= 0 && c.random_set_probability <= 1,
+          "random_sets.probability (--random-sets) must be in [0, 1]");
+  const Vec3 &lo = c.random_box_min_m, &hi = c.random_box_max_m;
+  require(lo.x > 0.005 && lo.y > 0.005 && lo.z > 0.005 && lo.x <= hi.x && lo.y <= hi.y &&
+              lo.z <= hi.z && hi.x < c.shelf.width && hi.y < c.shelf.depth && hi.z < c.shelf.height,
+          "random_sets: sides must satisfy 5 mm < min_m <= max_m < the shelf's size");
 }
 
 std::vector<SettingRange> settings_ranges() {

@@ -30,6 +30,11 @@ struct GeneratorConfig {
   /// target, the rest drawn without replacement from all others (seeded per scene).
   int samples_per_scene = 0;
   NoiseModel noise;  ///< extra noisy depth for inspection (off by default)
+  /// A pile draws, with this probability, a set of its own instead of `objects` (object_set
+  /// "random", scene/object_set.hpp: 2-5 box types with sides uniform in the range), as segdata
+  /// does; a count that does not fit or never comes to rest is tried one box fewer. 0: off.
+  double random_set_probability = 0;
+  Vec3 random_box_min_m{0.06, 0.06, 0.015}, random_box_max_m{0.16, 0.17, 0.06};
   std::uint64_t seed = 1;
   int scenes = 10;
   int shard = 0, num_shards = 1;

@@ -56,8 +56,24 @@ std::vector<int> visible_objects(const Observation& view, int num_objects, doubl
 SceneResult simulate_scene(const GeneratorConfig& c, int index) {
   SceneResult out;
   const std::uint64_t seed = derive_seed(c.seed, static_cast<std::uint64_t>(index));
-  sim::PileResult pile =
-      sim::make_pile(c.objects, c.shelf, c.material, c.pile, c.physics, c.settle, seed);
+  ObjectSet set = c.objects;
+  if (c.random_set_probability > 0) {
+    Rng draw(derive_seed(seed, 0x736574ull));  // "set"
+    if (draw.uniform() < c.random_set_probability)
+      set = random_object_set(c.random_box_min_m, c.random_box_max_m, draw);
+  }
+  PileConfig pile_config = c.pile;
+  sim::PileResult pile;
+  for (;;) {  // a random set's count that does not fit or never rests: one box fewer
+    try {
+      pile = sim::make_pile(set, c.shelf, c.material, pile_config, c.physics, c.settle, seed);
+      break;
+    } catch (const Error&) {
+      if (set.name != "random" || pile_config.num_objects <= 1) throw;
+      --pile_config.num_objects;
+      pile_config.min_objects = std::min(pile_config.min_objects, pile_config.num_objects);
+    }
+  }
   out.scene = pile.scene;
   out.steps = pile.steps;
   out.view = render(out.scene, c.camera);
@@ -105,7 +121,7 @@ SceneResult simulate_scene(const GeneratorConfig& c, int index) {
     sr.reachable = r.access.reachable;
     sr.unreachable = r.access.why();
     sr.motions = r.motions;
-    sr.object_set = c.objects.name;
+    sr.object_set = set.name;
     sr.seed = seed;
     sr.depth = rec.folder + "/depth.png";
     sr.instance = rec.folder + "/instance.png";

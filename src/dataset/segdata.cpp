@@ -276,13 +276,7 @@ std::pair<cv::Mat, cv::Mat> render_sensor_view(const Scene& scene, const CameraC
   rec.labels = a.labels;
   rec.dark_shelf = a.dark_shelf;
   cv::Mat depth = apply_artefacts(obs.depth, obs.instance, camera.intrinsics.fx, a, rng);
-  NoiseModel noise = c.noise;
-  if (c.noise_from_zero) {
-    noise.gaussian_mm *= rng.uniform();
-    noise.dropout *= rng.uniform();
-    noise.scale *= rng.uniform();
-    noise.edge_px = static_cast<int>(rng.below(static_cast<std::uint64_t>(c.noise.edge_px) + 1));
-  }
+  const NoiseModel noise = c.noise_from_zero ? noise_from_zero(c.noise, rng) : c.noise;
   rec.noise = to_string(noise);
   depth = apply_noise(depth, noise, rng);
   rec.eight_bit = rng.uniform() < c.eight_bit_probability;
@@ -312,13 +306,7 @@ SegPile make_seg_pile(const SegDataConfig& c, int index) {
   // (No draw when random sets are off, so that such datasets stay as they were made.)
   ObjectSet drawn;
   if (c.random_set_probability > 0 && rng.uniform() < c.random_set_probability) {
-    drawn.name = "random";
-    const int types = 2 + static_cast<int>(rng.below(4));
-    for (int t = 0; t < types; ++t)
-      drawn.boxes.push_back({"R" + std::to_string(t + 1),
-                             {rng.uniform(c.random_box_min_m.x, c.random_box_max_m.x),
-                              rng.uniform(c.random_box_min_m.y, c.random_box_max_m.y),
-                              rng.uniform(c.random_box_min_m.z, c.random_box_max_m.z)}});
+    drawn = random_object_set(c.random_box_min_m, c.random_box_max_m, rng);
   }
   const ObjectSet& set = drawn.boxes.empty() ? c.sets[rng.below(c.sets.size())] : drawn;
   out.style = c.styles[rng.below(c.styles.size())];

@@ -105,6 +105,12 @@ InferenceNet::InferenceNet(CollapseNetImpl& net) : config_(net.config()), device
   // p_C = 1 / (1 + sum_k exp(l_k - l_C)) over k = B, E, S.
   collapse_ = (w.narrow(0, 0, 3) - w.narrow(0, 3, 1)).t().contiguous();
   collapse_bias_ = net.head_->bias.narrow(0, 0, 3) - net.head_->bias.narrow(0, 3, 1);
+  if (net.outcome_) {
+    const auto& l1 = *net.outcome_[0]->as<nn::Linear>();
+    const auto& l2 = *net.outcome_[2]->as<nn::Linear>();
+    outcome1_ = l1.weight.t().contiguous(), outcome1_bias_ = l1.bias.clone();
+    outcome2_ = l2.weight.t().contiguous(), outcome2_bias_ = l2.bias.clone();
+  }
 }
 
 DepthFeatures InferenceNet::encode_depth(const torch::Tensor& depth3) const {
@@ -144,7 +150,7 @@ torch::Tensor InferenceNet::support_term(const torch::Tensor& masks) const {
 }
 
 torch::Tensor InferenceNet::decode(const SceneTerms& t, const torch::Tensor& up0,
-                                   bool collapse_only) const {
+                                   bool collapse_only, torch::Tensor* outcome) const {
   torch::NoGradGuard no_grad;
   torch::Tensor x = channels_last(up0);
   for (int s = 0; s < 5; ++s) {
@@ -153,6 +159,12 @@ torch::Tensor InferenceNet::decode(const SceneTerms& t, const torch::Tensor& up0
       x = torch::conv2d(x, conv_[s], {}, 1, 1).add_(t.skip[s]).relu_();
     else
       x = torch::conv2d(x, conv_[s], conv4_bias_, 1, 1).relu_();
+    if (s == 0 && outcome && outcome1_.defined()) {  // the heads ride on stage 0's features
+      const torch::Tensor pooled = torch::cat({x.mean({2, 3}), x.amax({2, 3})}, 1);
+      *outcome = torch::addmm(outcome2_bias_,
+                              torch::addmm(outcome1_bias_, pooled, outcome1_).relu_(), outcome2_)
+                     .sigmoid_();
+    }
   }
   const std::int64_t n = x.size(0), h = x.size(2), w = x.size(3);
   if (collapse_only)
@@ -187,7 +199,8 @@ torch::Tensor score_candidates(const InferenceNet& net, const torch::Tensor& dep
 
 torch::Tensor score_pairs(const InferenceNet& net, const torch::Tensor& depth3,
                           const torch::Tensor& masks, const std::vector<std::pair<int, int>>& pairs,
-                          int batch, bool collapse_only, double* encode_ms, double* decode_ms) {
+                          int batch, bool collapse_only, double* encode_ms, double* decode_ms,
+                          torch::Tensor* outcomes) {
   using Clock = std::chrono::steady_clock;
   auto ms = [](Clock::time_point t0) {
     return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
@@ -210,7 +223,7 @@ torch::Tensor score_pairs(const InferenceNet& net, const torch::Tensor& depth3,
   if (cuda) torch::cuda::synchronize();
   if (encode_ms) *encode_ms += ms(t0);
   const auto t1 = Clock::now();
-  std::vector<torch::Tensor> out;
+  std::vector<torch::Tensor> out, heads;
   const std::int64_t n = static_cast<std::int64_t>(pairs.size());
   // Equal batches of at most `batch` (36 at 16 -> 12, 12, 12 rather than 16, 16, 4).
   const std::int64_t batches = (n + batch - 1) / batch;
@@ -225,9 +238,12 @@ torch::Tensor score_pairs(const InferenceNet& net, const torch::Tensor& depth3,
     const auto opts = torch::TensorOptions().dtype(torch::kLong).device(device);
     const torch::Tensor up0 = scene.up0 + e_terms.index_select(0, torch::tensor(ei, opts)) +
                               s_terms.index_select(0, torch::tensor(si, opts));
-    out.push_back(net.decode(scene, up0, collapse_only));
+    torch::Tensor head;
+    out.push_back(net.decode(scene, up0, collapse_only, outcomes ? &head : nullptr));
+    if (head.defined()) heads.push_back(head);
   }
   torch::Tensor result = torch::cat(out);
+  if (outcomes) *outcomes = heads.empty() ? torch::Tensor() : torch::cat(heads);
   if (cuda) torch::cuda::synchronize();
   if (decode_ms) *decode_ms += ms(t1);
   return result;

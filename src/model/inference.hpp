@@ -41,8 +41,11 @@ class InferenceNet {
   torch::Tensor support_term(const torch::Tensor& masks) const;
   /// From stage 0's up-sampled input (scene.up0 + extract_term + support_term): class
   /// probabilities [B, 4, H, W], or p_C [B, H, W] when `collapse_only`.
+  /// `outcome` (optional, with outcome heads): receives their probabilities [B, outcomes].
   torch::Tensor decode(const SceneTerms& scene, const torch::Tensor& up0,
-                       bool collapse_only = false) const;
+                       bool collapse_only = false, torch::Tensor* outcome = nullptr) const;
+  /// Number of outcome heads (ModelConfig::outcomes).
+  int outcomes() const { return config_.outcomes; }
 
   /// A whole forward pass: class probabilities [B, 4, H, W].
   torch::Tensor predict(const torch::Tensor& depth3, const torch::Tensor& extract_mask,
@@ -71,6 +74,7 @@ class InferenceNet {
   std::array<torch::Tensor, 5> up_, up_bias_;  ///< stages 1-4: [C_in, 2*2*C_out], bias x4
   torch::Tensor head_, head_bias_;             ///< [C, 4] and [4]: class logits
   torch::Tensor collapse_, collapse_bias_;     ///< [C, 3] and [3]: logits of B, E, S minus C's
+  torch::Tensor outcome1_, outcome1_bias_, outcome2_, outcome2_bias_;  ///< the MLP, transposed
 };
 
 /// Shared-encoder scoring: class probabilities [N, 4, H, W] of N (E, S) candidates of one
@@ -85,10 +89,11 @@ torch::Tensor score_candidates(const InferenceNet& net, const torch::Tensor& dep
 /// run once per mask, the depth-only parts of the decoder once per scene (see SceneTerms).
 /// Returns p_C [N, H, W] (class 3) when `collapse_only`, else probabilities [N, 4, H, W].
 /// `encode_ms` / `decode_ms` (optional) receive the time of the per-scene and per-mask parts
-/// and of the per-candidate decoding.
+/// and of the per-candidate decoding. `outcomes` (optional, a model with outcome heads):
+/// receives their probabilities [N, outcomes] (model/net.hpp, kOutcomes).
 torch::Tensor score_pairs(const InferenceNet& net, const torch::Tensor& depth3,
                           const torch::Tensor& masks, const std::vector<std::pair<int, int>>& pairs,
                           int batch = 16, bool collapse_only = false, double* encode_ms = nullptr,
-                          double* decode_ms = nullptr);
+                          double* decode_ms = nullptr, torch::Tensor* outcomes = nullptr);
 
 }  // namespace shelfpick::model

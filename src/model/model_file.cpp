@@ -149,15 +149,23 @@ CollapseNet read_model(torch::serialize::InputArchive& archive, const std::strin
 void copy_weights(CollapseNet& from, CollapseNet& to, const std::string& context) {
   const auto a = named_state(from);
   auto b = named_state(to);
-  if (a.size() != b.size())
+  // A model without outcome heads may start one with them (the heads start fresh): `to`'s
+  // extra tensors must all be the heads'.
+  const bool heads_fresh = from->config().outcomes == 0 && to->config().outcomes > 0;
+  std::size_t fresh = 0;
+  for (const auto& [name, t] : b) fresh += heads_fresh && name.rfind("outcome.", 0) == 0;
+  if (a.size() + fresh != b.size())
     throw Error(context + ": the architectures differ (" + std::to_string(a.size()) + " vs " +
                 std::to_string(b.size()) + " tensors)");
   torch::NoGradGuard no_grad;
-  for (std::size_t i = 0; i < a.size(); ++i) {
-    if (a[i].first != b[i].first || !a[i].second.sizes().equals(b[i].second.sizes()))
+  std::size_t i = 0;
+  for (auto& [name, t] : b) {
+    if (heads_fresh && name.rfind("outcome.", 0) == 0) continue;
+    if (a[i].first != name || !a[i].second.sizes().equals(t.sizes()))
       throw Error(context + ": tensor '" + a[i].first + "' has shape " + shape_string(a[i].second) +
-                  ", expected '" + b[i].first + "' " + shape_string(b[i].second));
-    b[i].second.copy_(a[i].second.to(b[i].second.device()));
+                  ", expected '" + name + "' " + shape_string(t));
+    t.copy_(a[i].second.to(t.device()));
+    ++i;
   }
 }
 

@@ -25,8 +25,9 @@ std::filesystem::path resolve_model_path(const std::filesystem::path& path);
 /// or its tensors do not match its own architecture.
 CollapseNet load_model(const std::filesystem::path& path);
 
-/// Copies the weights of `from` into `to`; both must have the same architecture, otherwise
-/// throws Error(context: tensor ... has shape ..., expected ...).
+/// Copies the weights of `from` into `to`; both must have the same architecture (or `to` the
+/// same with outcome heads that `from` lacks: they keep their fresh weights), otherwise throws
+/// Error(context: tensor ... has shape ..., expected ...).
 void copy_weights(CollapseNet& from, CollapseNet& to, const std::string& context);
 
 /// Loads VGG-16 conv weights into the depth encoder. The file is a TorchScript archive of

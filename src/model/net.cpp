@@ -39,6 +39,10 @@ void ModelConfig::validate(const std::string& context) const {
     throw Error(context + ": depth range must satisfy 0 <= near < far (mm)");
   if (classes != std::vector<std::string>{"B", "E", "S", "C"})
     throw Error(context + ": classes must be [B, E, S, C]");
+  if (outcomes < 0 || outcomes > static_cast<int>(kOutcomes.size()))
+    throw Error(context + ": outcomes must be in [0, 3], got " + std::to_string(outcomes));
+  if (outcome_hidden < 1 || outcome_hidden > 4096)
+    throw Error(context + ": outcome_hidden must be in [1, 4096]");
 }
 
 ModelConfig preset_config(const std::string& preset) {
@@ -64,7 +68,9 @@ Json to_json(const ModelConfig& c) {
           {"input_width", c.input_width},
           {"depth_near_mm", c.depth_near_mm},
           {"depth_far_mm", c.depth_far_mm},
-          {"classes", c.classes}};
+          {"classes", c.classes},
+          {"outcomes", c.outcomes},
+          {"outcome_hidden", c.outcome_hidden}};
 }
 
 ModelConfig model_config_from_json(const Json& j, const std::string& context) {
@@ -81,6 +87,9 @@ ModelConfig model_config_from_json(const Json& j, const std::string& context) {
     if (!v.is_string()) throw Error(context + ": classes must be strings");
     c.classes.push_back(v.get<std::string>());
   }
+  // Absent in the model files before issue 38: no outcome heads.
+  c.outcomes = r.int_in("outcomes", 0, 0, static_cast<long long>(kOutcomes.size()));
+  c.outcome_hidden = r.int_in("outcome_hidden", 64, 1, 4096);
   r.finish();
   c.validate(context);
   return c;
@@ -134,6 +143,11 @@ CollapseNetImpl::CollapseNetImpl(const ModelConfig& config) : config_(config) {
     c_in = dc[s];
   }
   head_ = register_module("head", nn::Conv2d(nn::Conv2dOptions(c_in, 4, 1)));
+  if (config_.outcomes > 0)  // registered last: older models' tensors keep their order
+    outcome_ = register_module(
+        "outcome", nn::Sequential(nn::Linear(2 * dc[0], config_.outcome_hidden),
+                                  nn::ReLU(nn::ReLUOptions(true)),
+                                  nn::Linear(config_.outcome_hidden, config_.outcomes)));
 }
 
 DepthFeatures CollapseNetImpl::encode_depth(const torch::Tensor& depth3) {
@@ -147,28 +161,79 @@ DepthFeatures CollapseNetImpl::encode_depth(const torch::Tensor& depth3) {
   return f;
 }
 
-torch::Tensor CollapseNetImpl::decode(const DepthFeatures& features,
+NetOutput CollapseNetImpl::decode_from(torch::Tensor x, const std::array<torch::Tensor, 4>& skips) {
+  NetOutput out;
+  for (int s = 0; s < 5; ++s) {
+    x = stages_[s].up->forward(x);
+    if (s < 4) x = torch::cat({x, skips[s]}, 1);
+    x = stages_[s].conv->forward(x);
+    if (s == 0 && outcome_)  // mean and max of the first stage's features, per channel
+      out.outcome = outcome_->forward(torch::cat({x.mean({2, 3}), x.amax({2, 3})}, 1));
+  }
+  out.logits = head_->forward(x);
+  return out;
+}
+
+NetOutput CollapseNetImpl::decode_all(const DepthFeatures& features,
                                       const torch::Tensor& extract_mask,
                                       const torch::Tensor& support_mask) {
   const auto batch = extract_mask.size(0);
   auto expand = [&](const torch::Tensor& t) {
     return t.size(0) == batch ? t : t.expand({batch, t.size(1), t.size(2), t.size(3)});
   };
-  torch::Tensor x = torch::cat({expand(features.pools[4]), extract_encoder_->forward(extract_mask),
-                                support_encoder_->forward(support_mask)},
-                               1);
-  for (int s = 0; s < 5; ++s) {
-    x = stages_[s].up->forward(x);
-    if (s < 4) x = torch::cat({x, expand(features.pools[3 - s])}, 1);
-    x = stages_[s].conv->forward(x);
-  }
-  return head_->forward(x);
+  const torch::Tensor x =
+      torch::cat({expand(features.pools[4]), extract_encoder_->forward(extract_mask),
+                  support_encoder_->forward(support_mask)},
+                 1);
+  std::array<torch::Tensor, 4> skips;
+  for (int s = 0; s < 4; ++s) skips[s] = expand(features.pools[3 - s]);
+  return decode_from(x, skips);
+}
+
+torch::Tensor CollapseNetImpl::decode(const DepthFeatures& features,
+                                      const torch::Tensor& extract_mask,
+                                      const torch::Tensor& support_mask) {
+  return decode_all(features, extract_mask, support_mask).logits;
 }
 
 torch::Tensor CollapseNetImpl::forward(const torch::Tensor& depth3,
                                        const torch::Tensor& extract_mask,
                                        const torch::Tensor& support_mask) {
   return decode(encode_depth(depth3), extract_mask, support_mask);
+}
+
+NetOutput CollapseNetImpl::forward_all(const torch::Tensor& depth3,
+                                       const torch::Tensor& extract_mask,
+                                       const torch::Tensor& support_mask) {
+  return decode_all(encode_depth(depth3), extract_mask, support_mask);
+}
+
+NetOutput CollapseNetImpl::forward_pairs(const PairBatch& b) {
+  const std::size_t n = b.pile.size();
+  if (n == 0 || b.extract.size() != n || b.support.size() != n)
+    throw Error("pile batch: as many piles, targets and supports as candidates are needed");
+  const std::int64_t m = b.masks.size(0);
+  for (std::size_t i = 0; i < n; ++i)
+    if (b.pile[i] < 0 || b.pile[i] >= b.depth3.size(0) || b.extract[i] < 0 || b.extract[i] >= m ||
+        b.support[i] < -1 || b.support[i] >= m)
+      throw Error("pile batch: an index is out of range");
+  const torch::Device device = b.depth3.device();
+  auto index = [&](const std::vector<std::int64_t>& v) {
+    return torch::tensor(v, torch::TensorOptions().dtype(torch::kLong)).to(device);
+  };
+  const DepthFeatures f = encode_depth(b.depth3);
+  const torch::Tensor pile = index(b.pile);
+  // Row m of the masks is the empty one (no support).
+  const torch::Tensor masks = torch::cat({b.masks, torch::zeros_like(b.masks[0]).unsqueeze(0)});
+  std::vector<std::int64_t> support = b.support;
+  for (auto& s : support)
+    if (s < 0) s = m;
+  const torch::Tensor e = extract_encoder_->forward(masks).index_select(0, index(b.extract));
+  const torch::Tensor s = support_encoder_->forward(masks).index_select(0, index(support));
+  const torch::Tensor x = torch::cat({f.pools[4].index_select(0, pile), e, s}, 1);
+  std::array<torch::Tensor, 4> skips;
+  for (int k = 0; k < 4; ++k) skips[k] = f.pools[3 - k].index_select(0, pile);
+  return decode_from(x, skips);
 }
 
 std::int64_t parameter_count(const torch::nn::Module& m) {

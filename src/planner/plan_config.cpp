@@ -119,6 +119,16 @@ PlannerConfig planner_config_from_json(const Json& j, const std::string& context
   c.threshold = r.number_in("threshold", c.threshold, 0, 1);
   c.max_risk = r.number_in("max_risk", c.max_risk, 0, 1);
   c.score_infeasible = r.boolean("score_infeasible", c.score_infeasible);
+  c.ranking = r.string("ranking", c.ranking);
+  if (r.has("outcome_risk")) {
+    const JsonReader o = r.child("outcome_risk");
+    OutcomeRisk& q = c.outcome_risk;
+    q.collapse = o.boolean("collapse", q.collapse);
+    q.blocked = o.boolean("blocked", q.blocked);
+    q.unreachable = o.boolean("unreachable", q.unreachable);
+    q.rc_weight = o.number_in("rc_weight", q.rc_weight, 0, 1000);
+    o.finish();
+  }
   if (r.has("scoring_view")) {
     const std::string v = r.string("scoring_view", "training");
     if (v != "training" && v != "photo")
@@ -215,6 +225,12 @@ static Json settings_json(const PlannerConfig& c) {
           {"threshold", c.threshold},
           {"max_risk", c.max_risk},
           {"score_infeasible", c.score_infeasible},
+          {"ranking", c.ranking},
+          {"outcome_risk",
+           {{"collapse", c.outcome_risk.collapse},
+            {"blocked", c.outcome_risk.blocked},
+            {"unreachable", c.outcome_risk.unreachable},
+            {"rc_weight", c.outcome_risk.rc_weight}}},
           {"scoring_view", c.score_in_training_view ? "training" : "photo"},
           {"training_camera", shelfpick::to_json(c.training_camera)}};
 }

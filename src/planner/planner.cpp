@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <map>
 
 #include "common/error.hpp"
@@ -39,9 +40,15 @@ class NetworkScorer : public CandidateScorer {
   std::vector<cv::Mat> score(const cv::Mat& depth, const std::vector<cv::Mat>& masks,
                              const std::vector<std::pair<int, int>>& pairs,
                              Timing& timing) override {
+    return score_all(depth, masks, pairs, timing).p_collapse;
+  }
+
+  Scores score_all(const cv::Mat& depth, const std::vector<cv::Mat>& masks,
+                   const std::vector<std::pair<int, int>>& pairs, Timing& timing) override {
     const model::ModelConfig& mc = net_.config();
-    std::vector<cv::Mat> out;
-    if (pairs.empty()) return out;
+    Scores scores;
+    std::vector<cv::Mat>& out = scores.p_collapse;
+    if (pairs.empty()) return scores;
     c10::InferenceMode inference;
     const model::PrecisionGuard autocast(precision_, net_.device());
     const auto t0 = Clock::now();
@@ -50,10 +57,10 @@ class NetworkScorer : public CandidateScorer {
     for (const cv::Mat& mask : masks) m.push_back(model::mask_input(mask, mc, "mask"));
     const torch::Tensor all = torch::cat(m).to(net_.device());
     timing.encoding += ms_since(t0);
-    torch::Tensor probs;
+    torch::Tensor probs, heads;
     if (shared_) {
       probs = model::score_pairs(net_, depth3, all, pairs, batch_, true, &timing.encoding,
-                                 &timing.scoring)
+                                 &timing.scoring, &heads)
                   .to(torch::kCPU, torch::kFloat32);
     } else {
       const auto t1 = Clock::now();
@@ -69,7 +76,12 @@ class NetworkScorer : public CandidateScorer {
     for (std::int64_t i = 0; i < probs.size(0); ++i)
       out.push_back(model::probability_image(
           probs[i], {static_cast<int>(probs.size(2)), static_cast<int>(probs.size(1))}));
-    return out;
+    if (heads.defined()) {
+      const torch::Tensor h = heads.to(torch::kCPU, torch::kDouble).contiguous();
+      for (std::int64_t i = 0; i < h.size(0); ++i)
+        scores.outcomes.emplace_back(h[i].data_ptr<double>(), h[i].data_ptr<double>() + h.size(1));
+    }
+    return scores;
   }
 
   std::string name() const override { return name_; }
@@ -104,6 +116,10 @@ void PlannerConfig::validate(const std::string& context) const {
   if (!(max_risk >= 0 && max_risk <= 1))
     throw Error(context + ": max r_c must be in [0, 1], got " + number_text(max_risk));
   if (batch < 1) throw Error(context + ": batch must be >= 1");
+  if (ranking != "auto" && ranking != "rc" && ranking != "outcome")
+    throw Error(context + ": ranking must be auto, rc or outcome, got '" + ranking + "'");
+  if (!(outcome_risk.rc_weight >= 0 && std::isfinite(outcome_risk.rc_weight)))
+    throw Error(context + ": outcome_risk.rc_weight must be >= 0");
   if (mode == Mode::kTarget && !target && !target_pixel)
     throw Error(context + ": target mode needs --target ID or --target-pixel U,V");
   if (mode == Mode::kSafest && (target || target_pixel))
@@ -270,21 +286,34 @@ Plan Planner::plan(const PlanInput& in, const PlannerConfig& config) const {
     indices.emplace_back(index_of.at(c.extract), c.support ? index_of.at(*c.support) : -1);
     scored.push_back(i);
   }
-  const std::vector<cv::Mat> p_c =
-      scorer_->score(plan.scoring_view.depth, masks, indices, plan.timing);
+  const CandidateScorer::Scores scores =
+      scorer_->score_all(plan.scoring_view.depth, masks, indices, plan.timing);
+  const std::vector<cv::Mat>& p_c = scores.p_collapse;
   if (p_c.size() != indices.size()) throw Error("scorer returned a wrong number of images");
+  const bool heads = !scores.outcomes.empty();
+  if (heads && scores.outcomes.size() != indices.size())
+    throw Error("scorer returned a wrong number of outcomes");
+  if (config.ranking == "outcome" && !heads && !indices.empty())
+    throw Error("ranking outcome: the model " + scorer_->name() +
+                " has no outcome heads (use ranking rc or auto)");
+  plan.ranking = config.ranking == "rc" || !heads ? Ranking::kRc : Ranking::kOutcome;
   for (std::size_t k = 0; k < scored.size(); ++k) {
     Candidate& c = cands[scored[k]];
     c.risk = risk_index(p_c[k], config.threshold);
     c.mean_pc = mean_probability(p_c[k]);
+    if (heads) {
+      c.outcome = scores.outcomes[k];
+      c.outcome_risk = config.outcome_risk(c.outcome, c.risk);
+    }
     // Kept for pictures at the scorer's size: resizing every candidate's p_C to a 1280 x 1024
     // input would cost more than scoring it; pictures resize the few they draw.
     if (config.keep_probabilities) c.p_collapse = p_c[k];
   }
   std::vector<RankedCandidate> ranked;
   for (const Candidate& c : cands)
-    ranked.push_back({c.pair, c.risk, c.mean_pc, c.feasible, c.infeasible_reason, c.scored});
-  const Choice choice = choose(ranked, config.max_risk);
+    ranked.push_back(
+        {c.pair, c.risk, c.mean_pc, c.outcome_risk, c.feasible, c.infeasible_reason, c.scored});
+  const Choice choice = choose(ranked, config.max_risk, plan.ranking);
   for (std::size_t i : choice.order) plan.candidates.push_back(std::move(cands[i]));
   if (choice.chosen)
     for (std::size_t k = 0; k < choice.order.size(); ++k)

@@ -50,8 +50,13 @@ struct PlannerConfig {
   bool no_support = true;                 ///< include (E, no support) candidates
   double threshold = 0.4;                 ///< predicted C: p_C > threshold
   double max_risk = 1.0;                  ///< r_c above this is never chosen
-  int batch = 16;                         ///< candidates decoded per batch
-  bool keep_probabilities = true;         ///< keep each candidate's p_C image (for pictures)
+  /// How candidates are ranked (selection.hpp, Ranking): "auto" (the outcome risk where the
+  /// network has outcome heads, else r_c), "rc" (the paper's r_c, mean p_C breaking ties) or
+  /// "outcome".
+  std::string ranking = "auto";
+  OutcomeRisk outcome_risk;        ///< which heads and how much r_c make the outcome risk
+  int batch = 16;                  ///< candidates decoded per batch
+  bool keep_probabilities = true;  ///< keep each candidate's p_C image (for pictures)
   /// false: only feasible candidates are scored (faster; infeasible ones get no r_c).
   bool score_infeasible = true;
   /// true: candidates are scored from the camera the network was trained with (the simulator's
@@ -81,6 +86,16 @@ class CandidateScorer {
   virtual std::vector<cv::Mat> score(const cv::Mat& depth_mm, const std::vector<cv::Mat>& masks,
                                      const std::vector<std::pair<int, int>>& pairs,
                                      Timing& timing) = 0;
+  /// p_C images and, from a network with outcome heads, each candidate's head probabilities
+  /// (model::kOutcomes' order; `outcomes` empty without heads). By default score() alone.
+  struct Scores {
+    std::vector<cv::Mat> p_collapse;
+    std::vector<std::vector<double>> outcomes;
+  };
+  virtual Scores score_all(const cv::Mat& depth_mm, const std::vector<cv::Mat>& masks,
+                           const std::vector<std::pair<int, int>>& pairs, Timing& timing) {
+    return {score(depth_mm, masks, pairs, timing), {}};
+  }
   /// A name for reports (e.g. the model file).
   virtual std::string name() const = 0;
 };
@@ -96,6 +111,10 @@ struct Candidate {
   CandidatePair pair;
   double risk = 0;     ///< r_c (0 when not scored)
   double mean_pc = 0;  ///< mean p_C over the image (0 when not scored)
+  /// The outcome heads' probabilities (model::kOutcomes' order; empty without heads or when
+  /// not scored), and the outcome risk made of them (outcome_risk).
+  std::vector<double> outcome;
+  double outcome_risk = 0;
   bool scored = true;  ///< false: infeasible and left unscored (score_infeasible = false)
   bool feasible = true;
   std::string infeasible_reason;
@@ -130,6 +149,7 @@ struct Plan {
   /// with score_in_training_view off); Candidate::p_collapse is in its `to` pixels.
   ViewWarp scoring_view;
   std::optional<PlanVerification> verification;  ///< with config.verify enabled
+  Ranking ranking = Ranking::kRc;                ///< what ranked the candidates
   Timing timing;
   const Candidate* chosen_candidate() const { return chosen ? &candidates[*chosen] : nullptr; }
   const perception::Segment& segment(int id) const;

@@ -28,6 +28,14 @@ Json tool_json(const ToolPoint& t, const CameraPose* pose) {
   return j;
 }
 
+/// The outcome heads' probabilities by name (model::kOutcomes).
+Json outcome_json(const std::vector<double>& p) {
+  static const char* const names[] = {"collapse", "blocked", "unreachable"};
+  Json j = Json::object();
+  for (std::size_t k = 0; k < p.size() && k < 3; ++k) j[names[k]] = p[k];
+  return j;
+}
+
 Json candidate_json(const Candidate& c, std::size_t rank, const CameraPose* pose) {
   Json j = {{"rank", rank},
             {"extract", c.pair.extract},
@@ -38,6 +46,10 @@ Json candidate_json(const Candidate& c, std::size_t rank, const CameraPose* pose
             {"infeasible_reason", c.feasible ? Json(nullptr) : Json(c.infeasible_reason)}};
   j["suction"] = c.suction ? tool_json(*c.suction, pose) : Json(nullptr);
   j["support_tool"] = c.support ? tool_json(*c.support, pose) : Json(nullptr);
+  if (!c.outcome.empty()) {
+    j["outcome"] = outcome_json(c.outcome);
+    j["outcome_risk"] = c.outcome_risk;
+  }
   if (c.sim_risk) {
     j["sim_risk"] = *c.sim_risk;
     j["sim_verdicts"] = c.sim_verdicts;
@@ -81,6 +93,7 @@ Json plan_to_json(const Plan& plan, const PlanInput& in, const PlannerConfig& co
   j["target"] = plan.target ? Json(*plan.target) : Json(nullptr);
   j["threshold"] = config.threshold;
   j["max_risk"] = config.max_risk;
+  j["ranking"] = to_string(plan.ranking);
   j["score_infeasible"] = config.score_infeasible;
   j["image"] = {{"width", in.depth.cols},
                 {"height", in.depth.rows},
@@ -102,6 +115,10 @@ Json plan_to_json(const Plan& plan, const PlanInput& in, const PlannerConfig& co
               {"support", chosen->pair.support ? Json(*chosen->pair.support) : Json(nullptr)},
               {"risk", chosen->risk},
               {"mean_p_collapse", chosen->mean_pc}};
+    if (!chosen->outcome.empty()) {
+      a["outcome"] = outcome_json(chosen->outcome);
+      a["outcome_risk"] = chosen->outcome_risk;
+    }
     if (chosen->sim_risk) a["sim_risk"] = *chosen->sim_risk;
     a["suction"] = tool_json(*chosen->suction, pose);
     a["support_tool"] = chosen->support ? tool_json(*chosen->support, pose) : Json(nullptr);

@@ -34,12 +34,25 @@ double risk_index(const cv::Mat& p, double threshold) {
 
 double mean_probability(const cv::Mat& p) { return cv::mean(p)[0]; }
 
-Choice choose(const std::vector<RankedCandidate>& c, double max_risk) {
+const char* to_string(Ranking r) { return r == Ranking::kRc ? "rc" : "outcome"; }
+
+double OutcomeRisk::operator()(const std::vector<double>& p, double rc) const {
+  const bool use[3] = {collapse, blocked, unreachable};
+  double ok = 1;
+  for (std::size_t k = 0; k < p.size() && k < 3; ++k)
+    if (use[k]) ok *= 1 - p[k];
+  return 1 - ok + rc_weight * rc;
+}
+
+Choice choose(const std::vector<RankedCandidate>& c, double max_risk, Ranking ranking) {
   Choice out;
   out.order.resize(c.size());
   std::iota(out.order.begin(), out.order.end(), 0);
+  const bool by_outcome = ranking == Ranking::kOutcome;
   std::stable_sort(out.order.begin(), out.order.end(), [&](std::size_t a, std::size_t b) {
     if (c[a].scored != c[b].scored) return c[a].scored;
+    if (by_outcome && c[a].scored && c[a].outcome_risk != c[b].outcome_risk)
+      return c[a].outcome_risk < c[b].outcome_risk;
     if (c[a].scored && c[a].risk != c[b].risk) return c[a].risk < c[b].risk;
     if (c[a].scored && c[a].mean_pc != c[b].mean_pc) return c[a].mean_pc < c[b].mean_pc;
     if (c[a].pair.extract != c[b].pair.extract) return c[a].pair.extract < c[b].pair.extract;

@@ -46,4 +46,15 @@ Json to_json(const ObjectSet& set) {
   return {{"name", set.name}, {"units", "mm"}, {"boxes", boxes}};
 }
 
+ObjectSet random_object_set(const Vec3& min, const Vec3& max, Rng& rng) {
+  ObjectSet set;
+  set.name = "random";
+  const int types = 2 + static_cast<int>(rng.below(4));
+  for (int t = 0; t < types; ++t)
+    set.boxes.push_back(
+        {"R" + std::to_string(t + 1),
+         {rng.uniform(min.x, max.x), rng.uniform(min.y, max.y), rng.uniform(min.z, max.z)}});
+  return set;
+}
+
 }  // namespace shelfpick

@@ -7,6 +7,7 @@
 
 #include "common/geometry.hpp"
 #include "common/json_util.hpp"
+#include "common/rng.hpp"
 
 namespace shelfpick {
 
@@ -24,5 +25,9 @@ struct ObjectSet {
 ObjectSet load_object_set(const std::filesystem::path& path);
 ObjectSet object_set_from_json(const Json& j, const std::string& context);
 Json to_json(const ObjectSet& set);
+
+/// A set of its own for one pile (named "random"): 2-5 box types whose width, depth and height
+/// are each uniform in [min, max] (segdata's and generate's random sets).
+ObjectSet random_object_set(const Vec3& min, const Vec3& max, Rng& rng);
 
 }  // namespace shelfpick

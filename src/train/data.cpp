@@ -115,15 +115,87 @@ cv::Mat SampleCache::label(std::size_t i) const {
   return label_of(scene_of(i)->instance, r);
 }
 
+std::array<float, 3> outcome_label(const SampleRecord& r) {
+  return {r.collapse_free() ? 0.f : 1.f, r.blocked ? 1.f : 0.f, r.reachable ? 0.f : 1.f};
+}
+
+std::uint64_t SampleCache::pile_key(std::size_t i) const {
+  return (std::uint64_t(index_.at(i).source) << 32) | static_cast<std::uint32_t>(record(i).scene);
+}
+
+namespace {
+
+torch::Tensor outcome_tensor(const std::vector<std::array<float, 3>>& rows) {
+  torch::Tensor t = torch::empty({static_cast<std::int64_t>(rows.size()), 3});
+  for (std::size_t k = 0; k < rows.size(); ++k)
+    for (int j = 0; j < 3; ++j) t[static_cast<std::int64_t>(k)][j] = rows[k][j];
+  return t;
+}
+
+torch::Tensor label_tensor(const cv::Mat& l) {
+  return torch::from_blob(l.data, {1, l.rows, l.cols}, torch::kUInt8).to(torch::kLong);
+}
+
+}  // namespace
+
+PileBatch SampleCache::pile_batch(const std::vector<std::size_t>& indices, const Augmentation& aug,
+                                  std::uint64_t seed) const {
+  PileBatch out;
+  std::vector<torch::Tensor> depth, masks, label;
+  std::vector<std::array<float, 3>> outcome;
+  std::uint64_t key = 0;
+  cv::Mat inst;
+  std::map<int, std::int64_t> mask_of;  // this pile's object id -> row in masks
+  for (std::size_t k = 0; k < indices.size(); ++k) {
+    const std::size_t i = indices[k];
+    const SampleRecord& r = record(i);
+    const std::string what = "sample " + std::to_string(i);
+    if (k == 0 || pile_key(i) != key) {  // a new pile: its depth, one draw of augmentation
+      key = pile_key(i);
+      const std::shared_ptr<const SceneImages> s = scene_of(i);
+      Rng rng(derive_seed(seed, depth.size()));
+      const NoiseModel noise = aug.noise_from_zero ? noise_from_zero(aug.noise, rng) : aug.noise;
+      cv::Mat d = noise.enabled() ? apply_noise(s->depth, noise, rng) : s->depth;
+      inst = s->instance;
+      if (aug.flip && rng.uniform() < 0.5) {
+        cv::Mat fd, fi;
+        cv::flip(d, fd, 1);
+        cv::flip(inst, fi, 1);
+        d = fd, inst = fi;
+      }
+      depth.push_back(model::depth_input(d, config_, what));
+      mask_of.clear();
+    }
+    auto mask_row = [&](int id) {
+      const auto it = mask_of.find(id);
+      if (it != mask_of.end()) return it->second;
+      masks.push_back(model::mask_input(object_mask(inst, id), config_, what));
+      return mask_of[id] = static_cast<std::int64_t>(masks.size()) - 1;
+    };
+    out.pairs.pile.push_back(static_cast<std::int64_t>(depth.size()) - 1);
+    out.pairs.extract.push_back(mask_row(r.extract));
+    out.pairs.support.push_back(r.support ? mask_row(*r.support) : -1);
+    label.push_back(label_tensor(label_of(inst, r)));
+    outcome.push_back(outcome_label(r));
+  }
+  out.pairs.depth3 = torch::cat(depth);
+  out.pairs.masks = torch::cat(masks);
+  out.label = torch::cat(label);
+  out.outcome = outcome_tensor(outcome);
+  return out;
+}
+
 Batch SampleCache::batch(const std::vector<std::size_t>& indices, const Augmentation& aug,
                          std::uint64_t seed) const {
   std::vector<torch::Tensor> depth, extract, support, label;
+  std::vector<std::array<float, 3>> outcome;
   for (std::size_t k = 0; k < indices.size(); ++k) {
     const std::size_t i = indices[k];
     const SampleRecord& r = record(i);
     const std::shared_ptr<const SceneImages> s = scene_of(i);
     Rng rng(derive_seed(seed, k));
-    cv::Mat d = aug.noise.enabled() ? apply_noise(s->depth, aug.noise, rng) : s->depth;
+    const NoiseModel noise = aug.noise_from_zero ? noise_from_zero(aug.noise, rng) : aug.noise;
+    cv::Mat d = noise.enabled() ? apply_noise(s->depth, noise, rng) : s->depth;
     cv::Mat inst = s->instance;
     if (aug.flip && rng.uniform() < 0.5) {
       cv::Mat fd, fi;
@@ -135,10 +207,11 @@ Batch SampleCache::batch(const std::vector<std::size_t>& indices, const Augmenta
     depth.push_back(model::depth_input(d, config_, what));
     extract.push_back(model::mask_input(object_mask(inst, r.extract), config_, what));
     support.push_back(model::mask_input(object_mask(inst, r.support), config_, what));
-    cv::Mat l = label_of(inst, r);
-    label.push_back(torch::from_blob(l.data, {1, l.rows, l.cols}, torch::kUInt8).to(torch::kLong));
+    label.push_back(label_tensor(label_of(inst, r)));
+    outcome.push_back(outcome_label(r));
   }
-  return {torch::cat(depth), torch::cat(extract), torch::cat(support), torch::cat(label)};
+  return {torch::cat(depth), torch::cat(extract), torch::cat(support), torch::cat(label),
+          outcome_tensor(outcome)};
 }
 
 namespace {
@@ -218,6 +291,33 @@ std::vector<std::size_t> epoch_order(const SampleCache& samples,
   }
   shuffle(order);
   return order;
+}
+
+std::vector<std::vector<std::size_t>> pile_steps(const SampleCache& samples,
+                                                 const std::vector<std::size_t>& order,
+                                                 std::size_t batch) {
+  if (batch < 1) throw Error("pile steps: batch must be >= 1");
+  std::vector<std::uint64_t> piles;  // in the order of their first sample
+  std::unordered_map<std::uint64_t, std::vector<std::size_t>> of;
+  for (std::size_t i : order) {
+    const std::uint64_t key = samples.pile_key(i);
+    auto& v = of[key];
+    if (v.empty()) piles.push_back(key);
+    v.push_back(i);
+  }
+  std::vector<std::vector<std::size_t>> steps;
+  std::vector<std::size_t> step;
+  for (std::uint64_t key : piles) {
+    const auto& v = of[key];
+    for (std::size_t a = 0; a < v.size(); a += batch) {
+      const std::size_t len = std::min(batch, v.size() - a);
+      if (!step.empty() && step.size() + len > batch) steps.push_back(std::move(step)), step = {};
+      step.insert(step.end(), v.begin() + static_cast<long>(a),
+                  v.begin() + static_cast<long>(a + len));
+    }
+  }
+  if (!step.empty()) steps.push_back(std::move(step));
+  return steps;
 }
 
 }  // namespace shelfpick::train

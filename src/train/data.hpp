@@ -5,6 +5,7 @@
 
 #include <torch/torch.h>
 
+#include <array>
 #include <cstdint>
 #include <filesystem>
 #include <list>
@@ -24,11 +25,27 @@ struct Batch {
   torch::Tensor extract;  ///< [B, 1, H, W]
   torch::Tensor support;  ///< [B, 1, H, W]
   torch::Tensor label;    ///< [B, H, W] int64 class ids
+  torch::Tensor outcome;  ///< [B, 3] float: collapse, blocked, unreachable (outcome_label)
 };
+
+/// Candidates of whole piles (train --pile-batch): each pile's depth once, each object's mask
+/// once, the candidates as indices into them (model::PairBatch), with the labels.
+struct PileBatch {
+  model::PairBatch pairs;
+  torch::Tensor label;    ///< [N, H, W] int64 class ids
+  torch::Tensor outcome;  ///< [N, 3] float
+};
+
+/// A sample's outcome labels, in model::kOutcomes' order: the pull moved another object beyond
+/// the collapse thresholds, it was blocked, the tools could not reach (1 = yes).
+std::array<float, 3> outcome_label(const SampleRecord& r);
 
 struct Augmentation {
   bool flip = false;  ///< random left-right flips (p = 0.5)
   NoiseModel noise;   ///< depth noise applied before resizing
+  /// Each image (each pile in a pile batch) draws every term of `noise` from zero up to it
+  /// (noise_from_zero, camera/noise.hpp), so exact and rough depth are both trained on.
+  bool noise_from_zero = false;
 };
 
 /// One dataset of a training mix. `weight`: each of its samples is drawn `weight` times as
@@ -62,6 +79,12 @@ class SampleCache {
   /// Samples `indices` as one batch; `seed` drives the augmentation (deterministic).
   Batch batch(const std::vector<std::size_t>& indices, const Augmentation& aug,
               std::uint64_t seed) const;
+  /// Samples `indices` grouped by pile (the samples of one pile must be contiguous): each
+  /// pile's depth gets one augmentation draw, its objects' masks are encoded once.
+  PileBatch pile_batch(const std::vector<std::size_t>& indices, const Augmentation& aug,
+                       std::uint64_t seed) const;
+  /// The (source, scene) key of sample i's pile.
+  std::uint64_t pile_key(std::size_t i) const;
   /// Label image of sample i at the model's input size (class ids, CV_8UC1).
   cv::Mat label(std::size_t i) const;
   /// Scene images read from disk so far (cache misses), and the most held at once.
@@ -111,5 +134,13 @@ Split split_by_scene(const SampleCache& samples, double val_fraction, std::uint6
 std::vector<std::size_t> epoch_order(const SampleCache& samples,
                                      const std::vector<std::size_t>& train, std::size_t count,
                                      std::uint64_t seed);
+
+/// Steps of a pile-batched epoch from an epoch's order: each pile's samples of the order taken
+/// together (piles in the order of their first sample), in steps of at most `batch` samples;
+/// a pile with more than `batch` samples fills several steps, and a step holds the samples of
+/// consecutive piles while they fit.
+std::vector<std::vector<std::size_t>> pile_steps(const SampleCache& samples,
+                                                 const std::vector<std::size_t>& order,
+                                                 std::size_t batch);
 
 }  // namespace shelfpick::train

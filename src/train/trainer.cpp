@@ -115,6 +115,10 @@ void TrainConfig::validate() const {
     throw Error("--blocked: must be failure or skip, got '" + blocked + "'");
   if (lr_drop_fraction > 0 && max_minutes == 0)
     throw Error("--lr-drop-fraction: needs --max-minutes (a fraction of the budget)");
+  if (!(outcome_weight >= 0 && std::isfinite(outcome_weight)))
+    throw Error("--outcome-weight: must be >= 0");
+  if (noise_from_zero && !noise.enabled())
+    throw Error("--noise-from-zero: needs --noise (the largest noise to draw up to)");
   if (precision != "auto" && precision != "fp32" && precision != "bf16")
     throw Error("--precision: must be auto, fp32 or bf16, got '" + precision + "'");
   if (!init.empty() && !vgg_weights.empty())
@@ -151,7 +155,10 @@ Json to_json(const TrainConfig& c) {
           {"init", c.init},
           {"max_minutes", c.max_minutes},
           {"lr_drop_fraction", c.lr_drop_fraction},
-          {"blocked", c.blocked}};
+          {"blocked", c.blocked},
+          {"pile_batch", c.pile_batch},
+          {"outcome_weight", c.outcome_weight},
+          {"noise_from_zero", c.noise_from_zero}};
 }
 
 torch::Tensor predict_classes(const torch::Tensor& logits, double threshold) {
@@ -268,13 +275,39 @@ TrainResult train(const TrainConfig& config, bool resume,
 
   std::vector<double> class_weights = {1, 1, 1, config.collapse_weight};
   const torch::Tensor weight = torch::tensor(class_weights, torch::kFloat32).to(device);
-  const Augmentation aug{config.flip, config.noise};
+  const Augmentation aug{config.flip, config.noise, config.noise_from_zero};
   const Augmentation none{};
-  // The network's logits for a batch, in the run's precision (the loss is taken in fp32).
+  const bool heads = config.model.outcomes > 0;
+  // The network's outputs for a batch, in the run's precision (the loss is taken in fp32).
   auto forward = [&](const Batch& b) {
     const model::PrecisionGuard autocast(precision.precision, device);
-    return net->forward(b.depth.to(device), b.extract.to(device), b.support.to(device))
-        .to(torch::kFloat32);
+    model::NetOutput o =
+        net->forward_all(b.depth.to(device), b.extract.to(device), b.support.to(device));
+    o.logits = o.logits.to(torch::kFloat32);
+    if (o.outcome.defined()) o.outcome = o.outcome.to(torch::kFloat32);
+    return o;
+  };
+  auto forward_piles = [&](const PileBatch& b) {
+    const model::PrecisionGuard autocast(precision.precision, device);
+    model::PairBatch p = b.pairs;
+    p.depth3 = p.depth3.to(device), p.masks = p.masks.to(device);
+    model::NetOutput o = net->forward_pairs(p);
+    o.logits = o.logits.to(torch::kFloat32);
+    if (o.outcome.defined()) o.outcome = o.outcome.to(torch::kFloat32);
+    return o;
+  };
+  // The training loss: the pixels' weighted cross-entropy (mean), plus the outcome heads'
+  // binary cross-entropy (mean over candidates and heads) times outcome_weight.
+  auto loss_of = [&](const model::NetOutput& o, const torch::Tensor& label,
+                     const torch::Tensor& outcome) {
+    torch::Tensor loss = torch::nn::functional::cross_entropy(
+        o.logits, label.to(device),
+        torch::nn::functional::CrossEntropyFuncOptions().weight(weight));
+    if (heads)
+      loss = loss + config.outcome_weight *
+                        torch::binary_cross_entropy_with_logits(
+                            o.outcome, outcome.narrow(1, 0, config.model.outcomes).to(device));
+    return loss;
   };
   int epochs_run = 0;
   auto spent_s = [&] {
@@ -291,22 +324,40 @@ TrainResult train(const TrainConfig& config, bool resume,
     for (auto& group : opt.param_groups())
       static_cast<torch::optim::AdamOptions&>(group.options()).lr(lr);
 
+    // Pile-batched: the epoch's steps come from a whole shuffled pass (so each pile's samples
+    // stay together), then stop once samples_per_epoch samples are in them.
     const std::vector<std::size_t> order =
-        epoch_order(cache, split.train, config.samples_per_epoch,
+        epoch_order(cache, split.train, config.pile_batch ? 0 : config.samples_per_epoch,
                     derive_seed(config.seed, 0x0ade, static_cast<std::uint64_t>(epoch)));
 
     net->train();
-    const std::size_t steps = (order.size() + config.batch - 1) / config.batch;
+    std::vector<std::vector<std::size_t>> batches;
+    if (config.pile_batch) {
+      batches = pile_steps(cache, order, static_cast<std::size_t>(config.batch));
+      std::size_t taken = 0, keep = 0;
+      while (keep < batches.size() &&
+             (config.samples_per_epoch == 0 || taken < config.samples_per_epoch))
+        taken += batches[keep++].size();
+      batches.resize(keep);
+    } else {
+      for (std::size_t a = 0; a < order.size(); a += config.batch)
+        batches.emplace_back(
+            order.begin() + static_cast<long>(a),
+            order.begin() + static_cast<long>(std::min(order.size(), a + config.batch)));
+    }
+    const std::size_t steps = batches.size();
     double loss_sum = 0;
     for (std::size_t step = 0; step < steps; ++step) {
-      const std::vector<std::size_t> idx(
-          order.begin() + static_cast<long>(step * config.batch),
-          order.begin() + static_cast<long>(std::min(order.size(), (step + 1) * config.batch)));
-      const Batch b = cache.batch(idx, aug, derive_seed(config.seed, epoch, step));
-      const torch::Tensor logits = forward(b);
-      const torch::Tensor loss = torch::nn::functional::cross_entropy(
-          logits, b.label.to(device),
-          torch::nn::functional::CrossEntropyFuncOptions().weight(weight));
+      const std::vector<std::size_t>& idx = batches[step];
+      const std::uint64_t step_seed = derive_seed(config.seed, epoch, step);
+      torch::Tensor loss;
+      if (config.pile_batch) {
+        const PileBatch b = cache.pile_batch(idx, aug, step_seed);
+        loss = loss_of(forward_piles(b), b.label, b.outcome);
+      } else {
+        const Batch b = cache.batch(idx, aug, step_seed);
+        loss = loss_of(forward(b), b.label, b.outcome);
+      }
       opt.zero_grad();
       loss.backward();
       opt.step();
@@ -340,7 +391,8 @@ TrainResult train(const TrainConfig& config, bool resume,
             split.val.begin() + static_cast<long>(s),
             split.val.begin() + static_cast<long>(std::min(split.val.size(), s + kEvalBatch)));
         const Batch b = cache.batch(idx, none, 0);
-        const torch::Tensor logits = forward(b);
+        const model::NetOutput o = forward(b);
+        const torch::Tensor& logits = o.logits;
         const torch::Tensor label = b.label.to(device);
         val_sum += torch::nn::functional::cross_entropy(
                        logits, label,
@@ -348,6 +400,13 @@ TrainResult train(const TrainConfig& config, bool resume,
                            torch::kSum))
                        .item<double>() /
                    double(label[0].numel());
+        if (heads)  // the same sum as the training loss's outcome term, per sample
+          val_sum += config.outcome_weight *
+                     torch::binary_cross_entropy_with_logits(
+                         o.outcome, b.outcome.narrow(1, 0, config.model.outcomes).to(device), {},
+                         {}, at::Reduction::Sum)
+                         .item<double>() /
+                     config.model.outcomes;
         const torch::Tensor pred = predict_classes(logits, config.threshold).contiguous();
         const torch::Tensor truth = b.label.to(torch::kUInt8).contiguous();
         const std::int64_t n = truth[0].numel();

@@ -49,6 +49,15 @@ struct TrainConfig {
   /// Blocked samples (the target never came out): "failure" trains on them with C on E and S
   /// (dataset/labels.hpp, label_of), "skip" leaves them out.
   std::string blocked = "failure";
+  /// Pile-batched steps (train --pile-batch): a step takes the candidates of whole piles, each
+  /// pile's depth encoded once and each object's mask once (model::PairBatch), up to `batch`
+  /// candidates; false: `batch` samples drawn across piles, each encoded on its own.
+  bool pile_batch = false;
+  /// Weight of the outcome heads' binary cross-entropy (mean over candidates and heads) beside
+  /// the pixels' cross-entropy (models with outcome heads).
+  double outcome_weight = 1.0;
+  /// Each training image draws its depth noise from zero up to `noise` (noise_from_zero).
+  bool noise_from_zero = false;
 
   /// Throws Error naming the flag if a value is impossible.
   void validate() const;
