@@ -287,6 +287,61 @@ TEST(PlanCli, JsonValidatesAgainstTheSchemaAndPicturesAreWritten) {
             0);
 }
 
+// Issue 38's outcome heads in the plan JSON: each scored candidate's probabilities, the outcome
+// risk made of them (by default 1 - (1 - p_collapse)(1 - p_blocked)), the ranking by it, all
+// valid against the schema; --ranking rc ranks by r_c again; a model without heads cannot rank
+// by them.
+TEST(PlanCli, OutcomeHeadsAreInThePlanJsonAndRankIt) {
+  Fixture f = make_fixture("plan_outcomes");
+  model::ModelConfig mc = model::preset_config("lite");
+  mc.outcomes = 3;
+  const fs::path model = random_model(f.dir, mc);
+  const std::string schema = (fs::path(SHELFPICK_SOURCE_DIR) / "docs/plan.schema.json").string();
+  const std::string base = "plan --model " + model.string() + " --depth " +
+                           (f.dir / "depth.png").string() + " --threads 1";
+  const auto r = cli(base + " --out " + (f.dir / "plan.json").string());
+  ASSERT_TRUE(r.code == 0 || r.code == 4) << r.out;
+  const Json j = read_json_file(f.dir / "plan.json");
+  EXPECT_EQ(j["ranking"], "outcome");
+  double last = -1;
+  for (const Json& c : j["candidates"]) {
+    if (c["risk"].is_null()) continue;
+    ASSERT_TRUE(c.contains("outcome")) << c.dump();
+    const double pc = c["outcome"]["collapse"].get<double>();
+    const double pb = c["outcome"]["blocked"].get<double>();
+    const double pu = c["outcome"]["unreachable"].get<double>();
+    for (double p : {pc, pb, pu}) EXPECT_TRUE(p > 0 && p < 1) << c.dump();
+    const double risk = c["outcome_risk"].get<double>();
+    EXPECT_NEAR(risk, 1 - (1 - pc) * (1 - pb), 1e-9);
+    EXPECT_GE(risk, last);  // ranked by it
+    last = risk;
+  }
+  EXPECT_EQ(std::system(("/usr/bin/python3 -m jsonschema -i " + (f.dir / "plan.json").string() +
+                         " " + schema)
+                            .c_str()),
+            0);
+  const auto rc = cli(base + " --ranking rc --out " + (f.dir / "rc.json").string());
+  ASSERT_TRUE(rc.code == 0 || rc.code == 4) << rc.out;
+  const Json jr = read_json_file(f.dir / "rc.json");
+  EXPECT_EQ(jr["ranking"], "rc");
+  last = -1;
+  for (const Json& c : jr["candidates"]) {
+    if (c["risk"].is_null()) continue;
+    EXPECT_GE(c["risk"].get<double>(), last);
+    last = c["risk"].get<double>();
+  }
+  // Without heads: auto ranks by r_c and the JSON has no outcome; "outcome" is refused.
+  fs::create_directories(f.dir / "plain");
+  const fs::path plain = random_model(f.dir / "plain");
+  const auto np = cli("plan --model " + plain.string() + " --depth " +
+                      (f.dir / "depth.png").string() + " --ranking outcome --threads 1");
+  EXPECT_EQ(np.code, 1) << np.out;
+  EXPECT_NE(np.out.find("no outcome heads"), std::string::npos) << np.out;
+  const auto bad = cli(base + " --ranking best");
+  EXPECT_EQ(bad.code, 1) << bad.out;
+  EXPECT_NE(bad.out.find("ranking"), std::string::npos) << bad.out;
+}
+
 TEST(PlanCli, OneObjectHasOnlyItsNoSupportCandidate) {
   const fs::path dir = work_dir("plan_one");
   Scene s;

@@ -230,10 +230,34 @@ NetOutput CollapseNetImpl::forward_pairs(const PairBatch& b) {
     if (s < 0) s = m;
   const torch::Tensor e = extract_encoder_->forward(masks).index_select(0, index(b.extract));
   const torch::Tensor s = support_encoder_->forward(masks).index_select(0, index(support));
-  const torch::Tensor x = torch::cat({f.pools[4].index_select(0, pile), e, s}, 1);
-  std::array<torch::Tensor, 4> skips;
-  for (int k = 0; k < 4; ++k) skips[k] = f.pools[3 - k].index_select(0, pile);
-  return decode_from(x, skips);
+  torch::Tensor x = torch::cat({f.pools[4].index_select(0, pile), e, s}, 1);
+  // Each stage's conv acts linearly on [up-sampled x, skip]: its skip part is convolved once
+  // per pile and gathered per candidate (the split InferenceNet makes for scoring), the rest
+  // per candidate. The same sums as decode_from's, in fewer operations.
+  namespace F = torch::nn::functional;
+  NetOutput out;
+  for (int k = 0; k < 5; ++k) {
+    Stage& st = stages_[k];
+    x = st.up->forward(x);
+    auto& conv = *st.conv[0]->as<nn::Conv2d>();
+    if (k < 4) {
+      const std::int64_t own = x.size(1);
+      const torch::Tensor pool = f.pools[3 - k];
+      const torch::Tensor skip = F::conv2d(pool, conv.weight.narrow(1, own, pool.size(1)),
+                                           F::Conv2dFuncOptions().padding(1))
+                                     .index_select(0, pile);
+      x = F::conv2d(x, conv.weight.narrow(1, 0, own),
+                    F::Conv2dFuncOptions().bias(conv.bias).padding(1)) +
+          skip;
+    } else {
+      x = conv.forward(x);
+    }
+    x = st.conv[2]->as<nn::ReLU>()->forward(st.conv[1]->as<nn::BatchNorm2d>()->forward(x));
+    if (k == 0 && outcome_)
+      out.outcome = outcome_->forward(torch::cat({x.mean({2, 3}), x.amax({2, 3})}, 1));
+  }
+  out.logits = head_->forward(x);
+  return out;
 }
 
 std::int64_t parameter_count(const torch::nn::Module& m) {
