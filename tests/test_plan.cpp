@@ -288,9 +288,9 @@ TEST(PlanCli, JsonValidatesAgainstTheSchemaAndPicturesAreWritten) {
 }
 
 // Issue 38's outcome heads in the plan JSON: each scored candidate's probabilities, the outcome
-// risk made of them (by default 1 - (1 - p_collapse)(1 - p_blocked)), the ranking by it, all
-// valid against the schema; --ranking rc ranks by r_c again; a model without heads cannot rank
-// by them.
+// risk made of them (by default 1 - (1 - p_collapse)(1 - p_blocked)), the ranking by it
+// (--ranking auto or outcome), all valid against the schema; by default r_c ranks; a model
+// without heads cannot rank by them.
 TEST(PlanCli, OutcomeHeadsAreInThePlanJsonAndRankIt) {
   Fixture f = make_fixture("plan_outcomes");
   model::ModelConfig mc = model::preset_config("lite");
@@ -299,7 +299,7 @@ TEST(PlanCli, OutcomeHeadsAreInThePlanJsonAndRankIt) {
   const std::string schema = (fs::path(SHELFPICK_SOURCE_DIR) / "docs/plan.schema.json").string();
   const std::string base = "plan --model " + model.string() + " --depth " +
                            (f.dir / "depth.png").string() + " --threads 1";
-  const auto r = cli(base + " --out " + (f.dir / "plan.json").string());
+  const auto r = cli(base + " --ranking auto --out " + (f.dir / "plan.json").string());
   ASSERT_TRUE(r.code == 0 || r.code == 4) << r.out;
   const Json j = read_json_file(f.dir / "plan.json");
   EXPECT_EQ(j["ranking"], "outcome");
@@ -320,7 +320,7 @@ TEST(PlanCli, OutcomeHeadsAreInThePlanJsonAndRankIt) {
                          " " + schema)
                             .c_str()),
             0);
-  const auto rc = cli(base + " --ranking rc --out " + (f.dir / "rc.json").string());
+  const auto rc = cli(base + " --out " + (f.dir / "rc.json").string());  // the default: r_c
   ASSERT_TRUE(rc.code == 0 || rc.code == 4) << rc.out;
   const Json jr = read_json_file(f.dir / "rc.json");
   EXPECT_EQ(jr["ranking"], "rc");

@@ -82,8 +82,8 @@ Command add_plan(CLI::App& root) {
   app->add_option("--threshold", a->threshold, "predicted C: p_C > threshold (0.4)");
   app->add_option("--max-risk", a->max_risk, "never choose r_c above this (1 = no limit)");
   app->add_option("--ranking", a->ranking,
-                  "auto (the outcome risk where the model has outcome heads, else r_c), rc (the "
-                  "paper's r_c) or outcome");
+                  "rc (the paper's r_c; the default), outcome (the outcome heads' risk) or auto "
+                  "(the outcome risk where the model has outcome heads, else r_c)");
   app->add_option("--suction-mm", a->suction_mm, "suction cup diameter in mm (15)");
   app->add_option(
       "--config", a->config,

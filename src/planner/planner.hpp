@@ -50,10 +50,11 @@ struct PlannerConfig {
   bool no_support = true;                 ///< include (E, no support) candidates
   double threshold = 0.4;                 ///< predicted C: p_C > threshold
   double max_risk = 1.0;                  ///< r_c above this is never chosen
-  /// How candidates are ranked (selection.hpp, Ranking): "auto" (the outcome risk where the
-  /// network has outcome heads, else r_c), "rc" (the paper's r_c, mean p_C breaking ties) or
-  /// "outcome".
-  std::string ranking = "auto";
+  /// How candidates are ranked (selection.hpp, Ranking): "rc" (the paper's r_c, mean p_C
+  /// breaking ties; the default: it beat the outcome risk of the shipped model's heads on the
+  /// decision benchmark's tuning seeds, docs/benchmarks.md), "outcome", or "auto" (the outcome
+  /// risk where the network has outcome heads, else r_c).
+  std::string ranking = "rc";
   OutcomeRisk outcome_risk;        ///< which heads and how much r_c make the outcome risk
   int batch = 16;                  ///< candidates decoded per batch
   bool keep_probabilities = true;  ///< keep each candidate's p_C image (for pictures)
