@@ -17,6 +17,11 @@ std::array<int, 5> scaled(std::array<int, 5> base, double width) {
 
 nn::Conv2d conv3x3(int in, int out) { return nn::Conv2d(nn::Conv2dOptions(in, out, 3).padding(1)); }
 
+/// The outcome heads' logits from the decoder's first stage: its mean and max per channel.
+torch::Tensor outcome_logits(nn::Sequential& heads, const torch::Tensor& stage0) {
+  return heads->forward(torch::cat({stage0.mean({2, 3}), stage0.amax({2, 3})}, 1));
+}
+
 }  // namespace
 
 std::array<int, 5> ModelConfig::vgg_channels() const {
@@ -167,8 +172,7 @@ NetOutput CollapseNetImpl::decode_from(torch::Tensor x, const std::array<torch::
     x = stages_[s].up->forward(x);
     if (s < 4) x = torch::cat({x, skips[s]}, 1);
     x = stages_[s].conv->forward(x);
-    if (s == 0 && outcome_)  // mean and max of the first stage's features, per channel
-      out.outcome = outcome_->forward(torch::cat({x.mean({2, 3}), x.amax({2, 3})}, 1));
+    if (s == 0 && outcome_) out.outcome = outcome_logits(outcome_, x);
   }
   out.logits = head_->forward(x);
   return out;
@@ -253,8 +257,7 @@ NetOutput CollapseNetImpl::forward_pairs(const PairBatch& b) {
       x = conv.forward(x);
     }
     x = st.conv[2]->as<nn::ReLU>()->forward(st.conv[1]->as<nn::BatchNorm2d>()->forward(x));
-    if (k == 0 && outcome_)
-      out.outcome = outcome_->forward(torch::cat({x.mean({2, 3}), x.amax({2, 3})}, 1));
+    if (k == 0 && outcome_) out.outcome = outcome_logits(outcome_, x);
   }
   out.logits = head_->forward(x);
   return out;

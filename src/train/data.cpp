@@ -5,6 +5,7 @@
 #include <functional>
 #include <opencv2/core.hpp>
 #include <set>
+#include <tuple>
 
 #include "common/error.hpp"
 #include "common/rng.hpp"
@@ -81,7 +82,7 @@ std::size_t SampleCache::peak_scenes() const {
 std::shared_ptr<const SampleCache::SceneImages> SampleCache::scene_of(std::size_t i) const {
   const Entry& e = index_.at(i);
   const int scene = datasets_[e.source].record(e.record).scene;
-  const Key key = (Key(e.source) << 32) | static_cast<std::uint32_t>(scene);
+  const Key key = pile_key(i);
   {
     std::lock_guard<std::mutex> lock(mu_);
     const auto it = cached_.find(key);
@@ -125,11 +126,25 @@ std::uint64_t SampleCache::pile_key(std::size_t i) const {
 
 namespace {
 
-torch::Tensor outcome_tensor(const std::vector<std::array<float, 3>>& rows) {
-  torch::Tensor t = torch::empty({static_cast<std::int64_t>(rows.size()), 3});
-  for (std::size_t k = 0; k < rows.size(); ++k)
-    for (int j = 0; j < 3; ++j) t[static_cast<std::int64_t>(k)][j] = rows[k][j];
-  return t;
+torch::Tensor outcome_tensor(std::vector<std::array<float, 3>> rows) {
+  return torch::from_blob(rows.data(), {static_cast<std::int64_t>(rows.size()), 3}, torch::kFloat32)
+      .clone();
+}
+
+/// One draw of the augmentation for a depth image and its instance map (at the model's size):
+/// the noise (drawn from zero with noise_from_zero), then a left-right flip of both.
+std::pair<cv::Mat, cv::Mat> augmented(const cv::Mat& depth, const cv::Mat& instance,
+                                      const Augmentation& aug, Rng& rng) {
+  const NoiseModel noise = aug.noise_from_zero ? noise_from_zero(aug.noise, rng) : aug.noise;
+  cv::Mat d = noise.enabled() ? apply_noise(depth, noise, rng) : depth;
+  cv::Mat inst = instance;
+  if (aug.flip && rng.uniform() < 0.5) {
+    cv::Mat fd, fi;
+    cv::flip(d, fd, 1);
+    cv::flip(inst, fi, 1);
+    d = fd, inst = fi;
+  }
+  return {d, inst};
 }
 
 torch::Tensor label_tensor(const cv::Mat& l) {
@@ -154,15 +169,8 @@ PileBatch SampleCache::pile_batch(const std::vector<std::size_t>& indices, const
       key = pile_key(i);
       const std::shared_ptr<const SceneImages> s = scene_of(i);
       Rng rng(derive_seed(seed, depth.size()));
-      const NoiseModel noise = aug.noise_from_zero ? noise_from_zero(aug.noise, rng) : aug.noise;
-      cv::Mat d = noise.enabled() ? apply_noise(s->depth, noise, rng) : s->depth;
-      inst = s->instance;
-      if (aug.flip && rng.uniform() < 0.5) {
-        cv::Mat fd, fi;
-        cv::flip(d, fd, 1);
-        cv::flip(inst, fi, 1);
-        d = fd, inst = fi;
-      }
+      cv::Mat d;
+      std::tie(d, inst) = augmented(s->depth, s->instance, aug, rng);
       depth.push_back(model::depth_input(d, config_, what));
       mask_of.clear();
     }
@@ -194,15 +202,7 @@ Batch SampleCache::batch(const std::vector<std::size_t>& indices, const Augmenta
     const SampleRecord& r = record(i);
     const std::shared_ptr<const SceneImages> s = scene_of(i);
     Rng rng(derive_seed(seed, k));
-    const NoiseModel noise = aug.noise_from_zero ? noise_from_zero(aug.noise, rng) : aug.noise;
-    cv::Mat d = noise.enabled() ? apply_noise(s->depth, noise, rng) : s->depth;
-    cv::Mat inst = s->instance;
-    if (aug.flip && rng.uniform() < 0.5) {
-      cv::Mat fd, fi;
-      cv::flip(d, fd, 1);
-      cv::flip(inst, fi, 1);
-      d = fd, inst = fi;
-    }
+    const auto [d, inst] = augmented(s->depth, s->instance, aug, rng);
     const std::string what = "sample " + std::to_string(i);
     depth.push_back(model::depth_input(d, config_, what));
     extract.push_back(model::mask_input(object_mask(inst, r.extract), config_, what));

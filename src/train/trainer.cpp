@@ -279,22 +279,20 @@ TrainResult train(const TrainConfig& config, bool resume,
   const Augmentation none{};
   const bool heads = config.model.outcomes > 0;
   // The network's outputs for a batch, in the run's precision (the loss is taken in fp32).
-  auto forward = [&](const Batch& b) {
-    const model::PrecisionGuard autocast(precision.precision, device);
-    model::NetOutput o =
-        net->forward_all(b.depth.to(device), b.extract.to(device), b.support.to(device));
+  auto fp32 = [](model::NetOutput o) {
     o.logits = o.logits.to(torch::kFloat32);
     if (o.outcome.defined()) o.outcome = o.outcome.to(torch::kFloat32);
     return o;
+  };
+  auto forward = [&](const Batch& b) {
+    const model::PrecisionGuard autocast(precision.precision, device);
+    return fp32(net->forward_all(b.depth.to(device), b.extract.to(device), b.support.to(device)));
   };
   auto forward_piles = [&](const PileBatch& b) {
     const model::PrecisionGuard autocast(precision.precision, device);
     model::PairBatch p = b.pairs;
     p.depth3 = p.depth3.to(device), p.masks = p.masks.to(device);
-    model::NetOutput o = net->forward_pairs(p);
-    o.logits = o.logits.to(torch::kFloat32);
-    if (o.outcome.defined()) o.outcome = o.outcome.to(torch::kFloat32);
-    return o;
+    return fp32(net->forward_pairs(p));
   };
   // The training loss: the pixels' weighted cross-entropy (mean), plus the outcome heads'
   // binary cross-entropy (mean over candidates and heads) times outcome_weight.
