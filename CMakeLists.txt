@@ -135,6 +135,7 @@ add_library(shelfpick_plan STATIC
   src/trial/sequence.cpp
   src/trial/feasibility_audit.cpp
   src/trial/decisions.cpp
+  src/trial/runner.cpp
 )
 target_link_libraries(shelfpick_plan PUBLIC shelfpick_ml ${PCL_LIBRARIES})
 target_include_directories(shelfpick_plan SYSTEM PUBLIC ${PCL_INCLUDE_DIRS})

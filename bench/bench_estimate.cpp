@@ -4,7 +4,13 @@
 // the medians of the centre, yaw, tilt and extent errors over the visible boxes matched to a
 // true object and at least half visible (against a render of the box alone; the others are
 // counted as hidden), and the mean depth IoU of the estimate's render against the observation.
+// With `rest` (issue 39), the estimate at rest instead: per cell the motion of the visible boxes
+// (median / p95, mm) when the estimate settles freely for 0.5 s (issue 32's verification), on
+// its way to rest under the held settling (planner verify "held"), and when the estimate at rest
+// is released again for 0.5 s (at rest: ~0); the estimates at rest; the depth IoU and median
+// centre and yaw errors of the estimate and of the estimate at rest.
 // Usage: shelfpick_bench_estimate [piles per cell (10)] [first seed (9100000)] [known|unknown]
+//        [rest]
 #include <algorithm>
 #include <cstdio>
 #include <cstdlib>
@@ -15,6 +21,7 @@
 #include "common/rng.hpp"
 #include "perception/box_estimate.hpp"
 #include "planner/planner.hpp"
+#include "planner/verify.hpp"
 #include "scene/object_set.hpp"
 #include "sim/pile.hpp"
 #include "trial/zero_scorer.hpp"
@@ -29,12 +36,20 @@ double median(std::vector<double> v) {
   return v[v.size() / 2];
 }
 
+double p95(std::vector<double> v) {
+  if (v.empty()) return 0;
+  std::sort(v.begin(), v.end());
+  return v[std::min(v.size() - 1, v.size() * 95 / 100)];
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
   const int piles = argc > 1 ? std::atoi(argv[1]) : 10;
   const std::uint64_t seed0 = argc > 2 ? std::strtoull(argv[2], nullptr, 10) : 9100000;
   const bool known = !(argc > 3 && std::string(argv[3]) == "unknown");
+  const bool rest = argc > 4 && std::string(argv[4]).rfind("rest", 0) == 0;
+  const bool verbose = argc > 4 && std::string(argv[4]) == "rest-v";  // the boxes moving > 10 mm
   const NoiseModel noise = parse_noise("default", "noise");
   planner::PlannerConfig pc;
   pc.keep_probabilities = false;
@@ -43,9 +58,16 @@ int main(int argc, char** argv) {
   const planner::Planner planner(trial::zero_scorer(), pc);
   std::printf("%d piles per cell (seeds %llu..), default depth noise, object set %s\n", piles,
               static_cast<unsigned long long>(seed0), known ? "known" : "unknown");
-  std::printf("%-8s %-8s %-5s | %5s %6s %9s %7s %7s %9s %9s %6s %6s\n", "set", "style", "mask",
-              "boxes", "hidden", "centre mm", "yaw deg", "tilt", "extent mm", "depth mm", "IoU",
-              "ms");
+  if (rest)
+    std::printf("%-8s %-8s %-5s | %5s | %11s %11s %11s | %5s | %11s %11s %11s | %6s\n", "set",
+                "style", "mask", "boxes", "free mm", "to rest mm", "released mm", "rest", "IoU",
+                "centre mm", "yaw deg", "ms");
+  else
+    std::printf("%-8s %-8s %-5s | %5s %6s %9s %7s %7s %9s %9s %6s %6s\n", "set", "style", "mask",
+                "boxes", "hidden", "centre mm", "yaw deg", "tilt", "extent mm", "depth mm", "IoU",
+                "ms");
+  planner::VerifyConfig free_settle, held_settle;
+  free_settle.settle = "free";
   std::uint64_t seed = seed0;
   for (const char* set_name : {"various", "same"}) {
     const ObjectSet set = load_object_set(std::string(SHELFPICK_SOURCE_DIR) + "/configs/objects/" +
@@ -58,6 +80,10 @@ int main(int argc, char** argv) {
       p.style = style;
       p.num_objects = std::string(style) == "spread" ? 10 : 6;
       std::vector<double> centre[2], yaw[2], tilt[2], extent[2], depth[2], iou[2], ms[2];
+      // rest: motion free / to rest / released, rest IoU, centre and yaw at rest; piles at rest
+      std::vector<double> free_mm[2], to_rest_mm[2], released_mm[2], rest_iou[2], rest_centre[2],
+          rest_yaw[2], rest_ms[2];
+      int at_rest[2] = {0, 0}, estimated[2] = {0, 0};
       int hidden[2] = {0, 0};
       for (int i = 0; i < piles; ++i, ++seed) {
         Scene scene;
@@ -86,6 +112,18 @@ int main(int argc, char** argv) {
                 perception::estimate_scene(plan.segments, in.depth, camera, Shelf{}, ec);
             // Visible boxes: at least half of what the camera would see of the box alone.
             const std::vector<int> seen = visible_pixels(obs.instance, int(scene.objects.size()));
+            std::vector<int> visible;  // estimate object ids of the visible boxes
+            planner::SettledHypothesis freed, held, released;
+            perception::SceneEstimate at_rest_est = est;
+            if (rest && !est.scene.objects.empty()) {
+              ++estimated[mask];
+              freed = planner::settle_hypothesis(est, free_settle, 0);
+              held = planner::settle_hypothesis(est, held_settle, 0);
+              rest_ms[mask].push_back(held.ms);
+              at_rest[mask] += held.usable;
+              at_rest_est.scene = held.scene;
+              released = planner::settle_hypothesis(at_rest_est, free_settle, 0);
+            }
             for (const auto& e :
                  perception::estimate_errors(est, scene, plan.segments, obs.instance)) {
               Scene alone = scene;
@@ -95,6 +133,7 @@ int main(int argc, char** argv) {
                 ++hidden[mask];
                 continue;
               }
+              visible.push_back(est.object_of_segment(e.segment));
               centre[mask].push_back(e.centre_mm);
               yaw[mask].push_back(e.yaw_deg);
               tilt[mask].push_back(e.tilt_deg);
@@ -106,9 +145,64 @@ int main(int argc, char** argv) {
             iou[mask].push_back(
                 perception::depth_iou(in.depth, objects, render(est.scene, camera)));
             ms[mask].push_back(est.ms);
+            if (rest && !est.scene.objects.empty()) {
+              for (int o : visible) {
+                if (o < 0 || std::size_t(o) >= freed.moved.size()) continue;
+                if (verbose && held.moved[std::size_t(o)] > 0.01) {
+                  const SceneObject& a = est.scene.objects[std::size_t(o)];
+                  const SceneObject& b = held.scene.objects[std::size_t(o)];
+                  const auto& box = est.boxes[std::size_t(o)];
+                  std::printf(
+                      "  seed %llu %s %s box %d (%s, %.0fx%.0fx%.0f mm, occluded %d%d%d%d) "
+                      "estimate (%.1f %.1f %.1f) -> rest (%.1f %.1f %.1f) mm, tilt %.1f deg\n",
+                      static_cast<unsigned long long>(seed), style, mask ? "own" : "true", o,
+                      box.size_source.c_str(), a.size.x * 1000, a.size.y * 1000, a.size.z * 1000,
+                      box.occluded[0], box.occluded[1], box.occluded[2], box.occluded[3],
+                      a.pose.position.x * 1000, a.pose.position.y * 1000, a.pose.position.z * 1000,
+                      b.pose.position.x * 1000, b.pose.position.y * 1000, b.pose.position.z * 1000,
+                      rotation_between(a.pose.orientation, b.pose.orientation) * 180 / M_PI);
+                }
+                free_mm[mask].push_back(1000 * freed.moved[std::size_t(o)]);
+                to_rest_mm[mask].push_back(1000 * held.moved[std::size_t(o)]);
+                released_mm[mask].push_back(1000 * released.moved[std::size_t(o)]);
+              }
+              rest_iou[mask].push_back(
+                  perception::depth_iou(in.depth, objects, render(at_rest_est.scene, camera)));
+              for (const auto& e :
+                   perception::estimate_errors(at_rest_est, scene, plan.segments, obs.instance)) {
+                const int o = est.object_of_segment(e.segment);
+                if (std::find(visible.begin(), visible.end(), o) == visible.end()) continue;
+                rest_centre[mask].push_back(e.centre_mm);
+                rest_yaw[mask].push_back(e.yaw_deg);
+              }
+            }
           } catch (const Error&) {
           }
         }
+      }
+      auto mean = [](const std::vector<double>& v) {
+        double m = 0;
+        for (double x : v) m += x / double(std::max<std::size_t>(1, v.size()));
+        return m;
+      };
+      if (rest) {
+        for (int mask = 0; mask < 2; ++mask) {
+          char rest_of[16], iou_of[24], centre_of[24], yaw_of[24];
+          std::snprintf(rest_of, sizeof rest_of, "%d/%d", at_rest[mask], estimated[mask]);
+          std::snprintf(iou_of, sizeof iou_of, "%.3f/%.3f", mean(iou[mask]), mean(rest_iou[mask]));
+          std::snprintf(centre_of, sizeof centre_of, "%.1f/%.1f", median(centre[mask]),
+                        median(rest_centre[mask]));
+          std::snprintf(yaw_of, sizeof yaw_of, "%.1f/%.1f", median(yaw[mask]),
+                        median(rest_yaw[mask]));
+          std::printf(
+              "%-8s %-8s %-5s | %5zu | %5.1f/%5.1f %5.1f/%5.1f %5.1f/%5.1f | %5s | %11s %11s "
+              "%11s | %6.0f\n",
+              set_name, style, mask ? "own" : "true", free_mm[mask].size(), median(free_mm[mask]),
+              p95(free_mm[mask]), median(to_rest_mm[mask]), p95(to_rest_mm[mask]),
+              median(released_mm[mask]), p95(released_mm[mask]), rest_of, iou_of, centre_of, yaw_of,
+              median(rest_ms[mask]));
+        }
+        continue;
       }
       for (int mask = 0; mask < 2; ++mask) {
         double iou_mean = 0;

@@ -296,6 +296,33 @@ TEST(Physics, BoxOnFloorDriftsLessThanHalfMillimetreIn2s) {
   EXPECT_LT(drift, 0.0005);
 }
 
+// The held settling (World::settle_held, the estimate at rest): a box estimated 5 mm above
+// the floor has nothing under it, so gravity lowers it until the floor carries it: it ends at
+// rest with its bottom on the floor (centre at half its height, within the soft contact's
+// 0.5 mm) and, with no horizontal force on it, where it was across and in depth. A box leaning
+// 4 degrees on nothing has no torque against gravity's once its edge touches: it ends flat.
+// Released again, a scene at rest does not move (< 0.5 mm in 0.5 s).
+TEST(Physics, HeldSettlingBringsAFloatingBoxToRestOnTheFloor) {
+  SceneObject tilted = box(-0.10, 0.14, 0.03, 0.06, 0.06, 0.04);
+  tilted.pose.orientation = Quat::from_axis_angle({0, 1, 0}, 4 * M_PI / 180);
+  const Scene s = make_scene({box(0.05, 0.14, 0.015 + 0.005, 0.10, 0.10, 0.03), tilted});
+  sim::World w(s, PhysicsSettings{});
+  const sim::SettleReport r = w.settle_held(sim::HeldSettleConfig{});
+  EXPECT_TRUE(r.at_rest);
+  EXPECT_FALSE(r.left_shelf);
+  const Scene rest = w.snapshot();
+  const Vec3 p = rest.objects[0].pose.position;
+  EXPECT_NEAR(p.z, 0.015, 0.0005);
+  EXPECT_NEAR(p.x, 0.05, 0.001);
+  EXPECT_NEAR(p.y, 0.14, 0.001);
+  EXPECT_NEAR(rest.objects[1].pose.position.z, 0.02, 0.0005);
+  EXPECT_LT(rotation_between(rest.objects[1].pose.orientation, Quat{}), 0.5 * M_PI / 180);
+  sim::World again(rest, PhysicsSettings{});
+  again.step(static_cast<int>(0.5 / PhysicsSettings{}.timestep));
+  for (int i = 0; i < 2; ++i)
+    EXPECT_LT((again.pose(i).position - rest.objects[i].pose.position).norm(), 0.0005) << i;
+}
+
 ObjectSet test_set() {
   return {"t",
           {{"A", {0.13, 0.08, 0.04}},

@@ -22,6 +22,7 @@
 #include "planner/sequence.hpp"
 #include "scene/box_geometry.hpp"
 #include "scene/object_set.hpp"
+#include "sim/pile.hpp"
 #include "test_util.hpp"
 #include "trial/sequence.hpp"
 #include "trial/zero_scorer.hpp"
@@ -508,6 +509,155 @@ TEST(Verify, APlanRejectsWhatTheSimulationShowsCollapsingThoughRcIsZero) {
   if (chosen->pair.support)
     s = trial::object_of_segment(plan.segment(*chosen->pair.support).mask, o.instance);
   EXPECT_TRUE(world.extract(*e, s, sim::ExtractionConfig{}).success());
+}
+
+TEST(Estimate, AnEstimatedPileAtRestStaysWithinTheStatedMotionWhenReleased) {
+  // Issue 39: fresh piles seen with the default depth noise, boxes estimated from the true
+  // instance mask with the object set known, then brought to rest by the held settling. A scene
+  // at rest has nothing to move it: released for 0.5 s, every box moves less than 2 mm (the
+  // stated motion: median <= 2 mm, p95 <= 10 mm on visible boxes; asserted for every box).
+  const ObjectSet set =
+      load_object_set(fs::path(SHELFPICK_SOURCE_DIR) / "configs/objects/various.json");
+  planner::PlannerConfig pc;
+  for (const BoxType& b : set.boxes) pc.verify.estimate.box_sizes.push_back(b.size);
+  const planner::Planner planner(trial::zero_scorer(), pc);
+  PileConfig pile;
+  pile.num_objects = 5;
+  planner::VerifyConfig released = pc.verify;
+  released.settle = "free";
+  int checked = 0;
+  for (std::uint64_t seed : {39001u, 39002u, 39003u}) {
+    const Scene truth = sim::make_pile(set, Shelf{}, Material{}, pile, PhysicsSettings{},
+                                       sim::PileSettleConfig{}, seed)
+                            .scene;
+    const Observation o = render(truth, CameraConfig{});
+    Rng rng(seed);
+    planner::PlanInput in;
+    in.depth = apply_noise(o.depth, parse_noise("default", "noise"), rng);
+    in.instance = o.instance.clone();
+    in.instance.setTo(0, o.instance == kInstanceShelf);
+    const planner::Plan plan = planner.plan(in);
+    const perception::SceneEstimate est = perception::estimate_scene(
+        plan.segments, in.depth, plan.frame.camera, Shelf{}, pc.verify.estimate);
+    ASSERT_GE(est.scene.objects.size(), 3u) << "seed " << seed;
+    const planner::SettledHypothesis rest = planner::settle_hypothesis(est, pc.verify, 0);
+    ASSERT_TRUE(rest.usable && rest.at_rest) << "seed " << seed;
+    perception::SceneEstimate at_rest = est;
+    at_rest.scene = rest.scene;
+    const planner::SettledHypothesis again = planner::settle_hypothesis(at_rest, released, 0);
+    ASSERT_EQ(again.moved.size(), est.scene.objects.size());
+    for (std::size_t i = 0; i < again.moved.size(); ++i, ++checked)
+      EXPECT_LT(again.moved[i], 0.002) << "seed " << seed << " box " << i;
+  }
+  EXPECT_GE(checked, 10);
+}
+
+TEST(Verify, AVerifiedPlanRejectsATiedCandidateWhosePullIsBlocked) {
+  // A tall box E stands behind a low box S, F stands apart. Every r_c is 0 (the zero scorer),
+  // and the image rule for a support in the pull path is switched off, so E held by S is
+  // feasible and tied with the safe candidates. Mechanics: pulling E toward the camera sweeps
+  // it into S, which the rod holds: the pull is blocked. Simulated on the estimate, every
+  // hypothesis says "blocked"; a safe candidate is chosen, and the judge agrees.
+  Scene truth;
+  truth.objects.push_back({"e", {0.08, 0.10, 0.12}, {{-0.06, 0.15, 0.06}, Quat{}}});
+  truth.objects.push_back({"s", {0.07, 0.05, 0.035}, {{-0.06, 0.0745, 0.0175}, Quat{}}});
+  truth.objects.push_back({"f", {0.07, 0.08, 0.05}, {{0.08, 0.16, 0.025}, Quat{}}});
+  const Observation o = render(truth, CameraConfig{});
+  planner::PlannerConfig pc;
+  for (const auto& b : truth.objects) pc.verify.estimate.box_sizes.push_back(b.size);
+  pc.feasibility.block_min_points = 10000000;  // the image rule (a) off
+  pc.feasibility.block_min_wedge_points = 10000000;
+  pc.verify.candidates = 1;
+  pc.verify.max_candidates = 20;
+  planner::PlanInput in;
+  in.depth = o.depth;
+  const planner::Planner unverified(trial::zero_scorer(), pc);
+  const planner::Plan before = unverified.plan(in);
+  const int e = segment_of(before, o, 0), s = segment_of(before, o, 1);
+  const planner::CandidatePair blocked{e, s};
+  bool tied = false;
+  for (const auto& c : before.candidates)
+    if (c.pair == blocked) tied = c.feasible && c.risk == 0.0;
+  ASSERT_TRUE(tied) << "E held by S must be a feasible candidate at r_c 0";
+  // The physics of the true scene: blocked.
+  sim::World world(truth, PhysicsSettings{});
+  EXPECT_STREQ(world.extract(0, 1, sim::ExtractionConfig{}).verdict(), "blocked");
+
+  pc.verify.candidates = 1;  // the margin brings in every tied candidate
+  const planner::Planner verifying(trial::zero_scorer(), pc);
+  const planner::Plan plan = verifying.plan(in);
+  ASSERT_TRUE(plan.verification);
+  ASSERT_GE(plan.verification->hypotheses, 1);
+  bool seen = false;
+  for (const auto& c : plan.candidates) {
+    if (!(c.pair == blocked) || !c.sim_risk) continue;
+    seen = true;
+    EXPECT_EQ(*c.sim_risk, 1.0);
+    for (const auto& v : c.sim_verdicts) EXPECT_EQ(v, "blocked");
+  }
+  EXPECT_TRUE(seen) << "the tied blocked candidate was not simulated";
+  const planner::Candidate* chosen = plan.chosen_candidate();
+  ASSERT_TRUE(chosen);
+  EXPECT_FALSE(chosen->pair == blocked);
+  EXPECT_EQ(chosen->sim_risk, std::optional<double>(0.0));
+  const auto ce = trial::object_of_segment(plan.segment(chosen->pair.extract).mask, o.instance);
+  ASSERT_TRUE(ce);
+  std::optional<int> cs;
+  if (chosen->pair.support)
+    cs = trial::object_of_segment(plan.segment(*chosen->pair.support).mask, o.instance);
+  EXPECT_TRUE(world.extract(*ce, cs, sim::ExtractionConfig{}).success());
+}
+
+TEST(Verify, ASupportOnlyTheEstimateReachesIsChosenWhenItIsTheOnlyFreeOne) {
+  // A thin board B lies across the target E and a pillar P, its top above the camera (which
+  // stands lower than the default, at 12 cm): the camera sees only B's 7 mm front edge, which
+  // holds no 10 mm rod disk, so the image rules reject B as a support. Mechanics: pulling E
+  // out takes away one of B's two supports, and B falls unless the rod holds it; holding P
+  // does not hold B. So E held by B is the only free candidate. The simulator's tool model on
+  // the estimated boxes (the object set known) finds B's top face open to the rod, and the
+  // verification tells the tied candidates apart (every r_c is 0).
+  Scene truth;
+  truth.objects.push_back({"e", {0.08, 0.08, 0.13}, {{-0.06, 0.12, 0.065}, Quat{}}});
+  truth.objects.push_back({"p", {0.06, 0.08, 0.13}, {{0.06, 0.12, 0.065}, Quat{}}});
+  truth.objects.push_back({"b", {0.22, 0.06, 0.007}, {{0.0, 0.135, 0.1335}, Quat{}}});
+  CameraConfig camera;
+  camera.position.z = 0.12;
+  const Observation o = render(truth, camera);
+  planner::PlannerConfig pc;
+  for (const auto& b : truth.objects) pc.verify.estimate.box_sizes.push_back(b.size);
+  pc.verify.candidates = 3;
+  planner::PlanInput in;
+  in.depth = o.depth;
+  in.camera = camera;
+  in.target_pixel = trial::pixel_on_object(o.instance, 0);
+  ASSERT_TRUE(in.target_pixel);
+  // The judge on the true scene: only (E, B) is free.
+  sim::World world(truth, PhysicsSettings{});
+  EXPECT_TRUE(world.extract(0, 2, sim::ExtractionConfig{}).success());
+  EXPECT_FALSE(world.extract(0, 1, sim::ExtractionConfig{}).success());
+  EXPECT_FALSE(world.extract(0, std::nullopt, sim::ExtractionConfig{}).success());
+
+  pc.feasibility.by_estimate = "image";
+  const planner::Plan rules = planner::Planner(trial::zero_scorer(), pc).plan(in);
+  const int e = segment_of(rules, o, 0), b = segment_of(rules, o, 2);
+  for (const auto& c : rules.candidates)
+    if (c.pair == planner::CandidatePair{e, b})
+      EXPECT_FALSE(c.feasible) << "the image rules reach B: the situation is not the one tested"
+                               << (c.support ? " face " + c.support->face + " disk " +
+                                                   std::to_string(c.support->clear_diameter)
+                                             : std::string());
+  ASSERT_FALSE(rules.chosen_candidate() &&
+               rules.chosen_candidate()->pair == (planner::CandidatePair{e, b}));
+
+  pc.feasibility.by_estimate = "or-pull";
+  const planner::Plan plan = planner::Planner(trial::zero_scorer(), pc).plan(in);
+  const planner::Candidate* chosen = plan.chosen_candidate();
+  ASSERT_TRUE(chosen) << plan.no_action_reason;
+  EXPECT_TRUE(chosen->pair == (planner::CandidatePair{e, b}))
+      << "chose E " << chosen->pair.extract << " S " << chosen->pair.support.value_or(-1);
+  EXPECT_EQ(chosen->sim_risk, std::optional<double>(0.0));
+  ASSERT_TRUE(chosen->support);
+  EXPECT_EQ(chosen->support->face, "top");
 }
 
 TEST(Sequence, SimulatedLookAheadPredictsTheKnownTwoStepSequence) {

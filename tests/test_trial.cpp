@@ -4,6 +4,8 @@
 
 #include <cmath>
 #include <fstream>
+#include <regex>
+#include <sstream>
 
 #include "camera/camera.hpp"
 #include "common/atomic_file.hpp"
@@ -288,6 +290,66 @@ TEST(TrialCli, BadInputs) {
                    (dir / "demo").string()),
                "suction_diameter");
   expect_error(cli(base + " --suction-mm 0"), "--suction-mm");
+}
+
+// The trial runner moved from the CLI into trial/ (issue 39): the command's tables, JSON and
+// report must be the ones the command printed and wrote before the move (tests/data/
+// trial_runner, from the binary before it), decision times and wall seconds aside. Random and
+// heuristic policies need no network and run in about a second.
+TEST(TrialRunner, TablesAreTheOnesOfTheCommandBeforeTheMove) {
+  const fs::path golden = fs::path(SHELFPICK_SOURCE_DIR) / "tests/data/trial_runner";
+  const fs::path dir = test::work_dir("trial_runner");
+  const std::string objects =
+      (fs::path(SHELFPICK_SOURCE_DIR) / "configs/objects/various.json").string();
+  // Lines that carry timing, and JSON fields of time, are left out of the comparison.
+  auto text_without_times = [](const std::string& text) {
+    std::string out, line;
+    std::istringstream in(text);
+    while (std::getline(in, line))
+      if (line.rfind("decision ", 0) != 0) out += line + "\n";
+    return out;
+  };
+  auto json_without_times = [](Json j) {
+    // (and the model's path and the CPU's precision, which a random policy does not use)
+    for (const char* k : {"wall_s", "mean_decision_ms", "mean_decision_ms_per_step",
+                          "p95_decision_ms_per_step", "model", "precision"})
+      if (j.is_object()) j.erase(k);
+    if (j.is_array())
+      for (auto& c : j) c.erase("mean_decision_ms");
+    return j;
+  };
+  struct Run {
+    std::string args, name, report;
+  };
+  const std::vector<Run> runs = {
+      {"--count 4 --trials 4 --policy random --seed 5100", "random_safest", "rep"},
+      {"--count 5 --trials 6 --policy heuristic --mode target --seed 5300", "heuristic_target",
+       "rep"},
+      {"--count 3 --trials 3 --mode empty --policy random --seed 5200", "random_empty", "seq"}};
+  for (const Run& r : runs) {
+    SCOPED_TRACE(r.name);
+    const test::CliResult res =
+        test::cli("trial --objects " + objects + " " + r.args +
+                  " --workers 2 --examples 1 --quiet" + " --report " + (dir / r.report).string() +
+                  " --json " + (dir / (r.name + ".json")).string());
+    ASSERT_EQ(res.code, 0) << res.out;
+    std::string want = read_file(golden / (r.name + ".txt"));
+    // The report line names the folder: the golden run's was relative ("rep/report.md").
+    std::string got = res.out;
+    const std::string abs = (dir / r.report).string() + "/";
+    for (std::size_t at; (at = got.find(abs)) != std::string::npos;)
+      got.replace(at, abs.size(), r.report + "/");
+    EXPECT_EQ(text_without_times(got), text_without_times(want));
+    EXPECT_EQ(json_without_times(read_json_file(dir / (r.name + ".json"))),
+              json_without_times(read_json_file(golden / (r.name + ".json"))));
+  }
+  EXPECT_EQ(read_file(dir / "rep/report.md"), read_file(golden / "report.md"));
+  EXPECT_EQ(json_without_times(read_json_file(dir / "rep/cells.json")),
+            json_without_times(read_json_file(golden / "cells.json")));
+  // The sequence report's captions carry each step's decision time.
+  const std::regex ms("\\([0-9.]+ ms\\)");
+  EXPECT_EQ(std::regex_replace(read_file(dir / "seq/report.md"), ms, "(ms)"),
+            std::regex_replace(read_file(golden / "sequence_report.md"), ms, "(ms)"));
 }
 
 }  // namespace

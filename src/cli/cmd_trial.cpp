@@ -1,589 +1,101 @@
 // `shelfpick trial`: closed-loop trials of one policy in one condition, with the success rate,
 // its 95% Wilson interval, the collapse counts and the decision time; optional report.
-#include <algorithm>
-#include <atomic>
-#include <cctype>
-#include <chrono>
-#include <cstdio>
-#include <map>
+// The runner (worker pool, tables, report) is trial/runner.hpp.
 #include <memory>
-#include <mutex>
-#include <thread>
 
 #include "cli/commands.hpp"
-#include "common/atomic_file.hpp"
 #include "common/error.hpp"
 #include "model/input.hpp"
-#include "planner/report.hpp"
 #include "scene/object_set.hpp"
-#include "train/plot.hpp"
-#include "trial/sequence.hpp"
-#include "trial/trial.hpp"
+#include "trial/runner.hpp"
 
 namespace shelfpick::cli {
 
-namespace fs = std::filesystem;
-
 namespace {
-
-struct Summary {
-  int trials = 0, successes = 0, acted = 0, any_free = 0, oracle_known = 0;
-  std::map<int, int> collapsed;            // number of collapsed objects -> trials
-  std::map<std::string, int> no_action;    // reason -> trials
-  std::map<std::string, int> blocked;      // why the target did not come out -> trials
-  std::map<std::string, int> unreachable;  // which tool could not reach, and why -> trials
-  int chosen_blocked = 0, chosen_unreachable = 0;
-  double decision_ms = 0;
-};
-
-std::string percent(double x) {
-  char b[32];
-  std::snprintf(b, sizeof b, "%.1f%%", 100 * x);
-  return b;
-}
-
-void write_example(const fs::path& dir, const std::string& p, const trial::TrialOutcome& t,
-                   const trial::TrialConfig& tc, double threshold) {
-  trial::write_trial_pictures(dir, p, t, tc.world.camera);
-  if (t.decision.plan) {
-    planner::PlanInput in;
-    in.depth = t.observation.depth;
-    in.camera = tc.world.camera;
-    write_png_atomic(dir / (p + "chosen.png"),
-                     planner::chosen_picture(in.depth, *t.decision.plan, in, threshold));
-  }
-}
-
-/// Runs `one(i, worker)` for i in 0..trials-1 on `workers` threads; an Error thrown for trial i
-/// goes into errors[i]. Shows progress on a terminal unless `quiet`. Returns the wall seconds.
-template <typename One>
-double run_pool(int trials, int workers, bool quiet, std::vector<std::string>& errors, One one) {
-  errors.assign(trials, "");
-  std::atomic<int> next{0}, done{0};
-  const auto t0 = std::chrono::steady_clock::now();
-  const auto seconds = [&] {
-    return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  };
-  auto work = [&](int w) {
-    for (int i = next++; i < trials; i = next++) {
-      try {
-        one(i, w);
-      } catch (const Error& e) {
-        errors[i] = e.what();
-      }
-      ++done;
-    }
-  };
-  std::vector<std::thread> pool;
-  for (int w = 0; w < workers; ++w) pool.emplace_back(work, w);
-  const bool tty = !quiet && isatty(fileno(stderr));
-  while (tty && done < trials) {
-    std::this_thread::sleep_for(std::chrono::milliseconds(500));
-    std::fprintf(stderr, "\r  trials %d/%d  %.1f trials/s   ", done.load(), trials,
-                 done / std::max(seconds(), 1e-9));
-  }
-  for (auto& t : pool) t.join();
-  if (tty) std::fprintf(stderr, "\n");
-  return seconds();
-}
-
 struct Args {
   SettingsOptions settings;
-  std::string model = SHELFPICK_DEFAULT_MODEL, objects, policy = "network", mode = "safest";
-  std::string noise = "default", report, json, style, precision = "auto";
-  int count = 6, trials = 200, workers = 0, examples = 3;
-  std::uint64_t seed = 1000000;
+  std::string objects, noise = "default", style, precision = "auto";
   std::optional<double> suction_mm;  ///< default: planner::FeasibilityConfig's
   std::string planner_config;
-  bool quiet = false;
-  planner::SequenceConfig sequence;  ///< retrieve: the network's search
-  int max_actions = -1;              ///< retrieve: max_steps; empty: boxes + 3
-  bool stop_on_block = false;        ///< retrieve, empty: a blocked pull ends the episode
+  trial::RunnerConfig run;  ///< policy, model, trials, report, ... (the runner's options)
 };
-
-/// --mode retrieve or empty: whole episodes (trial/sequence.hpp), their rates and decision times.
-int run_sequences(const Args& a, const trial::TrialConfig& tc, const planner::PlannerConfig& pc,
-                  const model::PrecisionChoice& precision, int workers);
 
 }  // namespace
 
 Command add_trial(CLI::App& root) {
   auto a = std::make_shared<Args>();
+  a->run.model = SHELFPICK_DEFAULT_MODEL;
   CLI::App* app = root.add_subcommand("trial", "closed-loop trials of a policy in simulation");
-  app->add_option("--model", a->model, "model file (network, nosupport; default: models/default)");
+  app->add_option("--model", a->run.model,
+                  "model file (network, nosupport; default: models/default)");
   app->add_option("--objects", a->objects, "object set JSON")->required();
-  app->add_option("--count", a->count, "objects per pile (6)");
-  app->add_option("--trials", a->trials, "number of trials (200)");
+  app->add_option("--count", a->run.count, "objects per pile (6)");
+  app->add_option("--trials", a->run.trials, "number of trials (200)");
   app->add_option("--precision", a->precision,
                   "network passes: auto (bf16 where the CPU has native bf16), fp32 or bf16");
   app->add_option("--pile-style", a->style,
                   "flat, spread, upright, leaning, books or mixed (docs/piles.md)");
-  app->add_option("--policy", a->policy,
+  app->add_option("--policy", a->run.policy,
                   "network, verify (the network's best candidates simulated on the scene estimated "
                   "from the observation), random, nosupport, heuristic or oracle; retrieve and "
                   "empty modes "
                   "also greedy (today's planner, one action at a time), empty mode lookahead");
-  app->add_option("--mode", a->mode,
+  app->add_option("--mode", a->run.mode,
                   "safest (policy picks E and S), target (E drawn), retrieve (the drawn target "
                   "by a sequence of actions) or empty (every box out)")
       ->check(CLI::IsMember({"safest", "target", "retrieve", "empty"}));
-  app->add_option("--max-steps", a->sequence.max_steps,
+  app->add_option("--max-steps", a->run.sequence.max_steps,
                   "retrieve: the network's look-ahead, actions per sequence (3)");
-  app->add_option("--predict", a->sequence.predict,
+  app->add_option("--predict", a->run.sequence.predict,
                   "retrieve/empty look-ahead: virtual (removed pixels become empty shelf) or "
                   "simulate (the estimated scene simulated and rendered; docs/planner.md)")
       ->check(CLI::IsMember({"virtual", "simulate"}));
-  app->add_option("--beam", a->sequence.beam, "retrieve: predicted states kept per step (3)");
-  app->add_option("--risk-budget", a->sequence.risk_budget,
+  app->add_option("--beam", a->run.sequence.beam, "retrieve: predicted states kept per step (3)");
+  app->add_option("--risk-budget", a->run.sequence.risk_budget,
                   "retrieve: the largest sum of r_c of a sequence (0.15)");
-  app->add_option("--max-actions", a->max_actions,
+  app->add_option("--max-actions", a->run.max_actions,
                   "actions executed per trial at most (retrieve: --max-steps; empty: boxes + 3)");
-  app->add_flag("--stop-on-block", a->stop_on_block,
+  app->add_flag("--stop-on-block", a->run.stop_on_block,
                 "retrieve, empty: a blocked pull ends the episode (default: plan again without "
                 "that action)");
-  app->add_option("--seed", a->seed, "first pile seed (trial i uses seed + i; 1000000)");
-  app->add_option("--workers", a->workers, "parallel trials (0 = all cores)");
+  app->add_option("--seed", a->run.seed, "first pile seed (trial i uses seed + i; 1000000)");
+  app->add_option("--workers", a->run.workers, "parallel trials (0 = all cores)");
   app->add_option("--noise", a->noise, "depth noise of the observation (default)");
   app->add_option("--planner-config", a->planner_config,
                   "planner settings JSON (as plan --config: segmentation, feasibility, ...)");
   app->add_option("--suction-mm", a->suction_mm, "suction cup diameter in mm (15, as plan)");
-  app->add_option("--report", a->report, "folder for a Markdown report with pictures");
-  app->add_option("--examples", a->examples, "example trials with pictures in the report (3)")
+  app->add_option("--report", a->run.report, "folder for a Markdown report with pictures");
+  app->add_option("--examples", a->run.examples, "example trials with pictures in the report (3)")
       ->check(at_least(0));
-  app->add_option("--json", a->json, "write the results as JSON");
-  app->add_flag("--quiet", a->quiet, "no progress line");
+  app->add_option("--json", a->run.json, "write the results as JSON");
+  app->add_flag("--quiet", a->run.quiet, "no progress line");
   a->settings.add(
       *app, {"shelf", "material", "pile", "physics", "settle", "extraction", "camera", "labels"});
-  return {
-      app, [a] {
-        if (a->trials < 1) throw Error("--trials: must be >= 1, got " + std::to_string(a->trials));
-        if (a->count < 1) throw Error("--count: must be >= 1, got " + std::to_string(a->count));
-        if (a->workers < 0) throw Error("--workers: must be >= 0");
-        trial::TrialConfig tc;
-        tc.world = a->settings.load("trial", {"shelf", "material", "pile", "physics", "settle",
-                                              "extraction", "camera", "labels"});
-        tc.world.objects = load_object_set(a->objects);
-        tc.world.pile.num_objects = a->count;
-        if (!a->style.empty()) tc.world.pile.style = a->style;
-        validate(tc.world);
-        tc.noise = parse_noise(a->noise, "--noise");
-        tc.mode = a->mode == "target" ? planner::Mode::kTarget : planner::Mode::kSafest;
-        planner::PlannerConfig pc = planner_settings(a->planner_config, a->suction_mm);
-        pc.segmenter.threads = 1;  // parallelism is across trials
-        pc.validate("trial");
-        trial::use_planner_tools(tc, pc);
-        trial::use_trial_world(pc, tc);
-        const model::PrecisionChoice precision =
-            model::choose_precision(a->precision, torch::Device(torch::kCPU));
-        const int workers = std::max(
-            1, std::min(a->trials, a->workers > 0
-                                       ? a->workers
-                                       : static_cast<int>(std::thread::hardware_concurrency())));
-        model::set_threads(1);  // parallelism is across trials
-        if (a->mode == "retrieve" || a->mode == "empty")
-          return run_sequences(*a, tc, pc, precision, workers);
-        // One policy per worker (each its own network); made up front so errors surface here.
-        std::vector<std::unique_ptr<trial::Policy>> policies;
-        for (int w = 0; w < workers; ++w)
-          policies.push_back(trial::make_policy(a->policy, a->model, pc, precision.precision));
-
-        std::vector<std::optional<trial::TrialOutcome>> outcomes(a->trials);
-        std::vector<std::string> errors;
-        const double wall = run_pool(a->trials, workers, a->quiet, errors, [&](int i, int w) {
-          trial::TrialOutcome t = trial::run_trial(tc, *policies[w], a->seed + i);
-          // Keep pictures' inputs only for the examples.
-          if (i >= a->examples) t.decision.plan.reset();
-          outcomes[i] = std::move(t);
-        });
-
-        Summary s;
-        for (int i = 0; i < a->trials; ++i) {
-          if (!outcomes[i]) {
-            // A pile that could not be made is not a trial of the policy.
-            s.no_action["pile not generated: " + errors[i]]++;
-            continue;
-          }
-          const trial::TrialOutcome& t = *outcomes[i];
-          ++s.trials;
-          s.successes += t.success;
-          s.decision_ms += t.decision_ms;
-          if (t.decision.any_collapse_free) {
-            ++s.oracle_known;
-            s.any_free += *t.decision.any_collapse_free;
-          }
-          if (t.result && !t.result->simulated) {
-            ++s.chosen_unreachable;
-            s.unreachable[t.result->access.why()]++;
-          } else if (t.result) {
-            ++s.acted;
-            s.collapsed[static_cast<int>(t.result->collapsed.size())]++;
-            if (t.result->blocked != sim::Blocked::no) {
-              ++s.chosen_blocked;
-              s.blocked[sim::to_string(t.result->blocked)]++;
-            }
-          } else {
-            std::string r = t.decision.reason;
-            if (r.rfind("no safe action", 0) == 0) r = "no safe action";
-            s.no_action[r]++;
-          }
-        }
-        if (s.trials == 0) throw Error("trial: no pile could be generated (see --count)");
-        const auto [lo, hi] = trial::wilson_interval(s.successes, s.trials);
-        const double rate = double(s.successes) / s.trials;
-        const double mean_ms = s.decision_ms / s.trials;
-        std::printf(
-            "trial: policy %s, mode %s, %d %s objects per pile (style %s), %d trials (seeds "
-            "%llu..%llu)\n",
-            a->policy.c_str(), a->mode.c_str(), a->count, tc.world.objects.name.c_str(),
-            tc.world.pile.style.c_str(), s.trials, static_cast<unsigned long long>(a->seed),
-            static_cast<unsigned long long>(a->seed + a->trials - 1));
-        if (a->policy == "network" || a->policy == "nosupport")
-          std::printf("precision     %s\n", precision.reason.c_str());
-        std::printf("success       %d/%d = %s (95%% Wilson %s - %s)\n", s.successes, s.trials,
-                    percent(rate).c_str(), percent(lo).c_str(), percent(hi).c_str());
-        std::printf("collapsed     ");
-        for (const auto& [n, k] : s.collapsed) std::printf("%d objects: %d  ", n, k);
-        std::printf("(%d executed)\n", s.acted);
-        std::printf("chosen        %d blocked, %d unreachable (of %d trials)\n", s.chosen_blocked,
-                    s.chosen_unreachable, s.trials);
-        for (const auto& [r, k] : s.blocked)
-          std::printf("blocked       %d: %s (the target did not come out)\n", k, r.c_str());
-        for (const auto& [r, k] : s.unreachable)
-          std::printf("unreachable   %d: %s (not executed)\n", k, r.c_str());
-        for (const auto& [r, k] : s.no_action) std::printf("no action     %d: %s\n", k, r.c_str());
-        std::printf(
-            "decision      %.1f ms mean (%.2f decisions/s per worker), wall %.1f s with %d "
-            "workers\n",
-            mean_ms, 1000 / std::max(mean_ms, 1e-9), wall, workers);
-        if (s.oracle_known)
-          std::printf("oracle        %d/%d scenes have a collapse-free candidate (%s)\n",
-                      s.any_free, s.oracle_known,
-                      percent(double(s.any_free) / s.oracle_known).c_str());
-
-        Json j = {{"policy", a->policy},
-                  {"mode", a->mode},
-                  {"objects", tc.world.objects.name},
-                  {"count", a->count},
-                  {"style", tc.world.pile.style},
-                  {"precision", model::to_string(precision.precision)},
-                  {"model", a->model},
-                  {"seed", a->seed},
-                  {"trials", s.trials},
-                  {"successes", s.successes},
-                  {"success_rate", rate},
-                  {"wilson95", {lo, hi}},
-                  {"mean_decision_ms", mean_ms},
-                  {"wall_s", wall},
-                  {"workers", workers}};
-        Json col = Json::object();
-        for (const auto& [n, k] : s.collapsed) col[std::to_string(n)] = k;
-        j["collapsed_objects"] = col;
-        Json na = Json::object();
-        for (const auto& [r, k] : s.no_action) na[r] = k;
-        j["no_action"] = na;
-        Json bl = Json::object();
-        for (const auto& [r, k] : s.blocked) bl[r] = k;
-        j["blocked"] = bl;
-        Json un = Json::object();
-        for (const auto& [r, k] : s.unreachable) un[r] = k;
-        j["unreachable"] = un;
-        j["chosen_blocked"] = s.chosen_blocked;
-        j["chosen_unreachable"] = s.chosen_unreachable;
-        if (s.oracle_known)
-          j["scenes_with_collapse_free_candidate"] = double(s.any_free) / s.oracle_known;
-        if (!a->json.empty()) write_file_atomic(a->json, j.dump(2) + "\n");
-
-        if (!a->report.empty()) {
-          // The report folder accumulates: each run adds (or replaces) its cell — one row per
-          // condition, one column per policy — in cells.json; table and chart cover them all.
-          const fs::path dir = a->report;
-          create_folder(dir);
-          std::string condition = std::to_string(a->count) + " " + tc.world.objects.name;
-          if (tc.world.pile.style != "flat") condition += " " + tc.world.pile.style;
-          if (a->mode == "target") condition += ", target";
-          std::string column = a->policy;
-          if (a->policy == "network" || a->policy == "nosupport")
-            column += " (" + fs::path(a->model).parent_path().filename().string() + ")";
-          const std::string key = condition + " / " + column;
-          std::string cell_id;
-          for (char ch : key) cell_id += std::isalnum(static_cast<unsigned char>(ch)) ? ch : '_';
-          Json cells =
-              fs::exists(dir / "cells.json") ? read_json_file(dir / "cells.json") : Json::array();
-          if (!cells.is_array()) throw Error((dir / "cells.json").string() + ": not a cell list");
-          Json cell = {{"condition", condition},
-                       {"policy", column},
-                       {"id", cell_id},
-                       {"successes", s.successes},
-                       {"trials", s.trials},
-                       {"rate", rate},
-                       {"low", lo},
-                       {"high", hi},
-                       {"blocked", s.chosen_blocked},
-                       {"unreachable", s.chosen_unreachable},
-                       {"mean_decision_ms", mean_ms}};
-          bool replaced = false;
-          for (auto& c : cells)
-            if (c["condition"] == condition && c["policy"] == column) c = cell, replaced = true;
-          if (!replaced) cells.push_back(cell);
-          write_file_atomic(dir / "cells.json", cells.dump(2) + "\n");
-          std::vector<std::string> rows, cols;
-          for (const auto& c : cells) {
-            const std::string r = c["condition"], k = c["policy"];
-            if (std::find(rows.begin(), rows.end(), r) == rows.end()) rows.push_back(r);
-            if (std::find(cols.begin(), cols.end(), k) == cols.end()) cols.push_back(k);
-          }
-          std::string md =
-              "# shelfpick trials\n\nSuccess % [95% Wilson interval] (successes / trials; "
-              "chosen actions that were blocked, and that the tools could not reach).\n\n| "
-              "condition |";
-          std::string rule = "|---|";
-          for (const auto& k : cols) md += " " + k + " |", rule += "---|";
-          md += "\n" + rule + "\n";
-          std::vector<Bar> bars;
-          const cv::Scalar palette[] = {{60, 160, 60},  {200, 120, 40}, {60, 60, 200},
-                                        {160, 60, 160}, {40, 170, 200}, {120, 120, 120}};
-          for (const auto& r : rows) {
-            md += "| " + r + " |";
-            for (std::size_t ci = 0; ci < cols.size(); ++ci) {
-              const Json* found = nullptr;
-              for (const auto& c : cells)
-                if (c["condition"] == r && c["policy"] == cols[ci]) found = &c;
-              if (!found) {
-                md += " - |";
-                continue;
-              }
-              const Json& c = *found;
-              md += " " + percent(c["rate"]) + " [" + percent(c["low"]) + ", " +
-                    percent(c["high"]) + "] (" + std::to_string(c["successes"].get<int>()) + "/" +
-                    std::to_string(c["trials"].get<int>()) +
-                    (c.contains("blocked")
-                         ? "; blocked " + std::to_string(c["blocked"].get<int>()) +
-                               ", unreachable " + std::to_string(c["unreachable"].get<int>())
-                         : std::string()) +
-                    ") |";
-              std::string label = cols[ci];         // short in the chart: "network (lite-various)"
-              const auto paren = label.find(" (");  // -> "network/various"
-              if (paren != std::string::npos) {
-                std::string model = label.substr(paren + 2, label.size() - paren - 3);
-                if (model.rfind("lite-", 0) == 0) model = model.substr(5);
-                label = label.substr(0, paren) + "/" + model;
-              }
-              bars.push_back({r + ": " + label, c["rate"], c["low"], c["high"], palette[ci % 6]});
-            }
-            md += "\n";
-          }
-          write_png_atomic(dir / "success.png",
-                           bar_chart("success rate (95% Wilson)", bars,
-                                     {std::max(640, 190 * static_cast<int>(bars.size())), 400}));
-          md += "\n![](success.png)\n\n## Example trials\n\n";
-          // This run's examples (pictures named by cell); earlier runs' sections are kept.
-          std::string examples;
-          for (int i = 0; i < std::min(a->examples, a->trials); ++i) {
-            if (!outcomes[i]) continue;
-            const trial::TrialOutcome& t = *outcomes[i];
-            const std::string p = cell_id + "_trial" + std::to_string(i) + "_";
-            write_example(dir, p, t, tc, pc.threshold);
-            examples += "#### Trial " + std::to_string(i) + " (seed " + std::to_string(t.seed) +
-                        "): " + (t.success ? "success" : "failure") + "\n\n";
-            if (t.result && !t.result->simulated) {
-              examples += "Extract object " + std::to_string(t.result->target) + ", support " +
-                          (t.result->support ? std::to_string(*t.result->support) : "none") +
-                          ": unreachable (" + t.result->access.why() + "), not executed.\n\n";
-            } else if (t.result) {
-              examples += "Extract object " + std::to_string(t.result->target) + ", support " +
-                          (t.result->support ? std::to_string(*t.result->support) : "none") +
-                          "; collapsed: " + std::to_string(t.result->collapsed.size()) +
-                          (t.result->blocked != sim::Blocked::no
-                               ? std::string("; blocked: ") + sim::to_string(t.result->blocked)
-                               : std::string()) +
-                          ".\n\n";
-            } else {
-              examples += "No action: " + t.decision.reason + ".\n\n";
-            }
-            examples += "| observation | chosen | before | after |\n|---|---|---|---|\n| ![](" + p +
-                        "observation.png) | " +
-                        (t.decision.plan ? "![](" + p + "chosen.png)" : std::string("-")) +
-                        " | ![](" + p + "before.png) | ![](" + p + "after.png) |\n\n";
-          }
-          write_file_atomic(dir / ("examples_" + cell_id + ".md"),
-                            "### " + key + "\n\n" + examples);
-          for (const auto& c : cells) {
-            const fs::path f = dir / ("examples_" + c["id"].get<std::string>() + ".md");
-            if (fs::exists(f)) md += read_file(f);
-          }
-          write_file_atomic(dir / "report.md", md);
-          std::printf("report        %s (%zu cells)\n", (dir / "report.md").string().c_str(),
-                      cells.size());
-        }
-        return 0;
-      }};
+  return {app, [a] {
+            if (a->run.trials < 1)
+              throw Error("--trials: must be >= 1, got " + std::to_string(a->run.trials));
+            if (a->run.count < 1)
+              throw Error("--count: must be >= 1, got " + std::to_string(a->run.count));
+            if (a->run.workers < 0) throw Error("--workers: must be >= 0");
+            trial::TrialConfig tc;
+            tc.world = a->settings.load("trial", {"shelf", "material", "pile", "physics", "settle",
+                                                  "extraction", "camera", "labels"});
+            tc.world.objects = load_object_set(a->objects);
+            tc.world.pile.num_objects = a->run.count;
+            if (!a->style.empty()) tc.world.pile.style = a->style;
+            validate(tc.world);
+            tc.noise = parse_noise(a->noise, "--noise");
+            tc.mode = a->run.mode == "target" ? planner::Mode::kTarget : planner::Mode::kSafest;
+            planner::PlannerConfig pc = planner_settings(a->planner_config, a->suction_mm);
+            pc.segmenter.threads = 1;  // parallelism is across trials
+            pc.validate("trial");
+            trial::use_planner_tools(tc, pc);
+            trial::use_trial_world(pc, tc);
+            const model::PrecisionChoice precision =
+                model::choose_precision(a->precision, torch::Device(torch::kCPU));
+            model::set_threads(1);  // parallelism is across trials
+            return trial::run_trials(a->run, tc, pc, precision);
+          }};
 }
-
-namespace {
-
-int run_sequences(const Args& a, const trial::TrialConfig& tc, const planner::PlannerConfig& pc,
-                  const model::PrecisionChoice& precision, int workers) {
-  a.sequence.validate("trial");
-  trial::SequenceTrialConfig sc;
-  sc.trial = tc;
-  sc.task = a.mode == "retrieve" ? trial::Task::kRetrieve : trial::Task::kEmpty;
-  sc.trial.mode = planner::Mode::kSafest;
-  sc.max_actions = a.max_actions >= 0                  ? a.max_actions
-                   : sc.task == trial::Task::kRetrieve ? a.sequence.max_steps
-                                                       : 3;
-  if (sc.max_actions < 1) throw Error("--max-actions: must be >= 1");
-  sc.replan_after_block = !a.stop_on_block;
-  std::vector<std::unique_ptr<trial::Policy>> policies;
-  for (int w = 0; w < workers; ++w)
-    policies.push_back(trial::make_sequence_policy(a.policy, sc.task, a.model, pc, a.sequence,
-                                                   precision.precision));
-  std::vector<std::optional<trial::SequenceOutcome>> outcomes(a.trials);
-  std::vector<std::string> errors;
-  const double wall = run_pool(a.trials, workers, a.quiet, errors, [&](int i, int w) {
-    trial::SequenceOutcome t = trial::run_sequence_trial(sc, *policies[w], a.seed + i);
-    if (i >= a.examples)
-      for (auto& s : t.steps) s.decision.plan.reset();
-    outcomes[i] = std::move(t);
-  });
-
-  int n = 0, successes = 0, removed = 0, before_collapse = 0, collapses = 0, actions = 0;
-  int blocked = 0, blocked_episodes = 0, unreachable = 0;
-  std::map<std::string, int> ends, not_made;
-  std::map<int, int> lengths;  // actions executed -> trials
-  std::vector<double> step_ms;
-  for (int i = 0; i < a.trials; ++i) {
-    if (!outcomes[i]) {
-      not_made["pile not generated: " + errors[i]]++;
-      continue;
-    }
-    const trial::SequenceOutcome& t = *outcomes[i];
-    ++n;
-    successes += t.success;
-    removed += t.removed;
-    before_collapse += t.removed_before_collapse;
-    collapses += t.collapses;
-    blocked += t.blocked;
-    blocked_episodes += t.blocked > 0;
-    unreachable += t.unreachable;
-    int acted = 0;
-    for (const auto& s : t.steps) {
-      step_ms.push_back(s.decision_ms);
-      acted += s.result.has_value() && s.result->simulated;
-    }
-    actions += acted;
-    lengths[acted]++;
-    std::string e = t.end;
-    const auto colon = e.find(": ");
-    if (e.rfind("no action", 0) == 0 && colon != std::string::npos) {
-      const auto second = e.find(": ", colon + 2);  // "no action: no safe sequence: ..."
-      if (second != std::string::npos) e = e.substr(0, second);
-    }
-    ends[e]++;
-  }
-  if (n == 0) throw Error("trial: no pile could be generated (see --count)");
-  std::sort(step_ms.begin(), step_ms.end());
-  const auto pct = [&](double q) {
-    return step_ms.empty() ? 0.0
-                           : step_ms[std::min(step_ms.size() - 1,
-                                              static_cast<std::size_t>(q * step_ms.size()))];
-  };
-  double mean_ms = 0;
-  for (double m : step_ms) mean_ms += m;
-  mean_ms /= std::max<std::size_t>(1, step_ms.size());
-  const auto [lo, hi] = trial::wilson_interval(successes, n);
-  const double rate = double(successes) / n;
-  std::printf(
-      "trial: policy %s, mode %s, %d %s objects per pile (style %s), %d trials (seeds "
-      "%llu..%llu), at most %s%d actions\n",
-      a.policy.c_str(), a.mode.c_str(), a.count, tc.world.objects.name.c_str(),
-      tc.world.pile.style.c_str(), n, static_cast<unsigned long long>(a.seed),
-      static_cast<unsigned long long>(a.seed + a.trials - 1),
-      sc.task == trial::Task::kEmpty ? "the boxes + " : "", sc.max_actions);
-  const bool searches =
-      a.policy == "lookahead" || (a.policy == "network" && sc.task == trial::Task::kRetrieve);
-  if (searches)
-    std::printf("search        %d steps, beam %d, risk budget %s\n", a.sequence.max_steps,
-                a.sequence.beam, number_text(a.sequence.risk_budget).c_str());
-  if (a.policy == "network" || a.policy == "greedy" || a.policy == "nosupport" ||
-      a.policy == "lookahead")
-    std::printf("precision     %s\n", precision.reason.c_str());
-  std::printf("%s %d/%d = %s (95%% Wilson %s - %s)\n",
-              sc.task == trial::Task::kRetrieve ? "success      " : "full clear   ", successes, n,
-              percent(rate).c_str(), percent(lo).c_str(), percent(hi).c_str());
-  std::printf("removed       %.2f boxes per pile, %.2f before the first collapse (of %d)\n",
-              double(removed) / n, double(before_collapse) / n, a.count);
-  std::printf("collapses     %.2f per pile (actions after which something collapsed)\n",
-              double(collapses) / n);
-  std::printf("blocked       %d pulls in %d piles (%s)\n", blocked, blocked_episodes,
-              sc.replan_after_block ? "planned again without the blocked action"
-                                    : "--stop-on-block: the episode ended");
-  std::printf("unreachable   %d chosen actions (each ended its episode, not executed)\n",
-              unreachable);
-  std::printf("actions       %.2f per pile:", double(actions) / n);
-  for (const auto& [k, c] : lengths) std::printf("  %d: %d", k, c);
-  std::printf("\n");
-  for (const auto& [e, c] : ends) std::printf("ended         %d: %s\n", c, e.c_str());
-  for (const auto& [e, c] : not_made) std::printf("not made      %d: %s\n", c, e.c_str());
-  std::printf(
-      "decision      %.1f ms mean per step, p95 %.1f, max %.1f (%zu steps); wall %.1f s "
-      "with %d workers\n",
-      mean_ms, pct(0.95), pct(1.0), step_ms.size(), wall, workers);
-  Json j = {{"policy", a.policy},
-            {"mode", a.mode},
-            {"objects", tc.world.objects.name},
-            {"count", a.count},
-            {"style", tc.world.pile.style},
-            {"precision", model::to_string(precision.precision)},
-            {"model", a.model},
-            {"seed", a.seed},
-            {"trials", n},
-            {"max_actions", sc.max_actions},
-            {"successes", successes},
-            {"success_rate", rate},
-            {"wilson95", {lo, hi}},
-            {"removed_per_pile", double(removed) / n},
-            {"removed_before_first_collapse", double(before_collapse) / n},
-            {"collapses_per_pile", double(collapses) / n},
-            {"actions_per_pile", double(actions) / n},
-            {"blocked_pulls", blocked},
-            {"unreachable_actions", unreachable},
-            {"replan_after_block", sc.replan_after_block},
-            {"mean_decision_ms_per_step", mean_ms},
-            {"p95_decision_ms_per_step", pct(0.95)},
-            {"wall_s", wall},
-            {"workers", workers}};
-  if (searches)
-    j["search"] = {{"max_steps", a.sequence.max_steps},
-                   {"beam", a.sequence.beam},
-                   {"risk_budget", a.sequence.risk_budget}};
-  Json je = Json::object();
-  for (const auto& [e, c] : ends) je[e] = c;
-  j["ended"] = je;
-  if (!a.json.empty()) write_file_atomic(a.json, j.dump(2) + "\n");
-  if (!a.report.empty()) {
-    const fs::path dir = a.report;
-    create_folder(dir);
-    std::string md = "# shelfpick " + a.mode + " trials: " + a.policy + ", " +
-                     std::to_string(a.count) + " " + tc.world.objects.name + "\n\n" +
-                     (sc.task == trial::Task::kRetrieve ? "Success" : "Full clear") + " " +
-                     percent(rate) + " [" + percent(lo) + ", " + percent(hi) + "] (" +
-                     std::to_string(successes) + "/" + std::to_string(n) + "); " +
-                     number_text(double(before_collapse) / n) +
-                     " boxes removed before the first collapse per pile.\n\n";
-    for (int i = 0; i < std::min(a.examples, a.trials); ++i) {
-      if (!outcomes[i]) continue;
-      const std::string p = "trial" + std::to_string(i) + "_strip.png";
-      write_png_atomic(dir / p, trial::sequence_strip(*outcomes[i], tc.world.camera, pc.threshold));
-      md += "## Trial " + std::to_string(i) + " (seed " + std::to_string(outcomes[i]->seed) +
-            "): " + outcomes[i]->end + "\n\n" + trial::sequence_caption(*outcomes[i]) + "\n\n![](" +
-            p + ")\n\n";
-    }
-    write_file_atomic(dir / "report.md", md);
-    std::printf("report        %s\n", (dir / "report.md").string().c_str());
-  }
-  return 0;
-}
-
-}  // namespace
 
 }  // namespace shelfpick::cli

@@ -82,7 +82,7 @@ double separate_boxes(Scene& scene, const std::vector<bool>& trimmable, double g
 struct HypothesisConfig {
   int count = 4;
   double position_sigma_m = 0.003;
-  double yaw_sigma_deg = 2.0;
+  double yaw_sigma_deg = 0.5;  ///< 2 before issue 39 (the estimate's yaw error is 0.1-0.5 deg)
   void validate(const std::string& context) const;
 };
 Scene hypothesis(const SceneEstimate& estimate, const HypothesisConfig& config, int index,

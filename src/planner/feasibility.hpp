@@ -51,6 +51,18 @@ struct FeasibilityConfig {
   double block_rise = 0.001;
   int block_min_points = 30;
   int block_min_wedge_points = 5;  ///< for (b): the contact on a top face is a thin strip
+  /// The simulator's tool model (sim::tool_access) and pull-path test (pull_path_penetration)
+  /// run on the scene estimated from the depth image, brought to rest (verify's "held"
+  /// settling), next to the image rules above (issue 39):
+  /// "image": the rules alone; "estimate": the simulator's tests on the estimate alone;
+  /// "and": feasible when both say so; "or": when either does;
+  /// "pull": the rules, and the support not in the pull path of the estimate's boxes;
+  /// "or-pull": the rules or the estimate's tool access, and not blocked on the estimate.
+  /// A candidate whose boxes were not estimated keeps the rules' verdict.
+  std::string by_estimate = "image";
+  /// The estimate's pull test: deeper than this (m) into the held support blocks (the
+  /// simulator's ExtractionConfig::block_depth).
+  double estimate_block_depth = 0.001;
 };
 
 /// Where a segment's points lie in the shelf frame.

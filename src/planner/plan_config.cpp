@@ -93,6 +93,9 @@ PlannerConfig planner_config_from_json(const Json& j, const std::string& context
     q.block_min_wedge_points =
         f.int_in("block_min_wedge_points", q.block_min_wedge_points, 1, 10000000);
     read_box(f, "tool_workspace", q.tool_workspace);
+    q.by_estimate = f.string("by_estimate", q.by_estimate);
+    q.estimate_block_depth =
+        f.number_in("estimate_block_depth_m", q.estimate_block_depth, 0, 0.05, "m");
     f.finish();
   }
   if (r.has("verify")) {
@@ -100,12 +103,15 @@ PlannerConfig planner_config_from_json(const Json& j, const std::string& context
     VerifyConfig& q = c.verify;
     q.candidates = v.int_in("candidates", q.candidates, 0, 100);
     q.max_candidates = v.int_in("max_candidates", q.max_candidates, 0, 200);
+    q.margin = v.number_in("margin", q.margin, 0, 1);
+    q.time_budget_ms = v.number_in("time_budget_ms", q.time_budget_ms, 0, 60000, "ms");
     q.hypotheses.count = v.int_in("hypotheses", q.hypotheses.count, 1, 64);
     q.hypotheses.position_sigma_m =
         v.number_in("position_sigma_m", q.hypotheses.position_sigma_m, 0, 0.049, "m");
     q.hypotheses.yaw_sigma_deg =
         v.number_in("yaw_sigma_deg", q.hypotheses.yaw_sigma_deg, 0, 29, "deg");
     q.settle_time_s = v.number_in("settle_time_s", q.settle_time_s, 0, 10, "s");
+    q.settle = v.string("settle", q.settle);
     q.max_risk = v.number_in("max_risk", q.max_risk, 0, 1);
     q.max_settle_motion_m = v.number_in("max_settle_motion_m", q.max_settle_motion_m, 0, 1, "m");
     q.threads = v.int_in("threads", q.threads, 1, 64);
@@ -212,9 +218,12 @@ static Json settings_json(const PlannerConfig& c) {
           {"verify",
            {{"candidates", c.verify.candidates},
             {"max_candidates", c.verify.max_candidates},
+            {"margin", c.verify.margin},
+            {"time_budget_ms", c.verify.time_budget_ms},
             {"hypotheses", c.verify.hypotheses.count},
             {"position_sigma_m", c.verify.hypotheses.position_sigma_m},
             {"yaw_sigma_deg", c.verify.hypotheses.yaw_sigma_deg},
+            {"settle", c.verify.settle},
             {"settle_time_s", c.verify.settle_time_s},
             {"max_risk", c.verify.max_risk},
             {"max_settle_motion_m", c.verify.max_settle_motion_m},

@@ -15,6 +15,7 @@
 #include "model/model_file.hpp"
 #include "model/net.hpp"
 #include "scene/scene.hpp"
+#include "sim/world.hpp"
 
 namespace shelfpick::planner {
 
@@ -23,6 +24,73 @@ namespace {
 using Clock = std::chrono::steady_clock;
 double ms_since(Clock::time_point t0) {
   return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+}
+
+/// A tool contact of the simulator's tool model (shelf frame) as the planner's ToolPoint.
+ToolPoint tool_point_of(const sim::ToolContact& c, const CameraPose& pose, double diameter) {
+  ToolPoint t;
+  t.point = pose.to_camera(c.point);
+  t.direction = (pose.to_camera(c.point + c.direction) - t.point).normalized();
+  t.clear_diameter = diameter;
+  t.face = c.face;
+  return t;
+}
+
+/// FeasibilityConfig::by_estimate: the simulator's tool access and pull-path test on the scene
+/// estimated from the depth image at rest, combined with the image rules' verdicts.
+void feasibility_by_estimate(std::vector<Candidate>& cands,
+                             const std::vector<perception::Segment>& segments, const cv::Mat& depth,
+                             const CameraConfig& camera, const PlannerConfig& config) {
+  const FeasibilityConfig& f = config.feasibility;
+  perception::BoxEstimateConfig ec = config.verify.estimate;
+  if (ec.box_sizes.empty()) ec.box_sizes = config.segmenter.box_sizes;
+  const perception::SceneEstimate est =
+      perception::estimate_scene(segments, depth, camera, Shelf{}, ec);
+  if (est.scene.objects.empty()) return;
+  VerifyConfig rest = config.verify;
+  rest.settle = "held";
+  const SettledHypothesis at_rest = settle_hypothesis(est, rest, 0);
+  const Scene& scene = at_rest.usable ? at_rest.scene : est.scene;
+  const sim::ToolConfig tools = tool_model(f);
+  const CameraPose pose = camera_pose(camera);
+  const double clearance = sim::ExtractionConfig{}.clearance;
+  for (Candidate& c : cands) {
+    if (c.infeasible_reason.rfind("excluded", 0) == 0) continue;
+    const int e = est.object_of_segment(c.pair.extract);
+    const int s = c.pair.support ? est.object_of_segment(*c.pair.support) : -1;
+    if (e < 0 || (c.pair.support && s < 0)) continue;  // not estimated: the rules' verdict
+    const sim::Access access =
+        sim::tool_access(scene, e, s >= 0 ? std::optional<int>(s) : std::nullopt, tools);
+    const bool blocked =
+        s >= 0 && sim::pull_path_penetration(scene, e, s, clearance) > f.estimate_block_depth;
+    const std::string est_reason = !access.reachable ? "estimate: " + access.why()
+                                   : blocked         ? "estimate: support in the pull path"
+                                                     : "";
+    const bool image_ok = c.feasible, reach_ok = access.reachable, est_ok = est_reason.empty();
+    bool ok = image_ok;
+    if (f.by_estimate == "estimate")
+      ok = est_ok;
+    else if (f.by_estimate == "and")
+      ok = image_ok && est_ok;
+    else if (f.by_estimate == "or")
+      ok = image_ok || est_ok;
+    else if (f.by_estimate == "pull")
+      ok = image_ok && !blocked;
+    else if (f.by_estimate == "or-pull")
+      ok = (image_ok || reach_ok) && !blocked;
+    if (ok && !image_ok) {
+      // Feasible by the estimate only: its tool contacts are where the tools go.
+      if (access.cup) c.suction = tool_point_of(*access.cup, pose, f.suction_diameter);
+      if (c.pair.support && access.rod)
+        c.support = tool_point_of(*access.rod, pose, f.rod_diameter);
+      if (!c.suction || (c.pair.support && !c.support)) continue;
+      c.infeasible_reason.clear();
+    } else if (!ok && image_ok) {
+      c.infeasible_reason = blocked ? "estimate: support in the pull path" : est_reason;
+    }
+    c.feasible = c.infeasible_reason.empty();
+    c.scored = c.feasible || config.score_infeasible;
+  }
 }
 
 class NetworkScorer : public CandidateScorer {
@@ -116,6 +184,14 @@ void PlannerConfig::validate(const std::string& context) const {
   if (!(max_risk >= 0 && max_risk <= 1))
     throw Error(context + ": max r_c must be in [0, 1], got " + number_text(max_risk));
   if (batch < 1) throw Error(context + ": batch must be >= 1");
+  {
+    const std::string& b = feasibility.by_estimate;
+    if (b != "image" && b != "estimate" && b != "and" && b != "or" && b != "pull" && b != "or-pull")
+      throw Error(context +
+                  ": feasibility by_estimate must be image, estimate, and, or, pull or or-pull, "
+                  "got '" +
+                  b + "'");
+  }
   if (ranking != "auto" && ranking != "rc" && ranking != "outcome")
     throw Error(context + ": ranking must be auto, rc or outcome, got '" + ranking + "'");
   if (!(outcome_risk.rc_weight >= 0 && std::isfinite(outcome_risk.rc_weight)))
@@ -254,6 +330,8 @@ Plan Planner::plan(const PlanInput& in, const PlannerConfig& config) const {
     c.scored = c.feasible || config.score_infeasible;
     cands.push_back(std::move(c));
   }
+  if (config.feasibility.by_estimate != "image")
+    feasibility_by_estimate(cands, plan.segments, in.depth, camera, config);
 
   // Scoring (shared encoder): one mask per segment, candidates index them, in the training
   // camera's view (the photo's returns moved there) unless the photo was taken from it.

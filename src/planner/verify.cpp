@@ -13,12 +13,16 @@ namespace shelfpick::planner {
 void VerifyConfig::validate(const std::string& context) const {
   auto bad = [&](const std::string& what) { throw Error(context + ": verify: " + what); };
   if (candidates < 0 || candidates > 100) bad("candidates (K) must be in [0, 100]");
+  if (!(margin >= 0 && margin <= 1)) bad("margin must be in [0, 1]");
+  if (!(time_budget_ms >= 0 && time_budget_ms <= 60000))
+    bad("time_budget_ms must be in [0, 60000]");
   if (max_candidates < 0 || max_candidates > 200) bad("max_candidates must be in [0, 200]");
   if (!(settle_time_s >= 0 && settle_time_s <= 10)) bad("settle_time_s must be in [0, 10]");
   if (!(max_risk >= 0 && max_risk <= 1)) bad("max_risk must be in [0, 1]");
   if (!(max_settle_motion_m >= 0 && max_settle_motion_m <= 1))
     bad("max_settle_motion_m must be in [0, 1]");
   if (threads < 1 || threads > 64) bad("threads must be in [1, 64]");
+  if (settle != "held" && settle != "free") bad("settle must be \"held\" or \"free\"");
   hypotheses.validate(context + ": verify");
   estimate.validate(context + ": verify");
 }
@@ -26,22 +30,28 @@ void VerifyConfig::validate(const std::string& context) const {
 SettledHypothesis settle_hypothesis(const perception::SceneEstimate& estimate,
                                     const VerifyConfig& config, int index) {
   SettledHypothesis h;
+  const auto t0 = std::chrono::steady_clock::now();
   h.scene = perception::hypothesis(estimate, config.hypotheses, index, config.seed);
   if (config.settle_time_s <= 0 || h.scene.objects.empty()) return h;
   try {
     sim::World world(h.scene, config.physics);
-    const sim::SettleReport r = world.settle(sim::RestCriteria{}, config.settle_time_s);
+    const bool held = config.settle == "held";
+    const sim::SettleReport r = held ? world.settle_held(config.held)
+                                     : world.settle(sim::RestCriteria{}, config.settle_time_s);
     h.at_rest = r.at_rest;
     const Scene settled = world.snapshot();
-    for (std::size_t i = 0; i < settled.objects.size(); ++i)
-      h.moved_m = std::max(
-          h.moved_m, (settled.objects[i].pose.position - h.scene.objects[i].pose.position).norm());
-    h.usable = !r.left_shelf &&
+    for (std::size_t i = 0; i < settled.objects.size(); ++i) {
+      h.moved.push_back(
+          (settled.objects[i].pose.position - h.scene.objects[i].pose.position).norm());
+      h.moved_m = std::max(h.moved_m, h.moved.back());
+    }
+    h.usable = !r.left_shelf && (!held || r.at_rest) &&
                (config.max_settle_motion_m <= 0 || h.moved_m <= config.max_settle_motion_m);
     h.scene = settled;
   } catch (const sim::UnstableSimulation&) {
     h.usable = false;
   }
+  h.ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
   return h;
 }
 
@@ -98,9 +108,20 @@ void verify_plan(Plan& plan, const cv::Mat& depth_mm, const PlannerConfig& confi
       order.push_back(i);
   const std::size_t limit = std::min(
       order.size(), std::size_t(vc.max_candidates > 0 ? vc.max_candidates : 2 * vc.candidates));
+  // The first batch: the K best and every one tied with the best (within the margin).
+  std::size_t tied = std::min(limit, std::size_t(vc.candidates));
+  if (!order.empty() && vc.margin > 0)
+    while (tied < limit &&
+           plan.candidates[order[tied]].risk <= plan.candidates[order[0]].risk + vc.margin)
+      ++tied;
+  auto elapsed_ms = [&] {
+    return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+  };
   std::size_t done = 0;
   while (done < limit && !usable.empty()) {
-    const std::size_t batch = std::min(limit, done + std::size_t(vc.candidates)) - done;
+    if (done > 0 && vc.time_budget_ms > 0 && elapsed_ms() > vc.time_budget_ms) break;
+    const std::size_t batch =
+        done == 0 ? tied : std::min(limit, done + std::size_t(vc.candidates)) - done;
     // Every (candidate, hypothesis) pair is one job.
     const int jobs = static_cast<int>(batch * usable.size());
     std::vector<std::string> verdicts(static_cast<std::size_t>(jobs));
@@ -121,6 +142,9 @@ void verify_plan(Plan& plan, const cv::Mat& depth_mm, const PlannerConfig& confi
       Candidate& c = plan.candidates[order[done + k]];
       c.sim_verdicts.assign(verdicts.begin() + std::ptrdiff_t(k * usable.size()),
                             verdicts.begin() + std::ptrdiff_t((k + 1) * usable.size()));
+      // A candidate whose boxes were not estimated has no simulated risk: it keeps its place
+      // among the unverified (the verdicts say why).
+      if (c.sim_verdicts.front() == "not estimated") continue;
       const auto bad = std::count_if(c.sim_verdicts.begin(), c.sim_verdicts.end(),
                                      [](const std::string& x) { return x != "collapse-free"; });
       c.sim_risk = double(bad) / double(usable.size());
@@ -132,7 +156,9 @@ void verify_plan(Plan& plan, const cv::Mat& depth_mm, const PlannerConfig& confi
   }
 
   // Re-rank: the verified first (simulated risk, then r_c), then the rest as they were.
-  if (v.simulated > 0) {
+  const bool any_verified = std::any_of(plan.candidates.begin(), plan.candidates.end(),
+                                        [](const Candidate& c) { return c.sim_risk.has_value(); });
+  if (any_verified) {
     std::stable_sort(plan.candidates.begin(), plan.candidates.end(),
                      [](const Candidate& a, const Candidate& b) {
                        if (a.sim_risk.has_value() != b.sim_risk.has_value())

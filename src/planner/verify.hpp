@@ -20,12 +20,26 @@ struct VerifyConfig {
   /// When none of the K is safe in every hypothesis, the next K are simulated too, up to this
   /// many in all (0: 2 K).
   int max_candidates = 0;
+  /// Every candidate whose r_c is within this of the best one's is simulated too (up to
+  /// max_candidates): the network cannot tell them apart (issue 39: most wrong choices are
+  /// ties at r_c ~ 0). 0: the first K only.
+  double margin = 0.02;
+  /// Candidates beyond the first K are simulated only while the verification has taken less
+  /// than this (ms, wall time; 0: no limit).
+  double time_budget_ms = 600;
   perception::HypothesisConfig hypotheses;  ///< H and the spread of the poses
   perception::BoxEstimateConfig estimate;   ///< box sizes (plan --objects), tolerances
-  double settle_time_s = 0.5;               ///< each hypothesis settles at most this long (s) first
-  /// A hypothesis in which a box moves farther than this (m) while settling is not the scene
-  /// the camera saw (that one was at rest): it is left out. 0: kept whatever moved.
-  double max_settle_motion_m = 0.005;
+  /// How each hypothesis comes to rest before anything is pulled: "held" (the estimate at rest:
+  /// sim::HeldSettleConfig's staged release, then free settling until at rest; a hypothesis
+  /// still moving at the end is left out) or "free" (issue 32: settled freely at most
+  /// settle_time_s, whatever its state at the end).
+  std::string settle = "held";
+  sim::HeldSettleConfig held;
+  double settle_time_s = 0.5;  ///< "free": each hypothesis settles at most this long (s) first
+  /// A hypothesis in which a box moves farther than this (m) while settling is left out.
+  /// 0 (the default since issue 39): kept whatever moved, since the held settling brings it
+  /// to rest near the estimate (issue 32's free settling used 0.005).
+  double max_settle_motion_m = 0;
   /// A candidate whose simulated risk is above this is never chosen (1: the least risky is).
   double max_risk = 1.0;
   int threads = 2;         ///< hypotheses simulated in parallel
@@ -40,8 +54,10 @@ struct VerifyConfig {
 struct SettledHypothesis {
   Scene scene;
   bool at_rest = false;
-  double moved_m = 0;  ///< the farthest a box moved while settling
-  bool usable = true;  ///< false: it blew up, a box left the shelf or moved too far settling
+  double moved_m = 0;         ///< the farthest a box moved while settling
+  std::vector<double> moved;  ///< how far each box moved while settling (m), by object
+  double ms = 0;              ///< the settling's wall time
+  bool usable = true;         ///< false: it blew up, a box left the shelf or moved too far settling
 };
 
 /// Hypothesis `index` of `estimate` (perception::hypothesis), settled in the simulator.

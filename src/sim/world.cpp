@@ -237,6 +237,46 @@ SettleReport World::settle(const RestCriteria& rest, double max_time) {
   return report;
 }
 
+SettleReport World::settle_held(const HeldSettleConfig& config) {
+  const mjModel* m = model_.get();
+  mjData* d = data_.get();
+  const double start = time();
+  for (double hz : config.stages_hz) {
+    const double w = 2 * M_PI * hz;
+    const double stage_end = time() + config.stage_time;
+    while (time() < stage_end) {
+      for (std::size_t i = 0; i < bodies_.size(); ++i) {
+        const Body& b = bodies_[i];
+        const double mass = m->body_mass[b.body];
+        // The principal axes are the geom's, not the joint's: the largest moment for all three.
+        const double* in = m->body_inertia + 3 * b.body;
+        const double inertia = std::max({in[0], in[1], in[2]});
+        const double* q = d->qpos + b.qpos;
+        const double* v = d->qvel + b.dof;
+        double* f = d->qfrc_applied + b.dof;
+        const Vec3& p0 = scene_.objects[i].pose.position;
+        const double x[3] = {q[0] - p0.x, q[1] - p0.y, q[2] - p0.z};
+        for (int k = 0; k < 3; ++k) f[k] = -mass * w * w * x[k] - 2 * mass * w * v[k];
+        // The ball joint starts at identity (the geom carries the orientation): its rotation
+        // vector is the orientation error, in the body's frame as its angular velocity is.
+        Quat ball = Quat{q[3], q[4], q[5], q[6]}.normalized();
+        if (ball.w < 0) ball = Quat{-ball.w, -ball.x, -ball.y, -ball.z};
+        const double s = std::sqrt(ball.x * ball.x + ball.y * ball.y + ball.z * ball.z);
+        const double angle = 2 * std::atan2(s, ball.w);
+        const double scale = s > 1e-12 ? angle / s : 2.0;
+        const double r[3] = {ball.x * scale, ball.y * scale, ball.z * scale};
+        for (int k = 0; k < 3; ++k) f[3 + k] = -inertia * (w * w * r[k] + 2 * w * v[3 + k]);
+      }
+      step();
+    }
+  }
+  for (const Body& b : bodies_)
+    for (int k = 0; k < 6; ++k) d->qfrc_applied[b.dof + k] = 0;
+  SettleReport report = settle(config.rest, config.free_time);
+  report.time = time() - start;
+  return report;
+}
+
 void World::hold(int id, const Pose& pose, const Vec3& velocity) {
   double* q = data_->qpos + bodies_[id].qpos;
   const Quat ball = (pose.orientation * bodies_[id].geom_quat.conjugate()).normalized();

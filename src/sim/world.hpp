@@ -32,6 +32,21 @@ struct SettleReport {
   double time = 0;          ///< simulated s
 };
 
+/// Bringing a scene that was not settled in the simulator (one estimated from a depth image) to
+/// rest near its poses: every object is tied to its starting pose by a damped spring (position
+/// and orientation, critically damped, stiffness scaled by the object's mass and inertia) whose
+/// natural frequency is lowered stage by stage, so that the weight passes to the contacts
+/// slowly and nothing gains the speed to topple or slide far; then the springs are gone and the
+/// scene settles freely until at rest. An object without support in its estimated pose still
+/// falls (slowly) until something holds it: the end is a scene at rest, what the camera would
+/// have seen if the estimate's contacts are right (docs/physics.md, "Estimate at rest").
+struct HeldSettleConfig {
+  std::vector<double> stages_hz = {4, 2, 1, 0.5, 0.25};  ///< the springs' frequencies, in order
+  double stage_time = 0.08;                              ///< s per stage
+  double free_time = 0.6;  ///< s at most of free settling after the last stage
+  RestCriteria rest{0.002, 0.02, 0.1};
+};
+
 /// How the robot's two arms act during an extraction (docs/physics.md, "Extraction").
 struct ExtractionConfig {
   double pull_speed = 0.2;   ///< m/s, the suction cup's speed toward the camera (-y)
@@ -176,6 +191,9 @@ class World {
   void step(int n = 1);
   /// Simulate until every object is at rest or `max_time` (s) has passed.
   SettleReport settle(const RestCriteria& rest, double max_time);
+  /// HeldSettleConfig's staged release from the scene's poses, then settle(). The held phase
+  /// counts in the report's time; at_rest and left_shelf are the free settling's.
+  SettleReport settle_held(const HeldSettleConfig& config);
 
   /// Extract `target` (pulled horizontally out of the front as if by a suction cup) while
   /// `support` is held still, then let the others settle; starts from the scene's poses and
