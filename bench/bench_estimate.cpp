@@ -10,7 +10,7 @@
 // is released again for 0.5 s (at rest: ~0); the estimates at rest; the depth IoU and median
 // centre and yaw errors of the estimate and of the estimate at rest.
 // Usage: shelfpick_bench_estimate [piles per cell (10)] [first seed (9100000)] [known|unknown]
-//        [rest]
+//        [rest | rest-v (the boxes moving > 10 mm)] [free settling after the held stages (s)]
 #include <algorithm>
 #include <cstdio>
 #include <cstdlib>
@@ -68,6 +68,7 @@ int main(int argc, char** argv) {
                 "ms");
   planner::VerifyConfig free_settle, held_settle;
   free_settle.settle = "free";
+  if (argc > 5) held_settle.held.free_time = std::atof(argv[5]);
   std::uint64_t seed = seed0;
   for (const char* set_name : {"various", "same"}) {
     const ObjectSet set = load_object_set(std::string(SHELFPICK_SOURCE_DIR) + "/configs/objects/" +

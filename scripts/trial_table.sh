@@ -25,6 +25,7 @@ conditions=(
 policies=(
   "network (default model)|--policy network --model models/default/best.model"
   "verify (default model)|--policy verify --model models/default/best.model"
+  "verify, or-pull feasibility|--policy verify --model models/default/best.model --planner-config configs/planner/verify-or-pull.json"
   "network, learned segmenter|--policy network --model models/default/best.model --planner-config configs/planner/learned.json"
   "network (various model)|--policy network --model models/lite-various/best.model"
   "network (same model)|--policy network --model models/lite-same/best.model"

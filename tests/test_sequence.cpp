@@ -751,7 +751,8 @@ TEST(PlanCli, RetrieveModePlansASequence) {
                          SHELFPICK_SOURCE_DIR + "/docs/plan.schema.json")
                             .c_str()),
             0);
-  expect_error(cli("plan --depth " + (dir / "depth.png").string() + " --hypotheses 3"), "--verify");
+  expect_error(cli("plan --depth " + (dir / "depth.png").string() + " --verify 0 --hypotheses 3"),
+               "--verify");
   expect_error(cli("plan --depth " + (dir / "depth.png").string() + " --verify 500"), "candidates");
 }
 

@@ -240,7 +240,7 @@ TEST(TrialCli, RunsEveryPolicyAndWritesTheReport) {
       "trial --objects " +
       (fs::path(SHELFPICK_SOURCE_DIR) / "configs/objects/various.json").string() +
       " --count 4 --trials 2 --workers 2 --quiet";
-  for (const char* p : {"network", "random", "nosupport", "heuristic", "oracle"}) {
+  for (const char* p : {"network", "verify", "random", "nosupport", "heuristic", "oracle"}) {
     const auto r =
         cli(base + " --policy " + p + " --json " + (dir / (std::string(p) + ".json")).string());
     ASSERT_EQ(r.code, 0) << p << ": " << r.out;
@@ -250,12 +250,12 @@ TEST(TrialCli, RunsEveryPolicyAndWritesTheReport) {
     EXPECT_GE(rate, j["wilson95"][0].get<double>());
     EXPECT_LE(rate, j["wilson95"][1].get<double>());
   }
+  // The default policy in target (and safest) mode is the verified planner (issue 39).
   const auto r = cli(base + " --mode target --report " + (dir / "report").string());
   ASSERT_EQ(r.code, 0) << r.out;
   EXPECT_TRUE(fs::exists(dir / "report" / "report.md"));
   EXPECT_TRUE(fs::exists(dir / "report" / "success.png"));
-  EXPECT_TRUE(
-      fs::exists(dir / "report" / "4_various__target___network__default__trial0_before.png"));
+  EXPECT_TRUE(fs::exists(dir / "report" / "4_various__target___verify_trial0_before.png"));
   // A second run adds its cell to the same report: one row per condition, one column per policy.
   ASSERT_EQ(cli(base + " --policy random --report " + (dir / "report").string()).code, 0);
   const Json cells = read_json_file(dir / "report" / "cells.json");

@@ -70,9 +70,10 @@ Command add_plan(CLI::App& root) {
                   "an action not to plan again (tried and blocked): U,V on its target, and "
                   ":U,V on its support if it had one (repeatable)");
   app->add_option("--verify", a->verify,
-                  "simulate the K best candidates on hypotheses of the scene estimated from the "
-                  "depth image and choose by the simulated risk (docs/planner.md)");
-  app->add_option("--hypotheses", a->hypotheses, "--verify: hypotheses of the scene (4)");
+                  "simulate the K best candidates (and those tied with the best) on hypotheses of "
+                  "the scene estimated from the depth image and choose by the simulated risk "
+                  "(3 by default; 0 = off, the network's ranking alone; docs/planner.md)");
+  app->add_option("--hypotheses", a->hypotheses, "verification: hypotheses of the scene (4)");
   app->add_option("--scene-out", a->scene_out,
                   "write the scene estimated from the depth image (scene JSON; MJCF beside it, "
                   ".xml) for simulate or MuJoCo's viewer");

@@ -36,10 +36,11 @@ Command add_trial(CLI::App& root) {
   app->add_option("--pile-style", a->style,
                   "flat, spread, upright, leaning, books or mixed (docs/piles.md)");
   app->add_option("--policy", a->run.policy,
-                  "network, verify (the network's best candidates simulated on the scene estimated "
-                  "from the observation), random, nosupport, heuristic or oracle; retrieve and "
-                  "empty modes "
-                  "also greedy (today's planner, one action at a time), empty mode lookahead");
+                  "verify (the default in safest and target mode: the network's best candidates "
+                  "simulated on the scene estimated from the observation), network (its ranking "
+                  "alone; the default in retrieve and empty mode, where it searches ahead), "
+                  "random, nosupport, heuristic or oracle; retrieve and empty modes also greedy "
+                  "(today's planner, one action at a time), empty mode lookahead");
   app->add_option("--mode", a->run.mode,
                   "safest (policy picks E and S), target (E drawn), retrieve (the drawn target "
                   "by a sequence of actions) or empty (every box out)")

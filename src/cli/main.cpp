@@ -22,8 +22,8 @@ void SettingsOptions::add(CLI::App& app, const std::vector<std::string>& section
 
 planner::PlannerConfig planner_settings(const std::string& file,
                                         const std::optional<double>& suction_mm) {
-  planner::PlannerConfig pc;
-  if (!file.empty()) pc = planner::planner_config_from_file(file);
+  planner::PlannerConfig pc = planner::front_end_config();
+  if (!file.empty()) pc = planner::planner_config_from_file(file, pc);
   if (suction_mm) {
     if (!(*suction_mm > 0))
       throw Error("--suction-mm: must be > 0, got " + number_text(*suction_mm));

@@ -21,6 +21,12 @@ Json box_json(const perception::Workspace& w) {
 
 }  // namespace
 
+PlannerConfig front_end_config() {
+  PlannerConfig c;
+  c.verify.candidates = 3;
+  return c;
+}
+
 PlannerConfig planner_config_from_json(const Json& j, const std::string& context, PlannerConfig c) {
   JsonReader r(j, context);
   if (r.has("segmentation")) {
@@ -112,6 +118,7 @@ PlannerConfig planner_config_from_json(const Json& j, const std::string& context
         v.number_in("yaw_sigma_deg", q.hypotheses.yaw_sigma_deg, 0, 29, "deg");
     q.settle_time_s = v.number_in("settle_time_s", q.settle_time_s, 0, 10, "s");
     q.settle = v.string("settle", q.settle);
+    q.held.free_time = v.number_in("rest_time_s", q.held.free_time, 0, 10, "s");
     q.max_risk = v.number_in("max_risk", q.max_risk, 0, 1);
     q.max_settle_motion_m = v.number_in("max_settle_motion_m", q.max_settle_motion_m, 0, 1, "m");
     q.threads = v.int_in("threads", q.threads, 1, 64);
@@ -224,6 +231,7 @@ static Json settings_json(const PlannerConfig& c) {
             {"position_sigma_m", c.verify.hypotheses.position_sigma_m},
             {"yaw_sigma_deg", c.verify.hypotheses.yaw_sigma_deg},
             {"settle", c.verify.settle},
+            {"rest_time_s", c.verify.held.free_time},
             {"settle_time_s", c.verify.settle_time_s},
             {"max_risk", c.verify.max_risk},
             {"max_settle_motion_m", c.verify.max_settle_motion_m},

@@ -9,6 +9,12 @@
 
 namespace shelfpick::planner {
 
+/// The settings `plan`, `serve`, `trial`, `demo` and Python start from before any settings file:
+/// the library's defaults with physics verification on (verify.candidates 3, issue 39: it won
+/// on fresh seeds, docs/benchmarks.md). `"verify": {"candidates": 0}` (or `plan --verify 0`)
+/// turns it off. The library's PlannerConfig{} keeps it off (searches, benchmarks).
+PlannerConfig front_end_config();
+
 /// Every field the JSON gives replaces that of `base` (the defaults unless given): a service's or
 /// a Python Planner's settings, then a request's on top of them.
 PlannerConfig planner_config_from_json(const Json& j, const std::string& context,

@@ -132,8 +132,9 @@ class PyPlanner {
   PyPlanner(const std::string& model, const py::object& settings, const std::string& device,
             const std::string& precision, int threads) {
     model_ = model.empty() ? std::string(SHELFPICK_DEFAULT_MODEL) : model;
+    config_ = planner::front_end_config();
     if (auto j = settings_value(settings, "settings"))
-      config_ = planner::planner_config_from_json(*j, "settings");
+      config_ = planner::planner_config_from_json(*j, "settings", config_);
     if (threads < 0)
       throw Error("threads: must be >= 0 (0 = all cores), got " + std::to_string(threads));
     config_.segmenter.threads = threads;

@@ -92,8 +92,15 @@ int run_sequences(const RunnerConfig& a, const TrialConfig& tc, const planner::P
 
 }  // namespace
 
-int run_trials(const RunnerConfig& a, const TrialConfig& tc, const planner::PlannerConfig& pc,
+std::string policy_of(const RunnerConfig& config) {
+  if (!config.policy.empty()) return config.policy;
+  return config.mode == "retrieve" || config.mode == "empty" ? "network" : "verify";
+}
+
+int run_trials(const RunnerConfig& config, const TrialConfig& tc, const planner::PlannerConfig& pc,
                const model::PrecisionChoice& precision) {
+  RunnerConfig a = config;
+  a.policy = policy_of(config);
   const int workers = std::max(
       1, std::min(a.trials, a.workers > 0 ? a.workers
                                           : static_cast<int>(std::thread::hardware_concurrency())));

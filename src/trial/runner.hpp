@@ -16,10 +16,12 @@ namespace shelfpick::trial {
 /// What one `trial` run does; the world, noise and mode are in TrialConfig, the planner's
 /// settings in PlannerConfig.
 struct RunnerConfig {
-  std::string policy = "network";  ///< trial::make_policy's / make_sequence_policy's names
-  std::string model;               ///< the network's model file
-  std::string mode = "safest";     ///< safest, target, retrieve or empty
-  int count = 6;                   ///< objects per pile (for the tables)
+  /// trial::make_policy's / make_sequence_policy's names; "" = the mode's default: "verify" in
+  /// safest and target mode (issue 39), "network" (the search) in retrieve and empty mode.
+  std::string policy;
+  std::string model;            ///< the network's model file
+  std::string mode = "safest";  ///< safest, target, retrieve or empty
+  int count = 6;                ///< objects per pile (for the tables)
   int trials = 200;
   int workers = 0;                   ///< parallel trials (0: every core)
   int examples = 3;                  ///< example trials with pictures in the report
@@ -35,6 +37,9 @@ struct RunnerConfig {
 /// Runs the trials, prints the summary (success with its 95 % Wilson interval, collapses,
 /// blocked and unreachable choices, no-actions, decision time) and writes the JSON and the
 /// report (atomically). Returns the exit status (0). Throws Error when no pile could be made.
+/// The policy a run uses: config.policy, or the mode's default.
+std::string policy_of(const RunnerConfig& config);
+
 int run_trials(const RunnerConfig& config, const TrialConfig& trial,
                const planner::PlannerConfig& planner, const model::PrecisionChoice& precision);
 

@@ -206,9 +206,12 @@ std::unique_ptr<Policy> make_sequence_policy(const std::string& name, Task task,
   // the next removals) measured worse on the tuning seeds and is "lookahead" (docs/trials.md).
   if (name == "lookahead" && task == Task::kRetrieve)
     throw Error("--policy lookahead: empty mode only (in retrieve mode network searches ahead)");
-  if ((name == "network" && task == Task::kRetrieve) || name == "lookahead")
+  if ((name == "network" && task == Task::kRetrieve) || name == "lookahead") {
+    planner::PlannerConfig plain = pc;  // the search is the look-ahead: no verification
+    plain.verify.candidates = 0;
     return std::make_unique<SequencePolicy>(
-        planner::network_scorer(model, "cpu", pc.batch, true, precision), pc, sequence);
+        planner::network_scorer(model, "cpu", pc.batch, true, precision), plain, sequence);
+  }
   if (name == "oracle") return std::make_unique<OracleSequencePolicy>(sequence.max_steps, 300);
   if (name == "greedy" || name == "network") return make_policy("network", model, pc, precision);
   return make_policy(name, model, pc, precision);

@@ -242,9 +242,13 @@ std::unique_ptr<planner::CandidateScorer> zero_scorer() { return std::make_uniqu
 
 std::unique_ptr<Policy> make_policy(const std::string& name, const std::string& model,
                                     const planner::PlannerConfig& pc, model::Precision precision) {
+  // Every policy but "verify" plans without the physics verification (the front ends' settings
+  // turn it on by default, planner::front_end_config): "network" is the network's ranking alone.
+  planner::PlannerConfig plain = pc;
+  plain.verify.candidates = 0;
   if (name == "network")
     return std::make_unique<NetworkPolicy>(
-        planner::network_scorer(model, "cpu", 16, true, precision), pc);
+        planner::network_scorer(model, "cpu", 16, true, precision), plain);
   if (name == "verify") {
     // The network's best candidates simulated on the scene estimated from the observation.
     planner::PlannerConfig c = pc;
@@ -254,9 +258,9 @@ std::unique_ptr<Policy> make_policy(const std::string& name, const std::string& 
   }
   if (name == "nosupport")
     return std::make_unique<NoSupportPolicy>(
-        planner::network_scorer(model, "cpu", 16, true, precision), pc);
-  if (name == "random") return std::make_unique<RandomPolicy>(zero_scorer(), pc);
-  if (name == "heuristic") return std::make_unique<HeuristicPolicy>(zero_scorer(), pc);
+        planner::network_scorer(model, "cpu", 16, true, precision), plain);
+  if (name == "random") return std::make_unique<RandomPolicy>(zero_scorer(), plain);
+  if (name == "heuristic") return std::make_unique<HeuristicPolicy>(zero_scorer(), plain);
   if (name == "oracle") return std::make_unique<OraclePolicy>();
   throw Error("--policy: unknown policy '" + name +
               "' (network, verify, random, nosupport, heuristic, oracle)");

@@ -176,7 +176,10 @@ def test_verify_settings_simulate_the_best_candidates(planner, pile):
     assert len(v["boxes"]) == len(plan["segments"])
     if v["hypotheses_usable"]:
         assert "sim_risk" in plan["candidates"][0]
-    assert "verification" not in planner.plan(obs["depth"], obs["camera"])
+    # Verification is on by default (issue 39: K = 3), and a setting turns it off.
+    assert planner.plan(obs["depth"], obs["camera"])["verification"]["candidates"] == 3
+    off = planner.plan(obs["depth"], obs["camera"], settings={"verify": {"candidates": 0}})
+    assert "verification" not in off
 
 
 def test_bad_inputs_raise_errors_naming_them(planner, pile):
