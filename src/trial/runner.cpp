@@ -87,6 +87,20 @@ double run_pool(int trials, int workers, bool quiet, std::vector<std::string>& e
   return seconds();
 }
 
+/// The fields of a run's JSON that say what ran: policy, mode, objects, count, style,
+/// precision, model, seed.
+Json run_json(const RunnerConfig& a, const TrialConfig& tc,
+              const model::PrecisionChoice& precision) {
+  return {{"policy", a.policy},
+          {"mode", a.mode},
+          {"objects", tc.world.objects.name},
+          {"count", a.count},
+          {"style", tc.world.pile.style},
+          {"precision", model::to_string(precision.precision)},
+          {"model", a.model},
+          {"seed", a.seed}};
+}
+
 int run_sequences(const RunnerConfig& a, const TrialConfig& tc, const planner::PlannerConfig& pc,
                   const model::PrecisionChoice& precision, int workers);
 
@@ -183,21 +197,14 @@ int run_trials(const RunnerConfig& config, const TrialConfig& tc, const planner:
     std::printf("oracle        %d/%d scenes have a collapse-free candidate (%s)\n", s.any_free,
                 s.oracle_known, percent(double(s.any_free) / s.oracle_known).c_str());
 
-  Json j = {{"policy", a.policy},
-            {"mode", a.mode},
-            {"objects", tc.world.objects.name},
-            {"count", a.count},
-            {"style", tc.world.pile.style},
-            {"precision", model::to_string(precision.precision)},
-            {"model", a.model},
-            {"seed", a.seed},
-            {"trials", s.trials},
-            {"successes", s.successes},
-            {"success_rate", rate},
-            {"wilson95", {lo, hi}},
-            {"mean_decision_ms", mean_ms},
-            {"wall_s", wall},
-            {"workers", workers}};
+  Json j = run_json(a, tc, precision);
+  j.update(Json{{"trials", s.trials},
+                {"successes", s.successes},
+                {"success_rate", rate},
+                {"wilson95", {lo, hi}},
+                {"mean_decision_ms", mean_ms},
+                {"wall_s", wall},
+                {"workers", workers}});
   Json col = Json::object();
   for (const auto& [n, k] : s.collapsed) col[std::to_string(n)] = k;
   j["collapsed_objects"] = col;
@@ -449,30 +456,23 @@ int run_sequences(const RunnerConfig& a, const TrialConfig& tc, const planner::P
       "decision      %.1f ms mean per step, p95 %.1f, max %.1f (%zu steps); wall %.1f s "
       "with %d workers\n",
       mean_ms, pct(0.95), pct(1.0), step_ms.size(), wall, workers);
-  Json j = {{"policy", a.policy},
-            {"mode", a.mode},
-            {"objects", tc.world.objects.name},
-            {"count", a.count},
-            {"style", tc.world.pile.style},
-            {"precision", model::to_string(precision.precision)},
-            {"model", a.model},
-            {"seed", a.seed},
-            {"trials", n},
-            {"max_actions", sc.max_actions},
-            {"successes", successes},
-            {"success_rate", rate},
-            {"wilson95", {lo, hi}},
-            {"removed_per_pile", double(removed) / n},
-            {"removed_before_first_collapse", double(before_collapse) / n},
-            {"collapses_per_pile", double(collapses) / n},
-            {"actions_per_pile", double(actions) / n},
-            {"blocked_pulls", blocked},
-            {"unreachable_actions", unreachable},
-            {"replan_after_block", sc.replan_after_block},
-            {"mean_decision_ms_per_step", mean_ms},
-            {"p95_decision_ms_per_step", pct(0.95)},
-            {"wall_s", wall},
-            {"workers", workers}};
+  Json j = run_json(a, tc, precision);
+  j.update(Json{{"trials", n},
+                {"max_actions", sc.max_actions},
+                {"successes", successes},
+                {"success_rate", rate},
+                {"wilson95", {lo, hi}},
+                {"removed_per_pile", double(removed) / n},
+                {"removed_before_first_collapse", double(before_collapse) / n},
+                {"collapses_per_pile", double(collapses) / n},
+                {"actions_per_pile", double(actions) / n},
+                {"blocked_pulls", blocked},
+                {"unreachable_actions", unreachable},
+                {"replan_after_block", sc.replan_after_block},
+                {"mean_decision_ms_per_step", mean_ms},
+                {"p95_decision_ms_per_step", pct(0.95)},
+                {"wall_s", wall},
+                {"workers", workers}});
   if (searches)
     j["search"] = {{"max_steps", a.sequence.max_steps},
                    {"beam", a.sequence.beam},
