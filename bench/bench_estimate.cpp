@@ -148,7 +148,11 @@ int main(int argc, char** argv) {
             ms[mask].push_back(est.ms);
             if (rest && !est.scene.objects.empty()) {
               for (int o : visible) {
-                if (o < 0 || std::size_t(o) >= freed.moved.size()) continue;
+                // (a hypothesis that blew up has no motions)
+                const std::size_t k = std::size_t(o);
+                if (o < 0 || k >= freed.moved.size() || k >= held.moved.size() ||
+                    k >= released.moved.size())
+                  continue;
                 if (verbose && held.moved[std::size_t(o)] > 0.01) {
                   const SceneObject& a = est.scene.objects[std::size_t(o)];
                   const SceneObject& b = held.scene.objects[std::size_t(o)];

@@ -207,11 +207,18 @@ Command add_plan(CLI::App& root) {
               human, "plan: extract %d, support %s, r_c %.4f (%zu objects, %zu candidates)\n",
               c->pair.extract, c->pair.support ? std::to_string(*c->pair.support).c_str() : "none",
               c->risk, plan.segments.size(), plan.candidates.size());
-          if (plan.verification)
+          if (plan.verification && c->sim_risk)
             std::fprintf(human,
                          "verify: simulated risk %.2f (%d candidates on %d hypotheses, %.0f ms)\n",
-                         c->sim_risk.value_or(1.0), plan.verification->simulated,
-                         plan.verification->hypotheses, plan.verification->ms);
+                         *c->sim_risk, plan.verification->simulated, plan.verification->hypotheses,
+                         plan.verification->ms);
+          else if (plan.verification)
+            std::fprintf(human,
+                         "verify: not verified, the network's choice (%d of %d hypotheses of the "
+                         "estimated scene came to rest; --objects gives the estimate the box "
+                         "sizes; %.0f ms)\n",
+                         plan.verification->hypotheses, pc.verify.hypotheses.count,
+                         plan.verification->ms);
         } else {
           std::fprintf(human, "plan: no safe action: %s\n", plan.no_action_reason.c_str());
         }
