@@ -118,6 +118,7 @@ add_library(shelfpick_plan STATIC
   src/perception/resolution.cpp
   src/perception/shelf_frame.cpp
   src/perception/sizes.cpp
+  src/perception/segment_count.cpp
   src/perception/lccp.cpp
   src/perception/cloud_header.cpp
   src/perception/input.cpp

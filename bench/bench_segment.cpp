@@ -13,8 +13,15 @@
 // also holds at least half of another object. Split: an object of which two or more segments
 // each hold at least 20 %. Last, the learned backend's inference time at 640 x 512.
 //
+// First (issue 40), the real development set (tests/data/real: 11 photos of the paper's
+// authors, boxes marked by hand in marks.json): per photo and backend, planned as a user would
+// (`plan --depth-range 600,800` with the intrinsics estimate, the pose estimated from the shelf),
+// the boxes that are one segment of their own at IoU >= 0.75 with their polygon (its pixels with
+// a return), merges, splits, the segment count against the box count, and segments on the hand.
+//
 // Usage: shelfpick_bench_segment [model (models/segmenter/best.segmenter)] [photos (16)]
 //                                [sim piles per style and set (4)] [poses images (48)]
+//                                [real: only the real development set]
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
@@ -26,14 +33,19 @@
 
 #include "../tests/real_photo.hpp"
 #include "camera/noise.hpp"
+#include "common/error.hpp"
+#include "common/json_util.hpp"
 #include "common/rng.hpp"
 #include "dataset/segdata.hpp"
 #include "perception/input.hpp"
 #include "perception/learned.hpp"
+#include "perception/segment_count.hpp"
 #include "perception/segmenter.hpp"
+#include "planner/planner.hpp"
 #include "scene/object_set.hpp"
 #include "sim/pile.hpp"
 #include "train/segtrain.hpp"
+#include "trial/zero_scorer.hpp"
 
 using namespace shelfpick;
 namespace fs = std::filesystem;
@@ -112,6 +124,73 @@ perception::LearnedOutputs true_outputs(const Image& im, const model::SegNetConf
                                      mc.scale_m);
 }
 
+/// The real development set, per photo and backend (see the top).
+void real_set(const std::shared_ptr<const perception::LearnedSegmenter>& learned) {
+  const fs::path dir = fs::path(SHELFPICK_SOURCE_DIR) / "tests/data/real";
+  const Json marks = read_json_file(dir / "marks.json");
+  std::printf("real development set (%s): IoU >= 0.75 with the marked polygon\n",
+              (dir / "marks.json").string().c_str());
+  std::printf("%-13s %-15s | %5s %5s %5s %6s %5s %8s %5s %7s\n", "photo", "backend", "boxes", "own",
+              "own.5", "merged", "split", "segments", "hand", "ms");
+  for (const auto backend :
+       {perception::SegmenterBackend::kRegionGrowing, perception::SegmenterBackend::kLccp,
+        perception::SegmenterBackend::kLearned}) {
+    if (backend == perception::SegmenterBackend::kLearned && !learned) continue;
+    int boxes = 0, own = 0, exact = 0, photos = 0, own_50 = 0;
+    for (const auto& [name, photo] : marks["photos"].items()) {
+      Intrinsics k;
+      k.width = photo["width"], k.height = photo["height"];
+      k.fx = k.fy = 2000.0 * k.width / 1280;
+      k.cx = (k.width - 1) / 2.0, k.cy = (k.height - 1) / 2.0;
+      const perception::DepthRange range{600, 800};
+      planner::PlanInput in;
+      in.camera.intrinsics = k;
+      in.pose_known = false;
+      in.depth = perception::load_depth(dir / name, range, k);
+      planner::PlannerConfig pc;
+      pc.segmenter = perception::settings_for_8bit(pc.segmenter, range);
+      pc.segmenter.backend = backend;
+      pc.segmenter.learned = learned;
+      pc.keep_probabilities = false;
+      pc.score_infeasible = false;
+      std::vector<cv::Mat> truth, hands;
+      for (const auto& b : photo["boxes"]) {
+        std::vector<cv::Point> poly;
+        for (const auto& p : b["polygon"]) poly.emplace_back(p[0].get<int>(), p[1].get<int>());
+        truth.push_back(perception::polygon_mask(poly, in.depth));
+      }
+      if (photo.contains("not_boxes"))
+        for (const auto& b : photo["not_boxes"]) {
+          std::vector<cv::Point> poly;
+          for (const auto& p : b["polygon"]) poly.emplace_back(p[0].get<int>(), p[1].get<int>());
+          hands.push_back(perception::polygon_mask(poly, in.depth));
+        }
+      std::vector<perception::Segment> segs;
+      double ms = 0;
+      try {
+        const planner::Plan plan = planner::Planner(trial::zero_scorer(), pc).plan(in);
+        segs = plan.segments;
+        ms = plan.timing.segmentation;
+      } catch (const Error& e) {
+        std::printf("%-13s %-15s | %s\n", name.c_str(), perception::segmenter_backend_name(backend),
+                    e.what());
+      }
+      const perception::SegmentCounts c = perception::count_segments(truth, hands, segs);
+      const int own50 = perception::count_segments(truth, hands, segs, 0.5).own;
+      boxes += c.boxes, own += c.own, exact += c.count_exact(), ++photos, own_50 += own50;
+      std::printf("%-13s %-15s | %5d %5d %5d %6d %5d %8d %5d %7.0f\n", name.c_str(),
+                  perception::segmenter_backend_name(backend), c.boxes, c.own, own50, c.merged,
+                  c.split, c.segments, c.on_not_boxes, ms);
+    }
+    std::printf(
+        "%-13s %-15s | %d of %d boxes one segment of their own (%.1f %%; at IoU >= 0.5: %d); "
+        "segment count exact in %d of %d photos\n",
+        "all", perception::segmenter_backend_name(backend), own, boxes,
+        100.0 * own / std::max(1, boxes), own_50, exact, photos);
+    std::fflush(stdout);
+  }
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -124,6 +203,8 @@ int main(int argc, char** argv) {
     learned = std::make_shared<const perception::LearnedSegmenter>(model);
   else
     std::printf("no model at %s: the learned backend is left out\n", model.string().c_str());
+  real_set(learned);
+  if (argc > 5 && std::string(argv[5]) == "real") return 0;
 
   std::map<std::string, std::vector<Image>> sets;
   for (int i = 0; i < photos; ++i) {  // as tests/test_real_photos.cpp makes them

@@ -11,6 +11,7 @@
 #include "common/error.hpp"
 #include "common/rng.hpp"
 #include "dataset/labels.hpp"
+#include "perception/segment_count.hpp"
 #include "perception/segmenter.hpp"
 #include "perception/stages.hpp"
 #include "planner/feasibility.hpp"
@@ -307,6 +308,42 @@ TEST(ToolPoints, LieOnTheRightFaces) {
   big_cup.suction_diameter = 0.05;  // larger than A's 40 mm high front face
   EXPECT_NE(planner::infeasibility(suction, rod, true, camera, big_cup).find("suction"),
             std::string::npos);
+}
+
+TEST(SegmentCount, AHandBuiltMaskWhoseAnswerIsKnown) {
+  // Four boxes on a 100 x 60 image: A is one segment exactly; B and C are one segment together
+  // (both merged, neither its own); D is cut in two halves (split, and neither half reaches IoU
+  // 0.75); a hand H is a fifth segment of its own. So: 4 boxes, 1 own, 2 merged, 1 split,
+  // 5 segments (the count not exact), 1 segment on what is not a box.
+  const cv::Size size(100, 60);
+  auto rect = [&](int x, int y, int w, int h) {
+    cv::Mat m = cv::Mat::zeros(size, CV_8UC1);
+    m(cv::Rect(x, y, w, h)).setTo(255);
+    return m;
+  };
+  const cv::Mat a = rect(0, 0, 20, 20), b = rect(30, 0, 20, 20), c = rect(50, 0, 20, 20),
+                d = rect(0, 30, 40, 20), hand = rect(70, 30, 20, 20);
+  auto segment = [](const cv::Mat& m) {
+    perception::Segment s;
+    s.mask = m.clone();
+    return s;
+  };
+  const std::vector<perception::Segment> segs = {segment(a), segment(b | c),
+                                                 segment(rect(0, 30, 20, 20)),
+                                                 segment(rect(20, 30, 20, 20)), segment(hand)};
+  const perception::SegmentCounts n = perception::count_segments({a, b, c, d}, {hand}, segs);
+  EXPECT_EQ(n.boxes, 4);
+  EXPECT_EQ(n.own, 1);
+  EXPECT_EQ(n.merged, 2);
+  EXPECT_EQ(n.split, 1);
+  EXPECT_EQ(n.segments, 5);
+  EXPECT_FALSE(n.count_exact());
+  EXPECT_EQ(n.on_not_boxes, 1);
+  // A polygon's mask keeps only the pixels with a return.
+  cv::Mat depth(size, CV_16UC1, cv::Scalar(700));
+  depth(cv::Rect(0, 0, 10, 60)).setTo(0);
+  const cv::Mat m = perception::polygon_mask({{0, 0}, {19, 0}, {19, 19}, {0, 19}}, depth);
+  EXPECT_EQ(cv::countNonZero(m), 10 * 20);
 }
 
 }  // namespace
