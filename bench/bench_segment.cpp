@@ -68,31 +68,18 @@ struct Counts {
 
 void score(const Image& im, const std::vector<perception::Segment>& segs, Counts& c) {
   c.segments += static_cast<int>(segs.size());
+  // Every object takes part (a merge with a small one counts); the small ones are not counted.
+  std::vector<cv::Mat> truth;
+  for (int id = 0; id < im.objects; ++id) truth.push_back(im.instance == instance_value(id));
+  const std::vector<perception::BoxCount> boxes = perception::count_boxes(truth, segs);
   for (int id = 0; id < im.objects; ++id) {
-    const cv::Mat truth = im.instance == instance_value(id);
-    const int area = cv::countNonZero(truth);
-    if (area < 0.0025 * im.depth.total()) continue;
+    if (cv::countNonZero(truth[id]) < 0.0025 * im.depth.total()) continue;
+    const perception::BoxCount& b = boxes[id];
     ++c.objects;
-    double best = 0;
-    int big_parts = 0;
-    bool merged = false;
-    for (const auto& s : segs) {
-      const int inter = cv::countNonZero(truth & s.mask);
-      const int uni = cv::countNonZero(truth | s.mask);
-      best = std::max(best, uni ? double(inter) / uni : 0.0);
-      if (inter >= 0.2 * area) ++big_parts;
-      if (inter >= 0.5 * area)
-        for (int other = 0; other < im.objects && !merged; ++other) {
-          if (other == id) continue;
-          const cv::Mat t2 = im.instance == instance_value(other);
-          const int a2 = cv::countNonZero(t2);
-          merged = a2 > 0 && cv::countNonZero(t2 & s.mask) >= 0.5 * a2;
-        }
-    }
-    c.at50 += best >= 0.5;
-    c.at75 += best >= 0.75;
-    c.merged += merged;
-    c.split += big_parts >= 2;
+    c.at50 += b.best_iou >= 0.5;
+    c.at75 += b.best_iou >= 0.75;
+    c.merged += b.merged;
+    c.split += b.split;
   }
 }
 

@@ -435,6 +435,21 @@ TEST(TrialCli, RetrieveAndEmptyModes) {
   EXPECT_EQ(read_json_file(stop)["replan_after_block"], false);
 }
 
+/// The judge on the true scene: candidate `c` of `plan` (its segments mapped to the objects
+/// of the render `obs`) is collapse-free and the target comes out.
+void expect_judge_frees(const planner::Plan& plan, const planner::Candidate& c,
+                        const Observation& obs, const Scene& truth) {
+  const auto e = trial::object_of_segment(plan.segment(c.pair.extract).mask, obs.instance);
+  ASSERT_TRUE(e);
+  std::optional<int> s;
+  if (c.pair.support) {
+    s = trial::object_of_segment(plan.segment(*c.pair.support).mask, obs.instance);
+    ASSERT_TRUE(s);
+  }
+  sim::World world(truth, PhysicsSettings{});
+  EXPECT_TRUE(world.extract(*e, s, sim::ExtractionConfig{}).success());
+}
+
 /// The planner's settings for issue 32's tests: the catalogue (the three boxes' sizes) known.
 planner::PlannerConfig known_sizes_config() {
   planner::PlannerConfig pc;
@@ -502,13 +517,7 @@ TEST(Verify, APlanRejectsWhatTheSimulationShowsCollapsingThoughRcIsZero) {
   EXPECT_NE(chosen->pair.extract, t);
   EXPECT_EQ(chosen->sim_risk, std::optional<double>(0.0));
   // The judge agrees: the chosen action is collapse-free in the true scene.
-  sim::World world(two_on_one(), PhysicsSettings{});
-  const auto e = trial::object_of_segment(plan.segment(chosen->pair.extract).mask, o.instance);
-  ASSERT_TRUE(e);
-  std::optional<int> s;
-  if (chosen->pair.support)
-    s = trial::object_of_segment(plan.segment(*chosen->pair.support).mask, o.instance);
-  EXPECT_TRUE(world.extract(*e, s, sim::ExtractionConfig{}).success());
+  expect_judge_frees(plan, *chosen, o, two_on_one());
 }
 
 TEST(Estimate, AnEstimatedPileAtRestStaysWithinTheStatedMotionWhenReleased) {
@@ -606,12 +615,7 @@ TEST(Verify, AVerifiedPlanRejectsATiedCandidateWhosePullIsBlocked) {
   ASSERT_TRUE(chosen);
   EXPECT_FALSE(chosen->pair == blocked);
   EXPECT_EQ(chosen->sim_risk, std::optional<double>(0.0));
-  const auto ce = trial::object_of_segment(plan.segment(chosen->pair.extract).mask, o.instance);
-  ASSERT_TRUE(ce);
-  std::optional<int> cs;
-  if (chosen->pair.support)
-    cs = trial::object_of_segment(plan.segment(*chosen->pair.support).mask, o.instance);
-  EXPECT_TRUE(world.extract(*ce, cs, sim::ExtractionConfig{}).success());
+  expect_judge_frees(plan, *chosen, o, truth);
 }
 
 TEST(Verify, ASupportOnlyTheEstimateReachesIsChosenWhenItIsTheOnlyFreeOne) {

@@ -4,12 +4,8 @@
 
 namespace shelfpick::perception {
 
-SegmentCounts count_segments(const std::vector<cv::Mat>& boxes,
-                             const std::vector<cv::Mat>& not_boxes,
-                             const std::vector<Segment>& segments, double iou) {
-  SegmentCounts c;
-  c.boxes = static_cast<int>(boxes.size());
-  c.segments = static_cast<int>(segments.size());
+std::vector<BoxCount> count_boxes(const std::vector<cv::Mat>& boxes,
+                                  const std::vector<Segment>& segments, double iou) {
   const std::size_t nb = boxes.size(), ns = segments.size();
   std::vector<int> area(nb);
   std::vector<std::vector<int>> inter(nb, std::vector<int>(ns, 0));
@@ -22,27 +18,38 @@ SegmentCounts count_segments(const std::vector<cv::Mat>& boxes,
       iou_of[b][s] = uni ? double(inter[b][s]) / uni : 0.0;
     }
   }
+  std::vector<BoxCount> out(nb);
   for (std::size_t b = 0; b < nb; ++b) {
     if (area[b] == 0) continue;
+    BoxCount& c = out[b];
     std::size_t best = ns;
     int big_parts = 0;
-    bool merged = false;
     for (std::size_t s = 0; s < ns; ++s) {
       if (best == ns || iou_of[b][s] > iou_of[b][best]) best = s;
       if (5 * inter[b][s] >= area[b]) ++big_parts;
       if (2 * inter[b][s] >= area[b])
-        for (std::size_t o = 0; o < nb && !merged; ++o)
-          merged = o != b && area[o] > 0 && 2 * inter[o][s] >= area[o];
+        for (std::size_t o = 0; o < nb && !c.merged; ++o)
+          c.merged = o != b && area[o] > 0 && 2 * inter[o][s] >= area[o];
     }
-    if (best < ns && iou_of[b][best] >= iou) {
-      bool its_best = true;  // the segment's best box is this one
-      for (std::size_t o = 0; o < nb; ++o)
-        if (o != b && iou_of[o][best] > iou_of[b][best]) its_best = false;
-      c.own += its_best;
+    if (best < ns) {
+      c.best_iou = iou_of[b][best];
+      c.own = c.best_iou >= iou;
+      for (std::size_t o = 0; o < nb; ++o)  // the segment's best box is this one
+        if (o != b && iou_of[o][best] > iou_of[b][best]) c.own = false;
     }
-    c.merged += merged;
-    c.split += big_parts >= 2;
+    c.split = big_parts >= 2;
   }
+  return out;
+}
+
+SegmentCounts count_segments(const std::vector<cv::Mat>& boxes,
+                             const std::vector<cv::Mat>& not_boxes,
+                             const std::vector<Segment>& segments, double iou) {
+  SegmentCounts c;
+  c.boxes = static_cast<int>(boxes.size());
+  c.segments = static_cast<int>(segments.size());
+  for (const BoxCount& b : count_boxes(boxes, segments, iou))
+    c.own += b.own, c.merged += b.merged, c.split += b.split;
   for (const Segment& s : segments) {
     const int a = cv::countNonZero(s.mask);
     for (const cv::Mat& n : not_boxes)

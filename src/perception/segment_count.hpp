@@ -22,6 +22,18 @@ struct SegmentCounts {
   bool count_exact() const { return segments == boxes; }
 };
 
+/// One box against the segments.
+struct BoxCount {
+  double best_iou = 0;  ///< its best segment's IoU with it
+  bool own = false;     ///< best_iou >= the threshold and that segment's best box is this one
+  bool merged = false;  ///< half of it in a segment that holds half of another box
+  bool split = false;   ///< two or more segments each hold a fifth of it
+};
+/// Each of `boxes` (0/255 masks) against `segments`, by the rules of SegmentCounts; a box with
+/// no pixel counts as nothing (all false).
+std::vector<BoxCount> count_boxes(const std::vector<cv::Mat>& boxes,
+                                  const std::vector<Segment>& segments, double iou = 0.75);
+
 /// Counts `segments` against `boxes` (one 0/255 mask per box: its pixels with a return) and
 /// `not_boxes` (masks of what is in view and is no box). A box is "own" when its best segment
 /// reaches `iou` with it and that segment's best box is this one.
