@@ -118,6 +118,7 @@ add_library(shelfpick_plan STATIC
   src/perception/resolution.cpp
   src/perception/shelf_frame.cpp
   src/perception/sizes.cpp
+  src/perception/bands.cpp
   src/perception/segment_count.cpp
   src/perception/lccp.cpp
   src/perception/cloud_header.cpp
@@ -237,6 +238,7 @@ if(SHELFPICK_BUILD_TESTS)
     tests/test_plan.cpp
     tests/real_photo.cpp
     tests/test_real_photos.cpp
+    tests/test_real_set.cpp
     tests/test_reproject.cpp
     tests/test_scoring_view.cpp
     tests/test_sequence.cpp

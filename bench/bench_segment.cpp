@@ -21,12 +21,17 @@
 //
 // Usage: shelfpick_bench_segment [model (models/segmenter/best.segmenter)] [photos (16)]
 //                                [sim piles per style and set (4)] [poses images (48)]
-//                                [real: only the real development set]
+//                                [real: only the real development set [preview folder: each
+//                                photo's segments with the marked boxes' outlines, PNG, or -
+//                                [planner settings JSON applied after the 8-bit settings]]
+//                                 | sensor: the artefacts of the real photos and of `photos`
+//                                 real-like photos of the sensor model, side by side]
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <map>
+#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <string>
 #include <vector>
@@ -41,6 +46,7 @@
 #include "perception/learned.hpp"
 #include "perception/segment_count.hpp"
 #include "perception/segmenter.hpp"
+#include "planner/plan_config.hpp"
 #include "planner/planner.hpp"
 #include "scene/object_set.hpp"
 #include "sim/pile.hpp"
@@ -112,11 +118,13 @@ perception::LearnedOutputs true_outputs(const Image& im, const model::SegNetConf
 }
 
 /// The real development set, per photo and backend (see the top).
-void real_set(const std::shared_ptr<const perception::LearnedSegmenter>& learned) {
-  const fs::path dir = fs::path(SHELFPICK_SOURCE_DIR) / "tests/data/real";
-  const Json marks = read_json_file(dir / "marks.json");
-  std::printf("real development set (%s): IoU >= 0.75 with the marked polygon\n",
-              (dir / "marks.json").string().c_str());
+void real_set(const std::shared_ptr<const perception::LearnedSegmenter>& learned,
+              const fs::path& previews, const fs::path& settings) {
+  const std::vector<test::MarkedPhoto> set = test::real_development_set();
+  const Json tweak = settings.empty() ? Json() : read_json_file(settings);
+  std::printf(
+      "real development set (tests/data/real/marks.json): IoU >= 0.75 with the marked "
+      "polygon\n");
   std::printf("%-13s %-15s | %5s %5s %5s %6s %5s %8s %5s %7s\n", "photo", "backend", "boxes", "own",
               "own.5", "merged", "split", "segments", "hand", "ms");
   for (const auto backend :
@@ -124,48 +132,33 @@ void real_set(const std::shared_ptr<const perception::LearnedSegmenter>& learned
         perception::SegmenterBackend::kLearned}) {
     if (backend == perception::SegmenterBackend::kLearned && !learned) continue;
     int boxes = 0, own = 0, exact = 0, photos = 0, own_50 = 0;
-    for (const auto& [name, photo] : marks["photos"].items()) {
-      Intrinsics k;
-      k.width = photo["width"], k.height = photo["height"];
-      k.fx = k.fy = 2000.0 * k.width / 1280;
-      k.cx = (k.width - 1) / 2.0, k.cy = (k.height - 1) / 2.0;
-      const perception::DepthRange range{600, 800};
-      planner::PlanInput in;
-      in.camera.intrinsics = k;
-      in.pose_known = false;
-      in.depth = perception::load_depth(dir / name, range, k);
-      planner::PlannerConfig pc;
-      pc.segmenter = perception::settings_for_8bit(pc.segmenter, range);
-      pc.segmenter.backend = backend;
-      pc.segmenter.learned = learned;
-      pc.keep_probabilities = false;
-      pc.score_infeasible = false;
-      std::vector<cv::Mat> truth, hands;
-      for (const auto& b : photo["boxes"]) {
-        std::vector<cv::Point> poly;
-        for (const auto& p : b["polygon"]) poly.emplace_back(p[0].get<int>(), p[1].get<int>());
-        truth.push_back(perception::polygon_mask(poly, in.depth));
-      }
-      if (photo.contains("not_boxes"))
-        for (const auto& b : photo["not_boxes"]) {
-          std::vector<cv::Point> poly;
-          for (const auto& p : b["polygon"]) poly.emplace_back(p[0].get<int>(), p[1].get<int>());
-          hands.push_back(perception::polygon_mask(poly, in.depth));
-        }
+    for (const test::MarkedPhoto& photo : set) {
       std::vector<perception::Segment> segs;
       double ms = 0;
       try {
-        const planner::Plan plan = planner::Planner(trial::zero_scorer(), pc).plan(in);
-        segs = plan.segments;
-        ms = plan.timing.segmentation;
+        segs = test::plan_segments(photo, backend, learned, tweak, &ms);
       } catch (const Error& e) {
-        std::printf("%-13s %-15s | %s\n", name.c_str(), perception::segmenter_backend_name(backend),
-                    e.what());
+        std::printf("%-13s %-15s | %s\n", photo.name.c_str(),
+                    perception::segmenter_backend_name(backend), e.what());
       }
-      const perception::SegmentCounts c = perception::count_segments(truth, hands, segs);
-      const int own50 = perception::count_segments(truth, hands, segs, 0.5).own;
+      if (!previews.empty()) {
+        cv::Mat view = perception::segments_preview(photo.depth, segs);
+        for (const cv::Mat& t : photo.boxes) {
+          std::vector<std::vector<cv::Point>> contours;
+          cv::findContours(t.clone(), contours, cv::RETR_EXTERNAL, cv::CHAIN_APPROX_SIMPLE);
+          cv::drawContours(view, contours, -1, cv::Scalar(255, 255, 255), 1);
+        }
+        fs::create_directories(previews);
+        cv::imwrite((previews / (fs::path(photo.name).stem().string() + "_" +
+                                 perception::segmenter_backend_name(backend) + ".png"))
+                        .string(),
+                    view);
+      }
+      const perception::SegmentCounts c =
+          perception::count_segments(photo.boxes, photo.not_boxes, segs);
+      const int own50 = perception::count_segments(photo.boxes, photo.not_boxes, segs, 0.5).own;
       boxes += c.boxes, own += c.own, exact += c.count_exact(), ++photos, own_50 += own50;
-      std::printf("%-13s %-15s | %5d %5d %5d %6d %5d %8d %5d %7.0f\n", name.c_str(),
+      std::printf("%-13s %-15s | %5d %5d %5d %6d %5d %8d %5d %7.0f\n", photo.name.c_str(),
                   perception::segmenter_backend_name(backend), c.boxes, c.own, own50, c.merged,
                   c.split, c.segments, c.on_not_boxes, ms);
     }
@@ -175,6 +168,99 @@ void real_set(const std::shared_ptr<const perception::LearnedSegmenter>& learned
         "all", perception::segmenter_backend_name(backend), own, boxes,
         100.0 * own / std::max(1, boxes), own_50, exact, photos);
     std::fflush(stdout);
+  }
+}
+
+/// The sensor's artefacts in one image, measured on its boxes (issue 40: the real photos
+/// against the sensor model's), in % unless stated.
+struct Artefacts {
+  double interior_holes = 0;  ///< box pixels 4+ px inside the outline without a return
+  double edge_dropouts = 0;   ///< box pixels within 3 px of the outline without a return
+  double seams = 0;           ///< pixels within 3 px of two boxes without a return
+  double saturated = 0;       ///< returns at the brightest 8-bit value (the near clip)
+  double plane_noise_mm = 0;  ///< estimate_depth_noise_mm inside the boxes
+  double step_mm = 0;         ///< the 8-bit depth step
+  double blocking = 0;        ///< mean |difference| across 8 px block borders / within blocks
+};
+
+Artefacts artefacts(const cv::Mat& depth, const cv::Mat& grey, const std::vector<cv::Mat>& boxes,
+                    const perception::DepthRange& range) {
+  Artefacts a;
+  const cv::Mat none = depth == 0;
+  const cv::Mat k3 = cv::getStructuringElement(cv::MORPH_ELLIPSE, {7, 7});
+  const cv::Mat k4 = cv::getStructuringElement(cv::MORPH_ELLIPSE, {9, 9});
+  double in = 0, in_none = 0, ring = 0, ring_none = 0, seam = 0, seam_none = 0;
+  cv::Mat any = cv::Mat::zeros(depth.size(), CV_8UC1), near_two = any.clone();
+  cv::Mat grown_sum = cv::Mat::zeros(depth.size(), CV_8UC1);
+  for (const cv::Mat& b : boxes) {
+    cv::Mat inner, grown;
+    cv::erode(b, inner, k4);
+    cv::dilate(b, grown, k3);
+    in += cv::countNonZero(inner), in_none += cv::countNonZero(inner & none);
+    const cv::Mat edge = b & ~inner;
+    cv::Mat edge3;
+    cv::erode(b, edge3, k3);
+    ring += cv::countNonZero(b & ~edge3), ring_none += cv::countNonZero(b & ~edge3 & none);
+    near_two |= grown & any;  // within 3 px of this box and of an earlier one
+    any |= grown;
+  }
+  seam = cv::countNonZero(near_two), seam_none = cv::countNonZero(near_two & none);
+  a.interior_holes = 100 * in_none / std::max(1.0, in);
+  a.edge_dropouts = 100 * ring_none / std::max(1.0, ring);
+  a.seams = seam > 0 ? 100 * seam_none / seam : -1;
+  cv::Mat inside = cv::Mat::zeros(depth.size(), CV_8UC1);
+  for (const cv::Mat& b : boxes) inside |= b;
+  cv::Mat boxed = cv::Mat::zeros(depth.size(), CV_16UC1);
+  depth.copyTo(boxed, inside);
+  a.plane_noise_mm = perception::estimate_depth_noise_mm(boxed);
+  if (!grey.empty()) {
+    a.step_mm = (range.far_mm - range.near_mm) / 254;
+    a.saturated = 100.0 * cv::countNonZero(grey >= 248) / std::max(1, cv::countNonZero(grey));
+    double across = 0, within = 0;
+    int n_across = 0, n_within = 0;
+    for (int v = 0; v < grey.rows; ++v)
+      for (int u = 0; u + 1 < grey.cols; ++u) {
+        const int g0 = grey.at<std::uint8_t>(v, u), g1 = grey.at<std::uint8_t>(v, u + 1);
+        if (!g0 || !g1 || std::abs(g0 - g1) > 3 || !inside.at<std::uint8_t>(v, u)) continue;
+        ((u % 8 == 7) ? across : within) += std::abs(g0 - g1);
+        ++((u % 8 == 7) ? n_across : n_within);
+      }
+    a.blocking = (across / std::max(1, n_across)) / std::max(1e-9, within / std::max(1, n_within));
+  }
+  return a;
+}
+
+void print_artefacts(const char* set, const std::string& name, const Artefacts& a) {
+  std::printf("%-8s %-16s | %6.1f %6.1f %6.1f %6.2f %6.2f %5.2f %5.2f\n", set, name.c_str(),
+              a.interior_holes, a.edge_dropouts, a.seams, a.saturated, a.plane_noise_mm, a.step_mm,
+              a.blocking);
+}
+
+/// The real photos' artefacts next to the sensor model's (issue 18's real-like photos).
+void sensor_table(int model_photos) {
+  std::printf(
+      "sensor artefacts on the boxes: %% of pixels without a return inside (4+ px in), "
+      "at the outline (3 px), at seams (within 3 px of two boxes); %% of returns at the "
+      "near clip; plane noise (mm); 8-bit step (mm); JPEG blocking (1 = none)\n");
+  std::printf("%-8s %-16s | %6s %6s %6s %6s %6s %5s %5s\n", "set", "image", "inside", "edge",
+              "seams", "satur.", "noise", "step", "block");
+  const fs::path dir = fs::path(SHELFPICK_SOURCE_DIR) / "tests/data/real";
+  for (const test::MarkedPhoto& p : test::real_development_set()) {
+    cv::Mat grey = cv::imread((dir / p.name).string(), cv::IMREAD_GRAYSCALE);
+    print_artefacts("real", p.name, artefacts(p.depth, grey, p.boxes, p.range));
+  }
+  for (int i = 0; i < model_photos; ++i) {  // as the tests and the photos set make them
+    const std::uint64_t seed = 400 + i;
+    const std::string style = test::kStyles[seed % 4];
+    const std::string set = style[0] == 'b' ? "same" : "various";
+    const test::Photo ph = test::real_like_photo(set, style, seed, false, seed % 2, seed % 4 == 2);
+    std::vector<cv::Mat> boxes;
+    for (std::size_t id = 0; id < ph.scene.objects.size(); ++id) {
+      cv::Mat b = ph.instance == instance_value(static_cast<int>(id));
+      if (cv::countNonZero(b) > 0) boxes.push_back(b);
+    }
+    print_artefacts("model", "seed " + std::to_string(seed) + (seed % 2 ? " jpeg" : ""),
+                    artefacts(ph.depth, ph.grey, boxes, ph.range));
   }
 }
 
@@ -190,8 +276,16 @@ int main(int argc, char** argv) {
     learned = std::make_shared<const perception::LearnedSegmenter>(model);
   else
     std::printf("no model at %s: the learned backend is left out\n", model.string().c_str());
-  real_set(learned);
-  if (argc > 5 && std::string(argv[5]) == "real") return 0;
+  if (argc > 5 && std::string(argv[5]) == "sensor") {
+    sensor_table(photos);
+    return 0;
+  }
+  const bool real_only = argc > 5 && std::string(argv[5]) == "real";
+  const auto arg = [&](int i) {
+    return real_only && argc > i && std::string(argv[i]) != "-" ? fs::path(argv[i]) : fs::path();
+  };
+  real_set(learned, arg(6), arg(7));
+  if (real_only) return 0;
 
   std::map<std::string, std::vector<Image>> sets;
   for (int i = 0; i < photos; ++i) {  // as tests/test_real_photos.cpp makes them

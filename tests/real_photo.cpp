@@ -6,9 +6,14 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "camera/noise.hpp"
+#include "common/error.hpp"
 #include "common/rng.hpp"
+#include "perception/segment_count.hpp"
+#include "planner/plan_config.hpp"
+#include "planner/planner.hpp"
 #include "scene/object_set.hpp"
 #include "sim/pile.hpp"
+#include "trial/zero_scorer.hpp"
 
 namespace shelfpick::test {
 
@@ -65,6 +70,56 @@ Photo real_like_photo(const std::string& set_name, const std::string& style, std
     if (f) std::fprintf(f, "%.0f,%.0f\n", ph.range.near_mm, ph.range.far_mm), std::fclose(f);
   }
   return ph;
+}
+
+std::vector<MarkedPhoto> real_development_set(const std::string& only) {
+  namespace fs = std::filesystem;
+  const fs::path dir = fs::path(SHELFPICK_SOURCE_DIR) / "tests/data/real";
+  const Json marks = read_json_file(dir / "marks.json");
+  const auto polygon = [](const Json& b, const cv::Mat& like) {
+    std::vector<cv::Point> poly;
+    for (const auto& p : b["polygon"]) poly.emplace_back(p[0].get<int>(), p[1].get<int>());
+    return perception::polygon_mask(poly, like);
+  };
+  std::vector<MarkedPhoto> out;
+  for (const auto& [name, photo] : marks["photos"].items()) {
+    if (!only.empty() && name != only) continue;
+    MarkedPhoto m;
+    m.name = name;
+    Intrinsics& k = m.intrinsics;
+    k.width = photo["width"], k.height = photo["height"];
+    k.fx = k.fy = 2000.0 * k.width / 1280;
+    k.cx = (k.width - 1) / 2.0, k.cy = (k.height - 1) / 2.0;
+    m.depth = perception::load_depth(dir / name, m.range, k);
+    for (const auto& b : photo["boxes"]) {
+      m.boxes.push_back(polygon(b, m.depth));
+      m.notes.push_back(b.value("note", ""));
+    }
+    if (photo.contains("not_boxes"))
+      for (const auto& b : photo["not_boxes"]) m.not_boxes.push_back(polygon(b, m.depth));
+    out.push_back(std::move(m));
+  }
+  return out;
+}
+
+std::vector<perception::Segment> plan_segments(
+    const MarkedPhoto& photo, perception::SegmenterBackend backend,
+    const std::shared_ptr<const perception::LearnedSegmenter>& learned, const Json& settings,
+    double* ms) {
+  planner::PlanInput in;
+  in.camera.intrinsics = photo.intrinsics;
+  in.pose_known = false;
+  in.depth = photo.depth;
+  planner::PlannerConfig pc;
+  pc.segmenter = perception::settings_for_8bit(pc.segmenter, photo.range);
+  pc.segmenter.backend = backend;
+  pc.segmenter.learned = learned;
+  pc.keep_probabilities = false;
+  pc.score_infeasible = false;
+  if (!settings.is_null()) pc = planner::planner_config_from_json(settings, "settings", pc);
+  const planner::Plan plan = planner::Planner(trial::zero_scorer(), pc).plan(in);
+  if (ms) *ms = plan.timing.segmentation;
+  return plan.segments;
 }
 
 }  // namespace shelfpick::test

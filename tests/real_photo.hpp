@@ -3,8 +3,13 @@
 #pragma once
 
 #include <cstdint>
+#include <memory>
 #include <opencv2/core.hpp>
 #include <string>
+#include <vector>
+
+#include "common/json_util.hpp"
+#include "perception/segmenter.hpp"
 
 #include "camera/camera.hpp"
 #include "perception/input.hpp"
@@ -29,5 +34,25 @@ Photo real_like_photo(const std::string& set_name, const std::string& style, std
                       bool dark_shelf, bool jpeg, bool hand);
 
 inline const char* const kStyles[] = {"flat", "upright", "leaning", "books"};
+
+/// A photo of issue 40's real development set (tests/data/real) with its hand marks.
+struct MarkedPhoto {
+  std::string name;       ///< file name in tests/data/real
+  Intrinsics intrinsics;  ///< the estimate of its README: fx = fy = 2000 px at 1280 px wide
+  perception::DepthRange range{600, 800};
+  cv::Mat depth;                   ///< as `plan --depth-range 600,800` reads it
+  std::vector<cv::Mat> boxes;      ///< marked boxes (0/255, their polygons)
+  std::vector<std::string> notes;  ///< per box ("" where none)
+  std::vector<cv::Mat> not_boxes;  ///< the hand or tool
+};
+/// Every photo of the set, in marks.json's order; only `name`, if given.
+std::vector<MarkedPhoto> real_development_set(const std::string& name = "");
+
+/// The segments the planner finds on a marked photo as a user plans it (the pose estimated
+/// from the shelf, the 8-bit settings), with `settings` (planner JSON) applied after them.
+std::vector<perception::Segment> plan_segments(
+    const MarkedPhoto& photo, perception::SegmenterBackend backend,
+    const std::shared_ptr<const perception::LearnedSegmenter>& learned, const Json& settings,
+    double* ms = nullptr);
 
 }  // namespace shelfpick::test

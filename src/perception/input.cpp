@@ -56,6 +56,8 @@ SegmenterConfig settings_for_8bit(SegmenterConfig c, const DepthRange& r) {
     c.smooth_range_mm = std::max(5.0, 3 * step);
   }
   c.coplanar_mm = std::max(c.coplanar_mm, 1.5 * step);
+  // Seams between flush boxes are a few pixels wide: segment at the size bound only.
+  if (c.working_focal_px < 0) c.working_focal_px = 0;
   // Quantised (>= 2 mm steps) and smoothed planes: split faces only above planarity_mm, as
   // measured on the test photo (split_rms_mm's default was measured on 16-bit depth).
   c.split_rms_mm = std::max(c.split_rms_mm, c.planarity_mm);
@@ -111,12 +113,12 @@ namespace {
 /// An 8-bit/16-bit/float depth image (decoded; `jpeg`: it came from a JPEG) -> 16-bit mm.
 cv::Mat depth_from_any_image(cv::Mat img, bool jpeg, const std::optional<DepthRange>& range,
                              const Intrinsics& k, const std::string& what) {
+  constexpr int kJpegBlack = 8;
   cv::Mat depth;
   if (jpeg) {
     // Real datasets ship depth as 8-bit JPEG, often as three equal channels. JPEG's ringing
     // turns the black (no return) around every object and wall into small values: those below
     // kJpegBlack are no return (the far end of the range loses kJpegBlack / 254 of its span).
-    constexpr int kJpegBlack = 8;
     if (img.channels() == 3) {
       std::vector<cv::Mat> c;
       cv::split(img, c);
@@ -142,6 +144,11 @@ cv::Mat depth_from_any_image(cv::Mat img, bool jpeg, const std::optional<DepthRa
   } else if (img.depth() == CV_8U) {
     if (!range)
       throw Error(what + ": is an 8-bit image; give its depth range with --depth-range NEAR,FAR");
+    // A sensor clips what is nearer than NEAR to the brightest value (issue 40's real photos: a
+    // hand or tool held before the shelf, 77-97 % of its pixels at 250-255): not a depth but
+    // "at NEAR or nearer", so no return, as in the sensor model. JPEG spreads the 255 over the
+    // same kJpegBlack values as the black (the near end loses kJpegBlack / 254 of the span).
+    img.setTo(0, img >= (jpeg ? 256 - kJpegBlack : 255));
     depth = depth_from_8bit(img, *range);
   } else if (img.depth() == CV_32F) {
     // 32-bit float images (metres, as some ROS drivers publish); NaN = no data.

@@ -9,16 +9,33 @@
 
 namespace shelfpick::perception::stages {
 
+namespace {
+constexpr double kSimulatorFocalPx = 380;  ///< working_focal_px auto for 16-bit depth
+}  // namespace
+
 int working_factor(const cv::Size& size, const Intrinsics& intrinsics, const SegmenterConfig& cfg) {
   int k = 1;
-  if (cfg.working_focal_px > 0)
+  const double focal = cfg.working_focal_px < 0 ? kSimulatorFocalPx : cfg.working_focal_px;
+  if (focal > 0)
     // The nearest whole ratio, halves rounded down (1.5 times the focal length is kept).
-    k = std::max(k, static_cast<int>(std::ceil(
-                        std::max(intrinsics.fx, intrinsics.fy) / cfg.working_focal_px - 0.5)));
+    k = std::max(k,
+                 static_cast<int>(std::ceil(std::max(intrinsics.fx, intrinsics.fy) / focal - 0.5)));
   if (cfg.max_width_px > 0) k = std::max(k, (size.width + cfg.max_width_px - 1) / cfg.max_width_px);
   if (cfg.max_height_px > 0)
     k = std::max(k, (size.height + cfg.max_height_px - 1) / cfg.max_height_px);
   return k;
+}
+
+SegmenterConfig at_working_focal(const SegmenterConfig& cfg, const Intrinsics& working) {
+  SegmenterConfig c = cfg;
+  const double f = std::max(working.fx, working.fy);
+  if (cfg.counts_focal_px <= 0 || f <= cfg.counts_focal_px) return c;
+  const double area = (f / cfg.counts_focal_px) * (f / cfg.counts_focal_px);
+  const auto scaled = [&](int n) { return static_cast<int>(std::lround(n * area)); };
+  c.min_cluster = scaled(cfg.min_cluster);
+  c.min_face_pixels = scaled(cfg.min_face_pixels);
+  c.min_segment_pixels = scaled(cfg.min_segment_pixels);
+  return c;
 }
 
 cv::Mat decimate_depth(const cv::Mat& depth_mm, int k) {

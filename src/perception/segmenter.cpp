@@ -111,9 +111,13 @@ void SegmenterConfig::validate(const std::string& context) const {
     throw Error(context + ": hole_rim_mm must be >= 0 and max_hole_fraction in [0, 1]");
   if (shadow_fill_px < 0) throw Error(context + ": shadow_fill_px must be >= 0 (0 = off)");
   if (!(box_size_tolerance_mm > 0)) throw Error(context + ": box_size_tolerance_mm must be > 0");
-  if (max_width_px < 0 || max_height_px < 0 || !(working_focal_px >= 0))
-    throw Error(context +
-                ": max_width_px, max_height_px and working_focal_px must be >= 0 (0 = off)");
+  if (!(band_join_fraction >= 0 && band_join_fraction <= 1))
+    throw Error(context + ": band_join_fraction must be in [0, 1] (0 = off)");
+  if (!(counts_focal_px >= 0)) throw Error(context + ": counts_focal_px must be >= 0 (0 = off)");
+  if (max_width_px < 0 || max_height_px < 0)
+    throw Error(context + ": max_width_px and max_height_px must be >= 0 (0 = off)");
+  if (!(working_focal_px >= 0 || working_focal_px == -1))
+    throw Error(context + ": working_focal_px must be >= 0 (0 = off) or -1 (auto)");
   if (smooth_radius_px < -1 || smooth_radius_px > 10 || !(smooth_range_mm > 0))
     throw Error(context +
                 ": smooth_radius_px must be -1 (auto) or in 0..10 and smooth_range_mm > 0");
@@ -185,6 +189,7 @@ std::vector<Segment> segment_working(const cv::Mat& depth_mm, const CameraConfig
   if (cfg.fill_no_return_px > 0) fill_no_return(object, points, cfg.fill_no_return_px);
   std::vector<Segment> segments =
       build_segments(faces, host, group, object, groups.count, points, camera, cfg);
+  join_across_bands(segments, points, cfg);
   split_by_box_sizes(segments, points, camera, cfg.box_sizes, cfg.box_size_tolerance_mm / 1000.0,
                      cfg.min_segment_pixels);
   return segments;
@@ -199,13 +204,13 @@ std::vector<Segment> segment_depth(const cv::Mat& depth_mm, const CameraConfig& 
   const int k = working_factor(depth_mm.size(), camera.intrinsics, cfg);
   std::vector<Segment> segments;
   if (k == 1) {
-    segments = segment_working(depth_mm, camera, cfg, applied);
+    segments = segment_working(depth_mm, camera, at_working_focal(cfg, camera.intrinsics), applied);
   } else {
     const cv::Mat small = decimate_depth(depth_mm, k);
     if (cv::countNonZero(small) == 0) throw Error(what + ": depth image has too few valid pixels");
     CameraConfig working = camera;
     working.intrinsics = decimated(camera.intrinsics, k, small.size());
-    segments = segment_working(small, working, cfg, applied);
+    segments = segment_working(small, working, at_working_focal(cfg, working.intrinsics), applied);
     if (applied) applied->scale_factor = k;
     upscale_segments(segments, small, depth_mm, k, std::max(cfg.adjacency_mm, 2 * cfg.jump_mm));
   }
@@ -280,7 +285,9 @@ std::vector<Segment> segments_from_mask(const cv::Mat& depth_mm, const cv::Mat& 
   if (instance.size() != depth_mm.size())
     throw Error(what + ": instance mask size differs from the depth image");
   const int k = working_factor(depth_mm.size(), camera.intrinsics, cfg);
-  if (k == 1) return segments_from_mask_working(depth_mm, instance, camera, cfg, applied);
+  if (k == 1)
+    return segments_from_mask_working(depth_mm, instance, camera,
+                                      at_working_focal(cfg, camera.intrinsics), applied);
   // Faces are found at the working size; each segment's mask is the input mask's, exactly.
   const cv::Mat small = decimate_depth(depth_mm, k);
   cv::Mat small_instance(small.size(), CV_8UC1);
@@ -290,8 +297,8 @@ std::vector<Segment> segments_from_mask(const cv::Mat& depth_mm, const cv::Mat& 
           instance.at<std::uint8_t>(v * k + k / 2, u * k + k / 2);
   CameraConfig working = camera;
   working.intrinsics = decimated(camera.intrinsics, k, small.size());
-  std::vector<Segment> segments =
-      segments_from_mask_working(small, small_instance, working, cfg, applied);
+  std::vector<Segment> segments = segments_from_mask_working(
+      small, small_instance, working, at_working_focal(cfg, working.intrinsics), applied);
   if (applied) applied->scale_factor = k;
   upscale_segments(segments, small, depth_mm, k, std::max(cfg.adjacency_mm, 2 * cfg.jump_mm));
   for (Segment& seg : segments) {

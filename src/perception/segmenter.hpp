@@ -82,6 +82,11 @@ struct SegmenterConfig {
   /// this): two stacked boxes whose flush fronts differ by a few degrees of yaw grow as one.
   double split_rms_mm = 1.5;
   int min_segment_pixels = 150;  ///< smaller segments are dropped
+  /// Two segments whose front faces lie on one plane are one box seen through a dark band
+  /// without returns (bands.cpp) when what lies between them is at least this fraction of their
+  /// pixels (a band, not a seam between flush boxes), no return or returns on that plane (a few
+  /// at least: the band's speckles), and the two fill a rectangle. 0 = off.
+  double band_join_fraction = 0.05;
   /// The workspace crop also cuts each box's strip within the margins (the bottom of a box on
   /// the floor, the back of a top face at the back wall): pixels up to this far outside the
   /// workspace that continue a face's plane outward (within planarity_mm) are given back to
@@ -99,10 +104,19 @@ struct SegmenterConfig {
   /// size.
   int max_width_px = 640, max_height_px = 512;
   /// ... and a camera with a longer focal length is scaled down to about this one (k = the
-  /// nearest whole ratio): the pixel counts above were tuned on the simulator's camera (380 px,
-  /// a 37-degree view of 256 px), so a box's face spans about as many pixels at any sensor
-  /// resolution. 0 = off.
-  double working_focal_px = 380;
+  /// nearest whole ratio; 0 = off). -1 = auto: 380 (the simulator's camera) for 16-bit and float
+  /// depth; off for 8-bit depth (`settings_for_8bit`), which is smoothed at the working size:
+  /// at 1/5 of a real 1280 x 1024 photo (fx 2000) the 2-6 px seams between flush boxes vanish,
+  /// and at 1/2 (the 640 x 512 bound) 35 instead of 24 of the real development set's 56 boxes
+  /// are one segment; 16-bit renders at 1/2 of 1280 x 1024 (fx 1100) fall apart instead (46
+  /// instead of 61 of 62 objects one segment: docs/segmenter.md, issue 40).
+  double working_focal_px = -1;
+  /// The pixel-count settings (min_cluster, min_face_pixels, min_segment_pixels) are stated for
+  /// this focal length at the working size, the simulator's camera (380 px, a 37-degree view of
+  /// 256 px), on which they were tuned: at a longer working focal length f they are scaled by
+  /// (f / counts_focal_px)^2, so that a box's face needs the same area in mm^2 at any
+  /// resolution. 0 = as given.
+  double counts_focal_px = 380;
   /// Holes without a return inside one surface (a dark printed label) are filled with that
   /// surface's plane before region growing, so they do not split a face: a hole whose rim lies
   /// on one plane within this (mm), of at most max_hole_fraction of the image, not touching its

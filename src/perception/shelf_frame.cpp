@@ -27,9 +27,10 @@ struct Points {
 };
 
 constexpr int kMinReturns = 500;
-constexpr double kPlaneTol = 0.003;     ///< RANSAC inlier distance, m
-constexpr double kBeyondTol = 0.025;    ///< a surface's own edge may lie this far beyond it, m
-constexpr double kBeyondShare = 0.005;  ///< ... and at most this share of the returns farther
+constexpr double kPlaneTol = 0.003;          ///< RANSAC inlier distance, m
+constexpr double kBeyondTol = 0.025;         ///< a surface's own edge may lie this far beyond it, m
+constexpr double kBeyondShare = 0.005;       ///< ... and at most this share of the returns farther
+constexpr double kObjectBeforeBack = 0.015;  ///< an object's front before the back wall, m
 
 Points points_with_normals(const cv::Mat& depth_mm, const Intrinsics& full) {
   // About 300 px of focal length: a face of a few centimetres still has hundreds of points.
@@ -229,6 +230,17 @@ ShelfFrame estimate_shelf_frame(const cv::Mat& depth_mm, const Intrinsics& intri
   }
   auto back = outer_plane(pts, Y * -1.0, min_count);
   if (back && narrow(*back, X)) back.reset();
+  // A back seen without a floor or wall beside it must have the objects before it: a box
+  // standing at the back wall has its front at least its smallest extent (20 mm in every object
+  // set) before it. The flush fronts of a row of boxes, beyond which nothing returns where the
+  // shelf is out of range (issue 40's demo_b: three boxes within 3 mm, one 10 mm before them),
+  // are no back: cropped as one, they would leave no object.
+  if (back && !floor && !(walls_ok && (left || right))) {
+    const double offset = mean_along(pts, back->inliers, back->normal);
+    int before = 0;
+    for (const Vec3& p : pts.p) before += p.dot(back->normal) - offset > kObjectBeforeBack;
+    if (before < min_count) back.reset();
+  }
   // A floor with no wall or back beside it may be a box's top: then it must be wide.
   if (floor && !back && !(walls_ok && (left || right)) && narrow(*floor, X)) floor.reset();
   const bool shelf_seen = floor || (walls_ok && (left || right)) || back;

@@ -27,6 +27,8 @@ inline Vec3 to_vec(const cv::Vec3f& p) { return {p[0], p[1], p[2]}; }
 /// The whole factor k by which an image of `size` is scaled down to fit the working bound and
 /// to bring its focal length near working_focal_px (1 = segmented as it is).
 int working_factor(const cv::Size& size, const Intrinsics& intrinsics, const SegmenterConfig& cfg);
+/// `cfg` with its pixel-count settings scaled to a working focal length (counts_focal_px).
+SegmenterConfig at_working_focal(const SegmenterConfig& cfg, const Intrinsics& working);
 /// Depth at 1/k of its size: each k x k block's median valid depth (0 where fewer than half of
 /// its pixels have a return).
 cv::Mat decimate_depth(const cv::Mat& depth_mm, int k);
@@ -112,6 +114,12 @@ void recover_band(cv::Mat& label, cv::Mat& object, std::vector<Face>& faces,
                   const std::vector<int>& host, const cv::Mat& points, const cv::Mat& band,
                   const CameraPose& pose, const Workspace& ws, double plane_tol, double adjacency,
                   int passes);
+
+// bands.cpp
+/// Segments that are one box seen through a band without returns are joined
+/// (SegmenterConfig::band_join_fraction). Returns the joins made.
+int join_across_bands(std::vector<Segment>& segments, const cv::Mat& points,
+                      const SegmenterConfig& cfg);
 
 // sizes.cpp
 /// Segments whose front face is n = 2 or 3 boxes of `sizes` wide (within `tolerance` m) and one

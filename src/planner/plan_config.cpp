@@ -53,7 +53,9 @@ PlannerConfig planner_config_from_json(const Json& j, const std::string& context
     g.fill_no_return_px = s.number_in("fill_no_return_px", g.fill_no_return_px, 0, 1000, "px");
     g.max_width_px = s.int_in("max_width_px", g.max_width_px, 0, 100000);
     g.max_height_px = s.int_in("max_height_px", g.max_height_px, 0, 100000);
-    g.working_focal_px = s.number_in("working_focal_px", g.working_focal_px, 0, 100000, "px");
+    g.working_focal_px = s.number_in("working_focal_px", g.working_focal_px, -1, 100000, "px");
+    g.counts_focal_px = s.number_in("counts_focal_px", g.counts_focal_px, 0, 100000, "px");
+    g.band_join_fraction = s.number_in("band_join_fraction", g.band_join_fraction, 0, 1);
     g.hole_rim_mm = s.number_in("hole_rim_mm", g.hole_rim_mm, 0, 1000, "mm");
     g.max_hole_fraction = s.number_in("max_hole_fraction", g.max_hole_fraction, 0, 1);
     g.shadow_fill_px = s.int_in("shadow_fill_px", g.shadow_fill_px, 0, 100000);
@@ -195,6 +197,8 @@ static Json settings_json(const PlannerConfig& c) {
             {"max_width_px", g.max_width_px},
             {"max_height_px", g.max_height_px},
             {"working_focal_px", g.working_focal_px},
+            {"counts_focal_px", g.counts_focal_px},
+            {"band_join_fraction", g.band_join_fraction},
             {"hole_rim_mm", g.hole_rim_mm},
             {"max_hole_fraction", g.max_hole_fraction},
             {"projector", perception::projector_side_name(g.projector)},
