@@ -5,15 +5,22 @@
 // Last, retrieve mode's 3-step look-ahead (planner::plan_retrieve, issue 20): ms per decision.
 // Usage: shelfpick_bench_plan [model (default: the shipped models/default)] [scenes per size (10)]
 //                             [threads (default all)] [batch (default: the planner's)]
-//                             [planner settings JSON (plan --config) for every row]
+//                             [planner settings JSON (plan --config) for every row, or -]
+//                             [real: only issue 40's real photos (tests/data/real), each
+//                             planned warm as `plan --depth-range 600,800` plans it]
 #include <algorithm>
 #include <cstdio>
 #include <cstdlib>
+#include <filesystem>
 #include <numeric>
 #include <string>
+#include <vector>
+
+#include <opencv2/imgcodecs.hpp>
 
 #include "camera/camera.hpp"
 #include "model/input.hpp"
+#include "perception/input.hpp"
 #include "planner/plan_config.hpp"
 #include "planner/planner.hpp"
 #include "planner/sequence.hpp"
@@ -22,14 +29,78 @@
 
 using namespace shelfpick;
 
+namespace {
+
+double median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  return v.empty() ? 0 : v[v.size() / 2];
+}
+
+/// Issue 40's real photos, each planned `runs` times warm (after one warm-up): the network's
+/// ranking alone, and as `plan` plans by default (verification, K 3). Median ms per plan.
+void real_photos(const std::string& model, const planner::PlannerConfig& base, int batch,
+                 int runs) {
+  namespace fs = std::filesystem;
+  std::vector<fs::path> photos;
+  for (const auto& e : fs::directory_iterator(fs::path(SHELFPICK_SOURCE_DIR) / "tests/data/real"))
+    if (e.path().extension() == ".jpg") photos.push_back(e.path());
+  std::sort(photos.begin(), photos.end());
+  const perception::DepthRange range{600, 800};
+  std::printf("real photos (pose estimated, --depth-range 600,800, fx 2000 at 1280 px), median "
+              "of %d warm plans\n",
+              runs);
+  std::printf("%-13s %9s %6s %6s | %8s %8s %8s | %8s\n", "photo", "size", "segs", "cands",
+              "segment", "score", "total", "verified");
+  for (const fs::path& file : photos) {
+    planner::PlanInput in;
+    cv::Mat probe = cv::imread(file.string(), cv::IMREAD_GRAYSCALE);
+    Intrinsics& k = in.camera.intrinsics;
+    k.width = probe.cols, k.height = probe.rows;
+    k.fx = k.fy = 2000.0 * k.width / 1280;
+    k.cx = (k.width - 1) / 2.0, k.cy = (k.height - 1) / 2.0;
+    in.pose_known = false;
+    in.depth = perception::load_depth(file, range, k);
+    std::vector<double> seg, score, total, verified;
+    std::size_t segments = 0, candidates = 0;
+    for (const bool verify : {false, true}) {
+      planner::PlannerConfig pc = verify ? planner::front_end_config() : base;
+      if (verify) pc.segmenter = base.segmenter, pc.feasibility = base.feasibility;
+      pc.segmenter = perception::settings_for_8bit(pc.segmenter, range);
+      const planner::Planner planner(planner::network_scorer(model, "cpu", batch, true), pc);
+      for (int i = 0; i <= runs; ++i) {
+        const planner::Plan plan = planner.plan(in);
+        if (i == 0) continue;  // warm-up
+        if (verify) {
+          verified.push_back(plan.timing.total);
+          continue;
+        }
+        seg.push_back(plan.timing.segmentation), score.push_back(plan.timing.scoring);
+        total.push_back(plan.timing.total);
+        segments = plan.segments.size(), candidates = plan.candidates.size();
+      }
+    }
+    std::printf("%-13s %4dx%-4d %6zu %6zu | %8.1f %8.1f %8.1f | %8.1f\n",
+                file.filename().string().c_str(), k.width, k.height, segments, candidates,
+                median(seg), median(score), median(total), median(verified));
+    std::fflush(stdout);
+  }
+}
+
+}  // namespace
+
 int main(int argc, char** argv) {
   const std::string model = argc > 1 && argv[1][0] ? argv[1] : SHELFPICK_DEFAULT_MODEL;
   const int scenes = argc > 2 ? std::atoi(argv[2]) : 10;
   model::set_threads(argc > 3 ? std::atoi(argv[3]) : 0);
   const int batch = argc > 4 ? std::atoi(argv[4]) : planner::PlannerConfig{}.batch;
   // Planner settings for every row (plan --config), e.g. to compare feasibility rules.
-  const planner::PlannerConfig base =
-      argc > 5 ? planner::planner_config_from_file(argv[5]) : planner::PlannerConfig{};
+  const planner::PlannerConfig base = argc > 5 && std::string(argv[5]) != "-"
+                                          ? planner::planner_config_from_file(argv[5])
+                                          : planner::PlannerConfig{};
+  if (argc > 6 && std::string(argv[6]) == "real") {
+    real_photos(model, base, batch, std::max(1, scenes));
+    return 0;
+  }
   const ObjectSet set =
       load_object_set(std::string(SHELFPICK_SOURCE_DIR) + "/configs/objects/various.json");
   const std::string blas = model::blas_library();

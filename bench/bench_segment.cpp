@@ -24,6 +24,7 @@
 //                                [real: only the real development set [preview folder: each
 //                                photo's segments with the marked boxes' outlines, PNG, or -
 //                                [planner settings JSON applied after the 8-bit settings]]
+//                                 | all - SETTINGS: every set with these settings
 //                                 | sensor: the artefacts of the real photos and of `photos`
 //                                 real-like photos of the sensor model, side by side]
 #include <chrono>
@@ -174,7 +175,7 @@ void real_set(const std::shared_ptr<const perception::LearnedSegmenter>& learned
 /// The sensor's artefacts in one image, measured on its boxes (issue 40: the real photos
 /// against the sensor model's), in % unless stated.
 struct Artefacts {
-  double interior_holes = 0;  ///< box pixels 4+ px inside the outline without a return
+  double interior_holes = 0;  ///< box pixels 10+ px inside the outline without a return
   double edge_dropouts = 0;   ///< box pixels within 3 px of the outline without a return
   double seams = 0;           ///< pixels within 3 px of two boxes without a return
   double saturated = 0;       ///< returns at the brightest 8-bit value (the near clip)
@@ -188,7 +189,7 @@ Artefacts artefacts(const cv::Mat& depth, const cv::Mat& grey, const std::vector
   Artefacts a;
   const cv::Mat none = depth == 0;
   const cv::Mat k3 = cv::getStructuringElement(cv::MORPH_ELLIPSE, {7, 7});
-  const cv::Mat k4 = cv::getStructuringElement(cv::MORPH_ELLIPSE, {9, 9});
+  const cv::Mat k4 = cv::getStructuringElement(cv::MORPH_ELLIPSE, {21, 21});
   double in = 0, in_none = 0, ring = 0, ring_none = 0, seam = 0, seam_none = 0;
   cv::Mat any = cv::Mat::zeros(depth.size(), CV_8UC1), near_two = any.clone();
   cv::Mat grown_sum = cv::Mat::zeros(depth.size(), CV_8UC1);
@@ -215,7 +216,7 @@ Artefacts artefacts(const cv::Mat& depth, const cv::Mat& grey, const std::vector
   a.plane_noise_mm = perception::estimate_depth_noise_mm(boxed);
   if (!grey.empty()) {
     a.step_mm = (range.far_mm - range.near_mm) / 254;
-    a.saturated = 100.0 * cv::countNonZero(grey >= 248) / std::max(1, cv::countNonZero(grey));
+    a.saturated = 100.0 * cv::countNonZero(grey >= 250) / std::max(1, cv::countNonZero(grey));
     double across = 0, within = 0;
     int n_across = 0, n_within = 0;
     for (int v = 0; v < grey.rows; ++v)
@@ -239,7 +240,7 @@ void print_artefacts(const char* set, const std::string& name, const Artefacts& 
 /// The real photos' artefacts next to the sensor model's (issue 18's real-like photos).
 void sensor_table(int model_photos) {
   std::printf(
-      "sensor artefacts on the boxes: %% of pixels without a return inside (4+ px in), "
+      "sensor artefacts on the boxes: %% of pixels without a return inside (10+ px in), "
       "at the outline (3 px), at seams (within 3 px of two boxes); %% of returns at the "
       "near clip; plane noise (mm); 8-bit step (mm); JPEG blocking (1 = none)\n");
   std::printf("%-8s %-16s | %6s %6s %6s %6s %6s %5s %5s\n", "set", "image", "inside", "edge",
@@ -247,7 +248,7 @@ void sensor_table(int model_photos) {
   const fs::path dir = fs::path(SHELFPICK_SOURCE_DIR) / "tests/data/real";
   for (const test::MarkedPhoto& p : test::real_development_set()) {
     cv::Mat grey = cv::imread((dir / p.name).string(), cv::IMREAD_GRAYSCALE);
-    print_artefacts("real", p.name, artefacts(p.depth, grey, p.boxes, p.range));
+    print_artefacts("real", p.name, artefacts(p.depth, grey, p.outlines, p.range));
   }
   for (int i = 0; i < model_photos; ++i) {  // as the tests and the photos set make them
     const std::uint64_t seed = 400 + i;
@@ -282,9 +283,14 @@ int main(int argc, char** argv) {
   }
   const bool real_only = argc > 5 && std::string(argv[5]) == "real";
   const auto arg = [&](int i) {
-    return real_only && argc > i && std::string(argv[i]) != "-" ? fs::path(argv[i]) : fs::path();
+    return argc > i && std::string(argv[i]) != "-" ? fs::path(argv[i]) : fs::path();
   };
   real_set(learned, arg(6), arg(7));
+  // The settings file applies to every set ("all - FILE": the whole bench with them).
+  const perception::SegmenterConfig base =
+      arg(7).empty()
+          ? perception::SegmenterConfig{}
+          : planner::planner_config_from_json(read_json_file(arg(7)), arg(7).string()).segmenter;
   if (real_only) return 0;
 
   std::map<std::string, std::vector<Image>> sets;
@@ -349,7 +355,7 @@ int main(int argc, char** argv) {
       if (backend == perception::SegmenterBackend::kLearned && !learned) continue;
       Counts c;
       for (const Image& im : sets[set]) {
-        perception::SegmenterConfig cfg;
+        perception::SegmenterConfig cfg = base;
         if (im.range.far_mm > 0) {
           cfg = perception::settings_for_8bit(cfg, im.range);
           cfg.projector = perception::ProjectorSide::kRight;

@@ -93,6 +93,7 @@ std::vector<MarkedPhoto> real_development_set(const std::string& only) {
     m.depth = perception::load_depth(dir / name, m.range, k);
     for (const auto& b : photo["boxes"]) {
       m.boxes.push_back(polygon(b, m.depth));
+      m.outlines.push_back(polygon(b, cv::Mat(m.depth.size(), CV_16UC1, cv::Scalar(1))));
       m.notes.push_back(b.value("note", ""));
     }
     if (photo.contains("not_boxes"))

@@ -41,7 +41,8 @@ struct MarkedPhoto {
   Intrinsics intrinsics;  ///< the estimate of its README: fx = fy = 2000 px at 1280 px wide
   perception::DepthRange range{600, 800};
   cv::Mat depth;                   ///< as `plan --depth-range 600,800` reads it
-  std::vector<cv::Mat> boxes;      ///< marked boxes (0/255, their polygons)
+  std::vector<cv::Mat> boxes;      ///< marked boxes (0/255: their polygons' pixels with a return)
+  std::vector<cv::Mat> outlines;   ///< the same polygons, every pixel
   std::vector<std::string> notes;  ///< per box ("" where none)
   std::vector<cv::Mat> not_boxes;  ///< the hand or tool
 };

@@ -81,6 +81,7 @@ int join_across_bands(std::vector<Segment>& segs, const cv::Mat& points,
         if (w.pixels < cfg.band_join_fraction * w.union_px) continue;
         if (w.on_plane < std::max(10.0, 0.02 * w.pixels)) continue;
         if (w.off_plane > 0.02 * w.pixels) continue;
+        if (w.pixels - w.on_plane - w.off_plane < 0.9 * w.pixels) continue;  // mostly no return
         if (w.filled < 0.85) continue;  // a trapezoid: a box yawed in perspective
         Segment& keep = segs[a];
         Segment& gone = segs[b];

@@ -55,7 +55,12 @@ SegmenterConfig settings_for_8bit(SegmenterConfig c, const DepthRange& r) {
     c.smooth_radius_px = 3;
     c.smooth_range_mm = std::max(5.0, 3 * step);
   }
-  c.coplanar_mm = std::max(c.coplanar_mm, 1.5 * step);
+  // Faces within 1.5 steps of one plane are one plane. The 16-bit default (1.5 mm) is no floor:
+  // over a 200 mm range (0.79 mm steps, issue 40's real photos) flush boxes whose fronts differ
+  // by 1.2-1.5 mm were joined (with it 39 of 56 boxes one segment, with 1.5 steps 41). A value
+  // set otherwise stays the least.
+  const double default_mm = SegmenterConfig{}.coplanar_mm;
+  c.coplanar_mm = std::max(c.coplanar_mm == default_mm ? 0.0 : c.coplanar_mm, 1.5 * step);
   // Seams between flush boxes are a few pixels wide: segment at the size bound only.
   if (c.working_focal_px < 0) c.working_focal_px = 0;
   // Quantised (>= 2 mm steps) and smoothed planes: split faces only above planarity_mm, as
@@ -145,10 +150,10 @@ cv::Mat depth_from_any_image(cv::Mat img, bool jpeg, const std::optional<DepthRa
     if (!range)
       throw Error(what + ": is an 8-bit image; give its depth range with --depth-range NEAR,FAR");
     // A sensor clips what is nearer than NEAR to the brightest value (issue 40's real photos: a
-    // hand or tool held before the shelf, 77-97 % of its pixels at 250-255): not a depth but
-    // "at NEAR or nearer", so no return, as in the sensor model. JPEG spreads the 255 over the
-    // same kJpegBlack values as the black (the near end loses kJpegBlack / 254 of the span).
-    img.setTo(0, img >= (jpeg ? 256 - kJpegBlack : 255));
+    // hand or tool held before the shelf, 77-97 % of its pixels at 250-255, almost none at
+    // 240-249): not a depth but "at NEAR or nearer", so no return, as in the sensor model. JPEG
+    // spreads the 255 down to 250 (the near end loses 6 / 254 of the span).
+    img.setTo(0, img >= (jpeg ? 250 : 255));
     depth = depth_from_8bit(img, *range);
   } else if (img.depth() == CV_32F) {
     // 32-bit float images (metres, as some ROS drivers publish); NaN = no data.

@@ -24,8 +24,9 @@ DepthRange parse_depth_range(const std::string& text, const std::string& what);
 
 /// Segmentation settings for 8-bit depth, which comes in steps of (FAR - NEAR) / 254 mm:
 /// with `smooth_radius_px` auto (-1), an edge-preserving mean of radius 3 px within 3 steps
-/// (at least 5 mm); coplanar_mm widened to at least 1.5 steps; split_rms_mm raised to
-/// planarity_mm.
+/// (at least 5 mm); coplanar_mm 1.5 steps (or the value set, if larger and not the 16-bit
+/// default); split_rms_mm raised to planarity_mm; working_focal_px auto (-1) off: segmented at
+/// the max_width_px x max_height_px bound, where the seams between flush boxes survive.
 SegmenterConfig settings_for_8bit(SegmenterConfig config, const DepthRange& range);
 
 /// A point cloud in the camera's optical frame (m) -> 16-bit depth image of the intrinsics'

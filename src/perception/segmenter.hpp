@@ -84,9 +84,12 @@ struct SegmenterConfig {
   int min_segment_pixels = 150;  ///< smaller segments are dropped
   /// Two segments whose front faces lie on one plane are one box seen through a dark band
   /// without returns (bands.cpp) when what lies between them is at least this fraction of their
-  /// pixels (a band, not a seam between flush boxes), no return or returns on that plane (a few
-  /// at least: the band's speckles), and the two fill a rectangle. 0 = off.
-  double band_join_fraction = 0.05;
+  /// pixels (a band across the box, not a seam or a gap between two), at least 90 % no return
+  /// and the rest on that plane (a few returns at least: the band's speckles), and the two fill
+  /// a rectangle. Measured (issue 40): the real photos' two bands are 0.64 and 0.71 of their
+  /// box's returns, the false joins it made on the simulator's renders at 0.05 were 0.12-0.27.
+  /// 0 = off.
+  double band_join_fraction = 0.3;
   /// The workspace crop also cuts each box's strip within the margins (the bottom of a box on
   /// the floor, the back of a top face at the back wall): pixels up to this far outside the
   /// workspace that continue a face's plane outward (within planarity_mm) are given back to
