@@ -145,7 +145,7 @@ target_compile_definitions(shelfpick_plan PUBLIC ${PCL_DEFINITIONS})
 
 # The planning service (cpp-httplib, Debian's split build: header + libcpp-httplib.so).
 pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
-add_library(shelfpick_service STATIC src/service/service.cpp)
+add_library(shelfpick_service STATIC src/service/service.cpp src/service/page.cpp)
 target_link_libraries(shelfpick_service PUBLIC shelfpick_plan PkgConfig::HTTPLIB Threads::Threads)
 
 add_executable(shelfpick

@@ -125,6 +125,27 @@ TEST(Service, GoodBadAndConcurrentRequests) {
   EXPECT_EQ(jp["target"], 0);
   EXPECT_EQ(jp["pictures"].count("chosen.png"), 1u);
   EXPECT_EQ(jp["pictures"]["chosen.png"].get<std::string>().rfind("iVBORw0KGgo", 0), 0u);
+  // ... the same asked in the query (issue 41: what the page asks), and none without asking.
+  res = cli.Post("/plan?pictures=1", form(depth, camera));
+  ASSERT_TRUE(res);
+  ASSERT_EQ(res->status, 200) << res->body;
+  EXPECT_EQ(Json::parse(res->body)["pictures"]["segmentation.png"].get<std::string>().rfind(
+                "iVBORw0KGgo", 0),
+            0u);
+  res = cli.Post("/plan", form(depth, camera));
+  ASSERT_TRUE(res);
+  EXPECT_EQ(Json::parse(res->body).count("pictures"), 0u);
+  // The page at / (issue 41): whole, HTML, asking only its own service, loading nothing from
+  // anywhere else (it must work offline: no http(s) URL in it at all).
+  auto page = cli.Get("/");
+  ASSERT_TRUE(page);
+  EXPECT_EQ(page->status, 200);
+  EXPECT_EQ(page->get_header_value("Content-Type").rfind("text/html", 0), 0u);
+  EXPECT_NE(page->body.find("<form id=\"plan-form\">"), std::string::npos);
+  EXPECT_NE(page->body.find("fetch(\"/plan?pictures=1\""), std::string::npos);
+  EXPECT_NE(page->body.find("</html>"), std::string::npos);
+  EXPECT_EQ(page->body.find("http://"), std::string::npos);
+  EXPECT_EQ(page->body.find("https://"), std::string::npos);
   // A request's settings change what they name and keep the service's other settings.
   items = form(depth, camera);
   items.push_back({"settings", "{\"threshold\": 0.3}", "", ""});

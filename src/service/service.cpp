@@ -1,5 +1,7 @@
 #include "service/service.hpp"
 
+#include "service/page.hpp"
+
 #include <httplib.h>
 #include <malloc.h>
 #include <spdlog/spdlog.h>
@@ -136,7 +138,10 @@ void Service::Impl::handle_plan(const httplib::Request& req, httplib::Response& 
       in.instance = perception::decode_instance_mask(req.get_file_value("mask").content,
                                                      in.depth.size(), "mask");
     pc.validate("request");
-    const bool pictures = field(req, "pictures") == "1" || field(req, "pictures") == "true";
+    // As a form field, or in the query (POST /plan?pictures=1, what the page asks).
+    const std::string wanted =
+        req.has_param("pictures") ? req.get_param_value("pictures") : field(req, "pictures");
+    const bool pictures = wanted == "1" || wanted == "true";
     pc.keep_probabilities = pictures;
     // A free worker (the queue is bounded above).
     int w = -1;
@@ -189,6 +194,9 @@ Service::Service(ServiceConfig config) : impl_(std::make_unique<Impl>()) {
   s.server.set_payload_max_length(c.max_request_bytes);
   const int threads = c.workers + c.queue + 2;  // room to accept, and to refuse with 503
   s.server.new_task_queue = [threads] { return new httplib::ThreadPool(threads); };
+  s.server.Get("/", [](const httplib::Request&, httplib::Response& res) {
+    res.set_content(page_html(), "text/html; charset=utf-8");
+  });
   s.server.Get("/health", [](const httplib::Request&, httplib::Response& res) {
     reply(res, 200, Json{{"status", "ok"}});
   });
@@ -203,7 +211,7 @@ Service::Service(ServiceConfig config) : impl_(std::make_unique<Impl>()) {
     const std::string what = res.status == 413 ? "request too large"
                              : res.status == 404
                                  ? "no such endpoint: " + req.method + " " + req.path +
-                                       " (POST /plan, GET /health, GET /info)"
+                                       " (GET /, POST /plan, GET /health, GET /info)"
                                  : "bad request";
     reply_error(res, res.status, what);
   });

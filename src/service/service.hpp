@@ -7,7 +7,8 @@
 //                 optionally depth_range ("NEAR,FAR" mm), mask (file), mode (safest|target),
 //                 target (segment id), target_pixel ("U,V"), settings (planner settings JSON,
 //                 as plan --config, applied on top of the service's), pictures ("1": the plan's
-//                 pictures as base64 PNG).
+//                 pictures as base64 PNG; also as the query, POST /plan?pictures=1).
+//   GET /         the browser page (page.hpp): upload, plan, see the pictures and candidates.
 //                 200: the plan JSON of docs/plan.schema.json (no safe action included);
 //                 400: a bad request, {"error": "..."}; 413: larger than max_request_bytes;
 //                 503: every worker busy and the queue full.

@@ -1,0 +1,210 @@
+// The page `serve` answers at GET / (issue 41): plain HTML, CSS and JavaScript in this file,
+// compiled into the binary, nothing fetched from anywhere but the service itself (POST /plan).
+#include "service/page.hpp"
+
+namespace shelfpick::service {
+
+const char* page_html() {
+  return R"PAGE(<!DOCTYPE html>
+<html lang="en">
+<head>
+<meta charset="utf-8">
+<meta name="viewport" content="width=device-width, initial-scale=1">
+<title>shelfpick: what the planner saw</title>
+<style>
+body { font: 14px/1.4 system-ui, sans-serif; margin: 1em 2em; color: #222; }
+h1 { font-size: 1.3em; margin: 0 0 .5em; }
+form { display: grid; grid-template-columns: max-content 1fr; gap: .4em 1em; max-width: 56em;
+       padding: .8em; background: #f4f4f4; border-radius: 6px; }
+form label { font-weight: 600; }
+textarea { font: 12px monospace; width: 100%; height: 4.5em; }
+#error { color: #b00; font-weight: 600; margin: .6em 0; white-space: pre-wrap; }
+#summary { margin: .6em 0; font-size: 1.05em; }
+#command { font: 12px monospace; background: #f4f4f4; padding: .4em; overflow-x: auto; }
+#pictures { display: flex; flex-wrap: wrap; gap: 1em; }
+#pictures figure { margin: 0; }
+#pictures img { max-width: 480px; border: 1px solid #ccc; image-rendering: pixelated; }
+#pictures img.click { cursor: crosshair; }
+table { border-collapse: collapse; margin: .6em 0; }
+th, td { border: 1px solid #ccc; padding: .15em .5em; text-align: right; }
+th { background: #eee; cursor: pointer; user-select: none; }
+tr.chosen td { background: #dfd; font-weight: 600; }
+.hidden { display: none; }
+</style>
+</head>
+<body>
+<h1>shelfpick: what the planner saw</h1>
+<form id="plan-form">
+  <label for="depth">depth image</label>
+  <input id="depth" name="depth" type="file" accept=".png,.jpg,.jpeg,.tif,.tiff" required>
+  <label for="camera-file">camera JSON</label>
+  <span><input id="camera-file" type="file" accept=".json"> or paste it:
+    <textarea id="camera" placeholder='{"width": 256, "height": 256, "fx": 380, ...}'></textarea></span>
+  <label for="depth-range">depth range (8-bit)</label>
+  <input id="depth-range" placeholder="NEAR,FAR in mm, e.g. 600,800">
+  <label for="mode">mode</label>
+  <select id="mode"><option>safest</option><option>target</option></select>
+  <label for="target-pixel">target pixel</label>
+  <input id="target-pixel" placeholder="U,V (click the segmentation picture)">
+  <label for="settings">planner settings</label>
+  <textarea id="settings" placeholder='optional JSON, as plan --config'></textarea>
+  <span></span><button id="submit" type="submit">Plan</button>
+</form>
+<div id="error" role="alert"></div>
+<div id="result" class="hidden">
+  <div id="summary"></div>
+  <div id="command"></div>
+  <div id="pictures"></div>
+  <h2>Candidates</h2>
+  <table id="candidates"><thead></thead><tbody></tbody></table>
+  <h2>Timing</h2>
+  <table id="timing"><tbody></tbody></table>
+</div>
+<script>
+"use strict";
+const $ = (id) => document.getElementById(id);
+let plan = null, sortKey = "rank", sortUp = true;
+
+function fmt(v) {
+  if (v === null || v === undefined) return "";
+  if (typeof v === "number") return Number.isInteger(v) ? String(v) : v.toFixed(3);
+  return String(v);
+}
+
+function columns(cands) {
+  const cols = [["rank", c => c.rank], ["extract", c => c.extract],
+                ["support", c => c.support === null ? "none" : c.support],
+                ["feasible", c => c.feasible ? "yes" : "no"], ["r_c", c => c.risk],
+                ["outcome risk", c => c.outcome_risk], ["mean p_C", c => c.mean_p_collapse]];
+  if (cands.some(c => c.sim_risk !== undefined))
+    cols.push(["simulated risk", c => c.sim_risk]);
+  cols.push(["why not", c => c.infeasible_reason]);
+  return cols;
+}
+
+function showCandidates() {
+  const cands = plan.candidates || [];
+  const cols = columns(cands);
+  const head = $("candidates").tHead, body = $("candidates").tBodies[0];
+  head.innerHTML = "";
+  body.innerHTML = "";
+  const tr = head.insertRow();
+  for (const [name] of cols) {
+    const th = document.createElement("th");
+    th.textContent = name + (name === sortKey ? (sortUp ? " \u25b2" : " \u25bc") : "");
+    th.onclick = () => { sortUp = name === sortKey ? !sortUp : true; sortKey = name; showCandidates(); };
+    tr.appendChild(th);
+  }
+  const get = (cols.find(c => c[0] === sortKey) || cols[0])[1];
+  const rows = cands.slice().sort((a, b) => {
+    const x = get(a), y = get(b);
+    const r = (x === undefined || x === null) ? 1 : (y === undefined || y === null) ? -1
+            : (x < y ? -1 : x > y ? 1 : 0);
+    return sortUp ? r : -r;
+  });
+  const act = plan.action;
+  for (const c of rows) {
+    const row = body.insertRow();
+    if (act && c.extract === act.extract && c.support === act.support) row.className = "chosen";
+    for (const [, f] of cols) row.insertCell().textContent = fmt(f(c));
+  }
+}
+
+function showPictures(pictures) {
+  const box = $("pictures");
+  box.innerHTML = "";
+  for (const [name, data] of Object.entries(pictures || {})) {
+    const fig = document.createElement("figure");
+    const img = document.createElement("img");
+    img.src = "data:image/png;base64," + data;
+    img.alt = name;
+    if (name === "segmentation.png") {
+      img.className = "click";
+      img.title = "click: plan with this pixel as the target";
+      img.onclick = (e) => {
+        const u = Math.round(e.offsetX * img.naturalWidth / img.clientWidth);
+        const v = Math.round(e.offsetY * img.naturalHeight / img.clientHeight);
+        $("target-pixel").value = u + "," + v;
+        $("mode").value = "target";
+        $("plan-form").requestSubmit();
+      };
+    }
+    const cap = document.createElement("figcaption");
+    cap.textContent = name;
+    fig.append(img, cap);
+    box.appendChild(fig);
+  }
+}
+
+function command() {
+  const f = $("depth").files[0];
+  let c = "shelfpick plan --depth " + (f ? f.name : "DEPTH") + " --camera camera.json";
+  if ($("depth-range").value.trim()) c += " --depth-range " + $("depth-range").value.trim();
+  if ($("mode").value === "target") c += " --mode target";
+  if ($("target-pixel").value.trim()) c += " --target-pixel " + $("target-pixel").value.trim();
+  if ($("settings").value.trim()) c += " --config settings.json";
+  return c;
+}
+
+function show(j) {
+  plan = j;
+  $("result").classList.remove("hidden");
+  const a = j.action;
+  $("summary").textContent = a
+      ? "Extract segment " + a.extract + (a.support === null ? ", no support" : ", hold segment " + a.support)
+        + " (r_c " + fmt(a.risk) + (a.outcome_risk !== undefined ? ", outcome risk " + fmt(a.outcome_risk) : "")
+        + (a.sim_risk !== undefined ? ", simulated risk " + fmt(a.sim_risk) : "")
+        + "), " + (j.segments || []).length + " segments, " + (j.candidates || []).length + " candidates"
+      : "No safe action: " + (j.no_action_reason || j.status);
+  $("command").textContent = command();
+  showPictures(j.pictures);
+  showCandidates();
+  const t = $("timing").tBodies[0];
+  t.innerHTML = "";
+  for (const [k, v] of Object.entries(j.timing_ms || {})) {
+    const r = t.insertRow();
+    r.insertCell().textContent = k;
+    r.insertCell().textContent = fmt(v) + " ms";
+  }
+}
+
+$("camera-file").onchange = async () => {
+  const f = $("camera-file").files[0];
+  if (f) $("camera").value = await f.text();
+};
+
+$("plan-form").onsubmit = async (e) => {
+  e.preventDefault();
+  $("error").textContent = "";
+  const fd = new FormData();
+  const depth = $("depth").files[0];
+  if (!depth) { $("error").textContent = "depth: choose a depth image"; return; }
+  fd.append("depth", depth, depth.name);
+  fd.append("camera", $("camera").value.trim() || "{}");
+  for (const [id, key] of [["depth-range", "depth_range"], ["target-pixel", "target_pixel"],
+                           ["settings", "settings"]])
+    if ($(id).value.trim()) fd.append(key, $(id).value.trim());
+  fd.append("mode", $("mode").value);
+  $("submit").disabled = true;
+  try {
+    const res = await fetch("/plan?pictures=1", { method: "POST", body: fd });
+    let j = null;
+    try { j = await res.json(); } catch (_) { j = null; }
+    if (!res.ok || !j) {
+      $("error").textContent = (j && j.error) ? j.error : ("the service answered " + res.status);
+      return;
+    }
+    show(j);
+  } catch (err) {
+    $("error").textContent = "no answer from the service: " + err;
+  } finally {
+    $("submit").disabled = false;
+  }
+};
+</script>
+</body>
+</html>
+)PAGE";
+}
+
+}  // namespace shelfpick::service
