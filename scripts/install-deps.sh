@@ -17,6 +17,8 @@ packages=(
   libgtest-dev                    # tests
   python3-jsonschema              # tests: plan JSON against docs/plan.schema.json
   slurm-wlm munge                 # tests: generate --shard auto on a local one-node SLURM
+  chromium                        # tests: serve's page in headless Chromium (ServicePage.*;
+                                  # installed with its recommended packages, as tested)
 )
 missing=()
 for p in "${packages[@]}"; do
@@ -29,7 +31,14 @@ if [ ${#missing[@]} -eq 0 ]; then
 else
   echo "install-deps: installing ${missing[*]}"
   $SUDO apt-get update -qq
-  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${missing[@]}"
+  rest=()
+  for p in "${missing[@]}"; do [ "$p" = chromium ] || rest+=("$p"); done
+  if [ ${#rest[@]} -gt 0 ]; then
+    DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${rest[@]}"
+  fi
+  if [ ${#rest[@]} -lt ${#missing[@]} ]; then  # chromium: with its fonts and helpers
+    DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq chromium
+  fi
 fi
 # Debian's LibTorch calls whichever libblas.so.3 the alternatives system selects. The reference
 # (netlib) BLAS makes every BLAS-backed layer (transposed convolutions, small convolutions) 5-10x

@@ -10,6 +10,8 @@
 #                               closed-loop trials: hundreds of MuJoCo + LibTorch runs
 #   Training.*, Model.LossFalls*, BadInputModel.*
 #                               training loops, nearly all of their time inside LibTorch
+#   ServicePage.*               serve's page in headless Chromium (a browser process; the
+#                               service's C++ paths are Service.*'s)
 #   RealPhotos.Segment*, RealPhotos.Scoring*, RealPhotosCli.*
 #                               96 segmentations and 51 plans of 1280 x 1024 photos (the pose
 #                               estimator's own tests, RealPhotos.Pose* and .APose*, and the
@@ -30,4 +32,4 @@ export UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1"
 export LSAN_OPTIONS="suppressions=$here/tests/sanitizers/lsan.supp:print_suppressions=0"
 cd build-asan
 ctest --output-on-failure -j"$(nproc)" --timeout 900 \
-  -E '^(Interrupt\.|SlurmLocal\.|Trial\.|TrialCli\.|TrialRunner\.|Demo\.|Training\.|Model\.LossFalls|BadInputModel\.|RealPhotos\.Segment|RealPhotos\.Scoring|RealPhotosCli\.)'
+  -E '^(Interrupt\.|SlurmLocal\.|Trial\.|TrialCli\.|TrialRunner\.|Demo\.|ServicePage\.|Training\.|Model\.LossFalls|BadInputModel\.|RealPhotos\.Segment|RealPhotos\.Scoring|RealPhotosCli\.)'

@@ -1,14 +1,18 @@
 // `shelfpick serve` on loopback (issue 19): good, bad and concurrent requests against one
 // in-process service, and the executable itself started, asked and stopped with SIGTERM. The
 // service's plan must be the library's plan of the same input (same model, same settings).
+#include <fcntl.h>
 #include <gtest/gtest.h>
 #include <httplib.h>
+#include <poll.h>
 #include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <opencv2/imgcodecs.hpp>
@@ -16,6 +20,7 @@
 
 #include "camera/camera.hpp"
 #include "common/json_util.hpp"
+#include "planner/plan_config.hpp"
 #include "planner/planner.hpp"
 #include "service/service.hpp"
 #include "test_util.hpp"
@@ -208,6 +213,206 @@ TEST(Service, GoodBadAndConcurrentRequests) {
   health = cli.Get("/health");
   ASSERT_TRUE(health);
   EXPECT_EQ(health->status, 200);
+}
+
+/// Debian's headless Chromium driven over the DevTools protocol on a pipe
+/// (--remote-debugging-pipe: the browser reads commands on fd 3 and answers on fd 4, each
+/// message JSON ended by a NUL), so the test needs no WebSocket client. Killed on destruction.
+class Chromium {
+ public:
+  explicit Chromium(const fs::path& profile) {
+    int in[2], out[2];
+    if (pipe(in) != 0 || pipe(out) != 0) return;
+    pid_ = fork();
+    if (pid_ == 0) {
+      dup2(in[0], 3), dup2(out[1], 4);
+      const int null = open("/dev/null", O_WRONLY);
+      dup2(null, 1), dup2(null, 2);
+      const std::string dir = "--user-data-dir=" + profile.string();
+      execlp("chromium", "chromium", "--headless=new", "--no-sandbox", "--disable-gpu",
+             "--no-first-run", "--disable-dev-shm-usage", "--window-size=1280,1600",
+             "--remote-debugging-pipe", dir.c_str(), "about:blank", static_cast<char*>(nullptr));
+      _exit(127);
+    }
+    close(in[0]), close(out[1]);
+    to_ = in[1], from_ = out[0];
+  }
+  ~Chromium() {
+    if (to_ >= 0) close(to_);
+    if (from_ >= 0) close(from_);
+    if (pid_ > 0) {
+      kill(pid_, SIGKILL);
+      waitpid(pid_, nullptr, 0);
+    }
+  }
+  Chromium(const Chromium&) = delete;
+  Chromium& operator=(const Chromium&) = delete;
+  bool started() const { return pid_ > 0 && to_ >= 0; }
+
+  /// Sends a command (in `session` where given) and returns its answer's "result"; throws on
+  /// an error answer, a closed pipe or `timeout_s` without the answer.
+  Json call(const std::string& method, const Json& params = Json::object(),
+            const std::string& session = "", double timeout_s = 60) {
+    Json msg = {{"id", ++id_}, {"method", method}, {"params", params}};
+    if (!session.empty()) msg["sessionId"] = session;
+    const std::string text = msg.dump() + std::string(1, '\0');
+    if (write(to_, text.data(), text.size()) != static_cast<ssize_t>(text.size()))
+      throw std::runtime_error("chromium: cannot write " + method);
+    const auto until = std::chrono::steady_clock::now() + std::chrono::duration<double>(timeout_s);
+    for (;;) {
+      const std::size_t end = buffer_.find('\0');
+      if (end != std::string::npos) {
+        const Json j = Json::parse(buffer_.substr(0, end));
+        buffer_.erase(0, end + 1);
+        if (j.value("id", -1) != id_) continue;  // an event, or another answer
+        if (j.contains("error")) throw std::runtime_error(method + ": " + j["error"].dump());
+        return j["result"];
+      }
+      const int ms = static_cast<int>(std::chrono::duration_cast<std::chrono::milliseconds>(
+                                          until - std::chrono::steady_clock::now())
+                                          .count());
+      if (ms <= 0) throw std::runtime_error("chromium: no answer to " + method);
+      pollfd p{from_, POLLIN, 0};
+      if (poll(&p, 1, ms) <= 0) continue;
+      char chunk[65536];
+      const ssize_t n = read(from_, chunk, sizeof chunk);
+      if (n <= 0) throw std::runtime_error("chromium: the pipe closed (" + method + ")");
+      buffer_.append(chunk, static_cast<std::size_t>(n));
+    }
+  }
+  /// A page's JavaScript expression, awaited; its value (JSON-serialisable).
+  Json evaluate(const std::string& session, const std::string& expression) {
+    const Json r =
+        call("Runtime.evaluate",
+             {{"expression", expression}, {"awaitPromise", true}, {"returnByValue", true}}, session,
+             120);
+    if (r.contains("exceptionDetails")) throw std::runtime_error(r["exceptionDetails"].dump());
+    return r["result"].value("value", Json());
+  }
+
+ private:
+  pid_t pid_ = -1;
+  int to_ = -1, from_ = -1, id_ = 0;
+  std::string buffer_;
+};
+
+/// What the page shows once a plan or an error is in (polled until the button is free again).
+const char* const kPageState = R"JS((async () => {
+  const $ = (id) => document.getElementById(id);
+  for (let i = 0; i < 1200 && $("submit").disabled; i++) await new Promise(r => setTimeout(r, 100));
+  return {summary: $("summary").textContent, error: $("error").textContent,
+          rows: document.querySelectorAll("#candidates tbody tr").length,
+          chosen: document.querySelectorAll("#candidates tr.chosen").length,
+          pictures: [...document.querySelectorAll("#pictures img")].map(i => i.alt),
+          command: $("command").textContent, busy: $("submit").disabled};
+})())JS";
+
+/// Fills the page's form as a user would (the depth file through a DataTransfer, which is what a
+/// file chooser gives the input) and presses Plan.
+std::string submit_script(const std::string& depth_png, const std::string& camera,
+                          const std::string& range) {
+  return "(() => { const $ = (id) => document.getElementById(id);"
+         "const bytes = Uint8Array.from(atob('" +
+         service::base64(depth_png) +
+         "'), c => c.charCodeAt(0));"
+         "const dt = new DataTransfer(); dt.items.add(new File([bytes], 'photo.png', "
+         "{type: 'image/png'})); $('depth').files = dt.files;"
+         "$('camera').value = " +
+         Json(camera).dump() + "; $('depth-range').value = " + Json(range).dump() +
+         "; $('plan-form').requestSubmit(); return true; })()";
+}
+
+/// RFC 4648 base64 to bytes (what the DevTools protocol sends a screenshot as).
+std::string unbase64(const std::string& text) {
+  std::string out;
+  unsigned buf = 0;
+  int bits = 0;
+  for (const char ch : text) {
+    const char* const alphabet = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+    const char* at = std::strchr(alphabet, ch);
+    if (ch == '=' || !at || !ch) break;
+    buf = (buf << 6) | static_cast<unsigned>(at - alphabet);
+    bits += 6;
+    if (bits >= 8) out += static_cast<char>((buf >> (bits -= 8)) & 0xff);
+  }
+  return out;
+}
+
+std::string read_file(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+}
+
+// Issue 41: the page in a real browser. `serve` on loopback, Debian's headless Chromium loads
+// its page, a user's upload of the test photo (tests/data/structured_light_8bit.png, 8-bit
+// over 400-1000 mm, with its camera) plans it: the chosen action is named and marked in the
+// candidate table, one row per candidate of the plan the service returns for the same input,
+// and the pictures are shown. The same page then gets a bad upload (a depth range with NEAR >
+// FAR) and shows the service's one-line message. A screenshot is saved for docs/service.md.
+TEST(ServicePage, TheBrowserPlansATestPhotoAndShowsABadUploadsMessage) {
+  service::ServiceConfig c;
+  c.port = 0;
+  c.model = kModel;
+  c.planner = planner::front_end_config();
+  Running r(c);
+  ASSERT_TRUE(r.service.ready());
+  const fs::path dir = test::work_dir("service_page");
+  Chromium browser(dir / "profile");
+  ASSERT_TRUE(browser.started()) << "chromium could not be started (scripts/install-deps.sh)";
+  const std::string url = "http://127.0.0.1:" + std::to_string(r.service.port()) + "/";
+  const std::string data = std::string(SHELFPICK_SOURCE_DIR) + "/tests/data/";
+  const std::string depth = read_file(data + "structured_light_8bit.png");
+  const std::string camera = read_file(data + "structured_light_camera.json");
+  // The service's own answer for the same input: what the page must show.
+  httplib::Client cli("127.0.0.1", r.service.port());
+  cli.set_read_timeout(120, 0);
+  auto items = form(depth, camera);
+  items.push_back({"depth_range", "400,1000", "", ""});
+  const auto direct = cli.Post("/plan", items);
+  ASSERT_TRUE(direct);
+  ASSERT_EQ(direct->status, 200) << direct->body;
+  const Json plan = Json::parse(direct->body);
+  ASSERT_EQ(plan["status"], "action");
+  try {
+    const Json target = browser.call("Target.createTarget", {{"url", "about:blank"}});
+    const std::string session =
+        browser.call("Target.attachToTarget",
+                     {{"targetId", target["targetId"]}, {"flatten", true}})["sessionId"];
+    browser.call("Page.navigate", {{"url", url}}, session);
+    browser.evaluate(session,
+                     "(async () => { while (document.readyState !== 'complete' || "
+                     "!document.getElementById('plan-form')) await new Promise(r => "
+                     "setTimeout(r, 50)); return true; })()");
+    browser.evaluate(session, submit_script(depth, camera, "400,1000"));
+    const Json shown = browser.evaluate(session, kPageState);
+    EXPECT_FALSE(shown["busy"].get<bool>());
+    EXPECT_EQ(shown["error"], "");
+    const int e = plan["action"]["extract"];
+    const std::string held =
+        plan["action"]["support"].is_null()
+            ? "no support"
+            : "hold segment " + std::to_string(plan["action"]["support"].get<int>());
+    const std::string summary = shown["summary"];
+    EXPECT_EQ(summary.rfind("Extract segment " + std::to_string(e) + ", " + held, 0), 0u)
+        << summary;
+    EXPECT_EQ(shown["rows"], plan["candidates"].size());
+    EXPECT_EQ(shown["chosen"], 1);
+    const std::vector<std::string> pictures = shown["pictures"];
+    EXPECT_NE(std::find(pictures.begin(), pictures.end(), "chosen.png"), pictures.end());
+    EXPECT_NE(std::find(pictures.begin(), pictures.end(), "segmentation.png"), pictures.end());
+    EXPECT_NE(shown["command"].get<std::string>().find("--depth-range 400,1000"),
+              std::string::npos);
+    const Json shot = browser.call("Page.captureScreenshot", {{"format", "png"}}, session);
+    std::ofstream(dir / "page.png", std::ios::binary) << unbase64(shot["data"]);
+    // A bad upload: the service's message, on the page, and no half-drawn result changed.
+    browser.evaluate(session, submit_script(depth, camera, "1000,400"));
+    const Json bad = browser.evaluate(session, kPageState);
+    EXPECT_EQ(bad["error"], "depth_range: need 0 < NEAR < FAR < 65535 mm, got '1000,400'");
+    EXPECT_EQ(bad["summary"], shown["summary"]);  // the last good plan stays as it was
+    browser.call("Browser.close");
+  } catch (const std::exception& ex) {
+    FAIL() << ex.what();
+  }
 }
 
 // The executable: `serve --port 0` prints where it listens, answers, and exits 0 on SIGTERM.

@@ -113,7 +113,10 @@ function showCandidates() {
 function showPictures(pictures) {
   const box = $("pictures");
   box.innerHTML = "";
-  for (const [name, data] of Object.entries(pictures || {})) {
+  const first = ["segmentation.png", "chosen.png", "candidates.png", "estimate.png"];
+  const rank = (n) => first.includes(n) ? first.indexOf(n) : first.length;
+  const entries = Object.entries(pictures || {}).sort((a, b) => rank(a[0]) - rank(b[0]));
+  for (const [name, data] of entries) {
     const fig = document.createElement("figure");
     const img = document.createElement("img");
     img.src = "data:image/png;base64," + data;
