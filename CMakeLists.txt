@@ -145,8 +145,11 @@ target_compile_definitions(shelfpick_plan PUBLIC ${PCL_DEFINITIONS})
 
 # The planning service (cpp-httplib, Debian's split build: header + libcpp-httplib.so).
 pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
-add_library(shelfpick_service STATIC src/service/service.cpp src/service/page.cpp)
-target_link_libraries(shelfpick_service PUBLIC shelfpick_plan PkgConfig::HTTPLIB Threads::Threads)
+pkg_check_modules(LIBZIP REQUIRED IMPORTED_TARGET libzip)  # serve: a kept plan as a zip
+add_library(shelfpick_service STATIC src/service/service.cpp src/service/page.cpp
+                                     src/service/history.cpp)
+target_link_libraries(shelfpick_service PUBLIC shelfpick_plan PkgConfig::HTTPLIB Threads::Threads
+                                               PkgConfig::LIBZIP)
 
 add_executable(shelfpick
   src/cli/main.cpp

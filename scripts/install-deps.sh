@@ -10,6 +10,7 @@ packages=(
   libpcl-dev                      # point clouds, normals, region growing (perception)
   nlohmann-json3-dev libcli11-dev libspdlog-dev
   libcpp-httplib-dev              # serve: the HTTP/JSON planning service
+  libzip-dev                      # serve: a kept plan downloaded as a zip
   pybind11-dev python3-dev python3-numpy   # import shelfpick (the Python module)
   python3-pytest                  # tests: the Python module's tests (tests/python)
   python3-pil curl                # tests: the docs check's fixture files, and its curl commands

@@ -8,6 +8,7 @@
 #include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
+#include <zip.h>
 
 #include <algorithm>
 #include <atomic>
@@ -15,6 +16,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <opencv2/imgcodecs.hpp>
 #include <thread>
 
@@ -78,6 +80,7 @@ TEST(Service, GoodBadAndConcurrentRequests) {
   c.queue = 1;
   c.max_request_bytes = 2u << 20;
   c.planner.max_risk = 0.9;  // not the default: a request's settings apply on top of it
+  c.history = 2;
   Running r(c);
   ASSERT_TRUE(r.service.ready());
   httplib::Client cli("127.0.0.1", r.service.port());
@@ -213,6 +216,17 @@ TEST(Service, GoodBadAndConcurrentRequests) {
   health = cli.Get("/health");
   ASSERT_TRUE(health);
   EXPECT_EQ(health->status, 200);
+  // The history keeps the last 2 plans of the many made, newest first; others are gone.
+  auto history = cli.Get("/history");
+  ASSERT_TRUE(history);
+  const Json h = Json::parse(history->body);
+  EXPECT_EQ(h["kept"], 2);
+  ASSERT_EQ(h["plans"].size(), 2u);
+  EXPECT_GT(h["plans"][0]["id"].get<int>(), h["plans"][1]["id"].get<int>());
+  auto gone = cli.Get("/history/1/plan.zip");
+  ASSERT_TRUE(gone);
+  EXPECT_EQ(gone->status, 404);
+  EXPECT_NE(gone->body.find("history: no plan 1"), std::string::npos) << gone->body;
 }
 
 /// Debian's headless Chromium driven over the DevTools protocol on a pipe
@@ -338,6 +352,31 @@ std::string unbase64(const std::string& text) {
   return out;
 }
 
+/// The files of a zip archive (libzip, from memory): name -> bytes.
+std::map<std::string, std::string> unzip(const std::string& bytes) {
+  std::map<std::string, std::string> out;
+  zip_error_t error;
+  zip_error_init(&error);
+  zip_source_t* src = zip_source_buffer_create(bytes.data(), bytes.size(), 0, &error);
+  if (!src) return out;
+  zip_t* z = zip_open_from_source(src, ZIP_RDONLY, &error);
+  if (!z) {
+    zip_source_free(src);
+    return out;
+  }
+  for (zip_int64_t i = 0; i < zip_get_num_entries(z, 0); ++i) {
+    zip_stat_t st;
+    zip_file_t* f = zip_stat_index(z, i, 0, &st) == 0 ? zip_fopen_index(z, i, 0) : nullptr;
+    if (!f) continue;
+    std::string data(static_cast<std::size_t>(st.size), '\0');
+    if (zip_fread(f, data.data(), st.size) == static_cast<zip_int64_t>(st.size))
+      out[st.name] = std::move(data);
+    zip_fclose(f);
+  }
+  zip_discard(z);
+  return out;
+}
+
 std::string read_file(const fs::path& p) {
   std::ifstream in(p, std::ios::binary);
   return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
@@ -402,6 +441,29 @@ TEST(ServicePage, TheBrowserPlansATestPhotoAndShowsABadUploadsMessage) {
     EXPECT_NE(std::find(pictures.begin(), pictures.end(), "segmentation.png"), pictures.end());
     EXPECT_NE(shown["command"].get<std::string>().find("--depth-range 400,1000"),
               std::string::npos);
+    // The plan is kept: the page shows its command line, and that command run on the files
+    // of its zip plans the same action.
+    const Json kept = Json::parse(cli.Get("/history")->body)["plans"][0];
+    EXPECT_EQ(shown["command"], kept["command"]);
+    auto zip = cli.Get(kept["zip"].get<std::string>());
+    ASSERT_TRUE(zip);
+    ASSERT_EQ(zip->status, 200);
+    EXPECT_EQ(zip->get_header_value("Content-Type"), "application/zip");
+    const std::map<std::string, std::string> files = unzip(zip->body);
+    for (const char* name : {"depth.png", "camera.json", "settings.json", "plan.json",
+                             "command.txt", "pictures/chosen.png"})
+      EXPECT_EQ(files.count(name), 1u) << name;
+    const fs::path again = dir / "again";
+    fs::create_directories(again / "pictures");
+    for (const auto& [name, bytes] : files) std::ofstream(again / name, std::ios::binary) << bytes;
+    std::string command = files.at("command.txt");
+    ASSERT_EQ(command.rfind("shelfpick plan ", 0), 0u) << command;
+    command = "cd " + again.string() + " && " + SHELFPICK_BINARY + command.substr(9);
+    command.erase(command.find_last_not_of("\n") + 1);
+    ASSERT_EQ(std::system((command + " > run.log 2>&1").c_str()), 0) << command;
+    const Json replanned = read_json_file(again / "plan.json");
+    EXPECT_EQ(replanned["action"]["extract"], plan["action"]["extract"]);
+    EXPECT_EQ(replanned["action"]["support"], plan["action"]["support"]);
     const Json shot = browser.call("Page.captureScreenshot", {{"format", "png"}}, session);
     std::ofstream(dir / "page.png", std::ios::binary) << unbase64(shot["data"]);
     // A bad upload: the service's message, on the page, and no half-drawn result changed.

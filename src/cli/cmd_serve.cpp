@@ -21,13 +21,15 @@ Command add_serve(CLI::App& root) {
   struct Args {
     std::string model = SHELFPICK_DEFAULT_MODEL, host = "127.0.0.1", config, device = "cpu";
     std::string precision = "auto";
-    int port = 8080, workers = 1, queue = 8, threads = 0;
+    int port = 8080, workers = 1, queue = 8, threads = 0, history = 20;
     double max_request_mb = 64;
     std::optional<double> suction_mm;
   };
   auto a = std::make_shared<Args>();
   CLI::App* app = root.add_subcommand(
-      "serve", "the planner as a warm HTTP/JSON service (POST /plan, GET /health, GET /info)");
+      "serve",
+      "the planner as a warm HTTP/JSON service and a page (GET /, POST /plan, GET /history, GET "
+      "/health, GET /info)");
   app->add_option("--model", a->model, "model file or folder (default: models/default)");
   app->add_option("--host", a->host, "address to listen on (127.0.0.1)");
   app->add_option("--port", a->port, "port (8080; 0 = any free port, printed)");
@@ -35,12 +37,14 @@ Command add_serve(CLI::App& root) {
   app->add_option("--queue", a->queue, "requests that may wait for a worker; more get 503 (8)");
   app->add_option("--max-request-mb", a->max_request_mb, "largest request body, MB (64)");
   app->add_option("--config", a->config, "planner settings JSON (as plan --config): the defaults");
+  app->add_option("--history", a->history,
+                  "last plans kept with their inputs for the page and GET /history (20; 0 = none)");
   app->add_option("--suction-mm", a->suction_mm, "suction cup diameter in mm (15, as plan)");
   add_network_options(*app, a->device, a->threads, a->precision);
   return {app, [a] {
             service::ServiceConfig c;
             c.host = a->host, c.port = a->port, c.model = a->model, c.device = a->device;
-            c.workers = a->workers, c.queue = a->queue;
+            c.workers = a->workers, c.queue = a->queue, c.history = a->history;
             if (!(a->max_request_mb > 0 && a->max_request_mb <= 4096))
               throw Error("--max-request-mb: must be in (0, 4096]");
             c.max_request_bytes = static_cast<std::size_t>(a->max_request_mb * (1 << 20));

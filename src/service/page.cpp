@@ -60,6 +60,10 @@ tr.chosen td { background: #dfd; font-weight: 600; }
   <h2>Timing</h2>
   <table id="timing"><tbody></tbody></table>
 </div>
+<h2>History</h2>
+<div id="history-note"></div>
+<table id="history"><thead><tr><th>plan</th><th>time (UTC)</th><th>result</th><th>files</th>
+<th>command line</th></tr></thead><tbody></tbody></table>
 <script>
 "use strict";
 const $ = (id) => document.getElementById(id);
@@ -171,6 +175,32 @@ function show(j) {
   }
 }
 
+async function showHistory(current) {
+  let h = null;
+  try { h = await (await fetch("/history")).json(); } catch (_) { return; }
+  const body = $("history").tBodies[0];
+  body.innerHTML = "";
+  $("history-note").textContent = h.kept > 0 ? "The service keeps its last " + h.kept + " plans."
+                                             : "The service keeps no plans (serve --history 0).";
+  for (const p of h.plans || []) {
+    const row = body.insertRow();
+    if (p.id === current) row.className = "chosen";
+    row.insertCell().textContent = p.id;
+    row.insertCell().textContent = p.time;
+    row.insertCell().textContent = p.summary;
+    const a = document.createElement("a");
+    a.href = p.zip;
+    a.textContent = "plan-" + p.id + ".zip";
+    row.insertCell().appendChild(a);
+    const cmd = row.insertCell();
+    cmd.textContent = p.command;
+    cmd.style.textAlign = "left";
+    cmd.style.fontFamily = "monospace";
+    if (p.id === current) $("command").textContent = p.command;
+  }
+}
+showHistory(null);
+
 $("camera-file").onchange = async () => {
   const f = $("camera-file").files[0];
   if (f) $("camera").value = await f.text();
@@ -198,6 +228,8 @@ $("plan-form").onsubmit = async (e) => {
       return;
     }
     show(j);
+    const kept = res.headers.get("X-Shelfpick-History");
+    await showHistory(kept ? Number(kept) : null);
   } catch (err) {
     $("error").textContent = "no answer from the service: " + err;
   } finally {

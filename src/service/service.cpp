@@ -1,5 +1,6 @@
 #include "service/service.hpp"
 
+#include "service/history.hpp"
 #include "service/page.hpp"
 
 #include <httplib.h>
@@ -9,7 +10,9 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include <algorithm>
+#include <chrono>
 #include <condition_variable>
+#include <ctime>
 #include <mutex>
 #include <vector>
 
@@ -44,8 +47,23 @@ void ServiceConfig::validate() const {
   if (queue < 0) throw Error("serve: --queue must be >= 0, got " + std::to_string(queue));
   if (port < 0 || port > 65535) throw Error("serve: --port must be in 0..65535");
   if (max_request_bytes < 1024) throw Error("serve: --max-request-mb is too small");
+  if (history < 0 || history > 1000)
+    throw Error("serve: --history must be in 0..1000, got " + std::to_string(history));
   planner.validate("serve");
 }
+
+namespace {
+/// One line of a plan JSON: the action, or why there is none.
+std::string plan_summary(const Json& j) {
+  if (j.value("status", "") != "action" || !j.contains("action"))
+    return "no safe action: " + j.value("no_action_reason", j.value("status", std::string()));
+  const Json& a = j["action"];
+  std::string s = "extract " + std::to_string(a["extract"].get<int>());
+  s +=
+      a["support"].is_null() ? ", no support" : ", hold " + std::to_string(a["support"].get<int>());
+  return s;
+}
+}  // namespace
 
 struct Service::Impl {
   ServiceConfig cfg;
@@ -56,6 +74,7 @@ struct Service::Impl {
   std::atomic<int> in_flight{0};
   std::atomic<bool> ready{false};
   httplib::Server server;
+  std::unique_ptr<PlanHistory> history;
 
   void handle_plan(const httplib::Request& req, httplib::Response& res);
   Json info() const;
@@ -164,14 +183,41 @@ void Service::Impl::handle_plan(const httplib::Request& req, httplib::Response& 
     } give_back{*this, w};
     const planner::Plan plan = planners[w]->plan(in, pc);
     Json j = planner::plan_to_json(plan, in, pc, {cfg.model, true});
+    std::vector<std::pair<std::string, std::string>> pngs;  // name, PNG bytes
     if (pictures) {
       Json pics = Json::object();
       for (const auto& [name, image] : planner::plan_pictures(plan, in, pc.threshold)) {
         std::vector<uchar> png;
         cv::imencode(".png", image, png);
-        pics[name] = base64(std::string(png.begin(), png.end()));
+        pngs.emplace_back(name, std::string(png.begin(), png.end()));
+        pics[name] = base64(pngs.back().second);
       }
       j["pictures"] = pics;
+    }
+    if (cfg.history > 0) {  // kept with its inputs: the page lists it, GET /history/N/plan.zip
+      PlanRecord r;
+      const auto now = std::chrono::system_clock::to_time_t(std::chrono::system_clock::now());
+      char stamp[32];
+      std::strftime(stamp, sizeof stamp, "%Y-%m-%dT%H:%M:%SZ", std::gmtime(&now));
+      r.time = stamp;
+      r.depth = req.get_file_value("depth").content;
+      r.depth_name = r.depth.rfind("\xFF\xD8", 0) == 0  ? "depth.jpg"
+                     : r.depth.rfind("\x89PNG", 0) == 0 ? "depth.png"
+                                                        : "depth.tif";
+      r.camera = field(req, "camera");
+      r.mask = field(req, "mask");
+      r.settings = planner::to_json(pc).dump(2) + "\n";
+      Json without = j;  // the pictures go into the zip as PNG files
+      without.erase("pictures");
+      r.plan = without.dump(2) + "\n";
+      r.summary = plan_summary(j);
+      r.pictures = std::move(pngs);
+      for (const auto& [key, option] :
+           {std::pair{"depth_range", "--depth-range"}, std::pair{"mode", "--mode"},
+            std::pair{"target", "--target"}, std::pair{"target_pixel", "--target-pixel"}})
+        if (!field(req, key).empty()) r.options.emplace_back(option, field(req, key));
+      r.model = cfg.model;
+      res.set_header("X-Shelfpick-History", std::to_string(history->add(std::move(r))));
     }
     reply(res, 200, j);
   } catch (const Error& e) {
@@ -197,6 +243,27 @@ Service::Service(ServiceConfig config) : impl_(std::make_unique<Impl>()) {
   s.server.Get("/", [](const httplib::Request&, httplib::Response& res) {
     res.set_content(page_html(), "text/html; charset=utf-8");
   });
+  s.history = std::make_unique<PlanHistory>(c.history);
+  s.server.Get("/history", [&s](const httplib::Request&, httplib::Response& res) {
+    reply(res, 200, Json{{"kept", s.cfg.history}, {"plans", s.history->list()}});
+  });
+  s.server.Get(
+      R"(/history/(\d+)/plan\.zip)", [&s](const httplib::Request& req, httplib::Response& res) {
+        const std::optional<PlanRecord> r = s.history->get(std::atoi(req.matches[1].str().c_str()));
+        if (!r) {
+          reply_error(res, 404,
+                      "history: no plan " + req.matches[1].str() + " (the service keeps the last " +
+                          std::to_string(s.cfg.history) + ")");
+          return;
+        }
+        try {
+          res.set_content(record_zip(*r), "application/zip");
+          res.set_header("Content-Disposition",
+                         "attachment; filename=\"plan-" + std::to_string(r->id) + ".zip\"");
+        } catch (const Error& e) {
+          reply_error(res, 500, e.what());
+        }
+      });
   s.server.Get("/health", [](const httplib::Request&, httplib::Response& res) {
     reply(res, 200, Json{{"status", "ok"}});
   });
@@ -211,7 +278,7 @@ Service::Service(ServiceConfig config) : impl_(std::make_unique<Impl>()) {
     const std::string what = res.status == 413 ? "request too large"
                              : res.status == 404
                                  ? "no such endpoint: " + req.method + " " + req.path +
-                                       " (GET /, POST /plan, GET /health, GET /info)"
+                                       " (GET /, POST /plan, GET /history, GET /health, GET /info)"
                                  : "bad request";
     reply_error(res, res.status, what);
   });

@@ -9,6 +9,10 @@
 //                 as plan --config, applied on top of the service's), pictures ("1": the plan's
 //                 pictures as base64 PNG; also as the query, POST /plan?pictures=1).
 //   GET /         the browser page (page.hpp): upload, plan, see the pictures and candidates.
+//   GET /history  the last plans kept (history.hpp), newest first: id, time, summary, the
+//                 `shelfpick plan` command line that plans one again from its zip;
+//   GET /history/N/plan.zip  plan N with its inputs. A plan's reply names its N in the header
+//                 X-Shelfpick-History.
 //                 200: the plan JSON of docs/plan.schema.json (no safe action included);
 //                 400: a bad request, {"error": "..."}; 413: larger than max_request_bytes;
 //                 503: every worker busy and the queue full.
@@ -35,6 +39,9 @@ struct ServiceConfig {
   int workers = 1;               ///< planners, each with its own copy of the network
   int queue = 8;                 ///< requests that may wait for a worker
   std::size_t max_request_bytes = 64u << 20;
+  /// The last plans kept with their inputs (GET /history, /history/N/plan.zip; 0 = none).
+  /// Memory: at most history x (a request, max_request_bytes, plus its pictures).
+  int history = 20;
   planner::PlannerConfig planner;  ///< the defaults; a request's settings apply on top of them
   void validate() const;
 };
