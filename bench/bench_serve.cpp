@@ -3,7 +3,8 @@
 // sent as 16-bit PNG + camera JSON in multipart POST /plan. Prints warm latency p50/p95 of
 // sequential requests, then N requests from 4 concurrent clients (errors counted), and the
 // process's resident memory after the warm-up, after the sequential and after the concurrent
-// phase.
+// phase. The sequential phase runs twice: without and with the pictures (POST /plan?pictures=1,
+// what the page asks); the history keeps the service's default 20 plans throughout.
 // Usage: shelfpick_bench_serve [model (default models/default)] [requests (200)] [workers (1)]
 //                              [threads (0 = all)] [precision (auto)] [feasible-only]
 #include <httplib.h>
@@ -83,33 +84,41 @@ int main(int argc, char** argv) {
       std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
   const double rss_warm = rss_mb();
   // `plan_ms`: the planner's own time for the request (timing_ms.total of the reply).
-  auto post = [&](httplib::Client& cli, int i, double* ms, double* plan_ms = nullptr) {
+  auto post = [&](httplib::Client& cli, int i, double* ms, double* plan_ms = nullptr,
+                  bool pictures = false) {
     const httplib::MultipartFormDataItems form = {
         {"depth", pngs[i % pngs.size()], "depth.png", "image/png"}, {"camera", camera, "", ""}};
     const auto a = std::chrono::steady_clock::now();
-    auto res = cli.Post("/plan", form);
+    auto res = cli.Post(pictures ? "/plan?pictures=1" : "/plan", form);
     *ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - a).count();
     const bool ok = res && res->status == 200;
     if (ok && plan_ms) *plan_ms = Json::parse(res->body)["timing_ms"]["total"].get<double>();
     return ok;
   };
-  std::vector<double> seq, seq_plan;
   int seq_errors = 0;
-  {
+  // Sequential, without and with the pictures (what the page asks, issue 41): the reply's time
+  // beyond the planner's own is the service's (decoding, JSON, pictures, history).
+  for (const bool pictures : {false, true}) {
+    std::vector<double> seq, seq_plan, beyond;
     httplib::Client cli("127.0.0.1", port);
     cli.set_read_timeout(120, 0);
     for (int i = 0; i < 50; ++i) {
       double ms = 0, plan_ms = 0;
-      seq_errors += !post(cli, i, &ms, &plan_ms);
+      seq_errors += !post(cli, i, &ms, &plan_ms, pictures);
       seq.push_back(ms);
       seq_plan.push_back(plan_ms);
+      beyond.push_back(ms - plan_ms);
     }
+    std::printf("sequential%s: 50 requests, p50 %.1f ms, p95 %.1f ms, max %.1f ms, errors %d\n",
+                pictures ? " with pictures" : "", percentile(seq, 0.5), percentile(seq, 0.95),
+                percentile(seq, 1.0), seq_errors);
+    std::printf(
+        "  of which the planner (timing_ms.total): p50 %.1f ms, p95 %.1f ms; beyond it p50 %.1f "
+        "ms, p95 %.1f ms\n",
+        percentile(seq_plan, 0.5), percentile(seq_plan, 0.95), percentile(beyond, 0.5),
+        percentile(beyond, 0.95));
   }
   const double rss_seq = rss_mb();
-  std::printf("sequential: 50 requests, p50 %.1f ms, p95 %.1f ms, max %.1f ms, errors %d\n",
-              percentile(seq, 0.5), percentile(seq, 0.95), percentile(seq, 1.0), seq_errors);
-  std::printf("  of which the planner (timing_ms.total): p50 %.1f ms, p95 %.1f ms\n",
-              percentile(seq_plan, 0.5), percentile(seq_plan, 0.95));
   std::atomic<int> next{0}, errors{0};
   std::vector<double> conc(requests);
   std::vector<std::thread> clients;
@@ -127,9 +136,9 @@ int main(int argc, char** argv) {
       "%.1f plans/s\n",
       requests, errors.load(), percentile(conc, 0.5), percentile(conc, 0.95), requests / wall);
   std::printf(
-      "RSS: %.1f MB after warm-up, %.1f MB after 50 sequential, %.1f MB after %d "
-      "concurrent\n",
-      rss_warm, rss_seq, rss_mb(), requests);
+      "RSS: %.1f MB after warm-up, %.1f MB after 100 sequential, %.1f MB after %d "
+      "concurrent (history: the last %d plans kept)\n",
+      rss_warm, rss_seq, rss_mb(), requests, c.history);
   s.stop();
   server.join();
   return errors > 0 || seq_errors > 0;
