@@ -210,7 +210,7 @@ if(SHELFPICK_BUILD_BENCH)
   target_link_libraries(shelfpick_bench_segment PRIVATE shelfpick_plan)
   add_executable(shelfpick_bench_estimate bench/bench_estimate.cpp)
   target_link_libraries(shelfpick_bench_estimate PRIVATE shelfpick_plan)
-  add_executable(shelfpick_bench_plan bench/bench_plan.cpp)
+  add_executable(shelfpick_bench_plan bench/bench_plan.cpp tests/real_photo.cpp)
   target_link_libraries(shelfpick_bench_plan PRIVATE shelfpick_plan)
   target_compile_definitions(shelfpick_bench_plan PRIVATE
     SHELFPICK_SOURCE_DIR="${CMAKE_CURRENT_SOURCE_DIR}"

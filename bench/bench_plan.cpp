@@ -11,13 +11,11 @@
 #include <algorithm>
 #include <cstdio>
 #include <cstdlib>
-#include <filesystem>
 #include <numeric>
 #include <string>
 #include <vector>
 
-#include <opencv2/imgcodecs.hpp>
-
+#include "../tests/real_photo.hpp"
 #include "camera/camera.hpp"
 #include "model/input.hpp"
 #include "perception/input.hpp"
@@ -40,32 +38,23 @@ double median(std::vector<double> v) {
 /// ranking alone, and as `plan` plans by default (verification, K 3). Median ms per plan.
 void real_photos(const std::string& model, const planner::PlannerConfig& base, int batch,
                  int runs) {
-  namespace fs = std::filesystem;
-  std::vector<fs::path> photos;
-  for (const auto& e : fs::directory_iterator(fs::path(SHELFPICK_SOURCE_DIR) / "tests/data/real"))
-    if (e.path().extension() == ".jpg") photos.push_back(e.path());
-  std::sort(photos.begin(), photos.end());
-  const perception::DepthRange range{600, 800};
-  std::printf("real photos (pose estimated, --depth-range 600,800, fx 2000 at 1280 px), median "
-              "of %d warm plans\n",
-              runs);
+  std::printf(
+      "real photos (pose estimated, --depth-range 600,800, fx 2000 at 1280 px), median "
+      "of %d warm plans\n",
+      runs);
   std::printf("%-13s %9s %6s %6s | %8s %8s %8s | %8s\n", "photo", "size", "segs", "cands",
               "segment", "score", "total", "verified");
-  for (const fs::path& file : photos) {
+  for (const test::MarkedPhoto& photo : test::real_development_set()) {
     planner::PlanInput in;
-    cv::Mat probe = cv::imread(file.string(), cv::IMREAD_GRAYSCALE);
-    Intrinsics& k = in.camera.intrinsics;
-    k.width = probe.cols, k.height = probe.rows;
-    k.fx = k.fy = 2000.0 * k.width / 1280;
-    k.cx = (k.width - 1) / 2.0, k.cy = (k.height - 1) / 2.0;
+    in.camera.intrinsics = photo.intrinsics;
     in.pose_known = false;
-    in.depth = perception::load_depth(file, range, k);
+    in.depth = photo.depth;
     std::vector<double> seg, score, total, verified;
     std::size_t segments = 0, candidates = 0;
     for (const bool verify : {false, true}) {
       planner::PlannerConfig pc = verify ? planner::front_end_config() : base;
       if (verify) pc.segmenter = base.segmenter, pc.feasibility = base.feasibility;
-      pc.segmenter = perception::settings_for_8bit(pc.segmenter, range);
+      pc.segmenter = perception::settings_for_8bit(pc.segmenter, photo.range);
       const planner::Planner planner(planner::network_scorer(model, "cpu", batch, true), pc);
       for (int i = 0; i <= runs; ++i) {
         const planner::Plan plan = planner.plan(in);
@@ -79,9 +68,9 @@ void real_photos(const std::string& model, const planner::PlannerConfig& base, i
         segments = plan.segments.size(), candidates = plan.candidates.size();
       }
     }
-    std::printf("%-13s %4dx%-4d %6zu %6zu | %8.1f %8.1f %8.1f | %8.1f\n",
-                file.filename().string().c_str(), k.width, k.height, segments, candidates,
-                median(seg), median(score), median(total), median(verified));
+    std::printf("%-13s %4dx%-4d %6zu %6zu | %8.1f %8.1f %8.1f | %8.1f\n", photo.name.c_str(),
+                photo.intrinsics.width, photo.intrinsics.height, segments, candidates, median(seg),
+                median(score), median(total), median(verified));
     std::fflush(stdout);
   }
 }

@@ -21,6 +21,7 @@
 #include <thread>
 
 #include "camera/camera.hpp"
+#include "common/atomic_file.hpp"
 #include "common/json_util.hpp"
 #include "planner/plan_config.hpp"
 #include "planner/planner.hpp"
@@ -375,11 +376,6 @@ std::map<std::string, std::string> unzip(const std::string& bytes) {
   }
   zip_discard(z);
   return out;
-}
-
-std::string read_file(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
 }
 
 // Issue 41: the page in a real browser. `serve` on loopback, Debian's headless Chromium loads

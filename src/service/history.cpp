@@ -8,12 +8,6 @@
 
 namespace shelfpick::service {
 
-std::size_t PlanRecord::bytes() const {
-  std::size_t n = depth.size() + camera.size() + mask.size() + settings.size() + plan.size();
-  for (const auto& [name, png] : pictures) n += name.size() + png.size();
-  return n;
-}
-
 std::string record_command(const PlanRecord& r) {
   std::string c = "shelfpick plan --depth " + r.depth_name + " --camera camera.json";
   for (const auto& [option, value] : r.options) c += " " + option + " " + value;
@@ -102,13 +96,6 @@ Json PlanHistory::list() const {
                    {"command", record_command(r)},
                    {"zip", "/history/" + std::to_string(r.id) + "/plan.zip"}});
   return out;
-}
-
-std::size_t PlanHistory::bytes() const {
-  std::lock_guard<std::mutex> lock(mutex_);
-  std::size_t n = 0;
-  for (const PlanRecord& r : records_) n += r.bytes();
-  return n;
 }
 
 }  // namespace shelfpick::service

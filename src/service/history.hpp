@@ -29,7 +29,6 @@ struct PlanRecord {
   /// `plan` options besides the files (--depth-range, --mode, --target, --target-pixel).
   std::vector<std::pair<std::string, std::string>> options;
   std::string model;  ///< the service's model file
-  std::size_t bytes() const;
 };
 
 /// `shelfpick plan` planning the record's files again as its zip names them.
@@ -48,7 +47,6 @@ class PlanHistory {
   std::optional<PlanRecord> get(int id) const;
   /// [{id, time, summary, command, zip}], newest first.
   Json list() const;
-  std::size_t bytes() const;  ///< what the kept records hold
 
  private:
   int capacity_ = 0;

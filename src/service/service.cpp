@@ -183,6 +183,8 @@ void Service::Impl::handle_plan(const httplib::Request& req, httplib::Response& 
     } give_back{*this, w};
     const planner::Plan plan = planners[w]->plan(in, pc);
     Json j = planner::plan_to_json(plan, in, pc, {cfg.model, true});
+    // The history's plan.json: the reply without its pictures (those go into the zip as PNG).
+    const std::string plan_text = cfg.history > 0 ? j.dump(2) + "\n" : std::string();
     std::vector<std::pair<std::string, std::string>> pngs;  // name, PNG bytes
     if (pictures) {
       Json pics = Json::object();
@@ -207,9 +209,7 @@ void Service::Impl::handle_plan(const httplib::Request& req, httplib::Response& 
       r.camera = field(req, "camera");
       r.mask = field(req, "mask");
       r.settings = planner::to_json(pc).dump(2) + "\n";
-      Json without = j;  // the pictures go into the zip as PNG files
-      without.erase("pictures");
-      r.plan = without.dump(2) + "\n";
+      r.plan = plan_text;
       r.summary = plan_summary(j);
       r.pictures = std::move(pngs);
       for (const auto& [key, option] :
