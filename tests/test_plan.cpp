@@ -24,6 +24,7 @@
 #include "perception/input.hpp"
 #include "perception/segmenter.hpp"
 #include "planner/planner.hpp"
+#include "planner/report.hpp"
 #include "test_util.hpp"
 
 namespace shelfpick {
@@ -593,6 +594,60 @@ TEST(PlannerStub, ArgminFeasibleIsChosenInfeasibleSkippedNoneGivesNoSafeAction) 
   const planner::Plan s = stub_plan({}, strict);
   EXPECT_FALSE(s.chosen);
   EXPECT_NE(s.no_action_reason.find("above the maximum"), std::string::npos);
+}
+
+// Run lengths of masks whose answer is written out by hand: row-major, outside first.
+TEST(PlanPictures, MaskRunsOfHandBuiltMasks) {
+  const cv::Mat a = (cv::Mat_<std::uint8_t>(3, 4) << 0, 255, 255, 0, 0, 0, 0, 0, 1, 1, 1, 1);
+  EXPECT_EQ(planner::mask_runs(a), (std::vector<int>{1, 2, 5, 4}));
+  EXPECT_EQ(planner::mask_runs(cv::Mat::zeros(3, 4, CV_8UC1)), (std::vector<int>{12}));
+  const cv::Mat b = (cv::Mat_<std::uint8_t>(2, 2) << 7, 0, 0, 7);  // starts inside
+  EXPECT_EQ(planner::mask_runs(b), (std::vector<int>{0, 1, 2, 1}));
+  EXPECT_THROW(planner::mask_runs(cv::Mat::zeros(2, 2, CV_32FC1)), Error);
+}
+
+// Issue 41's regions, what the page draws a clicked candidate from. The stub scorer puts
+// p_C = 0.9 on the first r_c x (pixels) pixels in raster order and 0 elsewhere, so at the
+// threshold 0.5 the best candidate's (r_c 0.01 of 256 x 256) C region is exactly the first 655
+// pixels; every segment's runs give back its mask; the suction cup's pixel lies on E's mask
+// and the support rod's on S's (each tool acts on its own object's face).
+TEST(PlanPictures, RegionsGiveEachCandidatesCollapseRegionSegmentsAndTools) {
+  const planner::Plan p = stub_plan({{{3, 0}, 0.01}, {{1, -1}, 0.02}, {{2, 1}, 0.03}});
+  planner::PlanInput in;
+  in.depth = render(test_scene(), in.camera).depth;
+  const Json r = planner::PlanPainter(p, in, 0.5).regions();
+  ASSERT_EQ(r["width"], 256);
+  ASSERT_EQ(r["height"], 256);
+  ASSERT_EQ(r["candidates"].size(), p.candidates.size());
+  EXPECT_EQ(r["candidates"][0]["rank"], 1);
+  EXPECT_EQ(r["candidates"][0]["collapse_runs"], Json({0, 655, 256 * 256 - 655}));
+  ASSERT_EQ(r["segments"].size(), p.segments.size());
+  for (std::size_t i = 0; i < p.segments.size(); ++i) {
+    EXPECT_EQ(r["segments"][i]["id"], p.segments[i].id);
+    const cv::Mat back = test::mask_from_runs(r["segments"][i]["runs"], 256, 256);
+    ASSERT_FALSE(back.empty()) << "segment " << i << ": the runs do not cover the image";
+    EXPECT_EQ(cv::countNonZero(back != (p.segments[i].mask > 0)), 0) << "segment " << i;
+  }
+  for (std::size_t i = 0; i < p.candidates.size(); ++i) {
+    const planner::Candidate& c = p.candidates[i];
+    const Json& rc = r["candidates"][i];
+    auto on = [&](const Json& px, int segment) {
+      const cv::Point q(static_cast<int>(std::lround(px[0].get<double>())),
+                        static_cast<int>(std::lround(px[1].get<double>())));
+      return q.inside(cv::Rect(0, 0, 256, 256)) && p.segment(segment).mask.at<std::uint8_t>(q) > 0;
+    };
+    ASSERT_TRUE(c.suction);
+    EXPECT_TRUE(on(rc["suction_px"], c.pair.extract)) << "candidate " << i + 1;
+    EXPECT_EQ(rc["support_px"].is_null(), !c.pair.support);
+    if (c.pair.support) {
+      EXPECT_TRUE(on(rc["support_px"], *c.pair.support)) << "candidate " << i + 1;
+    }
+  }
+  // Without the probabilities (a plan made without pictures) no region is claimed.
+  planner::PlannerConfig none = small_cup();
+  none.keep_probabilities = false;
+  const planner::Plan q = stub_plan({}, none);
+  EXPECT_TRUE(planner::PlanPainter(q, in, 0.5).regions()["candidates"][0]["collapse_runs"].is_null());
 }
 
 }  // namespace

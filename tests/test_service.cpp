@@ -322,6 +322,29 @@ const char* const kPageState = R"JS((async () => {
           command: $("command").textContent, busy: $("submit").disabled};
 })())JS";
 
+/// Clicks the table row of candidate `rank` and reads back what the page drew: the candidate
+/// view's rank, its caption, the rows marked selected, and the pixels of the canvas in the
+/// predicted C region's tint (red: R - G > 100 with G = B; E's green and S's blue fail it), per
+/// image pixel (the canvas is drawn at twice the image's size).
+std::string click_script(int rank) {
+  std::string js = R"JS((async () => {
+  const $ = (id) => document.getElementById(id);
+  document.querySelector('#candidates tbody tr[data-rank="@RANK@"]').click();
+  const canvas = $("candidate-canvas");
+  for (let i = 0; i < 200 && canvas.dataset.rank !== "@RANK@"; i++) await new Promise(r => setTimeout(r, 50));
+  const d = canvas.getContext("2d").getImageData(0, 0, canvas.width, canvas.height).data;
+  let red = 0;
+  for (let i = 0; i < d.length; i += 4)
+    if (d[i] - d[i + 1] > 100 && Math.abs(d[i + 1] - d[i + 2]) <= 1) ++red;
+  return {rank: Number(canvas.dataset.rank || 0), red: red / 4,
+          caption: $("candidate-caption").textContent,
+          selected: [...document.querySelectorAll("#candidates tr.selected")].map(r => Number(r.dataset.rank))};
+})())JS";
+  for (std::size_t at; (at = js.find("@RANK@")) != std::string::npos;)
+    js.replace(at, 6, std::to_string(rank));
+  return js;
+}
+
 /// Fills the page's form as a user would (the depth file through a DataTransfer, which is what a
 /// file chooser gives the input) and presses Plan.
 std::string submit_script(const std::string& depth_png, const std::string& camera,
@@ -403,7 +426,7 @@ TEST(ServicePage, TheBrowserPlansATestPhotoAndShowsABadUploadsMessage) {
   cli.set_read_timeout(120, 0);
   auto items = form(depth, camera);
   items.push_back({"depth_range", "400,1000", "", ""});
-  const auto direct = cli.Post("/plan", items);
+  const auto direct = cli.Post("/plan?pictures=1", items);
   ASSERT_TRUE(direct);
   ASSERT_EQ(direct->status, 200) << direct->body;
   const Json plan = Json::parse(direct->body);
@@ -437,6 +460,40 @@ TEST(ServicePage, TheBrowserPlansATestPhotoAndShowsABadUploadsMessage) {
     EXPECT_NE(std::find(pictures.begin(), pictures.end(), "segmentation.png"), pictures.end());
     EXPECT_NE(shown["command"].get<std::string>().find("--depth-range 400,1000"),
               std::string::npos);
+    // A clicked candidate: the first besides the chosen one whose predicted C region (p_C above
+    // the threshold, outside its E and S) is not empty. The page draws that region, as many
+    // pixels as the service's regions name for it (the markers' antialiased edges aside).
+    const Json& regions = plan["regions"];
+    const int w = regions["width"], h = regions["height"];
+    int pick = 0, expected = 0;
+    for (std::size_t i = 0; i < plan["candidates"].size() && pick == 0; ++i) {
+      const Json& c = plan["candidates"][i];
+      const Json& runs = regions["candidates"][i]["collapse_runs"];
+      if ((c["extract"] == plan["action"]["extract"] && c["support"] == plan["action"]["support"]) ||
+          runs.is_null())
+        continue;
+      cv::Mat region = test::mask_from_runs(runs, w, h);
+      ASSERT_FALSE(region.empty()) << "candidate " << i + 1 << ": runs do not cover the image";
+      for (const Json& seg : regions["segments"])
+        if (seg["id"] == c["extract"] || seg["id"] == c["support"])
+          region.setTo(0, test::mask_from_runs(seg["runs"], w, h));
+      if ((expected = cv::countNonZero(region)) > 0) pick = c["rank"];
+    }
+    ASSERT_GT(pick, 0) << "no candidate besides the chosen one predicts a collapse region";
+    const Json view = browser.evaluate(session, click_script(pick));
+    EXPECT_EQ(view["rank"], pick);
+    EXPECT_EQ(view["selected"], Json({pick}));
+    EXPECT_EQ(view["caption"].get<std::string>().rfind("candidate #" + std::to_string(pick), 0), 0u)
+        << view["caption"];
+    EXPECT_NEAR(view["red"].get<double>(), expected, 0.02 * expected + 25) << "candidate " << pick;
+    std::printf("clicked candidate %d: %.0f px of predicted C drawn, %d in the regions\n", pick,
+                view["red"].get<double>(), expected);
+    browser.evaluate(session,
+                     "(() => { document.getElementById('candidate-view').scrollIntoView(); "
+                     "return true; })()");
+    const Json clicked = browser.call("Page.captureScreenshot", {{"format", "png"}}, session);
+    std::ofstream(dir / "candidate.png", std::ios::binary) << unbase64(clicked["data"]);
+    browser.evaluate(session, "(() => { window.scrollTo(0, 0); return true; })()");
     // The plan is kept: the page shows its command line, and that command run on the files
     // of its zip plans the same action.
     const Json kept = Json::parse(cli.Get("/history")->body)["plans"][0];

@@ -31,6 +31,17 @@ double iou(const cv::Mat& a, const cv::Mat& b) {
   return uni ? double(inter) / uni : 0.0;
 }
 
+cv::Mat mask_from_runs(const std::vector<int>& runs, int width, int height) {
+  cv::Mat m = cv::Mat::zeros(height, width, CV_8UC1);
+  long at = 0;
+  for (std::size_t k = 0; k < runs.size(); ++k) {
+    if (runs[k] < 0 || at + runs[k] > m.total()) return {};
+    if (k % 2 == 1) std::fill_n(m.data + at, runs[k], std::uint8_t{255});
+    at += runs[k];
+  }
+  return at == static_cast<long>(m.total()) ? m : cv::Mat();
+}
+
 std::string tree_digest(const fs::path& root) {
   std::vector<fs::path> files;
   // The lock file (common/file_lock.hpp) is empty and exists where a generate run wrote.

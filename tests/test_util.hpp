@@ -4,6 +4,7 @@
 #include <filesystem>
 #include <opencv2/core.hpp>
 #include <string>
+#include <vector>
 
 namespace shelfpick::test {
 
@@ -33,6 +34,11 @@ CliResult generate_small_dataset(const std::filesystem::path& out,
 
 /// Intersection over union of two 0/255 masks (0 when both are empty).
 double iou(const cv::Mat& a, const cv::Mat& b);
+
+/// The 0/255 mask that run lengths describe (row-major, alternating outside and inside,
+/// starting outside: planner::mask_runs' form, decoded independently for the tests). Empty
+/// when the runs do not cover exactly `width` x `height` pixels.
+cv::Mat mask_from_runs(const std::vector<int>& runs, int width, int height);
 
 /// A bad-input failure: non-zero exit, an "error" line that mentions `mentions`, no crash.
 void expect_error(const CliResult& r, const std::string& mentions);

@@ -50,17 +50,23 @@ cv::Mat depth_to_grey(const cv::Mat& depth_mm) {
 }
 
 cv::Mat label_preview(const cv::Mat& depth_mm, const cv::Mat& label) {
-  cv::Mat grey = depth_to_grey(depth_mm), out;
-  cv::cvtColor(grey, out, cv::COLOR_GRAY2BGR);
-  const cv::Vec3b colour[4] = {{0, 0, 0}, {0, 200, 0}, {230, 80, 0}, {0, 0, 230}};  // BGR
-  for (int v = 0; v < out.rows; ++v)
-    for (int u = 0; u < out.cols; ++u) {
-      const auto c = label.at<std::uint8_t>(v, u);
-      if (c == kBackground || c > kCollapse) continue;
-      cv::Vec3b& p = out.at<cv::Vec3b>(v, u);
-      for (int k = 0; k < 3; ++k)
-        p[k] = static_cast<std::uint8_t>(0.35 * p[k] + 0.65 * colour[c][k]);
-    }
+  return LabelPreview(depth_mm)(label);
+}
+
+LabelPreview::LabelPreview(const cv::Mat& depth_mm) : grey_(depth_to_grey(depth_mm)) {
+  cv::cvtColor(grey_, base_, cv::COLOR_GRAY2BGR);
+  const cv::Scalar colour[3] = {{0, 200, 0}, {230, 80, 0}, {0, 0, 230}};  // BGR: E, S, C
+  for (int k = 0; k < 3; ++k)  // 35 % of the view, 65 % of the class's colour
+    cv::addWeighted(base_, 0.35, cv::Mat(base_.size(), CV_8UC3, colour[k]), 0.65, 0, tint_[k]);
+}
+
+cv::Mat LabelPreview::operator()(const cv::Mat& label) const {
+  if (label.size() != base_.size() || label.type() != CV_8UC1)
+    throw Error("label preview: the label must be 8-bit, 1 channel, at the depth's size");
+  cv::Mat out = base_.clone();
+  tint_[0].copyTo(out, label == kExtract);
+  tint_[1].copyTo(out, label == kSupport);
+  tint_[2].copyTo(out, label == kCollapse);
   return out;
 }
 

@@ -32,6 +32,19 @@ cv::Mat depth_to_grey(const cv::Mat& depth_mm);
 /// The paper's colours over the depth: E green, S blue, C red (BGR image).
 cv::Mat label_preview(const cv::Mat& depth_mm, const cv::Mat& label);
 
+/// label_preview for many labels over one depth image (a plan's candidates): the grey view and
+/// its three tints are made once, each label then costs three masked copies.
+class LabelPreview {
+ public:
+  explicit LabelPreview(const cv::Mat& depth_mm);
+  cv::Mat operator()(const cv::Mat& label) const;
+  const cv::Mat& grey() const { return grey_; }  ///< depth_to_grey of the depth (8-bit)
+
+ private:
+  cv::Mat grey_, base_;  ///< 8-bit grey, and as BGR
+  cv::Mat tint_[3];      ///< base_ blended with E's, S's and C's colour
+};
+
 /// Instance map as a colour image (each object its own colour, shelf grey).
 cv::Mat instance_preview(const cv::Mat& instance);
 

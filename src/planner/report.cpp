@@ -181,26 +181,34 @@ Json plan_to_json(const Plan& plan, const PlanInput& in, const PlannerConfig& co
   return j;
 }
 
-cv::Mat segmentation_picture(const cv::Mat& depth, const Plan& plan) {
-  std::vector<perception::Segment> segs = plan.segments;
-  for (auto& s : segs) cv::resize(s.mask, s.mask, depth.size() * kScale, 0, 0, cv::INTER_NEAREST);
-  cv::Mat img = perception::segments_preview(scaled(depth), segs);
-  caption(img, std::to_string(plan.segments.size()) + " objects", {255, 255, 255});
+PlanPainter::PlanPainter(const Plan& plan, const PlanInput& input, double threshold)
+    : plan_(plan), in_(input), threshold_(threshold), preview_(input.depth) {}
+
+cv::Mat PlanPainter::collapse_mask(const Candidate& c) const {
+  const cv::Size size = in_.depth.size();
+  cv::Mat mask = cv::Mat::zeros(size, CV_8UC1);
+  if (c.p_collapse.empty()) return mask;
+  cv::Mat p = unwarp_image(c.p_collapse, plan_.scoring_view);
+  if (p.size() != size) cv::resize(p, p, size, 0, 0, cv::INTER_LINEAR);
+  return p > threshold_;
+}
+
+cv::Mat PlanPainter::segmentation() const {
+  const cv::Size size = in_.depth.size() * kScale;
+  std::vector<perception::Segment> segs = plan_.segments;
+  for (auto& s : segs) cv::resize(s.mask, s.mask, size, 0, 0, cv::INTER_NEAREST);
+  cv::Mat img = perception::segments_preview(scaled(in_.depth), segs);
+  caption(img, std::to_string(plan_.segments.size()) + " objects", {255, 255, 255});
   return img;
 }
 
-cv::Mat candidate_picture(const cv::Mat& depth, const Plan& plan, const Candidate& c,
-                          const PlanInput& in, double threshold) {
-  cv::Mat label = cv::Mat::zeros(depth.size(), CV_8UC1);
-  if (!c.p_collapse.empty()) {
-    cv::Mat p = unwarp_image(c.p_collapse, plan.scoring_view);
-    if (p.size() != depth.size()) cv::resize(p, p, depth.size(), 0, 0, cv::INTER_LINEAR);
-    label.setTo(kCollapse, p > threshold);
-  }
-  if (c.pair.support) label.setTo(kSupport, plan.segment(*c.pair.support).mask);
-  label.setTo(kExtract, plan.segment(c.pair.extract).mask);
-  cv::Mat img = scaled(label_preview(depth, label));
-  const Intrinsics& k = in.camera.intrinsics;
+cv::Mat PlanPainter::candidate(const Candidate& c) const {
+  cv::Mat label = cv::Mat::zeros(in_.depth.size(), CV_8UC1);
+  label.setTo(kCollapse, collapse_mask(c));
+  if (c.pair.support) label.setTo(kSupport, plan_.segment(*c.pair.support).mask);
+  label.setTo(kExtract, plan_.segment(c.pair.extract).mask);
+  cv::Mat img = scaled(preview_(label));
+  const Intrinsics& k = in_.camera.intrinsics;
   if (c.suction) {
     cv::circle(img, to_pixel(c.suction->point, k), 6, {255, 255, 255}, 2, cv::LINE_AA);
     cv::circle(img, to_pixel(c.suction->point, k), 2, {0, 255, 0}, -1, cv::LINE_AA);
@@ -223,55 +231,61 @@ cv::Mat candidate_picture(const cv::Mat& depth, const Plan& plan, const Candidat
   return img;
 }
 
-cv::Mat chosen_picture(const cv::Mat& depth, const Plan& plan, const PlanInput& in,
-                       double threshold) {
-  if (const Candidate* c = plan.chosen_candidate()) {
-    cv::Mat img = candidate_picture(depth, plan, *c, in, threshold);
+cv::Mat PlanPainter::chosen() const {
+  if (const Candidate* c = plan_.chosen_candidate()) {
+    cv::Mat img = candidate(*c);
     caption(img, "chosen (green E, blue S, red predicted C)", {0, 255, 255}, 1);
     return img;
   }
   cv::Mat img;
-  cv::cvtColor(scaled(depth_to_grey(depth)), img, cv::COLOR_GRAY2BGR);
+  cv::cvtColor(scaled(preview_.grey()), img, cv::COLOR_GRAY2BGR);
   caption(img, "no safe action", {0, 0, 255});
-  caption(img, plan.no_action_reason, {0, 0, 255}, 1);
+  caption(img, plan_.no_action_reason, {0, 0, 255}, 1);
   return img;
 }
 
-cv::Mat candidates_grid(const cv::Mat& depth, const Plan& plan, const PlanInput& in,
-                        double threshold) {
-  const int n = static_cast<int>(plan.candidates.size());
-  if (n == 0) return chosen_picture(depth, plan, in, threshold);
+cv::Mat PlanPainter::grid() const {
+  const int n = static_cast<int>(plan_.candidates.size());
+  if (n == 0) return chosen();
   const int cols = static_cast<int>(std::ceil(std::sqrt(double(n))));
   const int rows = (n + cols - 1) / cols;
-  const cv::Size tile = depth.size() * kScale;
+  // Each tile is drawn at the pictures' scale and, where the grid would be wider than 2400
+  // pixels (so the file stays easy to open), shrunk into its place: no full-size grid is made.
+  const cv::Size drawn = in_.depth.size() * kScale;
+  const double shrink = std::min(1.0, 2400.0 / (cols * drawn.width));
+  const cv::Size tile(static_cast<int>(std::lround(drawn.width * shrink)),
+                      static_cast<int>(std::lround(drawn.height * shrink)));
   cv::Mat grid(rows * tile.height, cols * tile.width, CV_8UC3, cv::Scalar(40, 40, 40));
-  for (int i = 0; i < n; ++i) {
-    cv::Mat t = candidate_picture(depth, plan, plan.candidates[i], in, threshold);
-    if (plan.chosen && static_cast<int>(*plan.chosen) == i)
-      cv::rectangle(t, {0, 0}, {t.cols - 1, t.rows - 1}, {0, 255, 255}, 4);
-    caption(t, "#" + std::to_string(i + 1), {200, 200, 200}, 2);
-    t.copyTo(
-        grid(cv::Rect((i % cols) * tile.width, (i / cols) * tile.height, tile.width, tile.height)));
-  }
-  // Large grids are shrunk so the file stays easy to open.
-  if (grid.cols > 2400)
-    cv::resize(grid, grid, {}, 2400.0 / grid.cols, 2400.0 / grid.cols, cv::INTER_AREA);
+  cv::parallel_for_(cv::Range(0, n), [&](const cv::Range& range) {
+    for (int i = range.start; i < range.end; ++i) {
+      cv::Mat t = candidate(plan_.candidates[i]);
+      if (plan_.chosen && static_cast<int>(*plan_.chosen) == i)
+        cv::rectangle(t, {0, 0}, {t.cols - 1, t.rows - 1}, {0, 255, 255}, 4);
+      caption(t, "#" + std::to_string(i + 1), {200, 200, 200}, 2);
+      cv::Mat place = grid(cv::Rect((i % cols) * tile.width, (i / cols) * tile.height, tile.width,
+                                    tile.height));
+      if (tile == drawn)
+        t.copyTo(place);
+      else
+        cv::resize(t, place, tile, 0, 0, cv::INTER_AREA);
+    }
+  });
   return grid;
 }
 
-cv::Mat scoring_view_picture(const Plan& plan, double threshold) {
-  const ViewWarp& view = plan.scoring_view;
+cv::Mat PlanPainter::scoring_view() const {
+  const ViewWarp& view = plan_.scoring_view;
   cv::Mat label = cv::Mat::zeros(view.depth.size(), CV_8UC1);
   std::string text = "scored view: no action";
-  if (const Candidate* c = plan.chosen_candidate()) {
+  if (const Candidate* c = plan_.chosen_candidate()) {
     if (!c->p_collapse.empty()) {
       cv::Mat p;
       cv::resize(c->p_collapse, p, view.depth.size(), 0, 0, cv::INTER_LINEAR);
-      label.setTo(kCollapse, p > threshold);
+      label.setTo(kCollapse, p > threshold_);
     }
     if (c->pair.support)
-      label.setTo(kSupport, warp_mask(plan.segment(*c->pair.support).mask, view));
-    label.setTo(kExtract, warp_mask(plan.segment(c->pair.extract).mask, view));
+      label.setTo(kSupport, warp_mask(plan_.segment(*c->pair.support).mask, view));
+    label.setTo(kExtract, warp_mask(plan_.segment(c->pair.extract).mask, view));
     text = "scored view: " + pair_text(c->pair);
   }
   cv::Mat img = scaled(label_preview(view.depth, label));
@@ -280,19 +294,66 @@ cv::Mat scoring_view_picture(const Plan& plan, double threshold) {
   return img;
 }
 
+std::vector<std::pair<std::string, cv::Mat>> PlanPainter::all() const {
+  std::vector<std::pair<std::string, cv::Mat>> out;
+  out.emplace_back("segmentation.png", segmentation());
+  out.emplace_back("chosen.png", chosen());
+  out.emplace_back("candidates.png", grid());
+  if (!plan_.scoring_view.identity) out.emplace_back("scoring_view.png", scoring_view());
+  if (plan_.verification)
+    out.emplace_back("estimate.png",
+                     scaled(perception::estimate_preview(in_.depth, plan_.verification->estimate,
+                                                         plan_.segments, plan_.frame.camera)));
+  return out;
+}
+
+std::vector<int> mask_runs(const cv::Mat& mask) {
+  if (mask.type() != CV_8UC1) throw Error("mask runs: the mask must be 8-bit, 1 channel");
+  std::vector<int> runs;
+  bool inside = false;
+  int run = 0;
+  for (int v = 0; v < mask.rows; ++v) {
+    const auto* m = mask.ptr<std::uint8_t>(v);
+    for (int u = 0; u < mask.cols; ++u) {
+      if ((m[u] != 0) != inside) {
+        runs.push_back(run);
+        inside = !inside;
+        run = 0;
+      }
+      ++run;
+    }
+  }
+  runs.push_back(run);
+  return runs;
+}
+
+Json PlanPainter::regions() const {
+  const Intrinsics& k = in_.camera.intrinsics;
+  auto pixel = [&](const std::optional<ToolPoint>& t) -> Json {
+    if (!t) return nullptr;
+    return {k.fx * t->point.x / t->point.z + k.cx, k.fy * t->point.y / t->point.z + k.cy};
+  };
+  Json segs = Json::array();
+  for (const auto& s : plan_.segments) segs.push_back({{"id", s.id}, {"runs", mask_runs(s.mask)}});
+  Json cands = Json::array();
+  for (std::size_t i = 0; i < plan_.candidates.size(); ++i) {
+    const Candidate& c = plan_.candidates[i];
+    cands.push_back(
+        {{"rank", i + 1},
+         {"collapse_runs", c.p_collapse.empty() ? Json(nullptr) : Json(mask_runs(collapse_mask(c)))},
+         {"suction_px", pixel(c.suction)},
+         {"support_px", pixel(c.support)}});
+  }
+  return {{"width", in_.depth.cols},
+          {"height", in_.depth.rows},
+          {"threshold", threshold_},
+          {"segments", segs},
+          {"candidates", cands}};
+}
+
 std::vector<std::pair<std::string, cv::Mat>> plan_pictures(const Plan& plan, const PlanInput& in,
                                                            double threshold) {
-  std::vector<std::pair<std::string, cv::Mat>> out;
-  out.emplace_back("segmentation.png", segmentation_picture(in.depth, plan));
-  out.emplace_back("chosen.png", chosen_picture(in.depth, plan, in, threshold));
-  out.emplace_back("candidates.png", candidates_grid(in.depth, plan, in, threshold));
-  if (!plan.scoring_view.identity)
-    out.emplace_back("scoring_view.png", scoring_view_picture(plan, threshold));
-  if (plan.verification)
-    out.emplace_back("estimate.png",
-                     scaled(perception::estimate_preview(in.depth, plan.verification->estimate,
-                                                         plan.segments, plan.frame.camera)));
-  return out;
+  return PlanPainter(plan, in, threshold).all();
 }
 
 void add_plan_pictures(FileBatch& files, const fs::path& dir, const Plan& plan, const PlanInput& in,

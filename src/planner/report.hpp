@@ -8,6 +8,7 @@
 
 #include "common/atomic_file.hpp"
 #include "common/json_util.hpp"
+#include "dataset/labels.hpp"
 #include "planner/planner.hpp"
 
 namespace shelfpick::planner {
@@ -23,17 +24,44 @@ struct ReportInfo {
 Json plan_to_json(const Plan& plan, const PlanInput& input, const PlannerConfig& config,
                   const ReportInfo& info);
 
-/// Depth in grey, each segment a colour with its id (scaled up for reading).
-cv::Mat segmentation_picture(const cv::Mat& depth_mm, const Plan& plan);
-/// One candidate: depth grey, E green, S blue, predicted C red, tool points marked.
-cv::Mat candidate_picture(const cv::Mat& depth_mm, const Plan& plan, const Candidate& c,
-                          const PlanInput& input, double threshold);
-/// The chosen candidate with a caption, or the depth with "no safe action" and the reason.
-cv::Mat chosen_picture(const cv::Mat& depth_mm, const Plan& plan, const PlanInput& input,
-                       double threshold);
-/// All candidates in rank order, each labelled with its r_c, infeasible ones crossed out.
-cv::Mat candidates_grid(const cv::Mat& depth_mm, const Plan& plan, const PlanInput& input,
-                        double threshold);
+/// The pictures of one plan (what they share, the depth's grey view and its tints, is made
+/// once); the depth and the camera are the input's. It refers to `plan` and `input`: use it
+/// while they live.
+class PlanPainter {
+ public:
+  PlanPainter(const Plan& plan, const PlanInput& input, double threshold);
+  /// Depth in grey, each segment a colour with its id (scaled up for reading).
+  cv::Mat segmentation() const;
+  /// One candidate: depth grey, E green, S blue, predicted C red, tool points marked.
+  cv::Mat candidate(const Candidate& c) const;
+  /// The chosen candidate with a caption, or the depth with "no safe action" and the reason.
+  cv::Mat chosen() const;
+  /// All candidates in rank order, each labelled with its r_c, infeasible ones crossed out.
+  cv::Mat grid() const;
+  /// The chosen candidate in the view the network scored (when not the photo's).
+  cv::Mat scoring_view() const;
+  /// Every picture by file name (as plan_pictures).
+  std::vector<std::pair<std::string, cv::Mat>> all() const;
+  /// The predicted C region of `c` at the depth's size: 255 where p_C > threshold (empty
+  /// probabilities: none). What the pictures paint red.
+  cv::Mat collapse_mask(const Candidate& c) const;
+  /// What a page needs to draw any candidate itself (issue 41): the image size, each segment's
+  /// mask and each candidate's (rank order) predicted C region as mask_runs, its tool points'
+  /// pixels (null where none). docs/service.md "Regions".
+  Json regions() const;
+  /// The depth as the pictures show it, 8-bit grey at the depth's size (near bright).
+  const cv::Mat& depth_grey() const { return preview_.grey(); }
+
+ private:
+  const Plan& plan_;
+  const PlanInput& in_;
+  double threshold_;
+  LabelPreview preview_;
+};
+
+/// A binary mask (8-bit, non-zero inside) as run lengths in row-major order, alternating
+/// outside and inside and starting outside (the first run may be 0).
+std::vector<int> mask_runs(const cv::Mat& mask);
 
 /// The plan's pictures by file name: segmentation.png, chosen.png, candidates.png, and
 /// scoring_view.png when the network scored another camera's view.

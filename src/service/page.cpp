@@ -29,6 +29,9 @@ table { border-collapse: collapse; margin: .6em 0; }
 th, td { border: 1px solid #ccc; padding: .15em .5em; text-align: right; }
 th { background: #eee; cursor: pointer; user-select: none; }
 tr.chosen td { background: #dfd; font-weight: 600; }
+#candidates tbody tr { cursor: pointer; }
+#candidates tr.selected td { outline: 2px solid #c80; }
+#candidate-view canvas { max-width: 480px; border: 1px solid #ccc; image-rendering: pixelated; }
 .hidden { display: none; }
 </style>
 </head>
@@ -56,6 +59,8 @@ tr.chosen td { background: #dfd; font-weight: 600; }
   <div id="command"></div>
   <div id="pictures"></div>
   <h2>Candidates</h2>
+  <figure id="candidate-view"><canvas id="candidate-canvas"></canvas>
+    <figcaption id="candidate-caption"></figcaption></figure>
   <table id="candidates"><thead></thead><tbody></tbody></table>
   <h2>Timing</h2>
   <table id="timing"><tbody></tbody></table>
@@ -67,7 +72,7 @@ tr.chosen td { background: #dfd; font-weight: 600; }
 <script>
 "use strict";
 const $ = (id) => document.getElementById(id);
-let plan = null, sortKey = "rank", sortUp = true;
+let plan = null, sortKey = "rank", sortUp = true, selected = null, grey = null;
 
 function fmt(v) {
   if (v === null || v === undefined) return "";
@@ -109,9 +114,77 @@ function showCandidates() {
   const act = plan.action;
   for (const c of rows) {
     const row = body.insertRow();
-    if (act && c.extract === act.extract && c.support === act.support) row.className = "chosen";
+    row.dataset.rank = c.rank;
+    if (act && c.extract === act.extract && c.support === act.support) row.classList.add("chosen");
+    if (c.rank === selected) row.classList.add("selected");
+    row.title = "click: show this candidate's predicted collapse region";
+    row.onclick = () => { selected = c.rank; showCandidates(); drawCandidate(); };
     for (const [, f] of cols) row.insertCell().textContent = fmt(f(c));
   }
+}
+
+// Run lengths (row-major, outside first) -> calls f(pixel index) for every pixel inside.
+function eachInside(runs, f) {
+  let at = 0;
+  for (let k = 0; k < runs.length; ++k) {
+    if (k % 2 === 1) for (let i = at; i < at + runs[k]; ++i) f(i);
+    at += runs[k];
+  }
+}
+
+// The selected candidate drawn from plan.regions as the service draws its pictures: depth grey,
+// predicted C red, S blue, E green (each 65 % colour over 35 % grey), suction o, support x.
+function drawCandidate() {
+  const r = plan.regions, c = (plan.candidates || []).find(x => x.rank === selected);
+  const canvas = $("candidate-canvas");
+  if (!r || !c || !grey) { $("candidate-view").classList.add("hidden"); return; }
+  $("candidate-view").classList.remove("hidden");
+  const w = r.width, h = r.height, scale = 2;
+  const small = document.createElement("canvas");
+  small.width = w; small.height = h;
+  const sc = small.getContext("2d");
+  sc.drawImage(grey, 0, 0);
+  const img = sc.getImageData(0, 0, w, h), px = img.data;
+  const label = new Uint8Array(w * h);
+  const rc = r.candidates.find(x => x.rank === selected);
+  if (rc && rc.collapse_runs) eachInside(rc.collapse_runs, i => { label[i] = 3; });
+  const seg = (id) => r.segments.find(s => s.id === id);
+  if (c.support !== null && seg(c.support)) eachInside(seg(c.support).runs, i => { label[i] = 2; });
+  if (seg(c.extract)) eachInside(seg(c.extract).runs, i => { label[i] = 1; });
+  const colour = [null, [0, 200, 0], [0, 80, 230], [230, 0, 0]];
+  let red = 0;
+  for (let i = 0; i < w * h; ++i) {
+    const k = label[i];
+    if (k === 3) ++red;
+    if (!k) continue;
+    for (let ch = 0; ch < 3; ++ch) px[4 * i + ch] = Math.round(0.35 * px[4 * i + ch] + 0.65 * colour[k][ch]);
+  }
+  sc.putImageData(img, 0, 0);
+  canvas.width = w * scale; canvas.height = h * scale;
+  const ctx = canvas.getContext("2d");
+  ctx.imageSmoothingEnabled = false;
+  ctx.drawImage(small, 0, 0, w * scale, h * scale);
+  const m = Math.max(6, canvas.width / 80);  // markers legible at the shown size
+  ctx.lineWidth = m / 3;
+  ctx.strokeStyle = "#fff";
+  if (rc && rc.suction_px) {
+    ctx.beginPath();
+    ctx.arc(rc.suction_px[0] * scale, rc.suction_px[1] * scale, m, 0, 2 * Math.PI);
+    ctx.stroke();
+  }
+  if (rc && rc.support_px) {
+    const [x, y] = [rc.support_px[0] * scale, rc.support_px[1] * scale];
+    ctx.beginPath();
+    ctx.moveTo(x - m, y - m); ctx.lineTo(x + m, y + m); ctx.moveTo(x + m, y - m); ctx.lineTo(x - m, y + m);
+    ctx.stroke();
+  }
+  canvas.dataset.rank = selected;
+  canvas.dataset.collapsePx = red;
+  $("candidate-caption").textContent = "candidate #" + c.rank + ": extract " + c.extract
+      + (c.support === null ? ", no support" : ", hold " + c.support)
+      + (c.risk !== null ? ", r_c " + fmt(c.risk) : ", not scored") + (c.feasible ? "" : ", infeasible")
+      + ", predicted C " + red + " px (red; p_C > " + r.threshold + ")"
+      + " — click a row of the table for another";
 }
 
 function showPictures(pictures) {
@@ -165,7 +238,17 @@ function show(j) {
       : "No safe action: " + (j.no_action_reason || j.status);
   $("command").textContent = command();
   showPictures(j.pictures);
+  const act = j.action, first = (j.candidates || [])[0];
+  const chosen = act && (j.candidates || []).find(c => c.extract === act.extract && c.support === act.support);
+  selected = chosen ? chosen.rank : (first ? first.rank : null);
   showCandidates();
+  grey = null;
+  drawCandidate();
+  if (j.regions && j.regions.depth_grey_png) {
+    const g = new Image();
+    g.onload = () => { grey = g; drawCandidate(); };
+    g.src = "data:image/png;base64," + j.regions.depth_grey_png;
+  }
   const t = $("timing").tBodies[0];
   t.innerHTML = "";
   for (const [k, v] of Object.entries(j.timing_ms || {})) {

@@ -187,14 +187,21 @@ void Service::Impl::handle_plan(const httplib::Request& req, httplib::Response& 
     const std::string plan_text = cfg.history > 0 ? j.dump(2) + "\n" : std::string();
     std::vector<std::pair<std::string, std::string>> pngs;  // name, PNG bytes
     if (pictures) {
+      const planner::PlanPainter painter(plan, in, pc.threshold);
       Json pics = Json::object();
-      for (const auto& [name, image] : planner::plan_pictures(plan, in, pc.threshold)) {
+      for (const auto& [name, image] : painter.all()) {
         std::vector<uchar> png;
         cv::imencode(".png", image, png);
         pngs.emplace_back(name, std::string(png.begin(), png.end()));
         pics[name] = base64(pngs.back().second);
       }
       j["pictures"] = pics;
+      // What the page draws any clicked candidate from: the masks, and the depth's grey view.
+      Json regions = painter.regions();
+      std::vector<uchar> grey;
+      cv::imencode(".png", painter.depth_grey(), grey);
+      regions["depth_grey_png"] = base64(std::string(grey.begin(), grey.end()));
+      j["regions"] = std::move(regions);
     }
     if (cfg.history > 0) {  // kept with its inputs: the page lists it, GET /history/N/plan.zip
       PlanRecord r;

@@ -49,7 +49,7 @@ void write_example(const fs::path& dir, const std::string& p, const TrialOutcome
     in.depth = t.observation.depth;
     in.camera = tc.world.camera;
     write_png_atomic(dir / (p + "chosen.png"),
-                     planner::chosen_picture(in.depth, *t.decision.plan, in, threshold));
+                     planner::PlanPainter(*t.decision.plan, in, threshold).chosen());
   }
 }
 

@@ -361,7 +361,7 @@ cv::Mat sequence_strip(const SequenceOutcome& t, const CameraConfig& camera, dou
       planner::PlanInput in;
       in.depth = s.observation.depth;
       in.camera = camera;
-      above = planner::chosen_picture(s.observation.depth, *s.decision.plan, in, threshold);
+      above = planner::PlanPainter(*s.decision.plan, in, threshold).chosen();
       // Its label names the planner's segments; the strip names the pile's objects.
       if (const planner::Candidate* c = s.decision.plan->chosen_candidate();
           c && s.extract_original) {
