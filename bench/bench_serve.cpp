@@ -3,8 +3,9 @@
 // sent as 16-bit PNG + camera JSON in multipart POST /plan. Prints warm latency p50/p95 of
 // sequential requests, then N requests from 4 concurrent clients (errors counted), and the
 // process's resident memory after the warm-up, after the sequential and after the concurrent
-// phase. The sequential phase runs twice: without and with the pictures (POST /plan?pictures=1,
-// what the page asks); the history keeps the service's default 20 plans throughout.
+// phase, and after N more requests as the page asks them (issue 41). The sequential phase runs
+// three times: without pictures, with the page's (?pictures=page) and with all (?pictures=1);
+// the history keeps the service's default 20 plans throughout.
 // Usage: shelfpick_bench_serve [model (default models/default)] [requests (200)] [workers (1)]
 //                              [threads (0 = all)] [precision (auto)] [feasible-only]
 #include <httplib.h>
@@ -85,20 +86,22 @@ int main(int argc, char** argv) {
   const double rss_warm = rss_mb();
   // `plan_ms`: the planner's own time for the request (timing_ms.total of the reply).
   auto post = [&](httplib::Client& cli, int i, double* ms, double* plan_ms = nullptr,
-                  bool pictures = false) {
+                  const std::string& pictures = "") {
     const httplib::MultipartFormDataItems form = {
         {"depth", pngs[i % pngs.size()], "depth.png", "image/png"}, {"camera", camera, "", ""}};
     const auto a = std::chrono::steady_clock::now();
-    auto res = cli.Post(pictures ? "/plan?pictures=1" : "/plan", form);
+    auto res = cli.Post(pictures.empty() ? "/plan" : "/plan?pictures=" + pictures, form);
     *ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - a).count();
     const bool ok = res && res->status == 200;
     if (ok && plan_ms) *plan_ms = Json::parse(res->body)["timing_ms"]["total"].get<double>();
     return ok;
   };
   int seq_errors = 0;
-  // Sequential, without and with the pictures (what the page asks, issue 41): the reply's time
-  // beyond the planner's own is the service's (decoding, JSON, pictures, history).
-  for (const bool pictures : {false, true}) {
+  // Sequential, without pictures, with what the page asks (issue 41: the pictures but the
+  // candidates grid, and the regions it draws the candidates from) and with every picture
+  // (?pictures=1): the reply's time beyond the planner's own is the service's (decoding, JSON,
+  // pictures, history).
+  for (const std::string pictures : {"", "page", "1"}) {
     std::vector<double> seq, seq_plan, beyond;
     httplib::Client cli("127.0.0.1", port);
     cli.set_read_timeout(120, 0);
@@ -110,8 +113,8 @@ int main(int argc, char** argv) {
       beyond.push_back(ms - plan_ms);
     }
     std::printf("sequential%s: 50 requests, p50 %.1f ms, p95 %.1f ms, max %.1f ms, errors %d\n",
-                pictures ? " with pictures" : "", percentile(seq, 0.5), percentile(seq, 0.95),
-                percentile(seq, 1.0), seq_errors);
+                pictures.empty() ? "" : (" with ?pictures=" + pictures).c_str(),
+                percentile(seq, 0.5), percentile(seq, 0.95), percentile(seq, 1.0), seq_errors);
     std::printf(
         "  of which the planner (timing_ms.total): p50 %.1f ms, p95 %.1f ms; beyond it p50 %.1f "
         "ms, p95 %.1f ms\n",
@@ -135,11 +138,23 @@ int main(int argc, char** argv) {
       "concurrent: %d requests from 4 clients, %d errors, p50 %.1f ms, p95 %.1f ms, "
       "%.1f plans/s\n",
       requests, errors.load(), percentile(conc, 0.5), percentile(conc, 0.95), requests / wall);
+  const double rss_conc = rss_mb();
+  // Memory with the page's requests (issue 41): as many again, sequential, as the page asks.
+  int page_errors = 0;
+  {
+    httplib::Client cli("127.0.0.1", port);
+    cli.set_read_timeout(120, 0);
+    for (int i = 0; i < requests; ++i) {
+      double ms = 0;
+      page_errors += !post(cli, i, &ms, nullptr, "page");
+    }
+  }
   std::printf(
-      "RSS: %.1f MB after warm-up, %.1f MB after 100 sequential, %.1f MB after %d "
-      "concurrent (history: the last %d plans kept)\n",
-      rss_warm, rss_seq, rss_mb(), requests, c.history);
+      "RSS: %.1f MB after warm-up, %.1f MB after 150 sequential, %.1f MB after %d "
+      "concurrent, %.1f MB after %d more as the page asks (%d errors; history: the last %d "
+      "plans kept)\n",
+      rss_warm, rss_seq, rss_conc, requests, rss_mb(), requests, page_errors, c.history);
   s.stop();
   server.join();
-  return errors > 0 || seq_errors > 0;
+  return errors > 0 || seq_errors > 0 || page_errors > 0;
 }

@@ -647,7 +647,8 @@ TEST(PlanPictures, RegionsGiveEachCandidatesCollapseRegionSegmentsAndTools) {
   planner::PlannerConfig none = small_cup();
   none.keep_probabilities = false;
   const planner::Plan q = stub_plan({}, none);
-  EXPECT_TRUE(planner::PlanPainter(q, in, 0.5).regions()["candidates"][0]["collapse_runs"].is_null());
+  EXPECT_TRUE(
+      planner::PlanPainter(q, in, 0.5).regions()["candidates"][0]["collapse_runs"].is_null());
 }
 
 }  // namespace

@@ -141,9 +141,24 @@ TEST(Service, GoodBadAndConcurrentRequests) {
   EXPECT_EQ(Json::parse(res->body)["pictures"]["segmentation.png"].get<std::string>().rfind(
                 "iVBORw0KGgo", 0),
             0u);
+  EXPECT_EQ(Json::parse(res->body)["pictures"].count("candidates.png"), 1u);
+  // "page": the same but the grid (the page draws its candidates from the regions).
+  res = cli.Post("/plan?pictures=page", form(depth, camera));
+  ASSERT_TRUE(res);
+  ASSERT_EQ(res->status, 200) << res->body;
+  const Json jpage = Json::parse(res->body);
+  EXPECT_EQ(jpage["pictures"].count("chosen.png"), 1u);
+  EXPECT_EQ(jpage["pictures"].count("candidates.png"), 0u);
+  EXPECT_EQ(jpage["regions"]["candidates"].size(), jpage["candidates"].size());
+  res = cli.Post("/plan?pictures=yes", form(depth, camera));
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 400);
+  EXPECT_EQ(Json::parse(res->body)["error"],
+            "pictures: expected 1 (all), page (all but the candidates grid) or 0, got 'yes'");
   res = cli.Post("/plan", form(depth, camera));
   ASSERT_TRUE(res);
   EXPECT_EQ(Json::parse(res->body).count("pictures"), 0u);
+  EXPECT_EQ(Json::parse(res->body).count("regions"), 0u);
   // The page at / (issue 41): whole, HTML, asking only its own service, loading nothing from
   // anywhere else (it must work offline: no http(s) URL in it at all).
   auto page = cli.Get("/");
@@ -151,7 +166,7 @@ TEST(Service, GoodBadAndConcurrentRequests) {
   EXPECT_EQ(page->status, 200);
   EXPECT_EQ(page->get_header_value("Content-Type").rfind("text/html", 0), 0u);
   EXPECT_NE(page->body.find("<form id=\"plan-form\">"), std::string::npos);
-  EXPECT_NE(page->body.find("fetch(\"/plan?pictures=1\""), std::string::npos);
+  EXPECT_NE(page->body.find("fetch(\"/plan?pictures=page\""), std::string::npos);
   EXPECT_NE(page->body.find("</html>"), std::string::npos);
   EXPECT_EQ(page->body.find("http://"), std::string::npos);
   EXPECT_EQ(page->body.find("https://"), std::string::npos);
@@ -319,6 +334,7 @@ const char* const kPageState = R"JS((async () => {
           rows: document.querySelectorAll("#candidates tbody tr").length,
           chosen: document.querySelectorAll("#candidates tr.chosen").length,
           pictures: [...document.querySelectorAll("#pictures img")].map(i => i.alt),
+          thumbs: document.querySelectorAll("#candidate-grid canvas").length,
           command: $("command").textContent, busy: $("submit").disabled};
 })())JS";
 
@@ -455,6 +471,7 @@ TEST(ServicePage, TheBrowserPlansATestPhotoAndShowsABadUploadsMessage) {
         << summary;
     EXPECT_EQ(shown["rows"], plan["candidates"].size());
     EXPECT_EQ(shown["chosen"], 1);
+    EXPECT_EQ(shown["thumbs"], plan["candidates"].size());  // every candidate drawn small
     const std::vector<std::string> pictures = shown["pictures"];
     EXPECT_NE(std::find(pictures.begin(), pictures.end(), "chosen.png"), pictures.end());
     EXPECT_NE(std::find(pictures.begin(), pictures.end(), "segmentation.png"), pictures.end());
@@ -469,7 +486,8 @@ TEST(ServicePage, TheBrowserPlansATestPhotoAndShowsABadUploadsMessage) {
     for (std::size_t i = 0; i < plan["candidates"].size() && pick == 0; ++i) {
       const Json& c = plan["candidates"][i];
       const Json& runs = regions["candidates"][i]["collapse_runs"];
-      if ((c["extract"] == plan["action"]["extract"] && c["support"] == plan["action"]["support"]) ||
+      if ((c["extract"] == plan["action"]["extract"] &&
+           c["support"] == plan["action"]["support"]) ||
           runs.is_null())
         continue;
       cv::Mat region = test::mask_from_runs(runs, w, h);

@@ -57,9 +57,10 @@ Json candidate_json(const Candidate& c, std::size_t rank, const CameraPose* pose
   return j;
 }
 
-cv::Point to_pixel(const Vec3& p, const Intrinsics& k) {
-  return {static_cast<int>(std::lround((k.fx * p.x / p.z + k.cx) * kScale)),
-          static_cast<int>(std::lround((k.fy * p.y / p.z + k.cy) * kScale))};
+/// Where a camera point is drawn in a picture `scale` times the image's size.
+cv::Point to_pixel(const Vec3& p, const Intrinsics& k, double scale = kScale) {
+  return {static_cast<int>(std::lround((k.fx * p.x / p.z + k.cx) * scale)),
+          static_cast<int>(std::lround((k.fy * p.y / p.z + k.cy) * scale))};
 }
 
 cv::Mat scaled(const cv::Mat& img) {
@@ -203,18 +204,24 @@ cv::Mat PlanPainter::segmentation() const {
 }
 
 cv::Mat PlanPainter::candidate(const Candidate& c) const {
+  return candidate(c, in_.depth.size() * kScale);
+}
+
+cv::Mat PlanPainter::candidate(const Candidate& c, cv::Size size) const {
   cv::Mat label = cv::Mat::zeros(in_.depth.size(), CV_8UC1);
   label.setTo(kCollapse, collapse_mask(c));
   if (c.pair.support) label.setTo(kSupport, plan_.segment(*c.pair.support).mask);
   label.setTo(kExtract, plan_.segment(c.pair.extract).mask);
-  cv::Mat img = scaled(preview_(label));
+  cv::Mat img;
+  cv::resize(preview_(label), img, size, 0, 0, cv::INTER_NEAREST);
+  const double scale = double(size.width) / in_.depth.cols;
   const Intrinsics& k = in_.camera.intrinsics;
   if (c.suction) {
-    cv::circle(img, to_pixel(c.suction->point, k), 6, {255, 255, 255}, 2, cv::LINE_AA);
-    cv::circle(img, to_pixel(c.suction->point, k), 2, {0, 255, 0}, -1, cv::LINE_AA);
+    cv::circle(img, to_pixel(c.suction->point, k, scale), 6, {255, 255, 255}, 2, cv::LINE_AA);
+    cv::circle(img, to_pixel(c.suction->point, k, scale), 2, {0, 255, 0}, -1, cv::LINE_AA);
   }
   if (c.support) {
-    const cv::Point p = to_pixel(c.support->point, k);
+    const cv::Point p = to_pixel(c.support->point, k, scale);
     cv::drawMarker(img, p, {255, 255, 255}, cv::MARKER_TILTED_CROSS, 12, 2, cv::LINE_AA);
   }
   char buf[96];
@@ -249,25 +256,21 @@ cv::Mat PlanPainter::grid() const {
   if (n == 0) return chosen();
   const int cols = static_cast<int>(std::ceil(std::sqrt(double(n))));
   const int rows = (n + cols - 1) / cols;
-  // Each tile is drawn at the pictures' scale and, where the grid would be wider than 2400
-  // pixels (so the file stays easy to open), shrunk into its place: no full-size grid is made.
-  const cv::Size drawn = in_.depth.size() * kScale;
-  const double shrink = std::min(1.0, 2400.0 / (cols * drawn.width));
-  const cv::Size tile(static_cast<int>(std::lround(drawn.width * shrink)),
-                      static_cast<int>(std::lround(drawn.height * shrink)));
+  // Tiles at the pictures' scale, smaller where the grid would be wider than 2400 pixels (so
+  // the file stays easy to open): each is drawn at its own size, in its place.
+  const cv::Size full = in_.depth.size() * kScale;
+  const double shrink = std::min(1.0, 2400.0 / (cols * full.width));
+  const cv::Size tile(static_cast<int>(std::lround(full.width * shrink)),
+                      static_cast<int>(std::lround(full.height * shrink)));
   cv::Mat grid(rows * tile.height, cols * tile.width, CV_8UC3, cv::Scalar(40, 40, 40));
   cv::parallel_for_(cv::Range(0, n), [&](const cv::Range& range) {
     for (int i = range.start; i < range.end; ++i) {
-      cv::Mat t = candidate(plan_.candidates[i]);
+      cv::Mat t = candidate(plan_.candidates[i], tile);
       if (plan_.chosen && static_cast<int>(*plan_.chosen) == i)
         cv::rectangle(t, {0, 0}, {t.cols - 1, t.rows - 1}, {0, 255, 255}, 4);
       caption(t, "#" + std::to_string(i + 1), {200, 200, 200}, 2);
-      cv::Mat place = grid(cv::Rect((i % cols) * tile.width, (i / cols) * tile.height, tile.width,
-                                    tile.height));
-      if (tile == drawn)
-        t.copyTo(place);
-      else
-        cv::resize(t, place, tile, 0, 0, cv::INTER_AREA);
+      t.copyTo(grid(
+          cv::Rect((i % cols) * tile.width, (i / cols) * tile.height, tile.width, tile.height)));
     }
   });
   return grid;
@@ -294,11 +297,11 @@ cv::Mat PlanPainter::scoring_view() const {
   return img;
 }
 
-std::vector<std::pair<std::string, cv::Mat>> PlanPainter::all() const {
+std::vector<std::pair<std::string, cv::Mat>> PlanPainter::all(bool with_grid) const {
   std::vector<std::pair<std::string, cv::Mat>> out;
   out.emplace_back("segmentation.png", segmentation());
   out.emplace_back("chosen.png", chosen());
-  out.emplace_back("candidates.png", grid());
+  if (with_grid) out.emplace_back("candidates.png", grid());
   if (!plan_.scoring_view.identity) out.emplace_back("scoring_view.png", scoring_view());
   if (plan_.verification)
     out.emplace_back("estimate.png",
@@ -338,11 +341,11 @@ Json PlanPainter::regions() const {
   Json cands = Json::array();
   for (std::size_t i = 0; i < plan_.candidates.size(); ++i) {
     const Candidate& c = plan_.candidates[i];
-    cands.push_back(
-        {{"rank", i + 1},
-         {"collapse_runs", c.p_collapse.empty() ? Json(nullptr) : Json(mask_runs(collapse_mask(c)))},
-         {"suction_px", pixel(c.suction)},
-         {"support_px", pixel(c.support)}});
+    cands.push_back({{"rank", i + 1},
+                     {"collapse_runs",
+                      c.p_collapse.empty() ? Json(nullptr) : Json(mask_runs(collapse_mask(c)))},
+                     {"suction_px", pixel(c.suction)},
+                     {"support_px", pixel(c.support)}});
   }
   return {{"width", in_.depth.cols},
           {"height", in_.depth.rows},

@@ -34,14 +34,17 @@ class PlanPainter {
   cv::Mat segmentation() const;
   /// One candidate: depth grey, E green, S blue, predicted C red, tool points marked.
   cv::Mat candidate(const Candidate& c) const;
+  /// The same at `size` (the grid's tiles are drawn at theirs).
+  cv::Mat candidate(const Candidate& c, cv::Size size) const;
   /// The chosen candidate with a caption, or the depth with "no safe action" and the reason.
   cv::Mat chosen() const;
   /// All candidates in rank order, each labelled with its r_c, infeasible ones crossed out.
   cv::Mat grid() const;
   /// The chosen candidate in the view the network scored (when not the photo's).
   cv::Mat scoring_view() const;
-  /// Every picture by file name (as plan_pictures).
-  std::vector<std::pair<std::string, cv::Mat>> all() const;
+  /// Every picture by file name (as plan_pictures); without the grid (candidates.png) where
+  /// `with_grid` is false (the page draws its candidates from regions()).
+  std::vector<std::pair<std::string, cv::Mat>> all(bool with_grid = true) const;
   /// The predicted C region of `c` at the depth's size: 255 where p_C > threshold (empty
   /// probabilities: none). What the pictures paint red.
   cv::Mat collapse_mask(const Candidate& c) const;

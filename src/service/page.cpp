@@ -31,7 +31,12 @@ th { background: #eee; cursor: pointer; user-select: none; }
 tr.chosen td { background: #dfd; font-weight: 600; }
 #candidates tbody tr { cursor: pointer; }
 #candidates tr.selected td { outline: 2px solid #c80; }
-#candidate-view canvas { max-width: 480px; border: 1px solid #ccc; image-rendering: pixelated; }
+#candidate-view canvas { max-width: 640px; border: 1px solid #ccc; image-rendering: pixelated; }
+#candidate-grid { display: flex; flex-wrap: wrap; gap: .4em; max-width: 72em; }
+#candidate-grid figure { margin: 0; cursor: pointer; border: 3px solid transparent; font-size: 12px; }
+#candidate-grid figure.chosen { border-color: #0a0; }
+#candidate-grid figure.selected { border-color: #c80; }
+#candidate-grid canvas { display: block; }
 .hidden { display: none; }
 </style>
 </head>
@@ -59,6 +64,7 @@ tr.chosen td { background: #dfd; font-weight: 600; }
   <div id="command"></div>
   <div id="pictures"></div>
   <h2>Candidates</h2>
+  <div id="candidate-grid"></div>
   <figure id="candidate-view"><canvas id="candidate-canvas"></canvas>
     <figcaption id="candidate-caption"></figcaption></figure>
   <table id="candidates"><thead></thead><tbody></tbody></table>
@@ -72,7 +78,7 @@ tr.chosen td { background: #dfd; font-weight: 600; }
 <script>
 "use strict";
 const $ = (id) => document.getElementById(id);
-let plan = null, sortKey = "rank", sortUp = true, selected = null, grey = null;
+let plan = null, sortKey = "rank", sortUp = true, selected = null, greyData = null;
 
 function fmt(v) {
   if (v === null || v === undefined) return "";
@@ -118,7 +124,7 @@ function showCandidates() {
     if (act && c.extract === act.extract && c.support === act.support) row.classList.add("chosen");
     if (c.rank === selected) row.classList.add("selected");
     row.title = "click: show this candidate's predicted collapse region";
-    row.onclick = () => { selected = c.rank; showCandidates(); drawCandidate(); };
+    row.onclick = () => select(c.rank);
     for (const [, f] of cols) row.insertCell().textContent = fmt(f(c));
   }
 }
@@ -132,21 +138,18 @@ function eachInside(runs, f) {
   }
 }
 
-// The selected candidate drawn from plan.regions as the service draws its pictures: depth grey,
-// predicted C red, S blue, E green (each 65 % colour over 35 % grey), suction o, support x.
-function drawCandidate() {
-  const r = plan.regions, c = (plan.candidates || []).find(x => x.rank === selected);
-  const canvas = $("candidate-canvas");
-  if (!r || !c || !grey) { $("candidate-view").classList.add("hidden"); return; }
-  $("candidate-view").classList.remove("hidden");
-  const w = r.width, h = r.height, scale = 2;
-  const small = document.createElement("canvas");
-  small.width = w; small.height = h;
-  const sc = small.getContext("2d");
-  sc.drawImage(grey, 0, 0);
-  const img = sc.getImageData(0, 0, w, h), px = img.data;
+// A candidate painted from plan.regions as the service paints its pictures: depth grey,
+// predicted C red, S blue, E green (each 65 % colour over 35 % grey). Returns a canvas at the
+// image's size and the number of C pixels painted.
+function paint(c) {
+  const r = plan.regions, w = r.width, h = r.height;
+  const out = document.createElement("canvas");
+  out.width = w; out.height = h;
+  const ctx = out.getContext("2d");
+  const img = ctx.createImageData(w, h), px = img.data;
+  px.set(greyData);
   const label = new Uint8Array(w * h);
-  const rc = r.candidates.find(x => x.rank === selected);
+  const rc = r.candidates.find(x => x.rank === c.rank);
   if (rc && rc.collapse_runs) eachInside(rc.collapse_runs, i => { label[i] = 3; });
   const seg = (id) => r.segments.find(s => s.id === id);
   if (c.support !== null && seg(c.support)) eachInside(seg(c.support).runs, i => { label[i] = 2; });
@@ -155,36 +158,92 @@ function drawCandidate() {
   let red = 0;
   for (let i = 0; i < w * h; ++i) {
     const k = label[i];
-    if (k === 3) ++red;
     if (!k) continue;
+    if (k === 3) ++red;
     for (let ch = 0; ch < 3; ++ch) px[4 * i + ch] = Math.round(0.35 * px[4 * i + ch] + 0.65 * colour[k][ch]);
   }
-  sc.putImageData(img, 0, 0);
-  canvas.width = w * scale; canvas.height = h * scale;
-  const ctx = canvas.getContext("2d");
-  ctx.imageSmoothingEnabled = false;
-  ctx.drawImage(small, 0, 0, w * scale, h * scale);
-  const m = Math.max(6, canvas.width / 80);  // markers legible at the shown size
-  ctx.lineWidth = m / 3;
+  ctx.putImageData(img, 0, 0);
+  return {canvas: out, red: red, tools: rc};
+}
+
+// The tools on a canvas drawn `scale` times the image's size: suction o, support x.
+function markTools(ctx, tools, scale, m) {
+  ctx.lineWidth = Math.max(1, m / 3);
   ctx.strokeStyle = "#fff";
-  if (rc && rc.suction_px) {
+  if (tools && tools.suction_px) {
     ctx.beginPath();
-    ctx.arc(rc.suction_px[0] * scale, rc.suction_px[1] * scale, m, 0, 2 * Math.PI);
+    ctx.arc(tools.suction_px[0] * scale, tools.suction_px[1] * scale, m, 0, 2 * Math.PI);
     ctx.stroke();
   }
-  if (rc && rc.support_px) {
-    const [x, y] = [rc.support_px[0] * scale, rc.support_px[1] * scale];
+  if (tools && tools.support_px) {
+    const [x, y] = [tools.support_px[0] * scale, tools.support_px[1] * scale];
     ctx.beginPath();
     ctx.moveTo(x - m, y - m); ctx.lineTo(x + m, y + m); ctx.moveTo(x + m, y - m); ctx.lineTo(x - m, y + m);
     ctx.stroke();
   }
+}
+
+function pairText(c) {
+  return "E" + c.extract + (c.support === null ? " -" : " S" + c.support);
+}
+
+// Every candidate as a small picture in rank order (the chosen framed, infeasible crossed out);
+// a click shows it large.
+function drawGrid() {
+  const box = $("candidate-grid");
+  box.innerHTML = "";
+  if (!plan.regions || !greyData) return;
+  const r = plan.regions, act = plan.action, tw = 160, th = Math.round(160 * r.height / r.width);
+  for (const c of plan.candidates || []) {
+    const p = paint(c);
+    const fig = document.createElement("figure");
+    const cv = document.createElement("canvas");
+    cv.width = tw; cv.height = th;
+    const ctx = cv.getContext("2d");
+    ctx.drawImage(p.canvas, 0, 0, tw, th);
+    markTools(ctx, p.tools, tw / r.width, 4);
+    if (!c.feasible) {
+      ctx.strokeStyle = "#e00"; ctx.lineWidth = 2;
+      ctx.beginPath(); ctx.moveTo(0, 0); ctx.lineTo(tw, th); ctx.moveTo(tw, 0); ctx.lineTo(0, th); ctx.stroke();
+    }
+    cv.dataset.rank = c.rank;
+    if (act && c.extract === act.extract && c.support === act.support) fig.classList.add("chosen");
+    if (c.rank === selected) fig.classList.add("selected");
+    fig.onclick = () => select(c.rank);
+    fig.title = "click: show this candidate large";
+    const cap = document.createElement("figcaption");
+    cap.textContent = "#" + c.rank + " " + pairText(c) + (c.risk !== null ? " " + fmt(c.risk) : "");
+    fig.append(cv, cap);
+    box.appendChild(fig);
+  }
+}
+
+// The selected candidate, large.
+function drawCandidate() {
+  const c = (plan.candidates || []).find(x => x.rank === selected);
+  const canvas = $("candidate-canvas");
+  if (!plan.regions || !c || !greyData) { $("candidate-view").classList.add("hidden"); return; }
+  $("candidate-view").classList.remove("hidden");
+  const r = plan.regions, scale = 2, p = paint(c);
+  canvas.width = r.width * scale; canvas.height = r.height * scale;
+  const ctx = canvas.getContext("2d");
+  ctx.imageSmoothingEnabled = false;
+  ctx.drawImage(p.canvas, 0, 0, canvas.width, canvas.height);
+  markTools(ctx, p.tools, scale, Math.max(6, canvas.width / 80));
   canvas.dataset.rank = selected;
-  canvas.dataset.collapsePx = red;
   $("candidate-caption").textContent = "candidate #" + c.rank + ": extract " + c.extract
       + (c.support === null ? ", no support" : ", hold " + c.support)
       + (c.risk !== null ? ", r_c " + fmt(c.risk) : ", not scored") + (c.feasible ? "" : ", infeasible")
-      + ", predicted C " + red + " px (red; p_C > " + r.threshold + ")"
-      + " — click a row of the table for another";
+      + ", predicted C " + p.red + " px (red; p_C > " + r.threshold + ")"
+      + " \u2014 click a row of the table or a small picture for another";
+}
+
+function select(rank) {
+  selected = rank;
+  showCandidates();
+  drawCandidate();
+  for (const f of $("candidate-grid").children)
+    f.classList.toggle("selected", Number(f.firstChild.dataset.rank) === rank);
 }
 
 function showPictures(pictures) {
@@ -242,11 +301,21 @@ function show(j) {
   const chosen = act && (j.candidates || []).find(c => c.extract === act.extract && c.support === act.support);
   selected = chosen ? chosen.rank : (first ? first.rank : null);
   showCandidates();
-  grey = null;
+  greyData = null;
   drawCandidate();
+  drawGrid();
   if (j.regions && j.regions.depth_grey_png) {
     const g = new Image();
-    g.onload = () => { grey = g; drawCandidate(); };
+    g.onload = () => {
+      if (plan !== j) return;  // a newer plan came first
+      const k = document.createElement("canvas");
+      k.width = j.regions.width; k.height = j.regions.height;
+      const ctx = k.getContext("2d");
+      ctx.drawImage(g, 0, 0);
+      greyData = ctx.getImageData(0, 0, k.width, k.height).data;
+      drawCandidate();
+      drawGrid();
+    };
     g.src = "data:image/png;base64," + j.regions.depth_grey_png;
   }
   const t = $("timing").tBodies[0];
@@ -303,7 +372,7 @@ $("plan-form").onsubmit = async (e) => {
   fd.append("mode", $("mode").value);
   $("submit").disabled = true;
   try {
-    const res = await fetch("/plan?pictures=1", { method: "POST", body: fd });
+    const res = await fetch("/plan?pictures=page", { method: "POST", body: fd });
     let j = null;
     try { j = await res.json(); } catch (_) { j = null; }
     if (!res.ok || !j) {

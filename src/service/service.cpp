@@ -157,10 +157,15 @@ void Service::Impl::handle_plan(const httplib::Request& req, httplib::Response& 
       in.instance = perception::decode_instance_mask(req.get_file_value("mask").content,
                                                      in.depth.size(), "mask");
     pc.validate("request");
-    // As a form field, or in the query (POST /plan?pictures=1, what the page asks).
+    // As a form field, or in the query (POST /plan?pictures=1). "page": every picture but the
+    // candidates grid, which the page draws itself from the regions (what the page asks).
     const std::string wanted =
         req.has_param("pictures") ? req.get_param_value("pictures") : field(req, "pictures");
-    const bool pictures = wanted == "1" || wanted == "true";
+    if (!wanted.empty() && wanted != "0" && wanted != "false" && wanted != "1" &&
+        wanted != "true" && wanted != "page")
+      throw Error("pictures: expected 1 (all), page (all but the candidates grid) or 0, got '" +
+                  wanted + "'");
+    const bool pictures = wanted == "1" || wanted == "true" || wanted == "page";
     pc.keep_probabilities = pictures;
     // A free worker (the queue is bounded above).
     int w = -1;
@@ -189,7 +194,7 @@ void Service::Impl::handle_plan(const httplib::Request& req, httplib::Response& 
     if (pictures) {
       const planner::PlanPainter painter(plan, in, pc.threshold);
       Json pics = Json::object();
-      for (const auto& [name, image] : painter.all()) {
+      for (const auto& [name, image] : painter.all(wanted != "page")) {
         std::vector<uchar> png;
         cv::imencode(".png", image, png);
         pngs.emplace_back(name, std::string(png.begin(), png.end()));
