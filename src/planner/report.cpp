@@ -57,10 +57,15 @@ Json candidate_json(const Candidate& c, std::size_t rank, const CameraPose* pose
   return j;
 }
 
+/// Where a camera point lies in the image (pixels, not rounded).
+cv::Point2d image_point(const Vec3& p, const Intrinsics& k) {
+  return {k.fx * p.x / p.z + k.cx, k.fy * p.y / p.z + k.cy};
+}
+
 /// Where a camera point is drawn in a picture `scale` times the image's size.
-cv::Point to_pixel(const Vec3& p, const Intrinsics& k, double scale = kScale) {
-  return {static_cast<int>(std::lround((k.fx * p.x / p.z + k.cx) * scale)),
-          static_cast<int>(std::lround((k.fy * p.y / p.z + k.cy) * scale))};
+cv::Point to_pixel(const Vec3& p, const Intrinsics& k, double scale) {
+  const cv::Point2d q = image_point(p, k) * scale;
+  return {static_cast<int>(std::lround(q.x)), static_cast<int>(std::lround(q.y))};
 }
 
 cv::Mat scaled(const cv::Mat& img) {
@@ -334,7 +339,8 @@ Json PlanPainter::regions() const {
   const Intrinsics& k = in_.camera.intrinsics;
   auto pixel = [&](const std::optional<ToolPoint>& t) -> Json {
     if (!t) return nullptr;
-    return {k.fx * t->point.x / t->point.z + k.cx, k.fy * t->point.y / t->point.z + k.cy};
+    const cv::Point2d q = image_point(t->point, k);
+    return {q.x, q.y};
   };
   Json segs = Json::array();
   for (const auto& s : plan_.segments) segs.push_back({{"id", s.id}, {"runs", mask_runs(s.mask)}});

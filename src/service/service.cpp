@@ -7,8 +7,6 @@
 #include <malloc.h>
 #include <spdlog/spdlog.h>
 
-#include <opencv2/imgcodecs.hpp>
-
 #include <algorithm>
 #include <chrono>
 #include <condition_variable>
@@ -17,6 +15,7 @@
 #include <vector>
 
 #include "camera/camera.hpp"
+#include "common/atomic_file.hpp"
 #include "common/error.hpp"
 #include "perception/input.hpp"
 #include "planner/plan_config.hpp"
@@ -195,17 +194,13 @@ void Service::Impl::handle_plan(const httplib::Request& req, httplib::Response& 
       const planner::PlanPainter painter(plan, in, pc.threshold);
       Json pics = Json::object();
       for (const auto& [name, image] : painter.all(wanted != "page")) {
-        std::vector<uchar> png;
-        cv::imencode(".png", image, png);
-        pngs.emplace_back(name, std::string(png.begin(), png.end()));
+        pngs.emplace_back(name, encode_image(name, image));
         pics[name] = base64(pngs.back().second);
       }
       j["pictures"] = pics;
       // What the page draws any clicked candidate from: the masks, and the depth's grey view.
       Json regions = painter.regions();
-      std::vector<uchar> grey;
-      cv::imencode(".png", painter.depth_grey(), grey);
-      regions["depth_grey_png"] = base64(std::string(grey.begin(), grey.end()));
+      regions["depth_grey_png"] = base64(encode_image("depth_grey.png", painter.depth_grey()));
       j["regions"] = std::move(regions);
     }
     if (cfg.history > 0) {  // kept with its inputs: the page lists it, GET /history/N/plan.zip
