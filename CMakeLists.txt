@@ -124,6 +124,7 @@ add_library(shelfpick_plan STATIC
   src/perception/cloud_header.cpp
   src/perception/input.cpp
   src/perception/box_estimate.cpp
+  src/perception/scene_fit.cpp
   src/perception/learned.cpp
   src/planner/selection.cpp
   src/planner/feasibility.cpp
@@ -133,6 +134,7 @@ add_library(shelfpick_plan STATIC
   src/planner/warm.cpp
   src/planner/sequence.cpp
   src/planner/verify.cpp
+  src/planner/picture.cpp
   src/trial/trial.cpp
   src/trial/sequence.cpp
   src/trial/feasibility_audit.cpp
@@ -206,6 +208,10 @@ if(SHELFPICK_BUILD_BENCH)
   target_link_libraries(shelfpick_bench_verify PRIVATE shelfpick_plan)
   target_compile_definitions(shelfpick_bench_verify PRIVATE
     SHELFPICK_DEFAULT_MODEL="${CMAKE_CURRENT_SOURCE_DIR}/models/default/best.model")
+  add_executable(shelfpick_bench_picture bench/bench_picture.cpp)
+  target_link_libraries(shelfpick_bench_picture PRIVATE shelfpick_plan)
+  target_compile_definitions(shelfpick_bench_picture PRIVATE
+    SHELFPICK_DEFAULT_MODEL="${CMAKE_CURRENT_SOURCE_DIR}/models/default/best.model")
   add_executable(shelfpick_bench_segment bench/bench_segment.cpp tests/real_photo.cpp)
   target_link_libraries(shelfpick_bench_segment PRIVATE shelfpick_plan)
   add_executable(shelfpick_bench_estimate bench/bench_estimate.cpp)
@@ -245,6 +251,7 @@ if(SHELFPICK_BUILD_TESTS)
     tests/test_reproject.cpp
     tests/test_scoring_view.cpp
     tests/test_sequence.cpp
+    tests/test_picture.cpp
     tests/test_segdata.cpp
     tests/test_learned.cpp
     tests/test_service.cpp

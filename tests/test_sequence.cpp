@@ -752,7 +752,10 @@ TEST(PlanCli, RetrieveModePlansASequence) {
   ASSERT_TRUE(v.code == 0 || v.code == 4) << v.out;
   const Json jv = read_json_file(verified);
   ASSERT_TRUE(jv.contains("verification"));
-  EXPECT_EQ(jv["verification"]["boxes"].size(), 3u);
+  ASSERT_TRUE(jv.contains("picture"));
+  int seen_boxes = 0;
+  for (const Json& b : jv["picture"]["boxes"]) seen_boxes += !b["hidden"].get<bool>();
+  EXPECT_EQ(seen_boxes, 3);
   EXPECT_EQ(jv["verification"]["hypotheses"], 2);
   EXPECT_TRUE(jv["candidates"][0].contains("sim_risk"));
   EXPECT_EQ(load_scene(est).objects.size(), 3u);

@@ -46,17 +46,23 @@ CameraConfig random_front_camera(const Intrinsics& intrinsics, const FrontPoseRa
   return c;
 }
 
-namespace {
+RayBox ray_box(const Vec3& centre, const Vec3& half_size, const Quat& orientation, int value) {
+  return {centre, half_size, orientation.normalized().conjugate(), value};
+}
 
-/// Oriented box in a form ready for ray tests.
-struct RayBox {
-  Vec3 centre, half;
-  Quat inverse;  ///< shelf -> box frame
-  int value;     ///< instance value
-};
+std::vector<RayBox> scene_ray_boxes(const Scene& scene) {
+  std::vector<RayBox> boxes;
+  for (const ShelfPanel& p : shelf_panels(scene.shelf))
+    boxes.push_back({p.centre, p.half_size, Quat{}, kInstanceShelf});
+  for (std::size_t i = 0; i < scene.objects.size(); ++i) {
+    const SceneObject& o = scene.objects[i];
+    boxes.push_back(ray_box(o.pose.position, o.size * 0.5, o.pose.orientation,
+                            instance_value(static_cast<int>(i))));
+  }
+  return boxes;
+}
 
-/// Smallest t >= 0 where origin + t*dir enters the box, or +inf (slab method, exact).
-double intersect(const RayBox& b, const Vec3& origin, const Vec3& dir) {
+double ray_entry(const RayBox& b, const Vec3& origin, const Vec3& dir) {
   const Vec3 o = b.inverse.rotate(origin - b.centre);
   const Vec3 d = b.inverse.rotate(dir);
   double t0 = 0, t1 = std::numeric_limits<double>::infinity();
@@ -76,7 +82,9 @@ double intersect(const RayBox& b, const Vec3& origin, const Vec3& dir) {
   return t0;
 }
 
-}  // namespace
+Vec3 pixel_ray(const CameraPose& pose, const Intrinsics& k, double u, double v) {
+  return pose.x_axis * ((u - k.cx) / k.fx) + pose.y_axis * ((v - k.cy) / k.fy) + pose.z_axis;
+}
 
 void validate(const CameraConfig& c, const std::string& context) {
   const Intrinsics& k = c.intrinsics;
@@ -94,14 +102,7 @@ void validate(const CameraConfig& c, const std::string& context) {
 Observation render(const Scene& scene, const CameraConfig& config) {
   validate(config, "camera");
   if (scene.objects.size() > 254) throw Error("render: at most 254 objects per scene");
-  std::vector<RayBox> boxes;
-  for (const ShelfPanel& p : shelf_panels(scene.shelf))
-    boxes.push_back({p.centre, p.half_size, Quat{}, kInstanceShelf});
-  for (std::size_t i = 0; i < scene.objects.size(); ++i) {
-    const SceneObject& o = scene.objects[i];
-    boxes.push_back({o.pose.position, o.size * 0.5, o.pose.orientation.normalized().conjugate(),
-                     instance_value(static_cast<int>(i))});
-  }
+  const std::vector<RayBox> boxes = scene_ray_boxes(scene);
   const CameraPose pose = camera_pose(config);
   const Intrinsics& k = config.intrinsics;
   Observation obs;
@@ -113,12 +114,11 @@ Observation render(const Scene& scene, const CameraConfig& config) {
     auto* irow = obs.instance.ptr<std::uint8_t>(v);
     for (int u = 0; u < k.width; ++u) {
       // Ray through the pixel centre; with camera-frame z = 1, t equals the depth.
-      const Vec3 dir_cam{(u - k.cx) / k.fx, (v - k.cy) / k.fy, 1.0};
-      const Vec3 dir = pose.x_axis * dir_cam.x + pose.y_axis * dir_cam.y + pose.z_axis;
+      const Vec3 dir = pixel_ray(pose, k, u, v);
       double best = std::numeric_limits<double>::infinity();
       int value = 0;
       for (const RayBox& b : boxes) {
-        const double t = intersect(b, pose.position, dir);
+        const double t = ray_entry(b, pose.position, dir);
         if (t < best) best = t, value = b.value;
       }
       if (best <= config.max_range && best > 0) {

@@ -67,6 +67,21 @@ struct Observation {
 /// Render a scene exactly (ray-box intersection for every pixel centre).
 Observation render(const Scene& scene, const CameraConfig& config);
 
+/// The primitive render() casts rays against: an oriented box ready for ray tests.
+struct RayBox {
+  Vec3 centre, half;
+  Quat inverse;  ///< shelf -> box frame
+  int value;     ///< instance value
+};
+RayBox ray_box(const Vec3& centre, const Vec3& half_size, const Quat& orientation, int value);
+/// The scene's shelf panels (kInstanceShelf) and objects (instance_value(i)) as ray boxes.
+std::vector<RayBox> scene_ray_boxes(const Scene& scene);
+/// Smallest t >= 0 where origin + t * dir enters the box, or +inf (slab method, exact).
+double ray_entry(const RayBox& box, const Vec3& origin, const Vec3& dir);
+/// The ray through pixel (u, v)'s centre, in the shelf frame, scaled so that its camera-frame z
+/// is 1: the entry distance along it is the pixel's depth (m).
+Vec3 pixel_ray(const CameraPose& pose, const Intrinsics& k, double u, double v);
+
 /// Pixel count of each object in an instance map (index = object id).
 std::vector<int> visible_pixels(const cv::Mat& instance, int num_objects);
 

@@ -186,13 +186,12 @@ Command add_plan(CLI::App& root) {
         if (!a->images.empty())
           planner::add_plan_pictures(files, a->images, plan, in, pc.threshold);
         if (!a->scene_out.empty()) {
-          perception::BoxEstimateConfig ec = pc.verify.estimate;
-          if (ec.box_sizes.empty()) ec.box_sizes = pc.segmenter.box_sizes;
-          const Scene estimated = plan.verification
-                                      ? plan.verification->estimate.scene
-                                      : perception::estimate_scene(plan.segments, in.depth,
-                                                                   plan.frame.camera, Shelf{}, ec)
-                                            .scene;
+          planner::VerifyConfig vc = pc.verify;
+          if (vc.estimate.box_sizes.empty()) vc.estimate.box_sizes = pc.segmenter.box_sizes;
+          const Scene estimated = plan.picture ? plan.picture->at_rest()
+                                               : planner::build_picture(plan.segments, in.depth,
+                                                                        plan.frame.camera, vc, 0)
+                                                     .at_rest();
           std::filesystem::path mjcf = a->scene_out;
           mjcf.replace_extension(".xml");
           files.add(a->scene_out, scene_file_text(estimated));
@@ -208,10 +207,22 @@ Command add_plan(CLI::App& root) {
               c->pair.extract, c->pair.support ? std::to_string(*c->pair.support).c_str() : "none",
               c->risk, plan.segments.size(), plan.candidates.size());
           if (plan.verification && c->sim_risk)
+            std::fprintf(
+                human, "verify: simulated risk %.2f (%d candidates on %d hypotheses, %.0f ms%s)\n",
+                *c->sim_risk, plan.verification->simulated, plan.verification->hypotheses,
+                plan.verification->ms,
+                plan.verification->deadline_hit ? ", stopped at the deadline" : "");
+          if (plan.picture)
             std::fprintf(human,
-                         "verify: simulated risk %.2f (%d candidates on %d hypotheses, %.0f ms)\n",
-                         *c->sim_risk, plan.verification->simulated, plan.verification->hypotheses,
-                         plan.verification->ms);
+                         "picture: %zu boxes (%d hidden), residual %.1f mm (%.1f before the fit), "
+                         "%zu completions, %.0f ms\n",
+                         plan.picture->estimate.boxes.size(),
+                         int(std::count_if(plan.picture->estimate.boxes.begin(),
+                                           plan.picture->estimate.boxes.end(),
+                                           [](const auto& b) { return b.hidden; })),
+                         plan.picture->estimate.residual_mm,
+                         plan.picture->estimate.residual_before_mm,
+                         plan.picture->completions.size(), plan.picture->ms);
           else if (plan.verification)
             std::fprintf(human,
                          "verify: not verified, the network's choice (%d of %d hypotheses of the "

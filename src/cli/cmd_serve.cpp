@@ -24,6 +24,7 @@ Command add_serve(CLI::App& root) {
     int port = 8080, workers = 1, queue = 8, threads = 0, history = 20;
     double max_request_mb = 64;
     std::optional<double> suction_mm;
+    double max_verify_ms = 2000;
   };
   auto a = std::make_shared<Args>();
   CLI::App* app = root.add_subcommand(
@@ -40,6 +41,9 @@ Command add_serve(CLI::App& root) {
   app->add_option("--history", a->history,
                   "last plans kept with their inputs for the page and GET /history (20; 0 = none)");
   app->add_option("--suction-mm", a->suction_mm, "suction cup diameter in mm (15, as plan)");
+  app->add_option("--max-verify-ms", a->max_verify_ms,
+                  "the longest a plan's verification may take, ms; caps a request's verify "
+                  "deadline_ms (2000; 0 = no cap)");
   add_network_options(*app, a->device, a->threads, a->precision);
   return {app, [a] {
             service::ServiceConfig c;
@@ -50,6 +54,9 @@ Command add_serve(CLI::App& root) {
             c.max_request_bytes = static_cast<std::size_t>(a->max_request_mb * (1 << 20));
             c.planner = planner_settings(a->config, a->suction_mm);
             c.planner.segmenter.threads = a->threads;
+            if (!(a->max_verify_ms >= 0 && a->max_verify_ms <= 600000))
+              throw Error("--max-verify-ms: must be in [0, 600000]");
+            c.max_verify_ms = a->max_verify_ms;
             const model::PrecisionChoice p =
                 model::choose_precision(a->precision, model::parse_device(a->device));
             c.precision = p.precision, c.precision_reason = p.reason;

@@ -31,6 +31,7 @@ void HypothesisConfig::validate(const std::string& context) const {
   if (!(position_sigma_m >= 0 && position_sigma_m < 0.05))
     bad("position_sigma_m must be in [0, 0.05)");
   if (!(yaw_sigma_deg >= 0 && yaw_sigma_deg < 30)) bad("yaw_sigma_deg must be in [0, 30)");
+  if (spread != "fit" && spread != "fixed") bad("spread must be \"fit\" or \"fixed\"");
 }
 
 int SceneEstimate::object_of_segment(int id) const {
@@ -271,17 +272,6 @@ double face_residual(const std::vector<Vec3>& pts, const std::array<Vec3, 3>& ax
   return sum / pts.size();
 }
 
-std::vector<OrientedBox> shelf_boxes(const Shelf& shelf) {
-  std::vector<OrientedBox> out;
-  for (const ShelfPanel& p : shelf_panels(shelf)) {
-    OrientedBox b;
-    b.centre = p.centre;
-    b.half = p.half_size;
-    out.push_back(b);
-  }
-  return out;
-}
-
 }  // namespace
 
 SceneEstimate estimate_scene(const std::vector<Segment>& segments, const cv::Mat& depth_mm,
@@ -420,7 +410,7 @@ SceneEstimate estimate_scene(const std::vector<Segment>& segments, const cv::Mat
 }
 
 double separate_boxes(Scene& scene, const std::vector<bool>& trimmable, double gap_m, int rounds) {
-  const std::vector<OrientedBox> panels = shelf_boxes(scene.shelf);
+  const std::vector<OrientedBox> panels = shelf_panel_boxes(scene.shelf);
   const std::size_t n = scene.objects.size();
   // Bottom-up, as gravity stacks them: each box against the shelf and the boxes placed before it.
   std::vector<std::size_t> order(n);
@@ -556,12 +546,15 @@ Scene hypothesis(const SceneEstimate& estimate, const HypothesisConfig& config, 
     if (!b.size_from_set && b.depth_max > b.depth_min) {
       o.size.y = b.depth_min + rng.uniform() * (b.depth_max - b.depth_min);
     }
-    const double yaw = rng.normal() * config.yaw_sigma_deg * M_PI / 180;
+    const bool fit = config.spread == "fit";
+    const double sx = fit ? b.sigma_position_m.x : config.position_sigma_m;
+    const double sy = fit ? b.sigma_position_m.y : config.position_sigma_m;
+    const double syaw = fit ? b.sigma_rotation_deg.z : config.yaw_sigma_deg;
+    const double yaw = rng.normal() * syaw * M_PI / 180;
     o.pose.orientation = (Quat::from_axis_angle({0, 0, 1}, yaw) * q).normalized();
     const Vec3 y_new = o.pose.orientation.rotate({0, 1, 0});
     o.pose.position =
-        front + y_new * (o.size.y / 2) +
-        Vec3{rng.normal() * config.position_sigma_m, rng.normal() * config.position_sigma_m, 0};
+        front + y_new * (o.size.y / 2) + Vec3{rng.normal() * sx, rng.normal() * sy, 0};
     trimmable.push_back(!b.size_from_set);
   }
   separate_boxes(s, trimmable, 0.0005);

@@ -52,12 +52,26 @@ struct EstimatedBox {
   double depth_min = 0, depth_max = 0;
   /// Which sides of the segment another surface hides (left, right, top, bottom).
   std::array<bool, 4> occluded{{false, false, false, false}};
+  /// A box the camera does not see, proposed where the seen ones need support (segment -1).
+  bool hidden = false;
+  /// The render-and-compare fit (scene_fit.hpp): the RMS residual over its pixels (mm, -1 not
+  /// measured), their count, and how well the photo pins the box down (1 sigma along the shelf
+  /// axes, m, and about them, degrees).
+  double residual_mm = -1;
+  int residual_pixels = 0;
+  Vec3 sigma_position_m{0.003, 0.003, 0.003};
+  Vec3 sigma_rotation_deg{0.5, 0.5, 0.5};
 };
 
 struct SceneEstimate {
   Scene scene;  ///< object i is boxes[i] (its segment: boxes[i].segment)
   std::vector<EstimatedBox> boxes;
   double ms = 0;
+  /// The fit (scene_fit.hpp): the photo's RMS residual over the object pixels before and after
+  /// (mm, -1 not measured), the depth scale taken out (observed / rendered on the shelf), ms.
+  double residual_before_mm = -1, residual_mm = -1;
+  double depth_scale = 1;
+  double fit_ms = 0;
   /// The scene object estimated from segment `id`, -1 if none.
   int object_of_segment(int id) const;
 };
@@ -77,10 +91,13 @@ double separate_boxes(Scene& scene, const std::vector<bool>& trimmable, double g
                       int rounds = 6);
 
 /// A hypothesis of the estimate: hidden depths drawn within their range (uniform), every box
-/// moved by N(0, position_sigma_m) in x and y and turned by N(0, yaw_sigma_deg) about z, then
-/// separated again. Hypothesis 0 is the estimate itself.
+/// moved in x and y and turned about z, then separated again. Hypothesis 0 is the estimate
+/// itself. Spread "fit": each box by its own sigmas (EstimatedBox::sigma_*, how well the photo
+/// pins it down, from the render-and-compare fit); "fixed": every box by N(0, position_sigma_m)
+/// and N(0, yaw_sigma_deg).
 struct HypothesisConfig {
   int count = 4;
+  std::string spread = "fit";
   double position_sigma_m = 0.003;
   double yaw_sigma_deg = 0.5;  ///< 2 before issue 39 (the estimate's yaw error is 0.1-0.5 deg)
   void validate(const std::string& context) const;

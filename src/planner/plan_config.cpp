@@ -113,6 +113,10 @@ PlannerConfig planner_config_from_json(const Json& j, const std::string& context
     q.max_candidates = v.int_in("max_candidates", q.max_candidates, 0, 200);
     q.margin = v.number_in("margin", q.margin, 0, 1);
     q.time_budget_ms = v.number_in("time_budget_ms", q.time_budget_ms, 0, 60000, "ms");
+    q.deadline_ms = v.number_in("deadline_ms", q.deadline_ms, 0, 600000, "ms");
+    q.hypotheses.spread = v.string("spread", q.hypotheses.spread);
+    q.fit.enabled = v.boolean("fit", q.fit.enabled);
+    q.completion.enabled = v.boolean("hidden_boxes", q.completion.enabled);
     q.hypotheses.count = v.int_in("hypotheses", q.hypotheses.count, 1, 64);
     q.hypotheses.position_sigma_m =
         v.number_in("position_sigma_m", q.hypotheses.position_sigma_m, 0, 0.049, "m");
@@ -231,6 +235,10 @@ static Json settings_json(const PlannerConfig& c) {
             {"max_candidates", c.verify.max_candidates},
             {"margin", c.verify.margin},
             {"time_budget_ms", c.verify.time_budget_ms},
+            {"deadline_ms", c.verify.deadline_ms},
+            {"spread", c.verify.hypotheses.spread},
+            {"fit", c.verify.fit.enabled},
+            {"hidden_boxes", c.verify.completion.enabled},
             {"hypotheses", c.verify.hypotheses.count},
             {"position_sigma_m", c.verify.hypotheses.position_sigma_m},
             {"yaw_sigma_deg", c.verify.hypotheses.yaw_sigma_deg},

@@ -36,21 +36,14 @@ ToolPoint tool_point_of(const sim::ToolContact& c, const CameraPose& pose, doubl
   return t;
 }
 
-/// FeasibilityConfig::by_estimate: the simulator's tool access and pull-path test on the scene
-/// estimated from the depth image at rest, combined with the image rules' verdicts.
-void feasibility_by_estimate(std::vector<Candidate>& cands,
-                             const std::vector<perception::Segment>& segments, const cv::Mat& depth,
+/// FeasibilityConfig::by_estimate: the simulator's tool access and pull-path test on the
+/// picture's estimate at rest, combined with the image rules' verdicts.
+void feasibility_by_estimate(std::vector<Candidate>& cands, const ScenePicture& picture,
                              const CameraConfig& camera, const PlannerConfig& config) {
   const FeasibilityConfig& f = config.feasibility;
-  perception::BoxEstimateConfig ec = config.verify.estimate;
-  if (ec.box_sizes.empty()) ec.box_sizes = config.segmenter.box_sizes;
-  const perception::SceneEstimate est =
-      perception::estimate_scene(segments, depth, camera, Shelf{}, ec);
+  const perception::SceneEstimate& est = picture.estimate;
   if (est.scene.objects.empty()) return;
-  VerifyConfig rest = config.verify;
-  rest.settle = "held";
-  const SettledHypothesis at_rest = settle_hypothesis(est, rest, 0);
-  const Scene& scene = at_rest.usable ? at_rest.scene : est.scene;
+  const Scene& scene = picture.at_rest();
   const sim::ToolConfig tools = tool_model(f);
   const CameraPose pose = camera_pose(camera);
   const double clearance = sim::ExtractionConfig{}.clearance;
@@ -250,6 +243,19 @@ Plan Planner::plan(const PlanInput& in, const PlannerConfig& config) const {
                                            &plan.smoothing);
   plan.timing.segmentation = ms_since(ts);
   if (plan.segments.empty()) throw Error("depth image: no object found in the workspace");
+
+  // Perceive: the picture of the pile (the estimate fitted to the photo, at rest, completed
+  // with hidden boxes, and its hypotheses), once; feasibility by estimate, verification and
+  // the simulated look-ahead all read it.
+  if (config.verify.enabled() || config.feasibility.by_estimate != "image" ||
+      config.build_picture) {
+    const auto tp = Clock::now();
+    VerifyConfig pc = config.verify;
+    if (pc.estimate.box_sizes.empty()) pc.estimate.box_sizes = config.segmenter.box_sizes;
+    plan.picture = build_picture(plan.segments, in.depth, camera, pc,
+                                 config.verify.enabled() ? config.verify.hypotheses.count : 0);
+    plan.timing.picture = ms_since(tp);
+  }
   std::vector<int> ids;
   for (const auto& s : plan.segments) ids.push_back(s.id);
 
@@ -274,7 +280,8 @@ Plan Planner::plan(const PlanInput& in, const PlannerConfig& config) const {
   const std::vector<CandidatePair> pairs =
       enumerate_candidates(ids, mode, target, config.no_support);
 
-  // Tool points and feasibility (geometry only, before scoring).
+  // Judge: tool points and feasibility (the image rules, then the picture), the network's
+  // scores, the choice, then the physics on the picture's hypotheses.
   // Each segment's suction and support points (computed once, used by many candidates).
   std::map<int, std::optional<ToolPoint>> suction_of, support_of;
   std::map<int, SegmentExtent> extent_of;
@@ -331,7 +338,7 @@ Plan Planner::plan(const PlanInput& in, const PlannerConfig& config) const {
     cands.push_back(std::move(c));
   }
   if (config.feasibility.by_estimate != "image")
-    feasibility_by_estimate(cands, plan.segments, in.depth, camera, config);
+    feasibility_by_estimate(cands, *plan.picture, camera, config);
 
   // Scoring (shared encoder): one mask per segment, candidates index them, in the training
   // camera's view (the photo's returns moved there) unless the photo was taken from it.

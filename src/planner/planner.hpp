@@ -16,6 +16,7 @@
 #include "perception/segmenter.hpp"
 #include "perception/shelf_frame.hpp"
 #include "planner/feasibility.hpp"
+#include "planner/picture.hpp"
 #include "planner/selection.hpp"
 #include "planner/verify.hpp"
 
@@ -68,12 +69,15 @@ struct PlannerConfig {
   std::vector<ExcludedAction> excluded;  ///< actions tried and blocked (plan --exclude)
   /// Physics verification of the best candidates (plan --verify K; off by default).
   VerifyConfig verify;
+  /// Build the picture of the pile even without verification or feasibility by estimate (the
+  /// simulated look-ahead of plan_retrieve / plan_empty sets it).
+  bool build_picture = false;
   void validate(const std::string& context) const;
 };
 
 /// Milliseconds per stage.
 struct Timing {
-  double load = 0, segmentation = 0, encoding = 0, scoring = 0, verify = 0, total = 0;
+  double load = 0, segmentation = 0, picture = 0, encoding = 0, scoring = 0, verify = 0, total = 0;
 };
 
 /// Scores candidates of one scene: p_C images (CV_32FC1) at the scorer's own resolution (the
@@ -129,11 +133,12 @@ struct Candidate {
   std::vector<std::string> sim_verdicts;
 };
 
-/// What the verification did (Plan::verification).
+/// What the verification did (Plan::verification; the scene it simulated: Plan::picture).
 struct PlanVerification {
-  perception::SceneEstimate estimate;
-  int hypotheses = 0;                           ///< settled hypotheses simulated (usable ones)
-  int simulated = 0;                            ///< candidates simulated
+  int hypotheses = 0;  ///< settled hypotheses simulated (usable ones)
+  int simulated = 0;   ///< candidates given a simulated risk
+  int considered = 0;  ///< candidates taken up (simulated, not estimated, or cut by the deadline)
+  bool deadline_hit = false;                    ///< VerifyConfig::deadline_ms stopped it
   std::optional<CandidatePair> network_choice;  ///< what r_c alone would have chosen
   double ms = 0;
 };
@@ -149,6 +154,9 @@ struct Plan {
   /// The view the network scored (identity when the photo's camera is the training camera, or
   /// with score_in_training_view off); Candidate::p_collapse is in its `to` pixels.
   ViewWarp scoring_view;
+  /// The picture of the pile (planner/picture.hpp), built once when verification, feasibility
+  /// by estimate or the simulated look-ahead needs it.
+  std::optional<ScenePicture> picture;
   std::optional<PlanVerification> verification;  ///< with config.verify enabled
   Ranking ranking = Ranking::kRc;                ///< what ranked the candidates
   Timing timing;
@@ -156,9 +164,11 @@ struct Plan {
   const perception::Segment& segment(int id) const;
 };
 
-/// Simulates plan's best candidates on hypotheses of the scene estimated from `depth_mm`
-/// (config.verify) and re-ranks them: the verified first, by simulated risk then r_c; the
-/// choice the first of them within verify.max_risk. Planner::plan calls it when enabled.
+/// Simulates plan's best candidates on the hypotheses of plan.picture (built from `depth_mm`
+/// first when the plan has none, or too few hypotheses) and re-ranks them: the verified first,
+/// by simulated risk (the weighted share of hypotheses in which a candidate is not
+/// collapse-free) then r_c; the choice the first of them within verify.max_risk. Planner::plan
+/// calls it when enabled.
 void verify_plan(Plan& plan, const cv::Mat& depth_mm, const PlannerConfig& config);
 
 class Planner {

@@ -86,6 +86,50 @@ std::string pair_text(const CandidatePair& p) {
 
 }  // namespace
 
+Json picture_json(const ScenePicture& pic) {
+  const perception::SceneEstimate& est = pic.estimate;
+  Json boxes = Json::array();
+  for (const auto& b : est.boxes)
+    boxes.push_back({{"segment", b.segment},
+                     {"hidden", b.hidden},
+                     {"size_m", vec3_json(b.object.size)},
+                     {"centre_shelf_m", vec3_json(b.object.pose.position)},
+                     {"quat_wxyz",
+                      {b.object.pose.orientation.w, b.object.pose.orientation.x,
+                       b.object.pose.orientation.y, b.object.pose.orientation.z}},
+                     {"size_source", b.size_source},
+                     {"hidden_depth_m", {b.depth_min, b.depth_max}},
+                     {"residual_mm", b.residual_mm},
+                     {"residual_pixels", b.residual_pixels},
+                     {"sigma_position_m", vec3_json(b.sigma_position_m)},
+                     {"sigma_rotation_deg", vec3_json(b.sigma_rotation_deg)}});
+  Json completions = Json::array();
+  for (const Completion& c : pic.completions)
+    completions.push_back({{"hidden_boxes", c.hidden},
+                           {"weight", c.weight},
+                           {"at_rest", c.rest.usable},
+                           {"seen_motion_m", c.seen_motion_m}});
+  Json hypotheses = Json::array();
+  for (std::size_t k = 0; k < pic.hypotheses.size(); ++k)
+    hypotheses.push_back({{"completion", pic.completion_of.at(k)},
+                          {"usable", pic.hypotheses[k].usable},
+                          {"weight", pic.weights.at(k)},
+                          {"moved_m", pic.hypotheses[k].moved_m}});
+  return {{"residual_mm", est.residual_mm},
+          {"residual_before_fit_mm", est.residual_before_mm},
+          {"depth_scale", est.depth_scale},
+          {"unsupported", pic.unsupported},
+          {"boxes", boxes},
+          {"completions", completions},
+          {"hypotheses", hypotheses},
+          {"ms",
+           {{"total", pic.ms},
+            {"fit", pic.fit_ms},
+            {"rest", pic.rest_ms},
+            {"completions", pic.completion_ms},
+            {"hypotheses", pic.hypotheses_ms}}}};
+}
+
 Json plan_to_json(const Plan& plan, const PlanInput& in, const PlannerConfig& config,
                   const ReportInfo& info) {
   // The pose planned with: given, or estimated from the image (Plan::frame).
@@ -152,37 +196,31 @@ Json plan_to_json(const Plan& plan, const PlanInput& in, const PlannerConfig& co
   for (std::size_t i = 0; i < plan.candidates.size(); ++i)
     cands.push_back(candidate_json(plan.candidates[i], i + 1, pose));
   j["candidates"] = cands;
+  if (plan.picture) j["picture"] = picture_json(*plan.picture);
   if (plan.verification) {
     const PlanVerification& v = *plan.verification;
-    Json boxes = Json::array();
-    for (const auto& b : v.estimate.boxes)
-      boxes.push_back({{"segment", b.segment},
-                       {"size_m", vec3_json(b.object.size)},
-                       {"centre_shelf_m", vec3_json(b.object.pose.position)},
-                       {"quat_wxyz",
-                        {b.object.pose.orientation.w, b.object.pose.orientation.x,
-                         b.object.pose.orientation.y, b.object.pose.orientation.z}},
-                       {"size_source", b.size_source},
-                       {"hidden_depth_m", {b.depth_min, b.depth_max}}});
     j["verification"] = {
         {"candidates", config.verify.candidates},
         {"hypotheses", config.verify.hypotheses.count},
         {"hypotheses_usable", v.hypotheses},
         {"simulated", v.simulated},
+        {"considered", v.considered},
+        {"deadline_ms", config.verify.deadline_ms},
+        {"deadline_hit", v.deadline_hit},
         {"network_choice",
          v.network_choice
              ? Json({{"extract", v.network_choice->extract},
                      {"support", v.network_choice->support ? Json(*v.network_choice->support)
                                                            : Json(nullptr)}})
              : Json(nullptr)},
-        {"ms", v.ms},
-        {"boxes", boxes}};
+        {"ms", v.ms}};
   }
   if (info.with_timing) {
     const Timing& t = plan.timing;
-    j["timing_ms"] = {{"load", t.load},         {"segmentation", t.segmentation},
-                      {"encoding", t.encoding}, {"scoring", t.scoring},
-                      {"verify", t.verify},     {"total", t.total}};
+    j["timing_ms"] = {{"load", t.load},       {"segmentation", t.segmentation},
+                      {"picture", t.picture}, {"encoding", t.encoding},
+                      {"scoring", t.scoring}, {"verify", t.verify},
+                      {"total", t.total}};
   }
   return j;
 }
@@ -308,9 +346,9 @@ std::vector<std::pair<std::string, cv::Mat>> PlanPainter::all(bool with_grid) co
   out.emplace_back("chosen.png", chosen());
   if (with_grid) out.emplace_back("candidates.png", grid());
   if (!plan_.scoring_view.identity) out.emplace_back("scoring_view.png", scoring_view());
-  if (plan_.verification)
+  if (plan_.picture)
     out.emplace_back("estimate.png",
-                     scaled(perception::estimate_preview(in_.depth, plan_.verification->estimate,
+                     scaled(perception::estimate_preview(in_.depth, plan_.picture->estimate,
                                                          plan_.segments, plan_.frame.camera)));
   return out;
 }

@@ -20,6 +20,10 @@ struct ReportInfo {
   bool with_timing = false;
 };
 
+/// The picture of the pile as the plan JSON's "picture": the estimate (boxes with their fit
+/// residuals and sigmas, hidden ones marked), the completions and the hypotheses' weights.
+Json picture_json(const ScenePicture& picture);
+
 /// The plan JSON: chosen action (or "no_safe_action"), segments, every candidate ranked.
 Json plan_to_json(const Plan& plan, const PlanInput& input, const PlannerConfig& config,
                   const ReportInfo& info);

@@ -39,8 +39,11 @@ int index_of(const std::vector<int>& ids, int id) {
 /// Plans the observation itself into out.first in safest mode, every candidate (taking out
 /// another box first is a candidate too); returns the input it planned (no target pixel).
 PlanInput plan_observation(const Planner& planner, const PlanInput& input,
-                           const PlannerConfig& config, SequencePlan& out) {
+                           const PlannerConfig& config, const SequenceConfig& seq,
+                           SequencePlan& out) {
   PlannerConfig root = config;
+  // The simulated look-ahead starts from the observation's picture (its estimate at rest).
+  root.build_picture = root.build_picture || seq.predict == "simulate";
   root.mode = Mode::kSafest;
   root.target.reset();
   root.target_pixel.reset();
@@ -112,7 +115,7 @@ SequencePlan plan_retrieve(const Planner& planner, const PlanInput& input,
   const auto t0 = Clock::now();
   seq.validate("retrieve");
   SequencePlan out;
-  const PlanInput in = plan_observation(planner, input, config, out);
+  const PlanInput in = plan_observation(planner, input, config, seq, out);
   const std::optional<cv::Point> pixel =
       input.target_pixel ? input.target_pixel : config.target_pixel;
   if (pixel) {
@@ -156,7 +159,7 @@ SequencePlan plan_empty(const Planner& planner, const PlanInput& input, const Pl
   const auto t0 = Clock::now();
   seq.validate("empty");
   SequencePlan out;
-  const PlanInput in = plan_observation(planner, input, config, out);
+  const PlanInput in = plan_observation(planner, input, config, seq, out);
   search(planner, in, config, seq, out);
   out.ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
   return out;
@@ -186,12 +189,11 @@ void search(const Planner& planner, const PlanInput& in, const PlannerConfig& co
   level[0].depth = in.depth;
   level[0].plan = out.first;
   if (simulate) {
-    perception::BoxEstimateConfig ec = vcfg.estimate;
-    if (ec.box_sizes.empty()) ec.box_sizes = config.segmenter.box_sizes;
-    const perception::SceneEstimate est =
-        perception::estimate_scene(out.first.segments, in.depth, camera, Shelf{}, ec);
-    level[0].scene = settle_hypothesis(est, vcfg, 0).scene;
-    for (const auto& b : est.boxes) level[0].segment_of.push_back(b.segment);
+    // The plan's picture: the estimate at rest, with the hidden boxes it proposed (segment -1:
+    // never a step of the sequence).
+    const ScenePicture& pic = out.first.picture.value();
+    level[0].scene = pic.at_rest();
+    for (const auto& b : pic.estimate.boxes) level[0].segment_of.push_back(b.segment);
   }
   // Simulates c in node n's scene: the verdict, and (when `after`) the state it leaves.
   const auto simulate_step = [&](const Node& n, const Candidate& c, Node* after) {

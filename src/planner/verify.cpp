@@ -3,12 +3,26 @@
 #include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <functional>
 #include <thread>
 
 #include "common/error.hpp"
+#include "planner/picture.hpp"
 #include "planner/planner.hpp"
 
 namespace shelfpick::planner {
+
+void parallel_jobs(int threads, int jobs, const std::function<void(int)>& work) {
+  std::atomic<int> next{0};
+  auto loop = [&] {
+    for (int j; (j = next++) < jobs;) work(j);
+  };
+  const int n = std::min(threads, jobs);
+  std::vector<std::thread> pool;
+  for (int t = 1; t < n; ++t) pool.emplace_back(loop);
+  loop();
+  for (auto& t : pool) t.join();
+}
 
 void VerifyConfig::validate(const std::string& context) const {
   auto bad = [&](const std::string& what) { throw Error(context + ": verify: " + what); };
@@ -23,8 +37,11 @@ void VerifyConfig::validate(const std::string& context) const {
     bad("max_settle_motion_m must be in [0, 1]");
   if (threads < 1 || threads > 64) bad("threads must be in [1, 64]");
   if (settle != "held" && settle != "free") bad("settle must be \"held\" or \"free\"");
+  if (!(deadline_ms >= 0 && deadline_ms <= 600000)) bad("deadline_ms must be in [0, 600000]");
   hypotheses.validate(context + ": verify");
   estimate.validate(context + ": verify");
+  fit.validate(context + ": verify");
+  completion.validate(context + ": verify");
 }
 
 SettledHypothesis settle_hypothesis(const perception::SceneEstimate& estimate,
@@ -72,33 +89,34 @@ SimulatedAction simulate_action(const Scene& scene, int extract, std::optional<i
 void verify_plan(Plan& plan, const cv::Mat& depth_mm, const PlannerConfig& config) {
   const VerifyConfig& vc = config.verify;
   const auto t0 = std::chrono::steady_clock::now();
+  if (!plan.picture || int(plan.picture->hypotheses.size()) < vc.hypotheses.count) {
+    VerifyConfig pc = vc;
+    if (pc.estimate.box_sizes.empty()) pc.estimate.box_sizes = config.segmenter.box_sizes;
+    plan.picture =
+        build_picture(plan.segments, depth_mm, plan.frame.camera, pc, vc.hypotheses.count);
+  }
+  const ScenePicture& pic = *plan.picture;
   PlanVerification v;
-  perception::BoxEstimateConfig ec = vc.estimate;
-  if (ec.box_sizes.empty()) ec.box_sizes = config.segmenter.box_sizes;
-  v.estimate = perception::estimate_scene(plan.segments, depth_mm, plan.frame.camera, Shelf{}, ec);
   if (plan.chosen) v.network_choice = plan.candidates[*plan.chosen].pair;
   VerifyConfig run = vc;
   run.extraction.tools = tool_model(config.feasibility);
-
-  // The hypotheses, settled in parallel.
-  const int h_count = vc.hypotheses.count;
-  std::vector<SettledHypothesis> hyps(static_cast<std::size_t>(h_count));
-  auto parallel = [&](int jobs, const auto& work) {
-    std::atomic<int> next{0};
-    auto loop = [&] {
-      for (int j; (j = next++) < jobs;) work(j);
-    };
-    const int n = std::min(vc.threads, jobs);
-    std::vector<std::thread> pool;
-    for (int t = 1; t < n; ++t) pool.emplace_back(loop);
-    loop();
-    for (auto& t : pool) t.join();
+  // The deadline counts from the start of the picture.
+  const double spent_before = pic.hypotheses.empty() ? 0 : pic.ms;
+  auto elapsed_ms = [&] {
+    return spent_before +
+           std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
   };
-  parallel(h_count, [&](int i) { hyps[std::size_t(i)] = settle_hypothesis(v.estimate, run, i); });
+  const auto past_deadline = [&] { return vc.deadline_ms > 0 && elapsed_ms() > vc.deadline_ms; };
+
   std::vector<const Scene*> usable;
-  for (const auto& h : hyps)
-    if (h.usable) usable.push_back(&h.scene);
+  std::vector<double> weight;
+  for (std::size_t k = 0; k < pic.hypotheses.size(); ++k)
+    if (pic.hypotheses[k].usable) {
+      usable.push_back(&pic.hypotheses[k].scene);
+      weight.push_back(pic.weights.at(k));
+    }
   v.hypotheses = static_cast<int>(usable.size());
+  const perception::SceneEstimate& est = pic.estimate;
 
   // The network's best feasible candidates (plan.candidates is ranked), K at a time.
   std::vector<std::size_t> order;
@@ -114,24 +132,29 @@ void verify_plan(Plan& plan, const cv::Mat& depth_mm, const PlannerConfig& confi
     while (tied < limit &&
            plan.candidates[order[tied]].risk <= plan.candidates[order[0]].risk + vc.margin)
       ++tied;
-  auto elapsed_ms = [&] {
-    return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
-  };
   std::size_t done = 0;
   while (done < limit && !usable.empty()) {
     if (done > 0 && vc.time_budget_ms > 0 && elapsed_ms() > vc.time_budget_ms) break;
+    if (past_deadline()) {
+      v.deadline_hit = true;
+      break;
+    }
     const std::size_t batch =
         done == 0 ? tied : std::min(limit, done + std::size_t(vc.candidates)) - done;
-    // Every (candidate, hypothesis) pair is one job.
+    // Every (candidate, hypothesis) pair is one job; none starts after the deadline.
     const int jobs = static_cast<int>(batch * usable.size());
     std::vector<std::string> verdicts(static_cast<std::size_t>(jobs));
-    parallel(jobs, [&](int j) {
+    parallel_jobs(vc.threads, jobs, [&](int j) {
       Candidate& c = plan.candidates[order[done + std::size_t(j) / usable.size()]];
       const Scene& scene = *usable[std::size_t(j) % usable.size()];
-      const int e = v.estimate.object_of_segment(c.pair.extract);
-      const int s = c.pair.support ? v.estimate.object_of_segment(*c.pair.support) : -1;
+      const int e = est.object_of_segment(c.pair.extract);
+      const int s = c.pair.support ? est.object_of_segment(*c.pair.support) : -1;
       if (e < 0 || (c.pair.support && s < 0)) {
         verdicts[std::size_t(j)] = "not estimated";
+        return;
+      }
+      if (past_deadline()) {
+        verdicts[std::size_t(j)] = "deadline";
         return;
       }
       verdicts[std::size_t(j)] =
@@ -142,16 +165,24 @@ void verify_plan(Plan& plan, const cv::Mat& depth_mm, const PlannerConfig& confi
       Candidate& c = plan.candidates[order[done + k]];
       c.sim_verdicts.assign(verdicts.begin() + std::ptrdiff_t(k * usable.size()),
                             verdicts.begin() + std::ptrdiff_t((k + 1) * usable.size()));
-      // A candidate whose boxes were not estimated has no simulated risk: it keeps its place
-      // among the unverified (the verdicts say why).
+      // A candidate whose boxes were not estimated, or which the deadline cut short, has no
+      // simulated risk: it keeps its place among the unverified (the verdicts say why).
       if (c.sim_verdicts.front() == "not estimated") continue;
-      const auto bad = std::count_if(c.sim_verdicts.begin(), c.sim_verdicts.end(),
-                                     [](const std::string& x) { return x != "collapse-free"; });
-      c.sim_risk = double(bad) / double(usable.size());
+      if (std::count(c.sim_verdicts.begin(), c.sim_verdicts.end(), "deadline") > 0) {
+        v.deadline_hit = true;
+        continue;
+      }
+      double bad = 0;
+      for (std::size_t h = 0; h < usable.size(); ++h)
+        if (c.sim_verdicts[h] != "collapse-free") bad += weight[h];
+      c.sim_risk = std::min(1.0, std::max(0.0, bad));
+      // (a risk within rounding of 0 is 0: the weights sum to 1)
+      if (*c.sim_risk < 1e-9) c.sim_risk = 0.0;
+      ++v.simulated;
       any_safe = any_safe || *c.sim_risk == 0;
     }
     done += batch;
-    v.simulated = static_cast<int>(done);
+    v.considered = static_cast<int>(done);
     if (any_safe) break;
   }
 

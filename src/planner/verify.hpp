@@ -6,14 +6,29 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <string>
 #include <vector>
 
 #include "perception/box_estimate.hpp"
+#include "perception/scene_fit.hpp"
 #include "scene/physics_settings.hpp"
 #include "sim/world.hpp"
 
 namespace shelfpick::planner {
+
+/// Boxes the camera cannot see (planner/picture.hpp): where the fitted estimate, released,
+/// moves a seen box, hidden boxes are proposed under it.
+struct CompletionConfig {
+  bool enabled = true;
+  /// A seen box that moves farther than this (m) on its way to rest needs support.
+  double motion_m = 0.004;
+  int max_completions = 3;  ///< completions kept (the estimate without hidden boxes counts)
+  int proposals = 3;        ///< hidden boxes tried per box that needs support
+  /// A completion's weight: exp(-(the farthest a seen box moves to rest) / this).
+  double weight_motion_m = 0.003;
+  void validate(const std::string& context) const;
+};
 
 struct VerifyConfig {
   int candidates = 0;  ///< K: the network's best feasible candidates simulated (0 = off)
@@ -27,8 +42,14 @@ struct VerifyConfig {
   /// Candidates beyond the first K are simulated only while the verification has taken less
   /// than this (ms, wall time; 0: no limit).
   double time_budget_ms = 600;
+  /// The verification's deadline (ms, wall time, from the start of the picture; 0: none): no
+  /// hypothesis is settled and no candidate simulated after it, and a candidate not simulated
+  /// on every hypothesis by then is left unverified. The plan says how much it verified.
+  double deadline_ms = 2000;
   perception::HypothesisConfig hypotheses;  ///< H and the spread of the poses
   perception::BoxEstimateConfig estimate;   ///< box sizes (plan --objects), tolerances
+  perception::FitConfig fit;                ///< render and compare
+  CompletionConfig completion;              ///< boxes the camera cannot see
   /// How each hypothesis comes to rest before anything is pulled: "held" (the estimate at rest:
   /// sim::HeldSettleConfig's staged release, then free settling until at rest; a hypothesis
   /// still moving at the end is left out) or "free" (issue 32: settled freely at most
@@ -73,5 +94,8 @@ struct SimulatedAction {
 };
 SimulatedAction simulate_action(const Scene& scene, int extract, std::optional<int> support,
                                 const VerifyConfig& config);
+
+/// Runs work(0 .. jobs - 1) on up to `threads` threads (the calling one among them).
+void parallel_jobs(int threads, int jobs, const std::function<void(int)>& work);
 
 }  // namespace shelfpick::planner

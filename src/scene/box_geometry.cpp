@@ -15,6 +15,17 @@ OrientedBox oriented_box(const SceneObject& o) {
   return b;
 }
 
+std::vector<OrientedBox> shelf_panel_boxes(const Shelf& shelf) {
+  std::vector<OrientedBox> out;
+  for (const ShelfPanel& p : shelf_panels(shelf)) {
+    OrientedBox b;
+    b.centre = p.centre;
+    b.half = p.half_size;
+    out.push_back(b);
+  }
+  return out;
+}
+
 namespace {
 
 double radius(const OrientedBox& b, const Vec3& axis) {

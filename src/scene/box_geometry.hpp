@@ -4,6 +4,7 @@
 #pragma once
 
 #include <array>
+#include <vector>
 
 #include "common/geometry.hpp"
 #include "scene/scene.hpp"
@@ -17,6 +18,8 @@ struct OrientedBox {
 };
 
 OrientedBox oriented_box(const SceneObject& object);
+/// The shelf's panels (shelf_panels) as oriented boxes.
+std::vector<OrientedBox> shelf_panel_boxes(const Shelf& shelf);
 
 /// Overlap of the two boxes' projections on a unit axis (m; <= 0: the axis separates them).
 double projected_overlap(const OrientedBox& a, const OrientedBox& b, const Vec3& axis);

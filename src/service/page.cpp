@@ -68,6 +68,11 @@ tr.chosen td { background: #dfd; font-weight: 600; }
   <figure id="candidate-view"><canvas id="candidate-canvas"></canvas>
     <figcaption id="candidate-caption"></figcaption></figure>
   <table id="candidates"><thead></thead><tbody></tbody></table>
+  <h2>The estimated pile</h2>
+  <div id="picture-summary"></div>
+  <table id="picture"><thead><tr><th>box</th><th>segment</th><th>size (mm)</th>
+  <th>residual (mm)</th><th>sigma x, y (mm)</th><th>sigma yaw (deg)</th></tr></thead>
+  <tbody></tbody></table>
   <h2>Timing</h2>
   <table id="timing"><tbody></tbody></table>
 </div>
@@ -318,6 +323,24 @@ function show(j) {
     };
     g.src = "data:image/png;base64," + j.regions.depth_grey_png;
   }
+  const pb = $("picture").tBodies[0];
+  pb.innerHTML = "";
+  const pic = j.picture;
+  $("picture-summary").textContent = !pic ? "No estimate (verification off)." :
+      "Render residual " + fmt(pic.residual_mm) + " mm over the objects' pixels (" +
+      fmt(pic.residual_before_fit_mm) + " mm before the fit); " + pic.boxes.length + " boxes, " +
+      pic.boxes.filter((b) => b.hidden).length + " hidden; " + pic.completions.length +
+      " completions; " + fmt(pic.ms.total) + " ms.";
+  if (pic) pic.boxes.forEach((b, i) => {
+    const r = pb.insertRow();
+    r.insertCell().textContent = i;
+    r.insertCell().textContent = b.hidden ? "hidden" : b.segment;
+    r.insertCell().textContent = b.size_m.map((v) => Math.round(v * 1000)).join(" x ");
+    r.insertCell().textContent = b.residual_mm < 0 ? "-" : fmt(b.residual_mm);
+    r.insertCell().textContent = fmt(b.sigma_position_m[0] * 1000) + ", " +
+        fmt(b.sigma_position_m[1] * 1000);
+    r.insertCell().textContent = fmt(b.sigma_rotation_deg[2]);
+  });
   const t = $("timing").tBodies[0];
   t.innerHTML = "";
   for (const [k, v] of Object.entries(j.timing_ms || {})) {

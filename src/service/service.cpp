@@ -120,6 +120,9 @@ void Service::Impl::handle_plan(const httplib::Request& req, httplib::Response& 
       }
       pc = planner::planner_config_from_json(j, "settings", cfg.planner);
     }
+    if (cfg.max_verify_ms > 0 &&
+        (pc.verify.deadline_ms <= 0 || pc.verify.deadline_ms > cfg.max_verify_ms))
+      pc.verify.deadline_ms = cfg.max_verify_ms;
     const std::string mode = field(req, "mode");
     if (!mode.empty() && mode != "safest" && mode != "target")
       throw Error("mode: must be safest or target, got '" + mode + "'");

@@ -43,6 +43,10 @@ struct ServiceConfig {
   /// Memory: at most history x (a request, max_request_bytes, plus its pictures).
   int history = 20;
   planner::PlannerConfig planner;  ///< the defaults; a request's settings apply on top of them
+  /// The longest a plan's verification may take (ms; serve --max-verify-ms): a request's
+  /// verify deadline_ms is capped by it (0 or larger in a request: this), so that no request
+  /// keeps a worker busy for long whatever it asks.
+  double max_verify_ms = 2000;
   void validate() const;
 };
 

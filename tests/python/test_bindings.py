@@ -173,7 +173,8 @@ def test_verify_settings_simulate_the_best_candidates(planner, pile):
                         settings={"verify": {"candidates": 2, "hypotheses": 2}})
     v = plan["verification"]
     assert v["candidates"] == 2 and v["hypotheses"] == 2
-    assert len(v["boxes"]) == len(plan["segments"])
+    seen = [b for b in plan["picture"]["boxes"] if not b["hidden"]]
+    assert len(seen) == len(plan["segments"])
     if v["hypotheses_usable"]:
         assert "sim_risk" in plan["candidates"][0]
     # Verification is on by default (issue 39: K = 3), and a setting turns it off.
