@@ -18,7 +18,9 @@ void FitConfig::validate(const std::string& context) const {
   if (!(label_weight >= 0 && label_weight <= 100)) bad("label_weight must be in [0, 100]");
   if (!(penetration_weight >= 0 && penetration_weight <= 1e6))
     bad("penetration_weight must be in [0, 1e6]");
-  if (!(gap_m >= 0 && gap_m < 0.01)) bad("gap_m must be in [0, 0.01)");
+  if (!(overlap_m >= 0 && overlap_m < 0.005)) bad("overlap_m must be in [0, 0.005)");
+  if (!(tilt_weight >= 0 && tilt_weight <= 1e6 && tilt_prior_deg > 0 && tilt_prior_deg < 45))
+    bad("tilt_weight must be in [0, 1e6] and tilt_prior_deg in (0, 45)");
   if (max_pixels < 50 || max_pixels > 1000000) bad("max_pixels must be in [50, 1000000]");
   if (margin_px < 0 || margin_px > 100) bad("margin_px must be in [0, 100]");
   if (!(step_m > 0 && step_m <= 0.05 && min_step_m > 0 && min_step_m <= step_m))
@@ -64,6 +66,14 @@ SceneObject moved(const SceneObject& o0, const Params& p) {
   o.size.x = std::max(0.005, o0.size.x + p[6]);
   o.size.z = std::max(0.005, o0.size.z + p[7]);
   return o;
+}
+
+/// The angle (degrees) between the vertical and the box axis nearest to it.
+double tilt_deg(const Quat& q) {
+  double most = 0;
+  for (const Vec3& a : {Vec3{1, 0, 0}, Vec3{0, 1, 0}, Vec3{0, 0, 1}})
+    most = std::max(most, std::abs(q.rotate(a).z));
+  return std::acos(std::min(1.0, most)) / kDeg;
 }
 
 class Fitter {
@@ -287,10 +297,15 @@ class Fitter {
       }
       const OrientedBox ob = oriented_box(o);
       for (const OrientedBox& b : near) {
-        const double pen = (penetration_depth(ob, b) + config_.gap_m) * 1000;
+        const double pen = (penetration_depth(ob, b) - config_.overlap_m) * 1000;
         if (pen > 0) c += config_.penetration_weight * pen * pen;
       }
       if (sizes) c += 1e6 * (p[6] * p[6] + p[7] * p[7]);
+      // Gravity's prior: a box lies flat unless the photo says otherwise (a tilt of a degree
+      // or so is noise; beyond tilt_prior_deg the prior is flat and does not pull).
+      const double tilt = tilt_deg(o.pose.orientation);
+      c += config_.tilt_weight *
+           std::min(tilt * tilt, config_.tilt_prior_deg * config_.tilt_prior_deg);
       return c;
     };
     Params p{};
@@ -398,11 +413,19 @@ void fit_scene(SceneEstimate& estimate, const std::vector<Segment>& segments,
   estimate.residual_before_mm = estimate.residual_mm;
   if (config.enabled && !estimate.scene.objects.empty()) {
     for (int s = 0; s < config.sweeps; ++s) fitter.sweep(s + 1 == config.sweeps);
-    // What overlap the fit's penalty left (a fraction of a millimetre) is removed by the
-    // smallest moves, so that the simulator can start from the fitted scene.
+    // The simulator takes overlaps of a fraction of a millimetre (its soft contacts); a deeper
+    // one the fit's penalty left is removed by the smallest moves.
+    double deepest = 0;
+    const std::vector<OrientedBox> panels = shelf_panel_boxes(estimate.scene.shelf);
+    for (std::size_t i = 0; i < estimate.scene.objects.size(); ++i) {
+      const OrientedBox a = oriented_box(estimate.scene.objects[i]);
+      for (const OrientedBox& p : panels) deepest = std::max(deepest, penetration_depth(a, p));
+      for (std::size_t j = i + 1; j < estimate.scene.objects.size(); ++j)
+        deepest = std::max(deepest, penetration_depth(a, oriented_box(estimate.scene.objects[j])));
+    }
     std::vector<bool> trimmable;
     for (const EstimatedBox& b : estimate.boxes) trimmable.push_back(!b.size_from_set);
-    separate_boxes(estimate.scene, trimmable, 0.0002, 2);
+    if (deepest > 0.001) separate_boxes(estimate.scene, trimmable, 0.0002, 2);
     for (std::size_t i = 0; i < estimate.boxes.size(); ++i)
       estimate.boxes[i].object = estimate.scene.objects[i];
     fitter.measure();

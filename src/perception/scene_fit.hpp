@@ -28,10 +28,15 @@ struct FitConfig {
   double truncation_mm = 15;
   /// A pixel whose segment and render disagree on the box (an edge of the silhouette) costs this
   /// fraction of truncation_mm^2 on top of its depth residual.
-  double label_weight = 0.25;
-  /// Cost per mm^2 of overlap (plus gap_m) with another box or the shelf.
+  double label_weight = 0.05;
+  /// Cost per mm^2 of overlap beyond overlap_m with another box or the shelf (the simulator's
+  /// soft contacts let resting boxes overlap by about 0.2 mm).
   double penetration_weight = 200;
-  double gap_m = 0.0003;
+  double overlap_m = 0.0002;
+  /// Gravity's prior on tilt: tilt_weight * min(tilt, tilt_prior_deg)^2 (degrees), so that a
+  /// box lies flat unless the photo says otherwise and a leaning box is not pulled upright.
+  double tilt_weight = 200;
+  double tilt_prior_deg = 1.5;
   /// Pixels compared per box at most (the window is sampled with a stride that keeps to it).
   int max_pixels = 900;
   /// The window: the box's segment and its render's outline, widened by this (pixels at a 380 px

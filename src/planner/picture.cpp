@@ -102,30 +102,51 @@ std::vector<HiddenSupport> hidden_supports(const perception::SceneEstimate& esti
   const Scene& scene = estimate.scene;
   const SceneObject& u = scene.objects.at(std::size_t(box));
   const Shelf& shelf = scene.shelf;
-  constexpr double gap = 0.0005, margin = 0.01, max_lift = 0.003, max_drop = 0.006;
+  constexpr double gap = 0.0005, margin = 0.01, max_lift = 0.003, max_drop = 0.012;
+  constexpr int max_stack = 2;
   double bottom = 1e9;
   for (const Vec3& c : box_corners(u)) bottom = std::min(bottom, c.z);
-  const double room = bottom - gap;  // the support's top at most here, unless the box rises
-  if (room < 0.01) return {};
   const Vec3 com = u.pose.position;
-  // Sizes (width, depth, height) whose height fits under the box.
-  std::vector<Vec3> sizes;
+  // What the support stands on: the floor, or the highest box under the centre of mass whose
+  // top lies below the box.
+  double base = 0;
+  for (std::size_t j = 0; j < scene.objects.size(); ++j) {
+    if (int(j) == box) continue;
+    Vec3 lo{1e9, 1e9, 1e9}, hi{-1e9, -1e9, -1e9};
+    for (const Vec3& c : box_corners(scene.objects[j]))
+      lo = {std::min(lo.x, c.x), std::min(lo.y, c.y), std::min(lo.z, c.z)},
+      hi = {std::max(hi.x, c.x), std::max(hi.y, c.y), std::max(hi.z, c.z)};
+    if (com.x > lo.x && com.x < hi.x && com.y > lo.y && com.y < hi.y && hi.z < bottom - 0.005)
+      base = std::max(base, hi.z);
+  }
+  const double room = bottom - base - gap;  // the support's height at most, unless the box rises
+  if (room < 0.01) return {};
+  // Sizes (width, depth, height of one box) and how many stacked, whose height fits under it.
+  std::vector<std::pair<Vec3, int>> sizes;
   if (box_sizes.empty()) {
-    sizes.push_back({std::min(0.08, u.size.x), 0.06, room - gap});
+    sizes.push_back({{std::min(0.08, u.size.x), 0.06, room - gap}, 1});
   } else {
     for (const Vec3& s : box_sizes)
       for (const Vec3& o : orientations(s))
-        if (o.z + gap <= room + max_lift && o.z + gap >= room - max_drop) sizes.push_back(o);
+        for (int n = 1; n <= max_stack; ++n) {
+          const double h = n * o.z + (n - 1) * gap;
+          if (h + gap <= room + max_lift && h + gap >= room - max_drop) sizes.push_back({o, n});
+        }
   }
-  // Best first: the height nearest the gap.
-  std::sort(sizes.begin(), sizes.end(), [&](const Vec3& a, const Vec3& b) {
-    return std::abs(room - gap - a.z) < std::abs(room - gap - b.z);
+  auto height = [&](const std::pair<Vec3, int>& s) {
+    return s.second * s.first.z + (s.second - 1) * gap;
+  };
+  // Best first: the height nearest the gap, then fewer boxes.
+  std::sort(sizes.begin(), sizes.end(), [&](const auto& a, const auto& b) {
+    const double da = std::abs(room - gap - height(a)), db = std::abs(room - gap - height(b));
+    return std::abs(da - db) > 1e-6 ? da < db : a.second < b.second;
   });
   const std::vector<OrientedBox> panels = shelf_panel_boxes(shelf);
   std::vector<HiddenSupport> out;
-  for (const Vec3& s : sizes) {
+  for (const auto& size : sizes) {
     if (int(out.size()) >= max) break;
-    const double lift = std::max(0.0, s.z + 2 * gap - room);
+    const Vec3& s = size.first;
+    const double lift = std::max(0.0, height(size) + 2 * gap - room);
     // The seen box raised by the lift (when it must) is what the support must not touch.
     Scene raised = scene;
     raised.objects[std::size_t(box)].pose.position.z += lift;
@@ -139,18 +160,23 @@ std::vector<HiddenSupport> hidden_supports(const perception::SceneEstimate& esti
                                   shelf.width / 2 - s.x / 2 - gap);
       if (std::abs(x - com.x) > s.x / 2 - margin) continue;
       for (double y = y_hi; y >= y_lo - 1e-9 && !placed; y -= 0.005) {
-        SceneObject h;
-        h.type = "hidden";
-        h.size = s;
-        h.pose.position = {x, y, s.z / 2 + gap};
-        const OrientedBox hb = oriented_box(h);
+        HiddenSupport hs;
+        hs.lift_m = lift;
         bool clear = true;
-        for (const OrientedBox& p : panels) clear = clear && penetration_depth(hb, p) < 0;
-        for (const SceneObject& o : raised.objects)
-          clear = clear && penetration_depth(hb, oriented_box(o)) < 0;
+        for (int k = 0; k < size.second && clear; ++k) {
+          SceneObject h;
+          h.type = "hidden";
+          h.size = s;
+          h.pose.position = {x, y, base + gap + k * (s.z + gap) + s.z / 2};
+          const OrientedBox hb = oriented_box(h);
+          for (const OrientedBox& p : panels) clear = clear && penetration_depth(hb, p) < 0;
+          for (const SceneObject& o : raised.objects)
+            clear = clear && penetration_depth(hb, oriented_box(o)) < 0;
+          if (clear && seen_pixels(h, raised, depth_mm, camera) > 8) clear = false;
+          hs.boxes.push_back(h);
+        }
         if (!clear) continue;
-        if (seen_pixels(h, raised, depth_mm, camera) > 8) continue;
-        out.push_back({h, lift});
+        out.push_back(std::move(hs));
         placed = true;
       }
       if (placed) break;
@@ -210,25 +236,28 @@ ScenePicture build_picture(const std::vector<perception::Segment>& segments,
         if (options.empty()) continue;
         const HiddenSupport& hs =
             options[std::min<std::size_t>(std::size_t(k), options.size() - 1)];
-        const SceneObject& h = hs.box;
-        const OrientedBox hb = oriented_box(h);
         bool clear = true;
-        for (std::size_t j = est.scene.objects.size(); j < v.scene.objects.size(); ++j)
-          clear = clear && penetration_depth(hb, oriented_box(v.scene.objects[j])) < 0;
+        for (const SceneObject& h : hs.boxes)
+          for (std::size_t j = est.scene.objects.size(); j < v.scene.objects.size(); ++j)
+            clear =
+                clear && penetration_depth(oriented_box(h), oriented_box(v.scene.objects[j])) < 0;
         if (!clear) continue;
-        perception::EstimatedBox eb;
-        eb.hidden = true;
-        eb.object = h;
-        eb.size_from_set = !config.estimate.box_sizes.empty();
-        eb.size_source = eb.size_from_set ? "object set (hidden)" : "gap (hidden)";
-        eb.depth_min = eb.depth_max = h.size.y;
-        eb.sigma_position_m = {0.005, 0.005, 0.001};
-        eb.sigma_rotation_deg = {0.5, 0.5, 2};
-        v.boxes.push_back(eb);
-        v.scene.objects.push_back(h);
+        for (const SceneObject& h : hs.boxes) {
+          perception::EstimatedBox eb;
+          eb.hidden = true;
+          eb.object = h;
+          eb.size_from_set = !config.estimate.box_sizes.empty();
+          eb.size_source = eb.size_from_set ? "object set (hidden)" : "gap (hidden)";
+          eb.depth_min = eb.depth_max = h.size.y;
+          eb.sigma_position_m = {0.005, 0.005, 0.001};
+          eb.sigma_rotation_deg = {0.5, 0.5, 2};
+          v.boxes.push_back(eb);
+          v.scene.objects.push_back(h);
+          for (double x : {h.size.x, h.size.y, h.size.z, h.pose.position.x, h.pose.position.y,
+                           h.pose.position.z})
+            key.push_back(std::round(x * 1e4));
+        }
         v.scene.objects[std::size_t(order[b])].pose.position.z += hs.lift_m;
-        for (double x : {h.size.x, h.size.y, h.size.z, h.pose.position.x, h.pose.position.y})
-          key.push_back(std::round(x * 1e4));
       }
       if (v.scene.objects.size() > est.scene.objects.size() && distinct.insert(key).second) {
         // A lifted box may now touch the one above it: the smallest moves part them.

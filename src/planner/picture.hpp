@@ -56,16 +56,18 @@ ScenePicture build_picture(const std::vector<perception::Segment>& segments,
                            const cv::Mat& depth_mm, const CameraConfig& camera,
                            const VerifyConfig& config, int hypotheses);
 
-/// A hidden box proposed under a seen one: standing on the shelf floor, and how far the seen box
-/// must rise to stand on it (0 when it fits under as estimated; at most 3 mm).
+/// Hidden boxes proposed under a seen one: one, or a stack of two of the same size, standing on
+/// the shelf floor or on the estimated box below, and how far the seen box must rise to stand
+/// on them (0 when they fit under it as estimated; at most 3 mm).
 struct HiddenSupport {
-  SceneObject box;
+  std::vector<SceneObject> boxes;
   double lift_m = 0;
 };
 
-/// The hidden boxes that would hold up seen box `box` of `estimate` (its scene as fitted): each
-/// standing on the shelf floor under the box's centre of mass, sized from `box_sizes` (any
-/// orientation whose height fits the gap under the box within -6 / +3 mm) or, empty, to the gap,
+/// The hidden boxes that would hold up seen box `box` of `estimate` (its scene as fitted): under
+/// the box's centre of mass, on the floor or the highest estimated box below, sized from
+/// `box_sizes` (any orientation, one or two stacked, whose height fits the gap under the box
+/// within -12 / +3 mm) or, empty, to the gap,
 /// placed as far back as the box's footprint allows, touching nothing and not seen by the
 /// camera (it may show in a few pixels where the photo has the same depth). Best first (the
 /// height nearest the gap), at most `max`.
