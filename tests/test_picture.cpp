@@ -207,5 +207,31 @@ TEST(Verify, ACandidateThatCollapsesInOneOfTwoEquallyGoodCompletionsIsNotChosen)
   }
 }
 
+TEST(Verify, ADeadlineStopsTheVerificationWhateverItIsAskedAndSaysSo) {
+  // A request for every candidate on 32 hypotheses with a deadline that has passed before the
+  // first simulation: nothing is simulated, the plan says the deadline stopped it, and the
+  // network's choice stands (no candidate has a simulated risk to rank it by).
+  const Scene truth = hidden_support_scene();
+  const Observation o = render(truth, CameraConfig{});
+  planner::PlanInput in;
+  in.depth = o.depth;
+  planner::PlannerConfig pc;
+  for (const auto& b : truth.objects) pc.verify.estimate.box_sizes.push_back(b.size);
+  pc.verify.candidates = 100;
+  pc.verify.hypotheses.count = 32;
+  pc.verify.deadline_ms = 0.001;
+  const planner::Plan plan = planner::Planner(trial::zero_scorer(), pc).plan(in);
+  ASSERT_TRUE(plan.verification);
+  EXPECT_TRUE(plan.verification->deadline_hit);
+  EXPECT_EQ(plan.verification->simulated, 0);
+  ASSERT_TRUE(plan.picture);
+  // Only the completions (settled before any deadline check) are usable hypotheses.
+  EXPECT_LE(plan.picture->usable_hypotheses(), int(plan.picture->completions.size()));
+  for (const auto& c : plan.candidates) EXPECT_FALSE(c.sim_risk.has_value());
+  ASSERT_TRUE(plan.verification->network_choice);
+  ASSERT_TRUE(plan.chosen_candidate());
+  EXPECT_TRUE(plan.chosen_candidate()->pair == *plan.verification->network_choice);
+}
+
 }  // namespace
 }  // namespace shelfpick

@@ -296,10 +296,13 @@ class Fitter {
         }
       }
       const OrientedBox ob = oriented_box(o);
-      for (const OrientedBox& b : near) {
-        const double pen = (penetration_depth(ob, b) - config_.overlap_m) * 1000;
-        if (pen > 0) c += config_.penetration_weight * pen * pen;
-      }
+      // (the overlaps only in the last sweep: before it, a neighbour still off its place must
+      // not push the box off its own)
+      if (last)
+        for (const OrientedBox& b : near) {
+          const double pen = (penetration_depth(ob, b) - config_.overlap_m) * 1000;
+          if (pen > 0) c += config_.penetration_weight * pen * pen;
+        }
       if (sizes) c += 1e6 * (p[6] * p[6] + p[7] * p[7]);
       // Gravity's prior: a box lies flat unless the photo says otherwise (a tilt of a degree
       // or so is noise; beyond tilt_prior_deg the prior is flat and does not pull).

@@ -5,9 +5,10 @@
 // the view) is moved to minimise the robust residual between the rendered and the observed
 // depth over its window: its own pixels, its silhouette's edges (a pixel its segment holds but
 // the render gives to something else, or the reverse, costs as a depth mismatch does), and an
-// overlap with another box or the shelf. The boxes are fitted in turn, each against the others
-// as they stand (Gauss-Seidel sweeps), so the fit is joint. The curvature of each box's
-// residual says how well the photo pins it down (BoxFit sigmas): the hypotheses are spread by it.
+// overlap with another box or the shelf (in the last sweep). The boxes are fitted in turn, each
+// against the others as they stand (Gauss-Seidel sweeps), so the fit is joint. The curvature of
+// each box's residual says how well the photo pins it down (BoxFit sigmas): the hypotheses are
+// spread by it.
 #pragma once
 
 #include <string>
