@@ -5,7 +5,8 @@
 # style with the true mask and the planner's own segmentation, before = the estimate of issue 39
 # (no fit, no hidden boxes, the fixed spread) and after = the defaults; verdict agreement with
 # its 1 mm ceiling in 5 various and 10 same; the object set unknown), then the closed loop
-# (the default policy and the oracle, TRIALS per cell) and the sequences (SEQ_TRIALS each).
+# (the default policy and the oracle, TRIALS per cell; run first) and the verified sequences
+# (SEQ_TRIALS each).
 # Resumable: a table whose output exists in OUT is not run again.
 set -uo pipefail
 cd "$(dirname "$0")/.."
@@ -21,6 +22,9 @@ picture() {  # name, then the benchmark's arguments
   echo "== $(basename "$f" .txt)"
   cat "$f"
 }
+SEED=9700000 POLICIES='^(verify \(default|oracle)' \
+  CONDITIONS='^(5 same|5 various|5 novel|10 same|5 various, target)$' \
+  bash scripts/trial_table.sh "${TRIALS:-200}" 2 "$out/trials"
 for style in flat spread upright leaning books mixed; do
   n=5
   [ "$style" = spread ] && n=10
@@ -36,9 +40,6 @@ for cfg in after before; do
   picture "agreement-same10-$cfg" 10 9720000 same 10 spread own $c known 4
   picture "unknown-various5-$cfg" 10 9730000 various 5 flat own $c unknown 0
 done
-SEED=9700000 POLICIES='^(verify \(default|oracle)' \
-  CONDITIONS='^(5 same|5 various|5 novel|10 same|5 various, target)$' \
-  bash scripts/trial_table.sh "${TRIALS:-200}" 2 "$out/trials"
 SEED=9700000 OUT=$out/sequences TRIALS=${SEQ_TRIALS:-100} \
-  ONLY='^(retrieve-various-(network|verify)|empty-various-(network|verify)|empty-same10-(network|verify))$' \
+  ONLY='^(retrieve-various-verify|empty-various-verify)$' \
   bash scripts/sequence_table.sh

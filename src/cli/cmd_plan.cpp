@@ -223,6 +223,11 @@ Command add_plan(CLI::App& root) {
                          plan.picture->estimate.residual_mm,
                          plan.picture->estimate.residual_before_mm,
                          plan.picture->completions.size(), plan.picture->ms);
+          else if (plan.verification && plan.verification->deadline_hit)
+            std::fprintf(human,
+                         "verify: not verified, the network's choice (the deadline, %.0f ms, "
+                         "passed before a candidate was simulated on every hypothesis)\n",
+                         pc.verify.deadline_ms);
           else if (plan.verification)
             std::fprintf(human,
                          "verify: not verified, the network's choice (%d of %d hypotheses of the "
