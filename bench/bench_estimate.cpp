@@ -16,6 +16,7 @@
 #include <cstdlib>
 #include <string>
 
+#include "bench_util.hpp"
 #include "camera/noise.hpp"
 #include "common/error.hpp"
 #include "common/rng.hpp"
@@ -28,21 +29,8 @@
 
 using namespace shelfpick;
 
-namespace {
-
-double median(std::vector<double> v) {
-  if (v.empty()) return 0;
-  std::sort(v.begin(), v.end());
-  return v[v.size() / 2];
-}
-
-double p95(std::vector<double> v) {
-  if (v.empty()) return 0;
-  std::sort(v.begin(), v.end());
-  return v[std::min(v.size() - 1, v.size() * 95 / 100)];
-}
-
-}  // namespace
+using bench::median;
+using bench::p95;
 
 int main(int argc, char** argv) {
   const int piles = argc > 1 ? std::atoi(argv[1]) : 10;

@@ -21,6 +21,7 @@
 #include <cstdlib>
 #include <string>
 
+#include "bench_util.hpp"
 #include "camera/noise.hpp"
 #include "common/error.hpp"
 #include "common/rng.hpp"
@@ -33,19 +34,10 @@
 
 using namespace shelfpick;
 
+using bench::median;
+using bench::p95;
+
 namespace {
-
-double median(std::vector<double> v) {
-  if (v.empty()) return 0;
-  std::sort(v.begin(), v.end());
-  return v[v.size() / 2];
-}
-
-double p95(std::vector<double> v) {
-  if (v.empty()) return 0;
-  std::sort(v.begin(), v.end());
-  return v[std::min(v.size() - 1, v.size() * 95 / 100)];
-}
 
 struct Agreement {
   int candidates = 0, unsafe = 0, caught = 0, safe = 0, false_alarm = 0, agree = 0;

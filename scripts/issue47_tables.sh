@@ -18,7 +18,9 @@ echo '{"verify": {"fit": false, "hidden_boxes": false, "spread": "fixed"}}' > "$
 picture() {  # name, then the benchmark's arguments
   local f=$out/picture/$1.txt
   shift
-  [ -s "$f" ] || "$B/shelfpick_bench_picture" "$@" > "$f.tmp" && mv "$f.tmp" "$f"
+  if [ ! -s "$f" ]; then
+    "$B/shelfpick_bench_picture" "$@" > "$f.tmp" && mv "$f.tmp" "$f"
+  fi
   echo "== $(basename "$f" .txt)"
   cat "$f"
 }
