@@ -186,12 +186,11 @@ Command add_plan(CLI::App& root) {
         if (!a->images.empty())
           planner::add_plan_pictures(files, a->images, plan, in, pc.threshold);
         if (!a->scene_out.empty()) {
-          planner::VerifyConfig vc = pc.verify;
-          if (vc.estimate.box_sizes.empty()) vc.estimate.box_sizes = pc.segmenter.box_sizes;
-          const Scene estimated = plan.picture ? plan.picture->at_rest()
-                                               : planner::build_picture(plan.segments, in.depth,
-                                                                        plan.frame.camera, vc, 0)
-                                                     .at_rest();
+          const Scene estimated =
+              plan.picture ? plan.picture->at_rest()
+                           : planner::build_picture(plan.segments, in.depth, plan.frame.camera,
+                                                    planner::picture_settings(pc), 0)
+                                 .at_rest();
           std::filesystem::path mjcf = a->scene_out;
           mjcf.replace_extension(".xml");
           files.add(a->scene_out, scene_file_text(estimated));

@@ -293,16 +293,13 @@ ScenePicture build_picture(const std::vector<perception::Segment>& segments,
   }
   for (Completion& c : completions) c.weight = total > 0 ? c.weight / total : 0;
   // Each completion's estimate with its scene at rest (the sigmas and ranges stay the fit's).
-  for (Completion& c : completions)
-    if (c.rest.usable) c.estimate.scene = c.rest.scene;
-  pic.estimate = completions.front().estimate;
-  perception::measure_residual(pic.estimate, segments, depth_mm, camera, config.fit);
   for (Completion& c : completions) {
+    if (c.rest.usable) c.estimate.scene = c.rest.scene;
     for (std::size_t i = 0; i < c.estimate.boxes.size(); ++i)
       c.estimate.boxes[i].object = c.estimate.scene.objects[i];
   }
-  for (std::size_t i = 0; i < pic.estimate.boxes.size(); ++i)
-    pic.estimate.boxes[i].object = pic.estimate.scene.objects[i];
+  pic.estimate = completions.front().estimate;
+  perception::measure_residual(pic.estimate, segments, depth_mm, camera, config.fit);
 
   // Hypotheses: the completions at rest first, then spread copies of them in turn.
   const auto th = Clock::now();

@@ -206,6 +206,12 @@ void PlannerConfig::validate(const std::string& context) const {
                 "block_min_points and block_min_wedge_points >= 1");
 }
 
+VerifyConfig picture_settings(const PlannerConfig& config) {
+  VerifyConfig v = config.verify;
+  if (v.estimate.box_sizes.empty()) v.estimate.box_sizes = config.segmenter.box_sizes;
+  return v;
+}
+
 const perception::Segment& Plan::segment(int id) const {
   for (const auto& s : segments)
     if (s.id == id) return s;
@@ -250,9 +256,7 @@ Plan Planner::plan(const PlanInput& in, const PlannerConfig& config) const {
   if (config.verify.enabled() || config.feasibility.by_estimate != "image" ||
       config.build_picture) {
     const auto tp = Clock::now();
-    VerifyConfig pc = config.verify;
-    if (pc.estimate.box_sizes.empty()) pc.estimate.box_sizes = config.segmenter.box_sizes;
-    plan.picture = build_picture(plan.segments, in.depth, camera, pc,
+    plan.picture = build_picture(plan.segments, in.depth, camera, picture_settings(config),
                                  config.verify.enabled() ? config.verify.hypotheses.count : 0);
     plan.timing.picture = ms_since(tp);
   }

@@ -164,6 +164,10 @@ struct Plan {
   const perception::Segment& segment(int id) const;
 };
 
+/// The settings the picture of the pile is built with: config.verify, the box sizes the
+/// segmenter was given when the estimate has none of its own.
+VerifyConfig picture_settings(const PlannerConfig& config);
+
 /// Simulates plan's best candidates on the hypotheses of plan.picture (built from `depth_mm`
 /// first when the plan has none, or too few hypotheses) and re-ranks them: the verified first,
 /// by simulated risk (the weighted share of hypotheses in which a candidate is not

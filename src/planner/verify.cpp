@@ -90,10 +90,8 @@ void verify_plan(Plan& plan, const cv::Mat& depth_mm, const PlannerConfig& confi
   const VerifyConfig& vc = config.verify;
   const auto t0 = std::chrono::steady_clock::now();
   if (!plan.picture || int(plan.picture->hypotheses.size()) < vc.hypotheses.count) {
-    VerifyConfig pc = vc;
-    if (pc.estimate.box_sizes.empty()) pc.estimate.box_sizes = config.segmenter.box_sizes;
-    plan.picture =
-        build_picture(plan.segments, depth_mm, plan.frame.camera, pc, vc.hypotheses.count);
+    plan.picture = build_picture(plan.segments, depth_mm, plan.frame.camera,
+                                 picture_settings(config), vc.hypotheses.count);
   }
   const ScenePicture& pic = *plan.picture;
   PlanVerification v;
