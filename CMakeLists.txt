@@ -68,6 +68,7 @@ add_library(shelfpick_core STATIC
   src/sim/pile.cpp
   src/camera/camera.cpp
   src/camera/noise.cpp
+  src/camera/sensor.cpp
   src/camera/reproject.cpp
   src/dataset/config.cpp
   src/dataset/labels.cpp
@@ -119,6 +120,7 @@ add_library(shelfpick_plan STATIC
   src/perception/shelf_frame.cpp
   src/perception/sizes.cpp
   src/perception/bands.cpp
+  src/perception/boundaries.cpp
   src/perception/segment_count.cpp
   src/perception/lccp.cpp
   src/perception/cloud_header.cpp
@@ -252,6 +254,7 @@ if(SHELFPICK_BUILD_TESTS)
     tests/test_scoring_view.cpp
     tests/test_sequence.cpp
     tests/test_picture.cpp
+    tests/test_sensor.cpp
     tests/test_segdata.cpp
     tests/test_learned.cpp
     tests/test_service.cpp

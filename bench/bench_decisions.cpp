@@ -1,7 +1,8 @@
 // The decision benchmark (issue 38): per cell, fresh piles are planned and every candidate is
 // simulated on the true scene by the trials' judge (trial/decisions.hpp); the planner's choice
 // is classified against that truth, with the true instance mask and with the planner's own
-// segmentation, at depth noise none, default and twice the default.
+// segmentation, at depth noise none, default and twice the default, and through the real-sensor
+// model (8-bit JPEG, labels, bands, seams, a pose drawn and estimated).
 // Usage: shelfpick_bench_decisions [piles per cell (50)] [first seed (9400000)]
 //        [model (models/default)] [planner settings JSON, or -] [cells: a regex, or -]
 //        [workers (all cores)] [truth cache folder]
@@ -20,6 +21,7 @@
 #include <thread>
 
 #include "camera/noise.hpp"
+#include "camera/sensor.hpp"
 #include "common/atomic_file.hpp"
 #include "common/error.hpp"
 #include "common/json_util.hpp"
@@ -27,6 +29,7 @@
 #include "dataset/config.hpp"
 #include "model/input.hpp"
 #include "model/precision.hpp"
+#include "perception/input.hpp"
 #include "planner/plan_config.hpp"
 #include "scene/object_set.hpp"
 #include "sim/pile.hpp"
@@ -43,8 +46,12 @@ struct Cell {
   bool target = false;
 };
 
-const char* const kNoise[3] = {"none", "default", "gaussian=3,dropout=0.02,scale=0.006,edge=2"};
-const char* const kNoiseName[3] = {"none", "default", "2x default"};
+// The fourth "noise" is the real-sensor model (camera/sensor.hpp, as trial --sensor real): its
+// 8-bit JPEG from a pose drawn per pile, planned with the intrinsics and range only.
+const char* const kNoise[4] = {"none", "default", "gaussian=3,dropout=0.02,scale=0.006,edge=2",
+                               "real sensor"};
+const char* const kNoiseName[4] = {"none", "default", "2x default", "real"};
+constexpr int kRows = 4;
 
 std::string pct(int k, int n) {
   char b[24];
@@ -120,7 +127,7 @@ int main(int argc, char** argv) try {
     trial::use_planner_tools(tc, cpc);
     trial::use_trial_world(cpc, tc);
     const GeneratorConfig& w = tc.world;
-    std::vector<trial::DecisionResult> results(static_cast<std::size_t>(piles) * 6);
+    std::vector<trial::DecisionResult> results(static_cast<std::size_t>(piles) * 2 * kRows);
     std::vector<char> made(piles, 0);
     std::atomic<int> next{0};
     auto work = [&](int worker) {
@@ -174,28 +181,41 @@ int main(int argc, char** argv) try {
           }
         }
         made[i] = 1;
-        for (int n = 0; n < 3; ++n) {
-          const NoiseModel noise = parse_noise(kNoise[n], "noise");
-          Rng rng(derive_seed(seed, 0x6e6f697365ULL));  // "noise", as the trials
+        for (int n = 0; n < kRows; ++n) {
           planner::PlanInput in;
-          in.camera = w.camera;
-          in.depth = noise.enabled() ? apply_noise(obs.depth, noise, rng) : obs.depth;
-          if (target) in.target_pixel = trial::pixel_on_object(obs.instance, *target);
+          planner::PlannerConfig npc = cpc;
+          Observation seen = obs;  // what maps segments to objects: the camera's own view
+          if (n == 3) {            // as run_trial with --sensor real
+            Rng rng(derive_seed(seed, 0x73656e736f72ULL));  // "sensor"
+            const SensedImage image = sense(scene, RealSensorModel{}, rng);
+            in.camera.intrinsics = image.camera.intrinsics;
+            in.pose_known = false;
+            in.depth = perception::decode_depth(image.encoded, image.range, image.camera.intrinsics,
+                                                "sensor image");
+            seen.instance = image.instance;
+            npc.segmenter = perception::settings_for_8bit(npc.segmenter, image.range);
+          } else {
+            const NoiseModel noise = parse_noise(kNoise[n], "noise");
+            Rng rng(derive_seed(seed, 0x6e6f697365ULL));  // "noise", as the trials
+            in.camera = w.camera;
+            in.depth = noise.enabled() ? apply_noise(obs.depth, noise, rng) : obs.depth;
+          }
+          if (target) in.target_pixel = trial::pixel_on_object(seen.instance, *target);
           for (int mask = 0; mask < 2; ++mask) {
             planner::PlanInput use = in;
             if (mask == 0) {
-              use.instance = obs.instance.clone();
-              use.instance.setTo(0, obs.instance == kInstanceShelf);
+              use.instance = seen.instance.clone();
+              use.instance.setTo(0, seen.instance == kInstanceShelf);
             }
             trial::DecisionResult r;
             try {
-              r = trial::classify_decision(planners[worker]->plan(use, cpc), obs, truth);
+              r = trial::classify_decision(planners[worker]->plan(use, npc), seen, truth);
             } catch (const Error&) {  // no object found: no action
               for (const auto& t : truth) r.any_free = r.any_free || t.free();
               r.outcome = r.any_free ? "segmentation" : "no free candidate";
               r.chosen = "no action";
             }
-            results[static_cast<std::size_t>(i) * 6 + n * 2 + mask] = r;
+            results[static_cast<std::size_t>(i) * 2 * kRows + n * 2 + mask] = r;
           }
         }
       }
@@ -204,10 +224,10 @@ int main(int argc, char** argv) try {
     for (int k = 0; k < workers; ++k) pool.emplace_back(work, k);
     for (auto& t : pool) t.join();
     for (int mask = 0; mask < 2; ++mask)
-      for (int n = 0; n < 3; ++n) {
+      for (int n = 0; n < kRows; ++n) {
         trial::DecisionCell c;
         for (int i = 0; i < piles; ++i)
-          if (made[i]) c.add(results[static_cast<std::size_t>(i) * 6 + n * 2 + mask]);
+          if (made[i]) c.add(results[static_cast<std::size_t>(i) * 2 * kRows + n * 2 + mask]);
         const auto loss = [&](const char* k) { return c.losses.count(k) ? c.losses.at(k) : 0; };
         char rfs[32];
         std::snprintf(rfs, sizeof rfs, "%d/%d/%d", loss("ranking"), loss("feasibility"),

@@ -26,7 +26,10 @@
 //                                [planner settings JSON applied after the 8-bit settings]]
 //                                 | all - SETTINGS: every set with these settings
 //                                 | sensor: the artefacts of the real photos and of `photos`
-//                                 real-like photos of the sensor model, side by side]
+//                                 real-like photos of the sensor model, side by side
+//                                 | folds CANDIDATES.json: honest folds on the real set,
+//                                 {"candidates": [{"name", "settings"}]}, "MODEL" in them
+//                                 the model argument: real_folds below]
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
@@ -172,6 +175,114 @@ void real_set(const std::shared_ptr<const perception::LearnedSegmenter>& learned
   }
 }
 
+/// Honest folds on the real development set: every candidate (a name and planner settings) is
+/// scored on every photo; a choice among them is made on some photos and reported on the
+/// others: leave one photo out (the candidate best on the other ten, by boxes own at IoU 0.75,
+/// then exact counts, then the list's order, scored on the one left out) and two folds (the
+/// photos at even and odd places of marks.json, each chosen on one and reported on the other).
+void real_folds(const fs::path& candidates_file, const fs::path& model) {
+  const Json file = read_json_file(candidates_file);
+  if (!file.contains("candidates") || !file.at("candidates").is_array() ||
+      file.at("candidates").empty())
+    throw Error(candidates_file.string() + ": needs a non-empty 'candidates' list");
+  std::vector<std::string> names;
+  std::vector<Json> settings;
+  for (const Json& c : file.at("candidates")) {
+    names.push_back(c.at("name").get<std::string>());
+    // "MODEL" in a candidate's settings is the bench's model argument.
+    std::string text = c.value("settings", Json::object()).dump();
+    for (std::size_t at; (at = text.find("\"MODEL\"")) != std::string::npos;)
+      text.replace(at, 7, Json(model.string()).dump());
+    settings.push_back(Json::parse(text));
+  }
+  const std::vector<test::MarkedPhoto> set = test::real_development_set();
+  const std::size_t np = set.size(), nc = names.size();
+  std::vector<std::vector<perception::SegmentCounts>> score(
+      nc, std::vector<perception::SegmentCounts>(np));
+  std::vector<double> ms(nc, 0);
+  std::printf("real development set, folds: boxes own at IoU >= 0.75 (segments / boxes)\n");
+  std::printf("%-4s %-36s |", "#", "candidate");
+  for (const auto& p : set) std::printf(" %8.8s", fs::path(p.name).stem().string().c_str());
+  std::printf(" | %5s %5s %6s\n", "own", "exact", "ms");
+  for (std::size_t c = 0; c < nc; ++c) {
+    int own = 0, exact = 0;
+    std::printf("%-4zu %-36.36s |", c, names[c].c_str());
+    for (std::size_t p = 0; p < np; ++p) {
+      std::vector<perception::Segment> segs;
+      double t = 0;
+      try {
+        segs = test::plan_segments(set[p], perception::SegmenterBackend::kRegionGrowing, nullptr,
+                                   settings[c], &t);
+      } catch (const Error& e) {
+        std::fprintf(stderr, "%s on %s: %s\n", names[c].c_str(), set[p].name.c_str(), e.what());
+      }
+      ms[c] += t / np;
+      score[c][p] = perception::count_segments(set[p].boxes, set[p].not_boxes, segs);
+      own += score[c][p].own, exact += score[c][p].count_exact();
+      std::printf(" %2d %2d/%-2d", score[c][p].own, score[c][p].segments, score[c][p].boxes);
+    }
+    std::printf(" | %5d %5d %6.0f\n", own, exact, ms[c]);
+    std::fflush(stdout);
+  }
+  int boxes = 0;
+  for (const auto& p : set) boxes += static_cast<int>(p.boxes.size());
+  // The best candidate on the photos `on` (own, then exact, then the first listed).
+  const auto choose = [&](const std::vector<std::size_t>& on) {
+    std::size_t best = 0;
+    std::pair<int, int> best_key{-1, -1};
+    for (std::size_t c = 0; c < nc; ++c) {
+      std::pair<int, int> key{0, 0};
+      for (std::size_t p : on)
+        key.first += score[c][p].own, key.second += score[c][p].count_exact();
+      if (key > best_key) best_key = key, best = c;
+    }
+    return best;
+  };
+  int lopo_own = 0, lopo_exact = 0;
+  std::printf("\nleave one photo out: the candidate chosen on the other photos, scored on it\n");
+  for (std::size_t p = 0; p < np; ++p) {
+    std::vector<std::size_t> rest;
+    for (std::size_t q = 0; q < np; ++q)
+      if (q != p) rest.push_back(q);
+    const std::size_t c = choose(rest);
+    lopo_own += score[c][p].own, lopo_exact += score[c][p].count_exact();
+    std::printf("  %-13s chosen %-36s own %d of %d, segments %d\n", set[p].name.c_str(),
+                names[c].c_str(), score[c][p].own, score[c][p].boxes, score[c][p].segments);
+  }
+  std::printf("  held out: %d of %d boxes own (%.1f %%), counts exact in %d of %zu photos\n",
+              lopo_own, boxes, 100.0 * lopo_own / boxes, lopo_exact, np);
+  std::vector<std::size_t> fold[2];
+  for (std::size_t p = 0; p < np; ++p) fold[p % 2].push_back(p);
+  int two_own = 0, two_exact = 0;
+  std::printf("\ntwo folds (marks.json's even and odd places):\n");
+  for (int f = 0; f < 2; ++f) {
+    const std::size_t c = choose(fold[1 - f]);
+    int own = 0, exact = 0, b = 0;
+    for (std::size_t p : fold[f])
+      own += score[c][p].own, exact += score[c][p].count_exact(), b += score[c][p].boxes;
+    two_own += own, two_exact += exact;
+    std::printf(
+        "  fold %c (%zu photos, %d boxes): chosen on fold %c: %-30s own %d of %d (%.1f %%), exact "
+        "%d\n",
+        'A' + f, fold[f].size(), b, 'A' + (1 - f), names[c].c_str(), own, b,
+        100.0 * own / std::max(1, b), exact);
+  }
+  std::printf("  held out: %d of %d boxes own (%.1f %%), counts exact in %d of %zu photos\n",
+              two_own, boxes, 100.0 * two_own / boxes, two_exact, np);
+  std::printf("\nper candidate on each fold (own of boxes): ");
+  for (int f = 0; f < 2; ++f) std::printf("%s fold %c", f ? "," : "", 'A' + f);
+  std::printf("\n");
+  for (std::size_t c = 0; c < nc; ++c) {
+    std::printf("  %-36s", names[c].c_str());
+    for (int f = 0; f < 2; ++f) {
+      int own = 0, b = 0;
+      for (std::size_t p : fold[f]) own += score[c][p].own, b += score[c][p].boxes;
+      std::printf(" %3d/%-3d", own, b);
+    }
+    std::printf("\n");
+  }
+}
+
 /// The sensor's artefacts in one image, measured on its boxes (issue 40: the real photos
 /// against the sensor model's), in % unless stated.
 struct Artefacts {
@@ -279,6 +390,10 @@ int main(int argc, char** argv) {
     std::printf("no model at %s: the learned backend is left out\n", model.string().c_str());
   if (argc > 5 && std::string(argv[5]) == "sensor") {
     sensor_table(photos);
+    return 0;
+  }
+  if (argc > 6 && std::string(argv[5]) == "folds") {
+    real_folds(argv[6], model);
     return 0;
   }
   const bool real_only = argc > 5 && std::string(argv[5]) == "real";

@@ -31,8 +31,8 @@ SegDataConfig small_config() {
 TEST(SegData, RecordsDescribeTheirImagesAndArtefactsOnlyRemoveReturns) {
   SegDataConfig c = small_config();
   c.shadow_probability = c.dark_shelf_probability = c.eight_bit_probability = 0;
-  c.hand_probability = 0;
-  c.max_labels = 0;
+  c.hand_probability = c.tool_probability = c.seam_probability = c.stereo_probability = 0;
+  c.max_labels = c.max_bands = c.max_marks = 0;
   c.noise = parse_noise("none", "noise");
   const SegPile exact = make_seg_pile(c, 1);
   ASSERT_EQ(exact.records.size(), 2u);
@@ -48,10 +48,11 @@ TEST(SegData, RecordsDescribeTheirImagesAndArtefactsOnlyRemoveReturns) {
     EXPECT_GT(cv::countNonZero(exact.instance[v] == kInstanceShelf), 100);
   }
   // The same pile with the sensor model on: the same cameras and masks; the artefacts only
-  // take returns away (shadows, labels, a dark shelf) and move the rest by noise.
+  // take returns away (shadows, labels, bands, marks, seams, a dark shelf) and move the rest by
+  // noise. (Active stereo's flying pixels move returns off their surface: off here.)
   SegDataConfig noisy = small_config();
-  noisy.shadow_probability = noisy.dark_shelf_probability = 1;
-  noisy.hand_probability = 0;
+  noisy.shadow_probability = noisy.dark_shelf_probability = noisy.seam_probability = 1;
+  noisy.hand_probability = noisy.tool_probability = noisy.stereo_probability = 0;
   noisy.eight_bit_probability = 0;
   const SegPile seen = make_seg_pile(noisy, 1);
   for (std::size_t v = 0; v < 2; ++v) {
@@ -72,22 +73,29 @@ TEST(SegData, EachImageDrawsItsNoiseFromZeroUpToTheConfiguredTerms) {
   c.views = 12;
   c.min_width = c.max_width = 64;
   c.noise = parse_noise("gaussian=3,dropout=0.02,scale=0.003,edge=2", "noise");
+  c.stereo_noise = parse_noise("gaussian=8,dropout=0.03,scale=0.005,edge=1", "noise");
+  c.stereo_probability = 0.5;  // the active-stereo images draw from their own noise
   const SegPile drawn = make_seg_pile(c, 0);
   std::set<double> gaussians;
   std::set<int> edges;
+  std::set<std::string> sensors;
   for (const auto& r : drawn.records) {
     const NoiseModel n = parse_noise(r.noise, r.depth);
+    const NoiseModel& most = r.sensor == "stereo" ? c.stereo_noise : c.noise;
+    sensors.insert(r.sensor);
     EXPECT_GE(n.gaussian_mm, 0);
-    EXPECT_LE(n.gaussian_mm, 3);
-    EXPECT_LE(n.dropout, 0.02);
-    EXPECT_LE(n.scale, 0.003);
-    EXPECT_LE(n.edge_px, 2);
+    EXPECT_LE(n.gaussian_mm, most.gaussian_mm);
+    EXPECT_LE(n.dropout, most.dropout);
+    EXPECT_LE(n.scale, most.scale);
+    EXPECT_LE(n.edge_px, most.edge_px);
     gaussians.insert(n.gaussian_mm);
     edges.insert(n.edge_px);
   }
+  EXPECT_EQ(sensors, (std::set<std::string>{"stereo", "structured"}));
   EXPECT_EQ(gaussians.size(), drawn.records.size()) << "each image draws its own";
   EXPECT_TRUE(edges.count(0)) << "some images have no edge dropouts";
   c.noise_from_zero = false;
+  c.stereo_probability = 0;
   for (const auto& r : make_seg_pile(c, 0).records) EXPECT_EQ(r.noise, to_string(c.noise));
 }
 

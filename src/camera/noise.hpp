@@ -41,8 +41,30 @@ struct SensorArtefacts {
   /// A dark (or out-of-range) shelf: its floor, walls and back give no return, only the
   /// objects do (the sensor of issue 18 saw its shelf so).
   bool dark_shelf = false;
-  bool enabled() const { return shadow_baseline_m > 0 || labels > 0 || dark_shelf; }
+  /// Printed bands (the real photos' dark print across a box): up to this many objects carry a
+  /// band across their whole face, horizontal or vertical, 25-55 % of it wide, that returns
+  /// nothing but 2-15 % speckles. 0 = off.
+  int bands = 0;
+  /// Text-like marks: up to this many objects carry 3-12 small dark strokes (2-8 px high, a
+  /// few to 40 px long) without a return. 0 = off.
+  int marks = 0;
+  /// Seams: no return within this many pixels of a boundary between two objects of the
+  /// instance map, flush ones included (the real flush stacks' 2-6 px seams). 0 = off.
+  int seam_px = 0;
+  /// Active stereo: the second camera sits this far to the right (+x, or to the left with
+  /// stereo_left): what it cannot see, beside a nearer surface's edge, gives no return (the
+  /// left-right check). 0 = off.
+  double stereo_baseline_m = 0;
+  bool stereo_left = false;
+  /// Flying pixels: within this many pixels beside a depth jump (> 15 mm), on the far side,
+  /// half of the pixels take a depth blended between the two surfaces. 0 = off.
+  int flying_px = 0;
+  bool enabled() const {
+    return shadow_baseline_m > 0 || labels > 0 || dark_shelf || bands > 0 || marks > 0 ||
+           seam_px > 0 || stereo_baseline_m > 0 || flying_px > 0;
+  }
 };
+std::string to_string(const SensorArtefacts& artefacts);
 SensorArtefacts parse_artefacts(const std::string& spec, const std::string& context);
 
 /// Depth (16-bit mm) with the artefacts applied; `instance` (the render's instance map) places
@@ -58,8 +80,16 @@ struct DepthRange {
 /// 8-bit grey (bright = near) -> 16-bit mm: v in 1..255 maps linearly onto FAR..NEAR, 0 stays 0.
 cv::Mat depth_from_8bit(const cv::Mat& grey, const DepthRange& range);
 /// The inverse (for making such images): 0 stays 0, depths outside the range are clamped, or
-/// with `outside_is_no_return` 0 (as a sensor configured for that range stores them).
+/// with `outside_is_no_return` 0 (as a sensor configured for that range stores them); with
+/// `near_clips` too, what is nearer than the range is 255 all the same (the real sensor's near
+/// clip: a hand held before the shelf).
 cv::Mat depth_to_8bit(const cv::Mat& depth_mm, const DepthRange& range,
-                      bool outside_is_no_return = false);
+                      bool outside_is_no_return = false, bool near_clips = false);
+
+/// How an 8-bit depth image is read (plan, serve, segdata, the real-sensor trials): values
+/// below 8 in a JPEG are its ringing around the black (no return); the near clip (255, and
+/// 250-255 in a JPEG, whose blocks spread it) is "at the near end or nearer", not a depth, so
+/// no return too; the rest maps onto the range (depth_from_8bit). Returns 16-bit mm.
+cv::Mat read_8bit_depth(cv::Mat grey, const DepthRange& range, bool jpeg);
 
 }  // namespace shelfpick

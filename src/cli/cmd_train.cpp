@@ -138,7 +138,7 @@ Command add_train_segmenter(CLI::App& root) {
   app->add_option("--channels", a->c.model.channels, "first level's channels (16)");
   app->add_option("--focal-px", a->c.model.focal_px, "working focal length, px (250)");
   app->add_option("--init", a->c.init,
-                  "start from this .segmenter model's weights (same --channels/--focal-px)");
+                  "start from this .segmenter model's weights (same --channels; any --focal-px)");
   app->add_option("--eval-every", a->c.eval_every, "steps between validation and checkpoints")
       ->check(at_least(1));
   app->add_option("--val-images", a->c.val_images, "validation images")->check(at_least(1));

@@ -17,6 +17,7 @@ struct Args {
   std::string objects, noise = "default", style, precision = "auto";
   std::optional<double> suction_mm;  ///< default: planner::FeasibilityConfig's
   std::string planner_config;
+  std::string sensor = "sim", sensor_config;
   trial::RunnerConfig run;  ///< policy, model, trials, report, ... (the runner's options)
 };
 
@@ -62,6 +63,13 @@ Command add_trial(CLI::App& root) {
   app->add_option("--seed", a->run.seed, "first pile seed (trial i uses seed + i; 1000000)");
   app->add_option("--workers", a->run.workers, "parallel trials (0 = all cores)");
   app->add_option("--noise", a->noise, "depth noise of the observation (default)");
+  app->add_option("--sensor", a->sensor,
+                  "sim (the simulator's 16-bit camera with --noise; the default) or real (a real "
+                  "sensor's 8-bit JPEG with labels, bands and seams, a pose drawn per trial and "
+                  "estimated by the planner: docs/trials.md)")
+      ->check(CLI::IsMember({"sim", "real"}));
+  app->add_option("--sensor-config", a->sensor_config,
+                  "JSON overriding the real sensor model's fields (camera/sensor.hpp)");
   app->add_option("--planner-config", a->planner_config,
                   "planner settings JSON (as plan --config: segmentation, feasibility, ...)");
   app->add_option("--suction-mm", a->suction_mm, "suction cup diameter in mm (15, as plan)");
@@ -86,6 +94,20 @@ Command add_trial(CLI::App& root) {
             if (!a->style.empty()) tc.world.pile.style = a->style;
             validate(tc.world);
             tc.noise = parse_noise(a->noise, "--noise");
+            if (!a->sensor_config.empty() && a->sensor != "real")
+              throw Error("--sensor-config: only with --sensor real");
+            if (a->sensor == "real") {
+              tc.sensor =
+                  a->sensor_config.empty()
+                      ? RealSensorModel{}
+                      : real_sensor_from_json(read_json_file(a->sensor_config), a->sensor_config);
+              if (trial::policy_of(a->run) == "heuristic")
+                throw Error(
+                    "--sensor real: policy heuristic needs the camera's pose, which a "
+                    "real sensor does not give");
+              if (a->run.mode == "retrieve" || a->run.mode == "empty")
+                throw Error("--sensor real: only safest and target mode");
+            }
             tc.mode = a->run.mode == "target" ? planner::Mode::kTarget : planner::Mode::kSafest;
             planner::PlannerConfig pc = planner_settings(a->planner_config, a->suction_mm);
             pc.segmenter.threads = 1;  // parallelism is across trials

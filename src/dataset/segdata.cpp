@@ -1,5 +1,6 @@
 #include "dataset/segdata.hpp"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -23,6 +24,12 @@ SegDataConfig default_segdata_config(const fs::path& source_dir) {
         load_object_set(source_dir / "configs/objects" / (std::string(name) + ".json")));
   for (const char* s : kPileStyles) c.styles.push_back(s);
   c.noise = parse_noise("gaussian=3,dropout=0.02,scale=0.003,edge=2", "segdata noise");
+  c.stereo_noise = parse_noise("gaussian=8,dropout=0.03,scale=0.005,edge=1", "segdata noise");
+  // Real sensors' fields of view reach down to 35 degrees (the real photos' sensor) and their
+  // shelves are mostly dark.
+  c.min_hfov_deg = 30;
+  c.dark_shelf_probability = 0.6;
+  c.eight_bit_probability = 0.6;
   return c;
 }
 
@@ -58,6 +65,19 @@ Json to_json(const SegDataConfig& c) {
       {"eight_bit_probability", c.eight_bit_probability},
       {"jpeg_probability", c.jpeg_probability},
       {"hand_probability", c.hand_probability},
+      {"max_bands", c.max_bands},
+      {"max_marks", c.max_marks},
+      {"seam_probability", c.seam_probability},
+      {"max_seam_px", c.max_seam_px},
+      {"tool_probability", c.tool_probability},
+      {"min_range_mm", c.min_range_mm},
+      {"max_range_mm", c.max_range_mm},
+      {"near_margin_mm", c.near_margin_mm},
+      {"stereo_probability", c.stereo_probability},
+      {"min_stereo_baseline_m", c.min_stereo_baseline_m},
+      {"max_stereo_baseline_m", c.max_stereo_baseline_m},
+      {"max_flying_px", c.max_flying_px},
+      {"stereo_noise", to_string(c.stereo_noise)},
       {"noise", to_string(c.noise)},
       {"noise_from_zero", c.noise_from_zero},
       {"seed", c.seed},
@@ -146,7 +166,34 @@ void apply_segdata_settings(SegDataConfig& c, const Json& j, const std::string& 
       c.jpeg_probability = num(key, v);
     else if (key == "hand_probability")
       c.hand_probability = num(key, v);
-    else if (key == "noise") {
+    else if (key == "max_bands")
+      c.max_bands = integer(key, v);
+    else if (key == "max_marks")
+      c.max_marks = integer(key, v);
+    else if (key == "seam_probability")
+      c.seam_probability = num(key, v);
+    else if (key == "max_seam_px")
+      c.max_seam_px = integer(key, v);
+    else if (key == "tool_probability")
+      c.tool_probability = num(key, v);
+    else if (key == "min_range_mm")
+      c.min_range_mm = num(key, v);
+    else if (key == "max_range_mm")
+      c.max_range_mm = num(key, v);
+    else if (key == "near_margin_mm")
+      c.near_margin_mm = num(key, v);
+    else if (key == "stereo_probability")
+      c.stereo_probability = num(key, v);
+    else if (key == "min_stereo_baseline_m")
+      c.min_stereo_baseline_m = num(key, v);
+    else if (key == "max_stereo_baseline_m")
+      c.max_stereo_baseline_m = num(key, v);
+    else if (key == "max_flying_px")
+      c.max_flying_px = integer(key, v);
+    else if (key == "stereo_noise") {
+      if (!v.is_string()) throw Error(context + ": 'stereo_noise' must be a noise spec string");
+      c.stereo_noise = parse_noise(v.get<std::string>(), context + ": 'stereo_noise'");
+    } else if (key == "noise") {
       if (!v.is_string()) throw Error(context + ": 'noise' must be a noise spec string");
       c.noise = parse_noise(v.get<std::string>(), context + ": 'noise'");
     } else if (key == "noise_from_zero") {
@@ -197,11 +244,27 @@ void validate(const SegDataConfig& c) {
                                 {"dark_shelf_probability", c.dark_shelf_probability},
                                 {"eight_bit_probability", c.eight_bit_probability},
                                 {"jpeg_probability", c.jpeg_probability},
-                                {"hand_probability", c.hand_probability}})
+                                {"hand_probability", c.hand_probability},
+                                {"seam_probability", c.seam_probability},
+                                {"tool_probability", c.tool_probability},
+                                {"stereo_probability", c.stereo_probability}})
     if (!(p >= 0 && p <= 1)) fail(name, "must be a probability in 0..1");
   if (!(c.min_baseline_m > 0 && c.max_baseline_m >= c.min_baseline_m && c.max_baseline_m <= 0.3))
     fail("min_baseline_m/max_baseline_m", "must satisfy 0 < min <= max <= 0.3");
   if (c.max_labels < 0 || c.max_labels > 20) fail("max_labels", "must be in 0..20");
+  if (c.max_bands < 0 || c.max_bands > 20) fail("max_bands", "must be in 0..20");
+  if (c.max_marks < 0 || c.max_marks > 20) fail("max_marks", "must be in 0..20");
+  if (c.max_seam_px < 1 || c.max_seam_px > 10) fail("max_seam_px", "must be in 1..10");
+  if (c.max_flying_px < 0 || c.max_flying_px > 10) fail("max_flying_px", "must be in 0..10");
+  const bool legacy_range = c.min_range_mm == 0 && c.max_range_mm == 0;
+  if (!legacy_range &&
+      !(c.min_range_mm >= 50 && c.max_range_mm >= c.min_range_mm && c.max_range_mm <= 2000))
+    fail("min_range_mm/max_range_mm", "must satisfy 50 <= min <= max <= 2000 (or both 0)");
+  if (!(c.near_margin_mm >= 0 && c.near_margin_mm <= 500))
+    fail("near_margin_mm", "must be in 0..500");
+  if (!(c.min_stereo_baseline_m > 0 && c.max_stereo_baseline_m >= c.min_stereo_baseline_m &&
+        c.max_stereo_baseline_m <= 0.3))
+    fail("min_stereo_baseline_m/max_stereo_baseline_m", "must satisfy 0 < min <= max <= 0.3");
   if (c.piles < 1) fail("piles", "must be at least 1");
   if (c.num_shards < 1 || c.shard < 0 || c.shard >= c.num_shards)
     fail("shard", "must be in 0..num_shards-1");
@@ -222,7 +285,12 @@ Json to_json(const SegImageRecord& r) {
               {"eight_bit", r.eight_bit},
               {"jpeg", r.jpeg},
               {"hand", r.hand},
-              {"noise", r.noise}};
+              {"noise", r.noise},
+              {"sensor", r.sensor},
+              {"artefacts", r.artefacts},
+              {"tool", r.tool},
+              {"near_mm", r.near_mm},
+              {"far_mm", r.far_mm}};
 }
 
 SegImageRecord seg_image_from_json(const Json& j, const std::string& context) {
@@ -242,7 +310,12 @@ SegImageRecord seg_image_from_json(const Json& j, const std::string& context) {
     r.eight_bit = j.at("eight_bit").get<bool>();
     r.jpeg = j.at("jpeg").get<bool>();
     r.hand = j.at("hand").get<bool>();
-    r.noise = j.value("noise", std::string());  // datasets before noise_from_zero: absent
+    r.noise = j.value("noise", std::string());    // datasets before noise_from_zero: absent
+    r.sensor = j.value("sensor", std::string());  // ... before the real-sensor artefacts
+    r.artefacts = j.value("artefacts", std::string());
+    r.tool = j.value("tool", false);
+    r.near_mm = j.value("near_mm", 0.0);
+    r.far_mm = j.value("far_mm", 0.0);
     return r;
   } catch (const Json::exception& e) {
     throw Error(context + ": not a segdata image record (" + e.what() + ")");
@@ -262,39 +335,98 @@ std::pair<cv::Mat, cv::Mat> render_sensor_view(const Scene& scene, const CameraC
                        rng.uniform(0.06, 0.2)};
     seen.objects.push_back(h);
   }
+  // (Each new draw only where it is on, so that sets made before stay as they were.)
+  rec.tool = c.tool_probability > 0 && rng.uniform() < c.tool_probability;
+  if (rec.tool) {  // a rod held into the shelf from before it, its tip at the pile's front
+    SceneObject t;
+    t.type = "tool";
+    const double side = rng.uniform(0.012, 0.022), length = rng.uniform(0.15, 0.3);
+    t.size = {side, length, side};
+    const double yaw = rng.uniform(-0.5, 0.5), pitch = rng.uniform(-0.4, 0.4);
+    const double tip_y = rng.uniform(-0.02, 0.04);
+    const Vec3 dir{std::sin(yaw) * std::cos(pitch), std::cos(yaw) * std::cos(pitch),
+                   std::sin(pitch)};
+    const Vec3 tip{rng.uniform(-0.1, 0.1), tip_y, rng.uniform(0.03, 0.22)};
+    t.pose.position = {tip.x - dir.x * length / 2, tip.y - dir.y * length / 2,
+                       tip.z - dir.z * length / 2};
+    // Its long axis (y) turned up by the pitch, then about z by the yaw.
+    t.pose.orientation =
+        Quat::from_axis_angle({0, 0, 1}, -yaw) * Quat::from_axis_angle({1, 0, 0}, pitch);
+    seen.objects.push_back(t);
+  }
   const Observation obs = render(seen, camera);
   cv::Mat instance = obs.instance.clone();
-  if (rec.hand)
-    instance.setTo(kInstanceHand,
-                   obs.instance == instance_value(static_cast<int>(scene.objects.size())));
+  for (int extra = static_cast<int>(scene.objects.size());
+       extra < static_cast<int>(seen.objects.size()); ++extra)
+    instance.setTo(kInstanceHand, obs.instance == instance_value(extra));
+  const bool stereo = c.stereo_probability > 0 && rng.uniform() < c.stereo_probability;
+  rec.sensor = stereo ? "stereo" : "structured";
   SensorArtefacts a;
-  if (rng.uniform() < c.shadow_probability)
+  if (rng.uniform() < c.shadow_probability && !stereo)
     a.shadow_baseline_m = rng.uniform(c.min_baseline_m, c.max_baseline_m);
   a.labels = static_cast<int>(rng.below(static_cast<std::uint64_t>(c.max_labels) + 1));
   a.dark_shelf = rng.uniform() < c.dark_shelf_probability;
+  if (c.max_bands > 0)
+    a.bands = static_cast<int>(rng.below(static_cast<std::uint64_t>(c.max_bands) + 1));
+  if (c.max_marks > 0)
+    a.marks = static_cast<int>(rng.below(static_cast<std::uint64_t>(c.max_marks) + 1));
+  if (c.seam_probability > 0 && rng.uniform() < c.seam_probability)
+    a.seam_px = 1 + static_cast<int>(rng.below(static_cast<std::uint64_t>(c.max_seam_px)));
+  if (stereo) {
+    a.stereo_baseline_m = rng.uniform(c.min_stereo_baseline_m, c.max_stereo_baseline_m);
+    a.stereo_left = rng.uniform() < 0.5;
+    a.flying_px = static_cast<int>(rng.below(static_cast<std::uint64_t>(c.max_flying_px) + 1));
+  }
   rec.shadow_baseline_m = a.shadow_baseline_m;
   rec.labels = a.labels;
   rec.dark_shelf = a.dark_shelf;
-  cv::Mat depth = apply_artefacts(obs.depth, obs.instance, camera.intrinsics.fx, a, rng);
-  const NoiseModel noise = c.noise_from_zero ? noise_from_zero(c.noise, rng) : c.noise;
+  rec.artefacts = to_string(a);
+  // The print and seams go on the objects only, not on a hand or tool; sets made before the
+  // new artefacts drew their labels on the render's own instance map (hand included).
+  const bool before_new = a.bands == 0 && a.marks == 0 && a.seam_px == 0 && !rec.tool &&
+                          c.max_bands == 0 && c.max_marks == 0;
+  cv::Mat depth = apply_artefacts(obs.depth, before_new ? obs.instance : instance,
+                                  camera.intrinsics.fx, a, rng);
+  const NoiseModel& most = stereo ? c.stereo_noise : c.noise;
+  const NoiseModel noise = c.noise_from_zero ? noise_from_zero(most, rng) : most;
   rec.noise = to_string(noise);
   depth = apply_noise(depth, noise, rng);
   rec.eight_bit = rng.uniform() < c.eight_bit_probability;
   rec.jpeg = false;
   if (rec.eight_bit) {
-    // A sensor set for the shelf: from 2 cm before its opening to 40 cm behind it.
-    const double front_mm = -camera.position.y * 1000;
-    const DepthRange range{front_mm - 20, front_mm + 400};
-    cv::Mat grey = depth_to_8bit(depth, range, true);
+    const double front_mm = -camera.position.y * 1000;  // the shelf's opening
+    const bool legacy = c.min_range_mm == 0 && c.max_range_mm == 0;
+    DepthRange range{front_mm - 20, front_mm + 400};
+    if (!legacy) {
+      // A sensor set for the pile: its range drawn, starting before the opening, and long
+      // enough for the pile's boxes (as the real photos' range is).
+      range.near_mm = front_mm - rng.uniform(0, c.near_margin_mm);
+      range.far_mm = range.near_mm + rng.uniform(c.min_range_mm, c.max_range_mm);
+      std::vector<int> objects;
+      for (int v = 0; v < depth.rows; ++v)
+        for (int u = 0; u < depth.cols; ++u) {
+          const int id = instance.at<std::uint8_t>(v, u);
+          if (id >= 1 && id < kInstanceHand && obs.depth.at<std::uint16_t>(v, u) > 0)
+            objects.push_back(obs.depth.at<std::uint16_t>(v, u));
+        }
+      if (!objects.empty()) {
+        const std::size_t k = objects.size() * 99 / 100;
+        std::nth_element(objects.begin(), objects.begin() + static_cast<long>(k), objects.end());
+        range.far_mm = std::max(range.far_mm, objects[k] + 10.0);
+      }
+    }
+    rec.near_mm = range.near_mm;
+    rec.far_mm = range.far_mm;
+    cv::Mat grey = depth_to_8bit(depth, range, true, !legacy);
     rec.jpeg = rng.uniform() < c.jpeg_probability;
     if (rec.jpeg) {
       std::vector<uchar> bytes;
       const int quality = 80 + static_cast<int>(rng.below(16));
       cv::imencode(".jpg", grey, bytes, {cv::IMWRITE_JPEG_QUALITY, quality});
       grey = cv::imdecode(bytes, cv::IMREAD_GRAYSCALE);
-      grey.setTo(0, grey < 8);  // what load_depth reads as no return
+      if (legacy) grey.setTo(0, grey < 8);  // what load_depth read as no return then
     }
-    depth = depth_from_8bit(grey, range);
+    depth = legacy ? depth_from_8bit(grey, range) : read_8bit_depth(grey, range, rec.jpeg);
   }
   return {depth, instance};
 }

@@ -55,6 +55,25 @@ struct SegDataConfig {
   double eight_bit_probability = 0.5;  ///< depth stored as 8 bits over the shelf's range
   double jpeg_probability = 0.5;       ///< of the 8-bit images: JPEG-compressed (quality 80-95)
   double hand_probability = 0.3;       ///< a gripper-sized block in front of the pile
+  /// What real sensors show beyond that (issue 40's comparison with the real photos; each
+  /// drawn only when its value is above zero, so that sets made before stay as they were):
+  int max_bands = 2;   ///< printed bands without returns across a face: 0..max per image
+  int max_marks = 2;   ///< text-like marks: 0..max boxes per image
+  double seam_probability = 0.6;  ///< no return along the seams between boxes ...
+  int max_seam_px = 3;            ///< ... 1..max px on each side
+  double tool_probability = 0.2;  ///< a rod-like tool held into the view
+  /// 8-bit images: the range is drawn min_range_mm..max_range_mm long, starting
+  /// near_margin_mm (0..this) before the shelf's opening; nearer returns clip to 255 (read as no
+  /// return, as plan reads them). Both 0: the range of sets made before (2 cm before the
+  /// opening to 40 cm behind it, nearer returns lost).
+  double min_range_mm = 150, max_range_mm = 450, near_margin_mm = 60;
+  /// Another sensor family: active stereo (no projector shadows; holes where the second camera
+  /// cannot see, beside foreground edges; flying pixels; noise growing with z^2 drawn from
+  /// zero up to stereo_noise).
+  double stereo_probability = 0.25;
+  double min_stereo_baseline_m = 0.04, max_stereo_baseline_m = 0.1;
+  int max_flying_px = 2;
+  NoiseModel stereo_noise;
   /// The sensor noise's largest terms (default_segdata_config: gaussian 3 mm, 2 % dropouts,
   /// scale 0.003, edge dropouts 2 px).
   NoiseModel noise;
@@ -89,6 +108,11 @@ struct SegImageRecord {
   int labels = 0;
   bool dark_shelf = false, eight_bit = false, jpeg = false, hand = false;
   std::string noise;  ///< the noise this image got (a noise spec)
+  /// Sets made since the real-sensor artefacts (empty / 0 before): "structured" or "stereo",
+  /// the artefacts as a spec (camera/noise.hpp), a tool in view, the 8-bit range.
+  std::string sensor, artefacts;
+  bool tool = false;
+  double near_mm = 0, far_mm = 0;
 };
 Json to_json(const SegImageRecord& r);
 SegImageRecord seg_image_from_json(const Json& j, const std::string& context);

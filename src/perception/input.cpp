@@ -118,12 +118,11 @@ namespace {
 /// An 8-bit/16-bit/float depth image (decoded; `jpeg`: it came from a JPEG) -> 16-bit mm.
 cv::Mat depth_from_any_image(cv::Mat img, bool jpeg, const std::optional<DepthRange>& range,
                              const Intrinsics& k, const std::string& what) {
-  constexpr int kJpegBlack = 8;
   cv::Mat depth;
   if (jpeg) {
     // Real datasets ship depth as 8-bit JPEG, often as three equal channels. JPEG's ringing
     // turns the black (no return) around every object and wall into small values: those below
-    // kJpegBlack are no return (the far end of the range loses kJpegBlack / 254 of its span).
+    // 8 are no return (read_8bit_depth; the far end of the range loses 8 / 254 of its span).
     if (img.channels() == 3) {
       std::vector<cv::Mat> c;
       cv::split(img, c);
@@ -137,7 +136,6 @@ cv::Mat depth_from_any_image(cv::Mat img, bool jpeg, const std::optional<DepthRa
         throw Error(what + ": a colour JPEG, not a depth image (its channels differ)");
       cv::cvtColor(img, img, cv::COLOR_BGR2GRAY);
     }
-    if (img.channels() == 1 && img.depth() == CV_8U) img.setTo(0, img < kJpegBlack);
   }
   if (img.channels() != 1)
     throw Error(what + ": depth must be a single-channel image (got " +
@@ -152,9 +150,8 @@ cv::Mat depth_from_any_image(cv::Mat img, bool jpeg, const std::optional<DepthRa
     // A sensor clips what is nearer than NEAR to the brightest value (issue 40's real photos: a
     // hand or tool held before the shelf, 77-97 % of its pixels at 250-255, almost none at
     // 240-249): not a depth but "at NEAR or nearer", so no return, as in the sensor model. JPEG
-    // spreads the 255 down to 250 (the near end loses 6 / 254 of the span).
-    img.setTo(0, img >= (jpeg ? 250 : 255));
-    depth = depth_from_8bit(img, *range);
+    // spreads the 255 down to 250 (the near end loses 6 / 254 of the span): read_8bit_depth.
+    depth = read_8bit_depth(img, *range, jpeg);
   } else if (img.depth() == CV_32F) {
     // 32-bit float images (metres, as some ROS drivers publish); NaN = no data.
     depth = cv::Mat::zeros(img.size(), CV_16UC1);

@@ -118,6 +118,15 @@ void SegmenterConfig::validate(const std::string& context) const {
     throw Error(context + ": max_width_px and max_height_px must be >= 0 (0 = off)");
   if (!(working_focal_px >= 0 || working_focal_px == -1))
     throw Error(context + ": working_focal_px must be >= 0 (0 = off) or -1 (auto)");
+  if (!(boundary_cut > 0 && boundary_cut < 1) || !(boundary_join >= 0 && boundary_join < 1) ||
+      !(box_fill >= 0 && box_fill <= 1))
+    throw Error(context +
+                ": boundary_cut must be in (0, 1), boundary_join in [0, 1) and "
+                "box_fill in [0, 1]");
+  if (learned_boundaries && !learned)
+    throw Error(context +
+                ": learned_boundaries needs the learned segmenter's model loaded "
+                "(segmentation.model)");
   if (smooth_radius_px < -1 || smooth_radius_px > 10 || !(smooth_range_mm > 0))
     throw Error(context +
                 ": smooth_radius_px must be -1 (auto) or in 0..10 and smooth_range_mm > 0");
@@ -222,6 +231,22 @@ std::vector<Segment> segment_depth(const cv::Mat& depth_mm, const CameraConfig& 
             : 0;
     fill_shadows_and_holes(segments, depth_mm, cfg.projector, cfg.shadow_fill_px, max_hole,
                            cfg.jump_mm);
+  }
+  if (cfg.learned_boundaries && cfg.backend != SegmenterBackend::kLearned) {
+    const LearnedOutputs out = cfg.learned->predict(depth_mm, camera.intrinsics, what);
+    const cv::Mat instance =
+        refine_by_learned_boundaries(segments, out, depth_mm, camera.intrinsics, cfg);
+    if (!instance.empty()) {
+      // Segments rebuilt from the refined map (faces, fronts), their masks kept whole.
+      SegmenterConfig plain = cfg;
+      plain.learned_boundaries = false;
+      segments = segments_from_mask(depth_mm, instance, camera, plain, what);
+      for (Segment& seg : segments) {
+        seg.mask = instance == seg.id + 1;
+        seg.area = cv::countNonZero(seg.mask);
+      }
+      order_left_to_right(segments);
+    }
   }
   return segments;
 }

@@ -144,6 +144,15 @@ struct SegmenterConfig {
   /// Empty = unknown (no splits); mixed sizes: no splits either (sizes.cpp).
   std::vector<Vec3> box_sizes;
   double box_size_tolerance_mm = 6;
+  /// Region growing and LCCP: the learned segmenter's boundary map (`learned`, the model of
+  /// settings "model") as a second opinion with a box-shape prior (boundaries.cpp): a segment
+  /// is cut along pixels whose predicted boundary probability exceeds boundary_cut into parts
+  /// that are each box-like (each fills at least box_fill of its minimum-area rectangle and
+  /// has min_segment_pixels); two touching segments whose shared border's mean boundary
+  /// probability is below boundary_join, whose fronts face the same way within 10 degrees and
+  /// whose union is box-like, are one (0 = no joins). Off by default.
+  bool learned_boundaries = false;
+  double boundary_cut = 0.5, boundary_join = 0, box_fill = 0.75;
   int threads = 0;  ///< workers for the neighbour search and normals (0 = all cores)
   void validate(const std::string& context) const;
 };

@@ -15,6 +15,7 @@
 #include <string>
 #include <vector>
 
+#include "perception/learned.hpp"
 #include "perception/segmenter.hpp"
 
 namespace shelfpick::perception::stages {
@@ -120,6 +121,15 @@ void recover_band(cv::Mat& label, cv::Mat& object, std::vector<Face>& faces,
 /// (SegmenterConfig::band_join_fraction). Returns the joins made.
 int join_across_bands(std::vector<Segment>& segments, const cv::Mat& points,
                       const SegmenterConfig& cfg);
+
+// boundaries.cpp
+/// The learned boundary map with the box-shape prior (SegmenterConfig::learned_boundaries) on
+/// the segments of `depth_mm` (input size): cuts and joins. Returns the refined instance map
+/// (CV_8UC1, 0 none, k = segment k - 1 of the new numbering), or an empty Mat when nothing
+/// changed.
+cv::Mat refine_by_learned_boundaries(const std::vector<Segment>& segments,
+                                     const LearnedOutputs& out, const cv::Mat& depth_mm,
+                                     const Intrinsics& k, const SegmenterConfig& cfg);
 
 // sizes.cpp
 /// Segments whose front face is n = 2 or 3 boxes of `sizes` wide (within `tolerance` m) and one

@@ -68,7 +68,13 @@ PlannerConfig planner_config_from_json(const Json& j, const std::string& context
     if (s.has("backend"))
       g.backend = perception::parse_segmenter_backend(s.string("backend", "region-growing"),
                                                       s.where("backend"));
-    if (s.has("model") || (g.backend == perception::SegmenterBackend::kLearned && !g.learned)) {
+    g.learned_boundaries = s.boolean("learned_boundaries", g.learned_boundaries);
+    g.boundary_cut = s.number_in("boundary_cut", g.boundary_cut, 0.01, 0.99);
+    g.boundary_join = s.number_in("boundary_join", g.boundary_join, 0, 0.99);
+    g.box_fill = s.number_in("box_fill", g.box_fill, 0, 1);
+    if (s.has("model") ||
+        ((g.backend == perception::SegmenterBackend::kLearned || g.learned_boundaries) &&
+         !g.learned)) {
       const std::string path = s.string("model", perception::default_segmenter_path().string());
       if (!g.learned || g.learned->path() != path)
         g.learned = std::make_shared<const perception::LearnedSegmenter>(path);
@@ -210,6 +216,10 @@ static Json settings_json(const PlannerConfig& c) {
             {"fill_enclosed_holes", g.fill_enclosed_holes},
             {"box_size_tolerance_mm", g.box_size_tolerance_mm},
             {"backend", perception::segmenter_backend_name(g.backend)},
+            {"learned_boundaries", g.learned_boundaries},
+            {"boundary_cut", g.boundary_cut},
+            {"boundary_join", g.boundary_join},
+            {"box_fill", g.box_fill},
             {"lccp_voxel_mm", g.lccp_voxel_mm},
             {"lccp_seed_mm", g.lccp_seed_mm},
             {"lccp_concavity_deg", g.lccp_concavity_deg}}},

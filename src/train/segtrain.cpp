@@ -233,12 +233,18 @@ SegTrainResult train_segmenter(const SegTrainConfig& c,
   const model::PrecisionChoice precision = model::choose_precision(c.precision, device);
   model::SegNet net(c.model);
   if (!c.init.empty()) {
+    // The weights do not depend on the working focal length (the same convolutions on an
+    // image scaled otherwise), so a run may start from a model of another --focal-px; the
+    // channels and units must be the same.
     model::SegNet start = model::load_segnet(c.init);
-    if (model::to_json(start->config()) != model::to_json(c.model))
+    if (start->config().channels != c.model.channels || start->config().scale_m != c.model.scale_m)
       throw Error(c.init.string() + ": --init model has the config " +
                   model::to_json(start->config()).dump() + ", this run " +
-                  model::to_json(c.model).dump());
-    net = start;
+                  model::to_json(c.model).dump() + " (channels and scale_m must be the same)");
+    torch::NoGradGuard no_grad;
+    const auto from = start->named_parameters(), from_buffers = start->named_buffers();
+    for (auto& p : net->named_parameters()) p.value().copy_(from[p.key()]);
+    for (auto& b : net->named_buffers()) b.value().copy_(from_buffers[b.key()]);
   }
   net->to(device);
   torch::optim::Adam opt(net->parameters(), torch::optim::AdamOptions(c.lr));

@@ -42,12 +42,12 @@ std::string percent(double x) {
 }
 
 void write_example(const fs::path& dir, const std::string& p, const TrialOutcome& t,
-                   const TrialConfig& tc, double threshold) {
-  write_trial_pictures(dir, p, t, tc.world.camera);
+                   double threshold) {
+  write_trial_pictures(dir, p, t, t.camera);
   if (t.decision.plan) {
     planner::PlanInput in;
     in.depth = t.observation.depth;
-    in.camera = tc.world.camera;
+    in.camera = t.camera;
     write_png_atomic(dir / (p + "chosen.png"),
                      planner::PlanPainter(*t.decision.plan, in, threshold).chosen());
   }
@@ -90,7 +90,7 @@ double run_pool(int trials, int workers, bool quiet, std::vector<std::string>& e
 /// precision, model, seed.
 Json run_json(const RunnerConfig& a, const TrialConfig& tc,
               const model::PrecisionChoice& precision) {
-  return {{"policy", a.policy},
+  Json j = {{"policy", a.policy},
           {"mode", a.mode},
           {"objects", tc.world.objects.name},
           {"count", a.count},
@@ -98,6 +98,8 @@ Json run_json(const RunnerConfig& a, const TrialConfig& tc,
           {"precision", model::to_string(precision.precision)},
           {"model", a.model},
           {"seed", a.seed}};
+  if (tc.sensor) j["sensor"] = to_json(*tc.sensor);  // absent: the simulator's camera
+  return j;
 }
 
 int run_sequences(const RunnerConfig& a, const TrialConfig& tc, const planner::PlannerConfig& pc,
@@ -311,7 +313,7 @@ int run_trials(const RunnerConfig& config, const TrialConfig& tc, const planner:
       if (!outcomes[i]) continue;
       const TrialOutcome& t = *outcomes[i];
       const std::string p = cell_id + "_trial" + std::to_string(i) + "_";
-      write_example(dir, p, t, tc, pc.threshold);
+      write_example(dir, p, t, pc.threshold);
       examples += "#### Trial " + std::to_string(i) + " (seed " + std::to_string(t.seed) +
                   "): " + (t.success ? "success" : "failure") + "\n\n";
       if (t.result && !t.result->simulated) {

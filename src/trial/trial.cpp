@@ -11,6 +11,7 @@
 #include "common/error.hpp"
 #include "common/rng.hpp"
 #include "dataset/labels.hpp"
+#include "perception/input.hpp"
 #include "perception/segmenter.hpp"
 #include "sim/pile.hpp"
 #include "trial/zero_scorer.hpp"
@@ -42,7 +43,8 @@ class PlannerPolicy : public Policy {
     Decision d;
     planner::PlanInput in;
     in.depth = ctx.obs.depth;
-    in.camera = ctx.config.world.camera;
+    in.camera = ctx.camera ? *ctx.camera : ctx.config.world.camera;
+    in.pose_known = ctx.camera == nullptr;
     if (ctx.target) {
       in.target_pixel = pixel_on_object(ctx.obs.instance, *ctx.target);
       if (!in.target_pixel) {
@@ -51,8 +53,15 @@ class PlannerPolicy : public Policy {
       }
     }
     try {
-      d.plan = ctx.excluded.empty() ? planner_.plan(in)
-                                    : planner_.plan(in, with_exclusions(planner_.config(), ctx));
+      if (ctx.range) {  // as plan --depth-range reads an 8-bit image
+        planner::PlannerConfig pc =
+            ctx.excluded.empty() ? planner_.config() : with_exclusions(planner_.config(), ctx);
+        pc.segmenter = perception::settings_for_8bit(pc.segmenter, *ctx.range);
+        d.plan = planner_.plan(in, pc);
+      } else {
+        d.plan = ctx.excluded.empty() ? planner_.plan(in)
+                                      : planner_.plan(in, with_exclusions(planner_.config(), ctx));
+      }
     } catch (const Error& e) {
       d.reason = e.what();
       return d;
@@ -134,6 +143,10 @@ class HeuristicPolicy : public PlannerPolicy {
 
   std::optional<std::size_t> choose(const planner::Plan& plan,
                                     const TrialContext& ctx) const override {
+    if (ctx.camera)
+      throw Error(
+          "policy heuristic: needs the camera's pose, which the real-sensor trials do "
+          "not give (use network, verify, nosupport, random or oracle)");
     const CameraConfig& camera = ctx.config.world.camera;
     const CameraPose pose = camera_pose(camera);
     const cv::Mat points = perception::depth_to_points(ctx.obs.depth, camera.intrinsics);
@@ -369,10 +382,25 @@ TrialOutcome run_trial(const TrialConfig& cfg, const Policy& policy, std::uint64
   const GeneratorConfig& w = cfg.world;
   t.before =
       sim::make_pile(w.objects, w.shelf, w.material, w.pile, w.physics, w.settle, seed).scene;
-  t.observation = render(t.before, w.camera);
-  if (cfg.noise.enabled()) {
-    Rng rng(derive_seed(seed, 0x6e6f697365ULL));  // "noise"
-    t.observation.depth = apply_noise(t.observation.depth, cfg.noise, rng);
+  if (cfg.sensor) {
+    // The file the sensor writes, read as plan reads it (--depth-range, the intrinsics).
+    Rng rng(derive_seed(seed, 0x73656e736f72ULL));  // "sensor"
+    const SensedImage image = sense(t.before, *cfg.sensor, rng);
+    t.camera = image.camera;
+    t.range = image.range;
+    t.sensed = image.grey;
+    t.artefacts = image.artefacts;
+    t.observation.intrinsics = image.camera.intrinsics;
+    t.observation.instance = image.instance;
+    t.observation.depth = perception::decode_depth(image.encoded, image.range,
+                                                   image.camera.intrinsics, "sensor image");
+  } else {
+    t.camera = w.camera;
+    t.observation = render(t.before, w.camera);
+    if (cfg.noise.enabled()) {
+      Rng rng(derive_seed(seed, 0x6e6f697365ULL));  // "noise"
+      t.observation.depth = apply_noise(t.observation.depth, cfg.noise, rng);
+    }
   }
   if (cfg.mode == planner::Mode::kTarget) {
     const std::vector<int> visible = visible_objects(
@@ -381,7 +409,13 @@ TrialOutcome run_trial(const TrialConfig& cfg, const Policy& policy, std::uint64
     Rng rng(derive_seed(seed, 0x746172676574ULL));  // "target"
     t.target = visible[rng.below(visible.size())];
   }
-  const TrialContext ctx{t.before, t.observation, cfg, t.target, seed};
+  TrialContext ctx{t.before, t.observation, cfg, t.target, seed};
+  CameraConfig intrinsics_only;  // what a user of the sensor knows
+  if (cfg.sensor) {
+    intrinsics_only.intrinsics = t.camera.intrinsics;
+    ctx.camera = &intrinsics_only;
+    ctx.range = t.range;
+  }
   const auto t0 = std::chrono::steady_clock::now();
   t.decision = policy.decide(ctx);
   t.decision_ms =

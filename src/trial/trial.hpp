@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "camera/noise.hpp"
+#include "camera/sensor.hpp"
 #include "dataset/config.hpp"
 #include "planner/planner.hpp"
 #include "sim/world.hpp"
@@ -21,6 +22,11 @@ struct TrialConfig {
   GeneratorConfig world;  ///< objects, shelf, material, pile, physics, settle, extraction, camera
   NoiseModel noise;       ///< applied to the observed depth
   planner::Mode mode = planner::Mode::kSafest;  ///< target: the target is drawn per trial
+  /// Set: the observation is the real-sensor model's (camera/sensor.hpp) instead of
+  /// world.camera's 16-bit render with `noise`: a pose drawn per trial, 8-bit JPEG over a range
+  /// set for the pile, labels, bands, seams and dropouts. The planner policies are given the
+  /// intrinsics and the range only, estimate the pose from the shelf and segment on their own.
+  std::optional<RealSensorModel> sensor;
 };
 
 /// What a policy sees.
@@ -35,6 +41,10 @@ struct TrialContext {
   /// Sequences: (extract, support) actions of this scene tried before and blocked, not to be
   /// chosen again (a real robot feels the blocked pull and plans again).
   std::vector<std::pair<int, std::optional<int>>> excluded = {};
+  /// The real-sensor trials: the camera's intrinsics (its pose is not known: pose_known false)
+  /// and the 8-bit range; null: world.camera with its pose, 16-bit depth.
+  const CameraConfig* camera = nullptr;
+  std::optional<DepthRange> range = std::nullopt;
 };
 
 /// What a policy decided, in the scene's object ids (mapped from its segments).
@@ -69,6 +79,10 @@ struct TrialOutcome {
   std::uint64_t seed = 0;
   Scene before;
   Observation observation;  ///< depth with noise, instance map without
+  CameraConfig camera;      ///< the camera that took it (world.camera, or the sensor's drawn)
+  std::optional<DepthRange> range;  ///< the real sensor's: its 8-bit range ...
+  cv::Mat sensed;                   ///< ... and its 8-bit image as delivered (decoded)
+  SensorArtefacts artefacts;        ///< ... and what the image got
   std::optional<int> target;
   Decision decision;
   std::optional<sim::ExtractionResult> result;  ///< when the decision was executed
