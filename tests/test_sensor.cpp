@@ -8,6 +8,8 @@
 
 #include "camera/noise.hpp"
 #include "camera/sensor.hpp"
+#include "perception/learned.hpp"
+#include "perception/stages.hpp"
 #include "common/error.hpp"
 #include "common/rng.hpp"
 #include "scene/object_set.hpp"
@@ -125,4 +127,67 @@ TEST(RealSensorTrial, ObservesAn8BitJpegWithLabelsFromADrawnPoseThatThePlannerEs
 }
 
 }  // namespace
+}  // namespace shelfpick
+
+namespace shelfpick {
+
+// The learned boundaries' box-shape prior (perception/boundaries.cpp), on hand-made network
+// outputs whose answer the shapes give: a segment the boundary map cuts into two rectangles is
+// two boxes; a segment crossed by a band the network sees no boundary in stays one; a cut that
+// leaves a sliver (not box-like) is not made.
+namespace {
+perception::Segment mask_segment(const cv::Mat& mask, int id) {
+  perception::Segment s;
+  s.id = id;
+  s.mask = mask.clone();
+  s.area = cv::countNonZero(mask);
+  s.front_normal = {0, 0, -1};
+  return s;
+}
+perception::LearnedOutputs outputs_with_boundary(const cv::Mat& boundary) {
+  perception::LearnedOutputs o;
+  boundary.convertTo(o.boundary, CV_32FC1, 1.0 / 255);
+  o.foreground = cv::Mat(boundary.size(), CV_32FC1, cv::Scalar(1));
+  o.input = boundary.size();
+  return o;
+}
+}  // namespace
+
+TEST(LearnedBoundaries, ASegmentCutIntoTwoRectanglesIsTwoAndABandStaysOne) {
+  const cv::Mat depth(100, 120, CV_16UC1, cv::Scalar(700));
+  Intrinsics k;
+  k.width = 120, k.height = 100, k.fx = k.fy = 380;
+  perception::SegmenterConfig cfg;
+  cfg.min_segment_pixels = 150;
+  cv::Mat seg = cv::Mat::zeros(depth.size(), CV_8UC1);
+  seg(cv::Rect(20, 30, 80, 40)).setTo(255);
+  // The network marks column 59-60 as a boundary: two 40 x 40 boxes.
+  cv::Mat line = cv::Mat::zeros(depth.size(), CV_8UC1);
+  line(cv::Rect(59, 30, 2, 40)).setTo(255);
+  const cv::Mat cut = perception::stages::refine_by_learned_boundaries(
+      {mask_segment(seg, 0)}, outputs_with_boundary(line), depth, k, cfg);
+  ASSERT_FALSE(cut.empty());
+  EXPECT_EQ(cut.at<std::uint8_t>(50, 30), 1);
+  EXPECT_EQ(cut.at<std::uint8_t>(50, 90), 2);
+  EXPECT_EQ(cv::countNonZero(cut == 1) + cv::countNonZero(cut == 2), 80 * 40);
+  // No boundary in the map (a band across the box is not one): nothing changes.
+  EXPECT_TRUE(perception::stages::refine_by_learned_boundaries(
+                  {mask_segment(seg, 0)}, outputs_with_boundary(cv::Mat::zeros(depth.size(), CV_8UC1)),
+                  depth, k, cfg)
+                  .empty());
+  // A boundary 3 px from the end would leave a sliver, not a box: no cut.
+  cv::Mat near_end = cv::Mat::zeros(depth.size(), CV_8UC1);
+  near_end(cv::Rect(96, 30, 1, 40)).setTo(255);
+  EXPECT_TRUE(perception::stages::refine_by_learned_boundaries(
+                  {mask_segment(seg, 0)}, outputs_with_boundary(near_end), depth, k, cfg)
+                  .empty());
+  // Cut into an L and a square: the L is not box-like, so the segment stays whole.
+  cv::Mat ell = cv::Mat::zeros(depth.size(), CV_8UC1);
+  ell(cv::Rect(59, 30, 2, 30)).setTo(255);  // the L fills 60 % of its rectangle
+  ell(cv::Rect(59, 60, 41, 2)).setTo(255);
+  EXPECT_TRUE(perception::stages::refine_by_learned_boundaries(
+                  {mask_segment(seg, 0)}, outputs_with_boundary(ell), depth, k, cfg)
+                  .empty());
+}
+
 }  // namespace shelfpick

@@ -118,6 +118,7 @@ void SegmenterConfig::validate(const std::string& context) const {
     throw Error(context + ": max_width_px and max_height_px must be >= 0 (0 = off)");
   if (!(working_focal_px >= 0 || working_focal_px == -1))
     throw Error(context + ": working_focal_px must be >= 0 (0 = off) or -1 (auto)");
+  if (!(shelf_remnant_mm >= 0)) throw Error(context + ": shelf_remnant_mm must be >= 0 (0 = off)");
   if (!(boundary_cut > 0 && boundary_cut < 1) || !(boundary_join >= 0 && boundary_join < 1) ||
       !(box_fill >= 0 && box_fill <= 1))
     throw Error(context +
@@ -232,6 +233,7 @@ std::vector<Segment> segment_depth(const cv::Mat& depth_mm, const CameraConfig& 
     fill_shadows_and_holes(segments, depth_mm, cfg.projector, cfg.shadow_fill_px, max_hole,
                            cfg.jump_mm);
   }
+  drop_shelf_remnants(segments, depth_mm, camera, cfg.workspace, cfg.shelf_remnant_mm / 1000.0);
   if (cfg.learned_boundaries && cfg.backend != SegmenterBackend::kLearned) {
     const LearnedOutputs out = cfg.learned->predict(depth_mm, camera.intrinsics, what);
     const cv::Mat instance =

@@ -152,6 +152,11 @@ struct SegmenterConfig {
   /// probability is below boundary_join, whose fronts face the same way within 10 degrees and
   /// whose union is box-like, are one (0 = no joins). Off by default.
   bool learned_boundaries = false;
+  /// A segment whose front is parallel to a shelf panel (a side wall, the top, the back)
+  /// within 20 degrees with 80 % of its returns within this many mm (the back: half) inside the
+  /// workspace's face there
+  /// is a piece of the panel, not an object (drop_shelf_remnants). 0 = off.
+  double shelf_remnant_mm = 15;
   double boundary_cut = 0.5, boundary_join = 0, box_fill = 0.75;
   int threads = 0;  ///< workers for the neighbour search and normals (0 = all cores)
   void validate(const std::string& context) const;

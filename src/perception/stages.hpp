@@ -50,6 +50,12 @@ cv::Mat smoothed(const cv::Mat& depth_mm, const SegmenterConfig& cfg, Smoothing*
 // crop.cpp
 /// 1 where a point lies inside the workspace box (shelf frame), else 0.
 cv::Mat inside_workspace(const cv::Mat& points, const CameraConfig& camera, const Workspace& ws);
+/// Segments that are a piece of a shelf panel the crop left (an estimated pose a little off, a
+/// far wall's returns at the 8-bit range's end): the front face parallel to a side wall, the
+/// top or the back within 20 degrees and 80 % of the returns within `tol_m` (the back: half
+/// of it) inside that face of the workspace. Removed; returns how many.
+int drop_shelf_remnants(std::vector<Segment>& segments, const cv::Mat& depth_mm,
+                        const CameraConfig& camera, const Workspace& ws, double tol_m);
 
 // faces.cpp
 /// Least-squares plane of the points under `mask`: centroid and unit normal toward the camera.

@@ -68,6 +68,7 @@ PlannerConfig planner_config_from_json(const Json& j, const std::string& context
     if (s.has("backend"))
       g.backend = perception::parse_segmenter_backend(s.string("backend", "region-growing"),
                                                       s.where("backend"));
+    g.shelf_remnant_mm = s.number_in("shelf_remnant_mm", g.shelf_remnant_mm, 0, 1000, "mm");
     g.learned_boundaries = s.boolean("learned_boundaries", g.learned_boundaries);
     g.boundary_cut = s.number_in("boundary_cut", g.boundary_cut, 0.01, 0.99);
     g.boundary_join = s.number_in("boundary_join", g.boundary_join, 0, 0.99);
@@ -216,6 +217,7 @@ static Json settings_json(const PlannerConfig& c) {
             {"fill_enclosed_holes", g.fill_enclosed_holes},
             {"box_size_tolerance_mm", g.box_size_tolerance_mm},
             {"backend", perception::segmenter_backend_name(g.backend)},
+            {"shelf_remnant_mm", g.shelf_remnant_mm},
             {"learned_boundaries", g.learned_boundaries},
             {"boundary_cut", g.boundary_cut},
             {"boundary_join", g.boundary_join},
