@@ -6,7 +6,7 @@
 # Left out, to keep CI within its hour on 2 cores (each is also run in the release suite):
 #   Interrupt.*, SlurmLocal.*   kill -9 / SIGINT of whole CLI runs, a SLURM cluster (minutes of
 #                               process start-up; the SLURM daemons are not our code)
-#   Trial.*, TrialCli.*, TrialRunner.*, Demo.*
+#   Trial.*, TrialCli.*, TrialRunner.*, RealSensorTrial.*, Demo.*
 #                               closed-loop trials: hundreds of MuJoCo + LibTorch runs
 #   Training.*, Model.LossFalls*, BadInputModel.*
 #                               training loops, nearly all of their time inside LibTorch
@@ -32,4 +32,4 @@ export UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1"
 export LSAN_OPTIONS="suppressions=$here/tests/sanitizers/lsan.supp:print_suppressions=0"
 cd build-asan
 ctest --output-on-failure -j"$(nproc)" --timeout 900 \
-  -E '^(Interrupt\.|SlurmLocal\.|Trial\.|TrialCli\.|TrialRunner\.|Demo\.|ServicePage\.|Training\.|Model\.LossFalls|BadInputModel\.|RealPhotos\.Segment|RealPhotos\.Scoring|RealPhotosCli\.)'
+  -E '^(Interrupt\.|SlurmLocal\.|Trial\.|RealSensorTrial\.|TrialCli\.|TrialRunner\.|Demo\.|ServicePage\.|Training\.|Model\.LossFalls|BadInputModel\.|RealPhotos\.Segment|RealPhotos\.Scoring|RealPhotosCli\.)'

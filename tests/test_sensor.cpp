@@ -8,10 +8,10 @@
 
 #include "camera/noise.hpp"
 #include "camera/sensor.hpp"
-#include "perception/learned.hpp"
-#include "perception/stages.hpp"
 #include "common/error.hpp"
 #include "common/rng.hpp"
+#include "perception/learned.hpp"
+#include "perception/stages.hpp"
 #include "scene/object_set.hpp"
 #include "test_util.hpp"
 #include "trial/trial.hpp"
@@ -172,8 +172,8 @@ TEST(LearnedBoundaries, ASegmentCutIntoTwoRectanglesIsTwoAndABandStaysOne) {
   EXPECT_EQ(cv::countNonZero(cut == 1) + cv::countNonZero(cut == 2), 80 * 40);
   // No boundary in the map (a band across the box is not one): nothing changes.
   EXPECT_TRUE(perception::stages::refine_by_learned_boundaries(
-                  {mask_segment(seg, 0)}, outputs_with_boundary(cv::Mat::zeros(depth.size(), CV_8UC1)),
-                  depth, k, cfg)
+                  {mask_segment(seg, 0)},
+                  outputs_with_boundary(cv::Mat::zeros(depth.size(), CV_8UC1)), depth, k, cfg)
                   .empty());
   // A boundary 3 px from the end would leave a sliver, not a box: no cut.
   cv::Mat near_end = cv::Mat::zeros(depth.size(), CV_8UC1);

@@ -57,8 +57,8 @@ struct SegDataConfig {
   double hand_probability = 0.3;       ///< a gripper-sized block in front of the pile
   /// What real sensors show beyond that (issue 40's comparison with the real photos; each
   /// drawn only when its value is above zero, so that sets made before stay as they were):
-  int max_bands = 2;   ///< printed bands without returns across a face: 0..max per image
-  int max_marks = 2;   ///< text-like marks: 0..max boxes per image
+  int max_bands = 2;              ///< printed bands without returns across a face: 0..max per image
+  int max_marks = 2;              ///< text-like marks: 0..max boxes per image
   double seam_probability = 0.6;  ///< no return along the seams between boxes ...
   int max_seam_px = 3;            ///< ... 1..max px on each side
   double tool_probability = 0.2;  ///< a rod-like tool held into the view

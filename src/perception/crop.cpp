@@ -46,27 +46,27 @@ int drop_shelf_remnants(std::vector<Segment>& segments, const cv::Mat& depth_mm,
                                                     {{0, -1, 0}, -ws.max.y, tol_m / 2}};
   const int before = static_cast<int>(segments.size());
   segments.erase(
-      std::remove_if(segments.begin(), segments.end(),
-                     [&](const Segment& seg) {
-                       const Vec3 normal = pose.direction_to_shelf(seg.front_normal);
-                       for (const auto& [n, offset, within] : faces) {
-                         // A panel's face, seen from inside, faces inward; parallel within 20 deg.
-                         if (normal.dot(n) < std::cos(20 * kDeg)) continue;
-                         int near = 0, all = 0;
-                         for (int v = 0; v < depth_mm.rows; v += 2)
-                           for (int u = 0; u < depth_mm.cols; u += 2) {
-                             const int d = depth_mm.at<std::uint16_t>(v, u);
-                             if (d == 0 || !seg.mask.at<std::uint8_t>(v, u)) continue;
-                             const double z = d / 1000.0;
-                             const Vec3 p = pose.to_shelf({(u - k.cx) * z / k.fx,
-                                                           (v - k.cy) * z / k.fy, z});
-                             ++all;
-                             near += p.dot(n) - offset < within;
-                           }
-                         if (all > 0 && near >= 0.8 * all) return true;
-                       }
-                       return false;
-                     }),
+      std::remove_if(
+          segments.begin(), segments.end(),
+          [&](const Segment& seg) {
+            const Vec3 normal = pose.direction_to_shelf(seg.front_normal);
+            for (const auto& [n, offset, within] : faces) {
+              // A panel's face, seen from inside, faces inward; parallel within 20 deg.
+              if (normal.dot(n) < std::cos(20 * kDeg)) continue;
+              int near = 0, all = 0;
+              for (int v = 0; v < depth_mm.rows; v += 2)
+                for (int u = 0; u < depth_mm.cols; u += 2) {
+                  const int d = depth_mm.at<std::uint16_t>(v, u);
+                  if (d == 0 || !seg.mask.at<std::uint8_t>(v, u)) continue;
+                  const double z = d / 1000.0;
+                  const Vec3 p = pose.to_shelf({(u - k.cx) * z / k.fx, (v - k.cy) * z / k.fy, z});
+                  ++all;
+                  near += p.dot(n) - offset < within;
+                }
+              if (all > 0 && near >= 0.8 * all) return true;
+            }
+            return false;
+          }),
       segments.end());
   return before - static_cast<int>(segments.size());
 }

@@ -91,13 +91,13 @@ double run_pool(int trials, int workers, bool quiet, std::vector<std::string>& e
 Json run_json(const RunnerConfig& a, const TrialConfig& tc,
               const model::PrecisionChoice& precision) {
   Json j = {{"policy", a.policy},
-          {"mode", a.mode},
-          {"objects", tc.world.objects.name},
-          {"count", a.count},
-          {"style", tc.world.pile.style},
-          {"precision", model::to_string(precision.precision)},
-          {"model", a.model},
-          {"seed", a.seed}};
+            {"mode", a.mode},
+            {"objects", tc.world.objects.name},
+            {"count", a.count},
+            {"style", tc.world.pile.style},
+            {"precision", model::to_string(precision.precision)},
+            {"model", a.model},
+            {"seed", a.seed}};
   if (tc.sensor) j["sensor"] = to_json(*tc.sensor);  // absent: the simulator's camera
   return j;
 }
