@@ -377,6 +377,21 @@ cv::Mat depth_to_8bit(const cv::Mat& depth, const DepthRange& r, bool outside_is
   return out;
 }
 
+double far_end_for_objects(double far_mm, const cv::Mat& depth_mm, const cv::Mat& instance,
+                           int end) {
+  std::vector<int> objects;
+  for (int v = 0; v < depth_mm.rows; ++v)
+    for (int u = 0; u < depth_mm.cols; ++u) {
+      const int id = instance.at<std::uint8_t>(v, u);
+      if (id >= 1 && id < end && depth_mm.at<std::uint16_t>(v, u) > 0)
+        objects.push_back(depth_mm.at<std::uint16_t>(v, u));
+    }
+  if (objects.empty()) return far_mm;
+  const std::size_t k = objects.size() * 99 / 100;
+  std::nth_element(objects.begin(), objects.begin() + static_cast<long>(k), objects.end());
+  return std::max(far_mm, objects[k] + 10.0);
+}
+
 cv::Mat read_8bit_depth(cv::Mat grey, const DepthRange& range, bool jpeg) {
   CV_Assert(grey.type() == CV_8UC1);
   constexpr int kJpegBlack = 8;

@@ -86,6 +86,11 @@ cv::Mat depth_from_8bit(const cv::Mat& grey, const DepthRange& range);
 cv::Mat depth_to_8bit(const cv::Mat& depth_mm, const DepthRange& range,
                       bool outside_is_no_return = false, bool near_clips = false);
 
+/// The far end of an 8-bit range set for a pile: `far_mm`, or 10 mm beyond the 99th percentile
+/// of the objects' exact depths (instance values 1 up to `end`, exclusive) where that is farther.
+double far_end_for_objects(double far_mm, const cv::Mat& depth_mm, const cv::Mat& instance,
+                           int end);
+
 /// How an 8-bit depth image is read (plan, serve, segdata, the real-sensor trials): values
 /// below 8 in a JPEG are its ringing around the black (no return); the near clip (255, and
 /// 250-255 in a JPEG, whose blocks spread it) is "at the near end or nearer", not a depth, so

@@ -137,20 +137,8 @@ SensedImage sense(const Scene& scene, const RealSensorModel& m, Rng& rng) {
   // The range, set for the pile: from before the opening, long enough for its boxes.
   const double front_mm = -out.camera.position.y * 1000;
   out.range.near_mm = std::round(front_mm - rng.uniform(0, m.near_margin_mm));
-  std::vector<int> objects;
-  for (int v = 0; v < obs.depth.rows; ++v)
-    for (int u = 0; u < obs.depth.cols; ++u) {
-      const int id = obs.instance.at<std::uint8_t>(v, u);
-      if (id >= 1 && id < kInstanceShelf && obs.depth.at<std::uint16_t>(v, u) > 0)
-        objects.push_back(obs.depth.at<std::uint16_t>(v, u));
-    }
-  double far = out.range.near_mm + m.range_mm;
-  if (!objects.empty()) {
-    const std::size_t k = objects.size() * 99 / 100;
-    std::nth_element(objects.begin(), objects.begin() + static_cast<long>(k), objects.end());
-    far = std::max(far, objects[k] + 10.0);
-  }
-  out.range.far_mm = std::round(far);
+  out.range.far_mm = std::round(
+      far_end_for_objects(out.range.near_mm + m.range_mm, obs.depth, obs.instance, kInstanceShelf));
   out.grey = depth_to_8bit(depth, out.range, true, true);
   out.jpeg = m.jpeg_quality > 0;
   std::vector<uchar> bytes;

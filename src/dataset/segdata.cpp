@@ -401,19 +401,9 @@ std::pair<cv::Mat, cv::Mat> render_sensor_view(const Scene& scene, const CameraC
       // A sensor set for the pile: its range drawn, starting before the opening, and long
       // enough for the pile's boxes (as the real photos' range is).
       range.near_mm = front_mm - rng.uniform(0, c.near_margin_mm);
-      range.far_mm = range.near_mm + rng.uniform(c.min_range_mm, c.max_range_mm);
-      std::vector<int> objects;
-      for (int v = 0; v < depth.rows; ++v)
-        for (int u = 0; u < depth.cols; ++u) {
-          const int id = instance.at<std::uint8_t>(v, u);
-          if (id >= 1 && id < kInstanceHand && obs.depth.at<std::uint16_t>(v, u) > 0)
-            objects.push_back(obs.depth.at<std::uint16_t>(v, u));
-        }
-      if (!objects.empty()) {
-        const std::size_t k = objects.size() * 99 / 100;
-        std::nth_element(objects.begin(), objects.begin() + static_cast<long>(k), objects.end());
-        range.far_mm = std::max(range.far_mm, objects[k] + 10.0);
-      }
+      range.far_mm =
+          far_end_for_objects(range.near_mm + rng.uniform(c.min_range_mm, c.max_range_mm),
+                              obs.depth, instance, kInstanceHand);
     }
     rec.near_mm = range.near_mm;
     rec.far_mm = range.far_mm;

@@ -35,8 +35,8 @@ double rectangle_fill(const cv::Mat& mask) {
   return area > 0 ? std::min(1.0, px.size() / area) : 0;
 }
 
-/// Pixels of `region` without a label (-1) take the label of the nearest labelled pixel of it
-/// (breadth first, 4-connected).
+}  // namespace
+
 void spread_labels(cv::Mat& label, const cv::Mat& region) {
   std::deque<cv::Point> queue;
   for (int v = 0; v < label.rows; ++v)
@@ -55,8 +55,6 @@ void spread_labels(cv::Mat& label, const cv::Mat& region) {
     }
   }
 }
-
-}  // namespace
 
 cv::Mat refine_by_learned_boundaries(const std::vector<Segment>& segments,
                                      const LearnedOutputs& out, const cv::Mat& depth_mm,

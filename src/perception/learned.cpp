@@ -2,13 +2,13 @@
 
 #include <algorithm>
 #include <cmath>
-#include <deque>
 #include <numeric>
 #include <opencv2/imgproc.hpp>
 
 #include "common/error.hpp"
 #include "model/input.hpp"
 #include "model/precision.hpp"
+#include "perception/stages.hpp"
 
 namespace shelfpick::perception {
 
@@ -178,22 +178,7 @@ cv::Mat group_instances(const LearnedOutputs& out, const LearnedGrouping& g) {
     ++objects;
   }
   // 5. The rest of the foreground joins the nearest object in the image (breadth first).
-  std::deque<cv::Point> queue;
-  for (int v = 0; v < label.rows; ++v)
-    for (int u = 0; u < label.cols; ++u)
-      if (label.at<int>(v, u) >= 0) queue.emplace_back(u, v);
-  const cv::Point steps[4] = {{1, 0}, {-1, 0}, {0, 1}, {0, -1}};
-  while (!queue.empty()) {
-    const cv::Point p = queue.front();
-    queue.pop_front();
-    for (const cv::Point& d : steps) {
-      const cv::Point q = p + d;
-      if (q.x < 0 || q.y < 0 || q.x >= label.cols || q.y >= label.rows) continue;
-      if (!fg.at<std::uint8_t>(q) || label.at<int>(q) >= 0) continue;
-      label.at<int>(q) = label.at<int>(p);
-      queue.push_back(q);
-    }
-  }
+  stages::spread_labels(label, fg);
   // Objects numbered 0.. in order of first appearance; an emptied one leaves no gap.
   std::vector<int> renumber(objects, -1);
   int next = 0;

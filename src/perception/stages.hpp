@@ -129,6 +129,9 @@ int join_across_bands(std::vector<Segment>& segments, const cv::Mat& points,
                       const SegmenterConfig& cfg);
 
 // boundaries.cpp
+/// Pixels of `region` without a label (-1, CV_32SC1) take the label of the nearest labelled
+/// pixel of it (breadth first, 4-connected; the learned grouping's last step too).
+void spread_labels(cv::Mat& label, const cv::Mat& region);
 /// The learned boundary map with the box-shape prior (SegmenterConfig::learned_boundaries) on
 /// the segments of `depth_mm` (input size): cuts and joins. Returns the refined instance map
 /// (CV_8UC1, 0 none, k = segment k - 1 of the new numbering), or an empty Mat when nothing
