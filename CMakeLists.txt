@@ -121,6 +121,7 @@ add_library(shelfpick_plan STATIC
   src/perception/sizes.cpp
   src/perception/bands.cpp
   src/perception/boundaries.cpp
+  src/perception/seams.cpp
   src/perception/segment_count.cpp
   src/perception/lccp.cpp
   src/perception/cloud_header.cpp

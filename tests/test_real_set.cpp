@@ -65,3 +65,57 @@ TEST(RealSet, AHandIsNotABox) {
   EXPECT_TRUE(box(photo, segs, 0).own);  // the two flat boxes below the hand
   EXPECT_TRUE(box(photo, segs, 1).own);
 }
+
+namespace {
+
+/// The segmenter with straight seams on (SegmenterConfig::seam_mm; docs/segmenter.md).
+Json with_seams() {
+  return Json::parse(R"({"segmentation": {"seam_mm": 1.5, "seam_fraction": 0.6}})");
+}
+
+}  // namespace
+
+// depth8 boxes 1 and 2: two boxes stacked with flush fronts (the marks: one on the other, their
+// fronts at one depth), parted by a seam 2-4 px high that has no returns along most of its
+// length; the region growing at its working size saw one face. Two boxes, so two segments.
+// Failed before the seams (one segment for both).
+TEST(RealSet, TwoFlushBoxesWithASeamAreTwoSegments) {
+  const test::MarkedPhoto photo = test::real_development_set("depth8.jpg").at(0);
+  const auto segs =
+      test::plan_segments(photo, perception::SegmenterBackend::kRegionGrowing, {}, with_seams());
+  for (std::size_t b : {0u, 1u}) {
+    const perception::BoxCount c = box(photo, segs, b);
+    EXPECT_TRUE(c.own) << "box " << b + 1 << ": best IoU " << c.best_iou;
+    EXPECT_FALSE(c.merged) << "box " << b + 1;
+  }
+}
+
+// test_003 boxes 2 and 3: two boxes leaning side by side at one tilt (the marks' note: "leaning
+// pair"), their fronts continuing each other; what parts them is a faint dip and the outline,
+// whose ends are offset along the boxes' length (two concave corners). Two segments. Failed
+// before the seams (one segment for both).
+TEST(RealSet, TwoLeaningBoxesOfOneTiltSideBySideAreTwoSegments) {
+  const test::MarkedPhoto photo = test::real_development_set("test_003.jpg").at(0);
+  ASSERT_NE(photo.notes[1].find("leaning pair"), std::string::npos);
+  ASSERT_NE(photo.notes[2].find("leaning pair"), std::string::npos);
+  const auto segs =
+      test::plan_segments(photo, perception::SegmenterBackend::kRegionGrowing, {}, with_seams());
+  for (std::size_t b : {1u, 2u}) {
+    const perception::BoxCount c = box(photo, segs, b);
+    EXPECT_TRUE(c.own) << "box " << b + 1 << ": best IoU " << c.best_iou;
+    EXPECT_FALSE(c.merged) << "box " << b + 1;
+  }
+}
+
+// The band's box of depth6 and depth8 stays one segment with the seams on: a band is no seam
+// (too wide a run without returns, its edges without a return on one side).
+TEST(RealSet, ABandIsNoSeam) {
+  for (const char* name : {"depth6.jpg", "depth8.jpg"}) {
+    const test::MarkedPhoto photo = test::real_development_set(name).at(0);
+    const auto segs =
+        test::plan_segments(photo, perception::SegmenterBackend::kRegionGrowing, {}, with_seams());
+    const perception::BoxCount c = box(photo, segs, 2);
+    EXPECT_TRUE(c.own) << name << ": best IoU " << c.best_iou;
+    EXPECT_FALSE(c.split) << name;
+  }
+}

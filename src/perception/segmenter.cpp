@@ -124,6 +124,10 @@ void SegmenterConfig::validate(const std::string& context) const {
     throw Error(context +
                 ": boundary_cut must be in (0, 1), boundary_join in [0, 1) and "
                 "box_fill in [0, 1]");
+  if (!(seam_mm >= 0) || !(seam_fraction > 0 && seam_fraction <= 1) || !(seam_min_width_mm > 0))
+    throw Error(context +
+                ": seam_mm must be >= 0 (0 = off), seam_fraction in (0, 1] and "
+                "seam_min_width_mm > 0");
   if (learned_boundaries && !learned)
     throw Error(context +
                 ": learned_boundaries needs the learned segmenter's model loaded "
@@ -234,21 +238,27 @@ std::vector<Segment> segment_depth(const cv::Mat& depth_mm, const CameraConfig& 
                            cfg.jump_mm);
   }
   drop_shelf_remnants(segments, depth_mm, camera, cfg.workspace, cfg.shelf_remnant_mm / 1000.0);
+  // Segments rebuilt from a refined map (faces, fronts), their masks kept whole.
+  const auto rebuild = [&](const cv::Mat& instance) {
+    SegmenterConfig plain = cfg;
+    plain.learned_boundaries = false;
+    plain.seam_mm = 0;
+    segments = segments_from_mask(depth_mm, instance, camera, plain, what);
+    for (Segment& seg : segments) {
+      seg.mask = instance == seg.id + 1;
+      seg.area = cv::countNonZero(seg.mask);
+    }
+    order_left_to_right(segments);
+  };
+  if (cfg.seam_mm > 0) {
+    const cv::Mat instance = cut_along_seams(segments, depth_mm, camera.intrinsics, cfg);
+    if (!instance.empty()) rebuild(instance);
+  }
   if (cfg.learned_boundaries && cfg.backend != SegmenterBackend::kLearned) {
     const LearnedOutputs out = cfg.learned->predict(depth_mm, camera.intrinsics, what);
     const cv::Mat instance =
         refine_by_learned_boundaries(segments, out, depth_mm, camera.intrinsics, cfg);
-    if (!instance.empty()) {
-      // Segments rebuilt from the refined map (faces, fronts), their masks kept whole.
-      SegmenterConfig plain = cfg;
-      plain.learned_boundaries = false;
-      segments = segments_from_mask(depth_mm, instance, camera, plain, what);
-      for (Segment& seg : segments) {
-        seg.mask = instance == seg.id + 1;
-        seg.area = cv::countNonZero(seg.mask);
-      }
-      order_left_to_right(segments);
-    }
+    if (!instance.empty()) rebuild(instance);
   }
   return segments;
 }

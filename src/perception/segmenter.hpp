@@ -158,6 +158,18 @@ struct SegmenterConfig {
   /// is a piece of the panel, not an object (drop_shelf_remnants). 0 = off.
   double shelf_remnant_mm = 15;
   double boundary_cut = 0.5, boundary_join = 0, box_fill = 0.75;
+  /// Straight seams, at the input's size (seams.cpp): a segment is cut along a line parallel
+  /// to an axis of its minimum-area rectangle (within 3 degrees) where at least seam_fraction
+  /// of the line's pixels (half of it through a concave corner of the outline) show a break:
+  /// the pixel seam_mm or more farther than the mean of its two sides 3-6 px away, two flat
+  /// sides 4-8 px away seam_mm or more apart, or a run of at most 6 px without returns between
+  /// returns of the segment; or along a line through two concave corners of the outline (3 mm
+  /// deep). Only when both sides are box-like (box_fill of their rectangle) and at least
+  /// seam_min_width_mm wide and long. Flush boxes side by side, stacked, or leaning at one
+  /// tilt. 0 = off (the default: on the real photos' held-out folds it wins one and loses one,
+  /// docs/segmenter.md).
+  double seam_mm = 0;
+  double seam_fraction = 0.6, seam_min_width_mm = 12;
   int threads = 0;  ///< workers for the neighbour search and normals (0 = all cores)
   void validate(const std::string& context) const;
 };

@@ -140,6 +140,13 @@ cv::Mat refine_by_learned_boundaries(const std::vector<Segment>& segments,
                                      const LearnedOutputs& out, const cv::Mat& depth_mm,
                                      const Intrinsics& k, const SegmenterConfig& cfg);
 
+// seams.cpp
+/// Cuts along straight seams (SegmenterConfig::seam_mm) in the segments of `depth_mm` (input
+/// size). Returns the instance map (CV_8UC1, 0 none, k = segment k - 1 of the new numbering), or
+/// an empty Mat when nothing was cut.
+cv::Mat cut_along_seams(const std::vector<Segment>& segments, const cv::Mat& depth_mm,
+                        const Intrinsics& k, const SegmenterConfig& cfg);
+
 // sizes.cpp
 /// Segments whose front face is n = 2 or 3 boxes of `sizes` wide (within `tolerance` m) and one
 /// box high, where no single box that high is that wide, are split into n equal parts across

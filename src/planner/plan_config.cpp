@@ -73,6 +73,9 @@ PlannerConfig planner_config_from_json(const Json& j, const std::string& context
     g.boundary_cut = s.number_in("boundary_cut", g.boundary_cut, 0.01, 0.99);
     g.boundary_join = s.number_in("boundary_join", g.boundary_join, 0, 0.99);
     g.box_fill = s.number_in("box_fill", g.box_fill, 0, 1);
+    g.seam_mm = s.number_in("seam_mm", g.seam_mm, 0, 100, "mm");
+    g.seam_fraction = s.number_in("seam_fraction", g.seam_fraction, 0.01, 1);
+    g.seam_min_width_mm = s.number_in("seam_min_width_mm", g.seam_min_width_mm, 1, 1000, "mm");
     if (s.has("model") ||
         ((g.backend == perception::SegmenterBackend::kLearned || g.learned_boundaries) &&
          !g.learned)) {
@@ -222,6 +225,9 @@ static Json settings_json(const PlannerConfig& c) {
             {"boundary_cut", g.boundary_cut},
             {"boundary_join", g.boundary_join},
             {"box_fill", g.box_fill},
+            {"seam_mm", g.seam_mm},
+            {"seam_fraction", g.seam_fraction},
+            {"seam_min_width_mm", g.seam_min_width_mm},
             {"lccp_voxel_mm", g.lccp_voxel_mm},
             {"lccp_seed_mm", g.lccp_seed_mm},
             {"lccp_concavity_deg", g.lccp_concavity_deg}}},
