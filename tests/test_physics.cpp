@@ -564,5 +564,32 @@ TEST(BoxGeometry, PenetrationOfAlignedAndTiltedBoxes) {
   EXPECT_LT(swept_penetration(a, plate, {0, -1, 0}, 0.02), 0.0);
 }
 
+// A replay (ExtractionConfig::record_hz) of a pull whose answer is known: pulling pillar B out
+// from under the bridge A leaves A half unsupported, and it tips down on that side (as
+// KnownAnswer.BridgePullPillarBridgeFalls): the replay's last frame puts A below its start.
+// The frames start at the scene's poses, come at the rate asked, end at the result's final
+// poses, and recording changes no verdict.
+TEST(Replay, APulledPillarsBridgeEndsBelowItsStartInTheLastFrame) {
+  const Scene s = bridge();
+  sim::ExtractionConfig c;
+  const auto plain = sim::World(s, PhysicsSettings{}).extract(1, std::nullopt, c);
+  c.record_hz = 30;
+  const auto r = sim::World(s, PhysicsSettings{}).extract(1, std::nullopt, c);
+  EXPECT_EQ(r.collapsed, plain.collapsed);
+  ASSERT_GE(r.trajectory.frames.size(), 2u);
+  EXPECT_EQ(r.trajectory.hz, 30);
+  // One frame per 1/30 s of simulated time, plus the start and the end.
+  EXPECT_NEAR(double(r.trajectory.frames.size()), r.sim_time * 30 + 1, 1.5);
+  const auto& first = r.trajectory.frames.front();
+  const auto& last = r.trajectory.frames.back();
+  ASSERT_EQ(first.size(), s.objects.size());
+  for (std::size_t i = 0; i < s.objects.size(); ++i) {
+    EXPECT_NEAR((first[i].position - s.objects[i].pose.position).norm(), 0, 1e-4) << i;
+    EXPECT_NEAR((last[i].position - r.final_poses[i].position).norm(), 0, 1e-9) << i;
+  }
+  EXPECT_TRUE(collapsed(r, 0));
+  EXPECT_LT(last[0].position.z, s.objects[0].pose.position.z - 0.005);
+}
+
 }  // namespace
 }  // namespace shelfpick

@@ -73,6 +73,17 @@ struct Running {
   }
 };
 
+/// The reply `body` is valid under docs/plan.schema.json (written to `name` for the check).
+void expect_schema_valid(const std::string& body, const std::string& name) {
+  const fs::path f = test::work_dir("service") / name;
+  std::ofstream(f) << body;
+  EXPECT_EQ(std::system(("/usr/bin/python3 -m jsonschema -i " + f.string() + " " +
+                         SHELFPICK_SOURCE_DIR + "/docs/plan.schema.json")
+                            .c_str()),
+            0)
+      << name;
+}
+
 TEST(Service, GoodBadAndConcurrentRequests) {
   service::ServiceConfig c;
   c.port = 0;
@@ -114,14 +125,7 @@ TEST(Service, GoodBadAndConcurrentRequests) {
   ASSERT_EQ(j["status"], "action");
   EXPECT_EQ(j["action"]["extract"], p.chosen_candidate()->pair.extract);
   EXPECT_NEAR(j["action"]["risk"].get<double>(), p.chosen_candidate()->risk, 1e-6);
-  {  // the schema of plan --out
-    const fs::path f = test::work_dir("service") / "plan.json";
-    std::ofstream(f) << res->body;
-    EXPECT_EQ(std::system(("/usr/bin/python3 -m jsonschema -i " + f.string() + " " +
-                           SHELFPICK_SOURCE_DIR + "/docs/plan.schema.json")
-                              .c_str()),
-              0);
-  }
+  expect_schema_valid(res->body, "plan.json");  // the schema of plan --out
   // Pictures on request, as base64 PNG.
   auto items = form(depth, camera);
   items.push_back({"pictures", "1", "", ""});
@@ -150,6 +154,41 @@ TEST(Service, GoodBadAndConcurrentRequests) {
   EXPECT_EQ(jpage["pictures"].count("chosen.png"), 1u);
   EXPECT_EQ(jpage["pictures"].count("candidates.png"), 0u);
   EXPECT_EQ(jpage["regions"]["candidates"].size(), jpage["candidates"].size());
+  // ?replay=1: each verified candidate's simulation on each usable hypothesis, sampled at
+  // 30 Hz, each frame holding every box of that hypothesis; schema-valid; nothing without it.
+  auto with_verify = form(depth, camera);  // this service's planner does not verify by default
+  with_verify.push_back({"settings", R"({"verify": {"candidates": 2, "hypotheses": 2}})", "", ""});
+  res = cli.Post("/plan?replay=1", with_verify);
+  ASSERT_TRUE(res);
+  ASSERT_EQ(res->status, 200) << res->body;
+  {
+    const Json jr = Json::parse(res->body);
+    ASSERT_TRUE(jr.contains("picture") && jr.contains("verification")) << res->body;
+    int replays = 0;
+    for (const Json& c : jr["candidates"]) {
+      if (!c.contains("sim_risk")) {
+        EXPECT_FALSE(c.contains("replay"));
+        continue;
+      }
+      if (!c.contains("replay")) continue;  // (no hypothesis simulated: unreachable, blocked)
+      // One per hypothesis simulated.
+      EXPECT_LE(c["replay"].size(), jr["verification"]["hypotheses_usable"].get<std::size_t>());
+      for (const Json& r : c["replay"]) {
+        EXPECT_EQ(r["hz"], 30);
+        const Json& objects = jr["picture"]["hypotheses"][r["hypothesis"].get<int>()]["objects"];
+        ASSERT_GE(r["frames"].size(), 2u);
+        for (const Json& f : r["frames"]) EXPECT_EQ(f.size(), objects.size());
+        ++replays;
+      }
+    }
+    EXPECT_GT(replays, 0);
+    std::printf("?replay=1: %d replays, %zu bytes of reply\n", replays, res->body.size());
+    expect_schema_valid(res->body, "plan_replay.json");
+  }
+  res = cli.Post("/plan?replay=2", form(depth, camera));
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 400);
+  EXPECT_EQ(Json::parse(res->body)["error"], "replay: expected 1 or 0, got '2'");
   res = cli.Post("/plan?pictures=yes", form(depth, camera));
   ASSERT_TRUE(res);
   EXPECT_EQ(res->status, 400);

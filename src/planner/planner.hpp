@@ -112,6 +112,16 @@ std::unique_ptr<CandidateScorer> network_scorer(
     const std::string& model_path, const std::string& device = "cpu", int batch = 16,
     bool shared_encoder = true, model::Precision precision = model::Precision::fp32);
 
+/// One verified candidate's simulation on one hypothesis, sampled (a replay: the page and
+/// Python play it): which hypothesis (Plan::picture's index), its verdict, the estimated objects
+/// that collapsed, and every object's poses through the pull and the settling.
+struct SimReplay {
+  int hypothesis = 0;
+  std::string verdict;
+  std::vector<int> collapsed;
+  sim::Trajectory trajectory;
+};
+
 struct Candidate {
   CandidatePair pair;
   double risk = 0;     ///< r_c (0 when not scored)
@@ -131,6 +141,9 @@ struct Candidate {
   /// and each hypothesis' verdict.
   std::optional<double> sim_risk;
   std::vector<std::string> sim_verdicts;
+  /// With verify.extraction.record_hz > 0 (serve's ?replay=1, plan --replay): the simulations
+  /// sampled, one per hypothesis simulated.
+  std::vector<SimReplay> sim_replays;
 };
 
 /// What the verification did (Plan::verification; the scene it simulated: Plan::picture).

@@ -36,6 +36,33 @@ Json outcome_json(const std::vector<double>& p) {
   return j;
 }
 
+/// A number rounded to `digits` decimals (the replay's frames: 0.1 mm, 1e-4 of a quaternion).
+double rounded(double v, double scale) { return std::round(v * scale) / scale; }
+
+/// The replays of one candidate: per hypothesis its index, verdict, the collapsed objects, the
+/// rate, and the frames: per object [x, y, z (m, shelf frame), qw, qx, qy, qz].
+Json replay_json(const std::vector<SimReplay>& replays) {
+  Json out = Json::array();
+  for (const SimReplay& r : replays) {
+    Json frames = Json::array();
+    for (const auto& frame : r.trajectory.frames) {
+      Json f = Json::array();
+      for (const Pose& p : frame)
+        f.push_back({rounded(p.position.x, 1e4), rounded(p.position.y, 1e4),
+                     rounded(p.position.z, 1e4), rounded(p.orientation.w, 1e4),
+                     rounded(p.orientation.x, 1e4), rounded(p.orientation.y, 1e4),
+                     rounded(p.orientation.z, 1e4)});
+      frames.push_back(std::move(f));
+    }
+    out.push_back({{"hypothesis", r.hypothesis},
+                   {"verdict", r.verdict},
+                   {"collapsed", r.collapsed},
+                   {"hz", r.trajectory.hz},
+                   {"frames", std::move(frames)}});
+  }
+  return out;
+}
+
 Json candidate_json(const Candidate& c, std::size_t rank, const CameraPose* pose) {
   Json j = {{"rank", rank},
             {"extract", c.pair.extract},
@@ -54,6 +81,7 @@ Json candidate_json(const Candidate& c, std::size_t rank, const CameraPose* pose
     j["sim_risk"] = *c.sim_risk;
     j["sim_verdicts"] = c.sim_verdicts;
   }
+  if (!c.sim_replays.empty()) j["replay"] = replay_json(c.sim_replays);
   return j;
 }
 
@@ -110,11 +138,19 @@ Json picture_json(const ScenePicture& pic) {
                            {"at_rest", c.rest.usable},
                            {"seen_motion_m", c.seen_motion_m}});
   Json hypotheses = Json::array();
-  for (std::size_t k = 0; k < pic.hypotheses.size(); ++k)
+  for (std::size_t k = 0; k < pic.hypotheses.size(); ++k) {
+    // Its boxes (what a replay's frames move, by object id): size, and the segment seen.
+    Json objects = Json::array();
+    const auto& objs = pic.hypotheses[k].scene.objects;
+    for (std::size_t i = 0; i < objs.size(); ++i)
+      objects.push_back({{"size_m", vec3_json(objs[i].size)},
+                         {"segment", i < est.boxes.size() ? est.boxes[i].segment : -1}});
     hypotheses.push_back({{"completion", pic.completion_of.at(k)},
                           {"usable", pic.hypotheses[k].usable},
                           {"weight", pic.weights.at(k)},
-                          {"moved_m", pic.hypotheses[k].moved_m}});
+                          {"moved_m", pic.hypotheses[k].moved_m},
+                          {"objects", std::move(objects)}});
+  }
   return {{"residual_mm", est.residual_mm},
           {"residual_before_fit_mm", est.residual_before_mm},
           {"depth_scale", est.depth_scale},

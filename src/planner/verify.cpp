@@ -77,9 +77,10 @@ SimulatedAction simulate_action(const Scene& scene, int extract, std::optional<i
   SimulatedAction a;
   try {
     sim::World world(scene, config.physics);
-    const sim::ExtractionResult r = world.extract(extract, support, config.extraction);
+    sim::ExtractionResult r = world.extract(extract, support, config.extraction);
     a.verdict = r.verdict();
     a.collapsed = r.collapsed;
+    a.trajectory = std::move(r.trajectory);
   } catch (const sim::UnstableSimulation&) {
     a.verdict = "unstable";
   }
@@ -107,10 +108,12 @@ void verify_plan(Plan& plan, const cv::Mat& depth_mm, const PlannerConfig& confi
   const auto past_deadline = [&] { return vc.deadline_ms > 0 && elapsed_ms() > vc.deadline_ms; };
 
   std::vector<const Scene*> usable;
+  std::vector<int> usable_index;
   std::vector<double> weight;
   for (std::size_t k = 0; k < pic.hypotheses.size(); ++k)
     if (pic.hypotheses[k].usable) {
       usable.push_back(&pic.hypotheses[k].scene);
+      usable_index.push_back(static_cast<int>(k));
       weight.push_back(pic.weights.at(k));
     }
   v.hypotheses = static_cast<int>(usable.size());
@@ -142,6 +145,7 @@ void verify_plan(Plan& plan, const cv::Mat& depth_mm, const PlannerConfig& confi
     // Every (candidate, hypothesis) pair is one job; none starts after the deadline.
     const int jobs = static_cast<int>(batch * usable.size());
     std::vector<std::string> verdicts(static_cast<std::size_t>(jobs));
+    std::vector<SimulatedAction> runs(run.extraction.record_hz > 0 ? std::size_t(jobs) : 0);
     parallel_jobs(vc.threads, jobs, [&](int j) {
       Candidate& c = plan.candidates[order[done + std::size_t(j) / usable.size()]];
       const Scene& scene = *usable[std::size_t(j) % usable.size()];
@@ -155,14 +159,25 @@ void verify_plan(Plan& plan, const cv::Mat& depth_mm, const PlannerConfig& confi
         verdicts[std::size_t(j)] = "deadline";
         return;
       }
-      verdicts[std::size_t(j)] =
-          simulate_action(scene, e, s >= 0 ? std::optional<int>(s) : std::nullopt, run).verdict;
+      SimulatedAction a =
+          simulate_action(scene, e, s >= 0 ? std::optional<int>(s) : std::nullopt, run);
+      verdicts[std::size_t(j)] = a.verdict;
+      if (!runs.empty()) runs[std::size_t(j)] = std::move(a);
     });
     bool any_safe = false;
     for (std::size_t k = 0; k < batch; ++k) {
       Candidate& c = plan.candidates[order[done + k]];
       c.sim_verdicts.assign(verdicts.begin() + std::ptrdiff_t(k * usable.size()),
                             verdicts.begin() + std::ptrdiff_t((k + 1) * usable.size()));
+      if (!runs.empty()) {  // the replays (ExtractionConfig::record_hz), hypothesis by hypothesis
+        c.sim_replays.clear();
+        for (std::size_t h = 0; h < usable.size(); ++h) {
+          SimulatedAction& a = runs[k * usable.size() + h];
+          if (a.trajectory.empty()) continue;
+          c.sim_replays.push_back({usable_index[h], verdicts[k * usable.size() + h], a.collapsed,
+                                   std::move(a.trajectory)});
+        }
+      }
       // A candidate whose boxes were not estimated, or which the deadline cut short, has no
       // simulated risk: it keeps its place among the unverified (the verdicts say why).
       if (c.sim_verdicts.front() == "not estimated") continue;

@@ -90,6 +90,7 @@ SettledHypothesis settle_hypothesis(const perception::SceneEstimate& estimate,
 struct SimulatedAction {
   std::string verdict;
   std::vector<int> collapsed;  ///< estimated object ids
+  sim::Trajectory trajectory;  ///< with config.extraction.record_hz (a replay)
   bool safe() const { return verdict == "collapse-free"; }
 };
 SimulatedAction simulate_action(const Scene& scene, int extract, std::optional<int> support,

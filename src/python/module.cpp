@@ -151,11 +151,12 @@ class PyPlanner {
                 const std::optional<std::string>& mode, const std::optional<int>& target,
                 const std::optional<std::pair<int, int>>& target_pixel,
                 const std::optional<std::pair<double, double>>& depth_range, bool pictures,
-                const py::object& settings) {
+                const py::object& settings, bool replay) {
     planner::PlannerConfig pc = config_;
     if (auto j = settings_value(settings, "settings")) {
       pc = planner::planner_config_from_json(*j, "settings", config_);
     }
+    if (replay) pc.verify.extraction.record_hz = 30;  // as serve's ?replay=1
     if (mode) {
       if (*mode != "safest" && *mode != "target")
         throw Error("mode: must be 'safest' or 'target', got '" + *mode + "'");
@@ -200,6 +201,25 @@ class PyPlanner {
         pics[py::str(name)] = to_array<std::uint8_t>(rgb);
       }
       out["pictures"] = pics;
+    }
+    // Each replay's frames as one float64 array (frames x objects x 7: x, y, z, qw, qx, qy, qz).
+    if (replay && j.contains("candidates")) {
+      py::list cands = out["candidates"];
+      for (std::size_t i = 0; i < j["candidates"].size(); ++i) {
+        const Json& c = j["candidates"][i];
+        if (!c.contains("replay")) continue;
+        py::list runs = py::cast<py::dict>(cands[i])["replay"];
+        for (std::size_t r = 0; r < c["replay"].size(); ++r) {
+          const Json& frames = c["replay"][r]["frames"];
+          const std::size_t nf = frames.size(), no = nf ? frames[0].size() : 0;
+          py::array_t<double> a({nf, no, std::size_t(7)});
+          auto v = a.mutable_unchecked<3>();
+          for (std::size_t f = 0; f < nf; ++f)
+            for (std::size_t o = 0; o < no; ++o)
+              for (std::size_t k = 0; k < 7; ++k) v(f, o, k) = frames[f][o][k].get<double>();
+          py::cast<py::dict>(runs[r])["frames"] = a;
+        }
+      }
     }
     return out;
   }
@@ -321,6 +341,6 @@ PYBIND11_MODULE(shelfpick, m) {
            "Plan on a depth image: the dict of docs/plan.schema.json (pictures: RGB arrays).",
            "depth"_a, "camera"_a, "mask"_a = py::none(), "mode"_a = py::none(),
            "target"_a = py::none(), "target_pixel"_a = py::none(), "depth_range"_a = py::none(),
-           "pictures"_a = false, "settings"_a = py::none())
+           "pictures"_a = false, "settings"_a = py::none(), "replay"_a = false)
       .def_property_readonly("info", &PyPlanner::info);
 }

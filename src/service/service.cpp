@@ -25,6 +25,9 @@ namespace shelfpick::service {
 
 namespace {
 
+/// The rate of the replays POST /plan?replay=1 sends (Hz).
+constexpr double kReplayHz = 30;
+
 void reply(httplib::Response& res, int status, const Json& body) {
   res.status = status;
   res.set_content(body.dump(2) + "\n", "application/json");
@@ -169,6 +172,13 @@ void Service::Impl::handle_plan(const httplib::Request& req, httplib::Response& 
                   wanted + "'");
     const bool pictures = wanted == "1" || wanted == "true" || wanted == "page";
     pc.keep_probabilities = pictures;
+    // POST /plan?replay=1 (or a form field): each verified candidate's simulation on each
+    // hypothesis, sampled at 30 Hz, in the reply (the page's 3D view plays them).
+    const std::string replay =
+        req.has_param("replay") ? req.get_param_value("replay") : field(req, "replay");
+    if (!replay.empty() && replay != "0" && replay != "1" && replay != "false" && replay != "true")
+      throw Error("replay: expected 1 or 0, got '" + replay + "'");
+    if (replay == "1" || replay == "true") pc.verify.extraction.record_hz = kReplayHz;
     // A free worker (the queue is bounded above).
     int w = -1;
     {

@@ -508,6 +508,20 @@ ExtractionResult World::extract(int target, std::optional<int> support, const Ex
     return true;
   };
 
+  // The replay's frames (ExtractionConfig::record_hz): the start, then one each 1 / hz.
+  const double t_start = data_->time;
+  int frames_taken = 0;
+  auto sample = [&](bool last) {
+    if (!(c.record_hz > 0)) return;
+    if (!last && data_->time - t_start + 1e-9 < frames_taken / c.record_hz) return;
+    std::vector<Pose> frame(n);
+    for (int i = 0; i < n; ++i) frame[i] = pose(i);
+    r.trajectory.frames.push_back(std::move(frame));
+    ++frames_taken;
+  };
+  r.trajectory.hz = c.record_hz;
+  sample(false);
+
   // Pull phase.
   while (data_->time < pull_time) {
     // Not before the ramp has ended: from then on the cup's force against the floor's sliding
@@ -521,6 +535,7 @@ ExtractionResult World::extract(int target, std::optional<int> support, const Ex
     }
     arms(data_->time);
     step();
+    sample(false);
     r.cup_peak_force = std::max(r.cup_peak_force, horizontal_constraint_force(target));
     if (r.cup_peak_force > c.cup_max_force) {
       set_target(target, false, c);  // the cup lets go: the target is an ordinary box again
@@ -552,6 +567,7 @@ ExtractionResult World::extract(int target, std::optional<int> support, const Ex
   while (data_->time - settle_start < c.settle_time) {
     hold_after();
     step();
+    sample(false);
     bool calm = true;
     for (int i = 0; i < n && calm; ++i) {
       // Boxes that left the shelf count too: they land on the room floor. With
@@ -576,6 +592,7 @@ ExtractionResult World::extract(int target, std::optional<int> support, const Ex
   r.sim_time = data_->time;
   r.phantom_contacts = static_cast<int>(phantoms_ - phantoms0);
   r.target_removed = out && rear_at(pose(target)) < 0;
+  sample(true);
   record(true);
   return r;
 }

@@ -94,6 +94,18 @@ struct ExtractionConfig {
   /// judge of simulate, trial and the oracle. 0: simulated all the same, the access recorded
   /// (the dataset generator: the collapse labels are physics and do not depend on the tools).
   int require_access = 1;
+  /// > 0: ExtractionResult::trajectory samples every object's pose at this rate (Hz) through the
+  /// pull and the settling (a replay; it does not change the physics). 0 = none.
+  double record_hz = 0;
+};
+
+/// The objects' poses along a simulation (a replay): frame k holds every object's pose, by id,
+/// at k / hz s after the start; the last frame is the end of the simulation (less than 1 / hz
+/// after the one before it).
+struct Trajectory {
+  double hz = 0;
+  std::vector<std::vector<Pose>> frames;
+  bool empty() const { return frames.empty(); }
 };
 
 /// Why a target did not come out.
@@ -127,6 +139,7 @@ struct ExtractionResult {
   int phantom_contacts = 0;           ///< impossible contacts dropped (World::phantom_contacts)
   Access access;                      ///< where the tools touch, or which cannot reach and why
   bool simulated = true;              ///< false: unreachable and require_access (no physics)
+  Trajectory trajectory;              ///< with ExtractionConfig::record_hz (else empty)
   bool collapse_free() const { return collapsed.empty(); }
   /// "unreachable" (not simulated), "blocked", "collapse" or "collapse-free".
   const char* verdict() const;

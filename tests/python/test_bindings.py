@@ -183,6 +183,27 @@ def test_verify_settings_simulate_the_best_candidates(planner, pile):
     assert "verification" not in off
 
 
+def test_replay_frames_are_arrays(planner, pile):
+    # replay=True (serve's ?replay=1): each verified candidate's simulation per hypothesis, its
+    # frames one array: frames x the hypothesis' boxes x (x, y, z, qw, qx, qy, qz).
+    obs = shelfpick.render(pile)
+    plan = planner.plan(obs["depth"], obs["camera"], mask=obs["mask"].astype(np.int64),
+                        replay=True)
+    verified = [c for c in plan["candidates"] if "sim_risk" in c]
+    # one replay per hypothesis simulated (an unreachable or path-blocked one is not)
+    assert any(c.get("replay") for c in verified)
+    for c in verified:
+        assert len(c.get("replay", [])) <= plan["verification"]["hypotheses_usable"]
+        for r in c.get("replay", []):
+            assert r["verdict"] in c["sim_verdicts"]
+            f = r["frames"]
+            assert isinstance(f, np.ndarray) and f.dtype == np.float64
+            assert f.ndim == 3 and f.shape[0] >= 2 and f.shape[2] == 7
+            assert f.shape[1] == len(plan["picture"]["hypotheses"][r["hypothesis"]]["objects"])
+            assert np.allclose(np.linalg.norm(f[:, :, 3:], axis=2), 1, atol=1e-3)
+    assert all("replay" not in c for c in planner.plan(obs["depth"], obs["camera"])["candidates"])
+
+
 def test_bad_inputs_raise_errors_naming_them(planner, pile):
     obs = shelfpick.render(pile)
     cam = obs["camera"]
