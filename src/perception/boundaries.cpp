@@ -26,6 +26,12 @@ int find_root(std::vector<int>& parent, int i) {
 double rectangle_fill(const cv::Mat& mask) {
   std::vector<cv::Point> px;
   cv::findNonZero(mask, px);
+  return stages::rectangle_fill(px);
+}
+
+}  // namespace
+
+double rectangle_fill(const std::vector<cv::Point>& px) {
   if (px.size() < 3) return 0;
   std::vector<cv::Point> hull;
   cv::convexHull(px, hull);
@@ -34,8 +40,6 @@ double rectangle_fill(const cv::Mat& mask) {
   const double area = (r.size.width + 1) * (r.size.height + 1);
   return area > 0 ? std::min(1.0, px.size() / area) : 0;
 }
-
-}  // namespace
 
 void spread_labels(cv::Mat& label, const cv::Mat& region) {
   std::deque<cv::Point> queue;

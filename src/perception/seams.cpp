@@ -22,16 +22,6 @@ namespace {
 
 constexpr double kPi = 3.14159265358979323846;
 
-/// The share of its minimum-area rectangle a set of pixels fills (0 when under 3).
-double fill_of(const std::vector<cv::Point>& px) {
-  if (px.size() < 3) return 0;
-  std::vector<cv::Point> hull;
-  cv::convexHull(px, hull);
-  const cv::RotatedRect r = cv::minAreaRect(hull);
-  const double area = (r.size.width + 1) * (r.size.height + 1);
-  return area > 0 ? std::min(1.0, px.size() / area) : 0;
-}
-
 /// The extent of pixels along unit direction (nx, ny): 5th to 95th percentile.
 double extent_along(const std::vector<cv::Point>& px, double nx, double ny) {
   if (px.size() < 2) return 0;
@@ -78,7 +68,7 @@ class SeamCutter {
       return false;
     if (extent_along(c.a, -ny, nx) < min_width_px || extent_along(c.b, -ny, nx) < min_width_px)
       return false;
-    return fill_of(c.a) >= cfg_.box_fill && fill_of(c.b) >= cfg_.box_fill;
+    return rectangle_fill(c.a) >= cfg_.box_fill && rectangle_fill(c.b) >= cfg_.box_fill;
   }
 
   /// The deepest points of the outline's convexity defects at least `depth_px` deep (image

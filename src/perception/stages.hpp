@@ -129,6 +129,9 @@ int join_across_bands(std::vector<Segment>& segments, const cv::Mat& points,
                       const SegmenterConfig& cfg);
 
 // boundaries.cpp
+/// The share of their minimum-area rectangle the pixels `px` fill (0 when under 3): the
+/// box-shape prior's test of a part (boundaries, seams).
+double rectangle_fill(const std::vector<cv::Point>& px);
 /// Pixels of `region` without a label (-1, CV_32SC1) take the label of the nearest labelled
 /// pixel of it (breadth first, 4-connected; the learned grouping's last step too).
 void spread_labels(cv::Mat& label, const cv::Mat& region);

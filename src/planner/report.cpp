@@ -36,7 +36,8 @@ Json outcome_json(const std::vector<double>& p) {
   return j;
 }
 
-/// A number rounded to `digits` decimals (the replay's frames: 0.1 mm, 1e-4 of a quaternion).
+/// `v` rounded to a multiple of 1 / scale (the replay's frames: 1e4, so 0.1 mm and 1e-4 of a
+/// quaternion).
 double rounded(double v, double scale) { return std::round(v * scale) / scale; }
 
 /// The replays of one candidate: per hypothesis its index, verdict, the collapsed objects, the

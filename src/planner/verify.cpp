@@ -144,39 +144,35 @@ void verify_plan(Plan& plan, const cv::Mat& depth_mm, const PlannerConfig& confi
         done == 0 ? tied : std::min(limit, done + std::size_t(vc.candidates)) - done;
     // Every (candidate, hypothesis) pair is one job; none starts after the deadline.
     const int jobs = static_cast<int>(batch * usable.size());
-    std::vector<std::string> verdicts(static_cast<std::size_t>(jobs));
-    std::vector<SimulatedAction> runs(run.extraction.record_hz > 0 ? std::size_t(jobs) : 0);
+    std::vector<SimulatedAction> runs(static_cast<std::size_t>(jobs));
     parallel_jobs(vc.threads, jobs, [&](int j) {
       Candidate& c = plan.candidates[order[done + std::size_t(j) / usable.size()]];
       const Scene& scene = *usable[std::size_t(j) % usable.size()];
       const int e = est.object_of_segment(c.pair.extract);
       const int s = c.pair.support ? est.object_of_segment(*c.pair.support) : -1;
       if (e < 0 || (c.pair.support && s < 0)) {
-        verdicts[std::size_t(j)] = "not estimated";
+        runs[std::size_t(j)].verdict = "not estimated";
         return;
       }
       if (past_deadline()) {
-        verdicts[std::size_t(j)] = "deadline";
+        runs[std::size_t(j)].verdict = "deadline";
         return;
       }
-      SimulatedAction a =
+      runs[std::size_t(j)] =
           simulate_action(scene, e, s >= 0 ? std::optional<int>(s) : std::nullopt, run);
-      verdicts[std::size_t(j)] = a.verdict;
-      if (!runs.empty()) runs[std::size_t(j)] = std::move(a);
     });
     bool any_safe = false;
     for (std::size_t k = 0; k < batch; ++k) {
       Candidate& c = plan.candidates[order[done + k]];
-      c.sim_verdicts.assign(verdicts.begin() + std::ptrdiff_t(k * usable.size()),
-                            verdicts.begin() + std::ptrdiff_t((k + 1) * usable.size()));
-      if (!runs.empty()) {  // the replays (ExtractionConfig::record_hz), hypothesis by hypothesis
-        c.sim_replays.clear();
-        for (std::size_t h = 0; h < usable.size(); ++h) {
-          SimulatedAction& a = runs[k * usable.size() + h];
-          if (a.trajectory.empty()) continue;
-          c.sim_replays.push_back({usable_index[h], verdicts[k * usable.size() + h], a.collapsed,
-                                   std::move(a.trajectory)});
-        }
+      c.sim_verdicts.clear();
+      c.sim_replays.clear();
+      for (std::size_t h = 0; h < usable.size(); ++h) {
+        SimulatedAction& a = runs[k * usable.size() + h];
+        c.sim_verdicts.push_back(a.verdict);
+        // The replay (ExtractionConfig::record_hz) of each hypothesis simulated.
+        if (!a.trajectory.empty())
+          c.sim_replays.push_back(
+              {usable_index[h], a.verdict, a.collapsed, std::move(a.trajectory)});
       }
       // A candidate whose boxes were not estimated, or which the deadline cut short, has no
       // simulated risk: it keeps its place among the unverified (the verdicts say why).
