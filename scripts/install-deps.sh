@@ -11,6 +11,7 @@ packages=(
   nlohmann-json3-dev libcli11-dev libspdlog-dev
   libcpp-httplib-dev              # serve: the HTTP/JSON planning service
   libzip-dev                      # serve: a kept plan downloaded as a zip
+  libjs-three                     # serve: three.js for the page's 3D view (served by serve)
   pybind11-dev python3-dev python3-numpy   # import shelfpick (the Python module)
   python3-pytest                  # tests: the Python module's tests (tests/python)
   python3-pil curl                # tests: the docs check's fixture files, and its curl commands

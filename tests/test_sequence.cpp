@@ -650,12 +650,14 @@ TEST(Verify, ASupportOnlyTheEstimateReachesIsChosenWhenItIsTheOnlyFreeOne) {
   pc.feasibility.by_estimate = "image";
   const planner::Plan rules = planner::Planner(trial::zero_scorer(), pc).plan(in);
   const int e = segment_of(rules, o, 0), b = segment_of(rules, o, 2);
-  for (const auto& c : rules.candidates)
-    if (c.pair == planner::CandidatePair{e, b})
+  for (const auto& c : rules.candidates) {
+    if (c.pair == planner::CandidatePair{e, b}) {
       EXPECT_FALSE(c.feasible) << "the image rules reach B: the situation is not the one tested"
                                << (c.support ? " face " + c.support->face + " disk " +
                                                    std::to_string(c.support->clear_diameter)
                                              : std::string());
+    }
+  }
   ASSERT_FALSE(rules.chosen_candidate() &&
                rules.chosen_candidate()->pair == (planner::CandidatePair{e, b}));
 
@@ -767,6 +769,10 @@ TEST(PlanCli, RetrieveModePlansASequence) {
   expect_error(cli("plan --depth " + (dir / "depth.png").string() + " --verify 0 --hypotheses 3"),
                "--verify");
   expect_error(cli("plan --depth " + (dir / "depth.png").string() + " --verify 500"), "candidates");
+  expect_error(cli("plan --depth " + (dir / "depth.png").string() + " --replay 0"),
+               "--replay: the rate must be in (0, 1000] Hz");
+  expect_error(cli("plan --depth " + (dir / "depth.png").string() + " --verify 0 --replay 30"),
+               "--replay needs verification");
 }
 
 }  // namespace

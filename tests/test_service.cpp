@@ -25,7 +25,9 @@
 #include "common/json_util.hpp"
 #include "planner/plan_config.hpp"
 #include "planner/planner.hpp"
+#include "scene/object_set.hpp"
 #include "service/service.hpp"
+#include "sim/pile.hpp"
 #include "test_util.hpp"
 
 namespace shelfpick {
@@ -205,10 +207,16 @@ TEST(Service, GoodBadAndConcurrentRequests) {
   EXPECT_EQ(page->status, 200);
   EXPECT_EQ(page->get_header_value("Content-Type").rfind("text/html", 0), 0u);
   EXPECT_NE(page->body.find("<form id=\"plan-form\">"), std::string::npos);
-  EXPECT_NE(page->body.find("fetch(\"/plan?pictures=page\""), std::string::npos);
+  EXPECT_NE(page->body.find("fetch(\"/plan?pictures=page\" + ("), std::string::npos);
   EXPECT_NE(page->body.find("</html>"), std::string::npos);
   EXPECT_EQ(page->body.find("http://"), std::string::npos);
   EXPECT_EQ(page->body.find("https://"), std::string::npos);
+  // ... but for three.js, which the service itself serves from Debian's libjs-three.
+  auto three = cli.Get("/three/three.min.js");
+  ASSERT_TRUE(three);
+  EXPECT_EQ(three->status, 200);
+  EXPECT_EQ(three->get_header_value("Content-Type").rfind("text/javascript", 0), 0u);
+  EXPECT_NE(three->body.find("REVISION"), std::string::npos);
   // A request's settings change what they name and keep the service's other settings.
   items = form(depth, camera);
   items.push_back({"settings", "{\"threshold\": 0.3}", "", ""});
@@ -300,6 +308,7 @@ class Chromium {
       const std::string dir = "--user-data-dir=" + profile.string();
       execlp("chromium", "chromium", "--headless=new", "--no-sandbox", "--disable-gpu",
              "--no-first-run", "--disable-dev-shm-usage", "--window-size=1280,1600",
+             "--enable-unsafe-swiftshader",  // WebGL in software (the page's 3D view)
              "--remote-debugging-pipe", dir.c_str(), "about:blank", static_cast<char*>(nullptr));
       _exit(127);
     }
@@ -333,7 +342,8 @@ class Chromium {
       if (end != std::string::npos) {
         const Json j = Json::parse(buffer_.substr(0, end));
         buffer_.erase(0, end + 1);
-        if (j.value("id", -1) != id_) continue;  // an event, or another answer
+        if (j.contains("method")) events_.push_back(j);  // an event (Network.enable's)
+        if (j.value("id", -1) != id_) continue;          // an event, or another answer
         if (j.contains("error")) throw std::runtime_error(method + ": " + j["error"].dump());
         return j["result"];
       }
@@ -350,6 +360,8 @@ class Chromium {
     }
   }
   /// A page's JavaScript expression, awaited; its value (JSON-serialisable).
+  /// The events the browser sent so far (those that came before the answers awaited).
+  const std::vector<Json>& events() const { return events_; }
   Json evaluate(const std::string& session, const std::string& expression) {
     const Json r =
         call("Runtime.evaluate",
@@ -363,6 +375,7 @@ class Chromium {
   pid_t pid_ = -1;
   int to_ = -1, from_ = -1, id_ = 0;
   std::string buffer_;
+  std::vector<Json> events_;
 };
 
 /// What the page shows once a plan or an error is in (polled until the button is free again).
@@ -581,6 +594,188 @@ TEST(ServicePage, TheBrowserPlansATestPhotoAndShowsABadUploadsMessage) {
     const Json bad = browser.evaluate(session, kPageState);
     EXPECT_EQ(bad["error"], "depth_range: need 0 < NEAR < FAR < 65535 mm, got '1000,400'");
     EXPECT_EQ(bad["summary"], shown["summary"]);  // the last good plan stays as it was
+    browser.call("Browser.close");
+  } catch (const std::exception& ex) {
+    FAIL() << ex.what();
+  }
+}
+
+// The page's 3D view in a real browser (headless Chromium, WebGL in software): a user plans a
+// settled 6-box pile of the `various` set (seed 2, the simulator's camera: all 4 hypotheses
+// come to rest) with the default planner, which verifies, and asks for the replays. The view draws
+// as many boxes as the estimate in the plan has; a click on a seen box names its segment and paints
+// that segment's points; a verified candidate's replay played to its end leaves every box where the
+// plan's last frame of that simulation puts it (within 1 mm) and the boxes that collapsed red. The
+// plan kept in the history holds the same replays, and its command line plans them again.
+// Every request the page made went to the service itself. A screenshot goes to
+// docs/service.md.
+TEST(ServicePage, TheEstimateIn3DAndAReplayPlayedToItsEnd) {
+  service::ServiceConfig c;
+  c.port = 0;
+  c.model = kModel;
+  c.planner = planner::front_end_config();
+  Running r(c);
+  ASSERT_TRUE(r.service.ready());
+  PileConfig pile;
+  pile.num_objects = 6;
+  const ObjectSet set =
+      load_object_set(fs::path(SHELFPICK_SOURCE_DIR) / "configs/objects/various.json");
+  const Scene scene =
+      sim::make_pile(set, Shelf{}, Material{}, pile, PhysicsSettings{}, sim::PileSettleConfig{}, 2)
+          .scene;
+  const std::string depth = png(render(scene, CameraConfig{}).depth);
+  const std::string camera = camera_json(CameraConfig{});
+  const fs::path dir = test::work_dir("service_page_3d");
+  Chromium browser(dir / "profile");
+  ASSERT_TRUE(browser.started()) << "chromium could not be started (scripts/install-deps.sh)";
+  const std::string origin = "http://127.0.0.1:" + std::to_string(r.service.port());
+  httplib::Client cli("127.0.0.1", r.service.port());
+  cli.set_read_timeout(120, 0);
+  try {
+    const Json target = browser.call("Target.createTarget", {{"url", "about:blank"}});
+    const std::string session =
+        browser.call("Target.attachToTarget",
+                     {{"targetId", target["targetId"]}, {"flatten", true}})["sessionId"];
+    browser.call("Network.enable", Json::object(), session);
+    browser.call("Page.navigate", {{"url", origin + "/"}}, session);
+    browser.evaluate(session,
+                     "(async () => { while (document.readyState !== 'complete' || "
+                     "!document.getElementById('plan-form')) await new Promise(r => "
+                     "setTimeout(r, 50)); return true; })()");
+    browser.evaluate(session, submit_script(depth, camera, ""));
+    const Json shown = browser.evaluate(session, kPageState);
+    ASSERT_EQ(shown["error"], "") << shown.dump();
+    const Json view = browser.evaluate(session, R"JS((async () => {
+  for (let i = 0; i < 200 && !view3d.ready && !view3d.error; i++) await new Promise(r => setTimeout(r, 50));
+  return {ready: view3d.ready, error: view3d.error, ms: view3d.shownMs, drawn: view3d.drawn(),
+          replays: document.querySelectorAll("#view3d-replay option").length - 1,
+          caption: document.getElementById("view3d-caption").textContent};
+})())JS");
+    ASSERT_TRUE(view["ready"].get<bool>()) << view.dump();
+    // The plan as kept (the reply without its pictures): what the view must show.
+    const Json kept = Json::parse(cli.Get("/history")->body)["plans"][0];
+    auto zip = cli.Get(kept["zip"].get<std::string>());
+    ASSERT_TRUE(zip);
+    ASSERT_EQ(zip->status, 200);
+    const std::map<std::string, std::string> files = unzip(zip->body);
+    ASSERT_EQ(files.count("plan.json"), 1u);
+    const Json plan = Json::parse(files.at("plan.json"));
+    ASSERT_TRUE(plan.contains("picture")) << "the default planner verifies";
+    EXPECT_EQ(view["drawn"], plan["picture"]["boxes"].size()) << view.dump();
+    EXPECT_GE(plan["picture"]["boxes"].size(), 6u);
+    int replays = 0;
+    std::string longest;  // "RANK:INDEX" of the replay with the most collapsed boxes
+    std::size_t most = 0;
+    for (const Json& cand : plan["candidates"])
+      for (std::size_t i = 0; cand.contains("replay") && i < cand["replay"].size(); ++i, ++replays)
+        if (longest.empty() || cand["replay"][i]["collapsed"].size() > most) {
+          most = cand["replay"][i]["collapsed"].size();
+          longest = std::to_string(cand["rank"].get<int>()) + ":" + std::to_string(i);
+        }
+    EXPECT_EQ(view["replays"], replays);
+    ASSERT_GT(replays, 0) << "no candidate was verified";
+    std::printf(
+        "3D view: %d boxes drawn %.0f ms after the reply; %d hypotheses usable, %d replays, %zu "
+        "bytes kept\n",
+        view["drawn"].get<int>(), view["ms"].get<double>(),
+        plan["verification"]["hypotheses_usable"].get<int>(), replays,
+        files.at("plan.json").size());
+    // A click on each seen box's drawn centre: the box in front there is picked, its segment
+    // named and its points painted (as many as the cloud holds of that segment).
+    const Json boxes = plan["picture"]["boxes"];
+    browser.evaluate(session,
+                     "(() => { document.getElementById('view3d').scrollIntoView(); "
+                     "window.scrollBy(0, -60); return true; })()");
+    int named = 0;
+    for (std::size_t i = 0; i < boxes.size(); ++i) {
+      if (boxes[i]["hidden"].get<bool>()) continue;
+      const Json at = browser.evaluate(session, "view3d.screenOf(" + std::to_string(i) + ")");
+      for (const char* type : {"mousePressed", "mouseReleased"})
+        browser.call(
+            "Input.dispatchMouseEvent",
+            {{"type", type}, {"x", at[0]}, {"y", at[1]}, {"button", "left"}, {"clickCount", 1}},
+            session);
+      const Json picked = browser.evaluate(session, R"JS((() => {
+  const seg = view3d.picked === null ? null : view3d.boxes[view3d.picked].segment;
+  const c = view3d.plan.cloud.segment;
+  return {picked: view3d.picked, segment: seg, text: document.getElementById("view3d-pick").textContent,
+          points: c.filter(k => k === seg).length, yellow: view3d.yellow()};
+})())JS");
+      ASSERT_FALSE(picked["picked"].is_null()) << "box " << i << ": nothing picked at its centre";
+      if (picked["picked"] == i) ++named;
+      const int seg = picked["segment"];
+      EXPECT_NE(picked["text"].get<std::string>().find("segment " + std::to_string(seg)),
+                std::string::npos)
+          << picked.dump();
+      EXPECT_EQ(picked["yellow"], picked["points"]) << picked.dump();
+      EXPECT_GT(picked["points"].get<int>(), 0);
+    }
+    EXPECT_GE(named, 3) << "most boxes are in front at their own centre";
+    // The replay with the most collapsed boxes, played to its end.
+    const int rank = std::stoi(longest.substr(0, longest.find(':')));
+    const std::size_t index = std::stoul(longest.substr(longest.find(':') + 1));
+    const Json& replay = plan["candidates"][rank - 1]["replay"][index];
+    const Json end = browser.evaluate(session, "(async () => { view3d.showReplay('" + longest +
+                                                   "'); view3d.play();"
+                                                   "for (let i = 0; i < 400 && view3d.frame < "
+                                                   "view3d.frames.length - 1; i++) await new "
+                                                   "Promise(r => setTimeout(r, 25));"
+                                                   "return {frame: view3d.frame, poses: "
+                                                   "view3d.poses(), red: view3d.red()}; })()");
+    const Json& last = replay["frames"].back();
+    EXPECT_EQ(end["frame"], replay["frames"].size() - 1);
+    ASSERT_EQ(end["poses"].size(), last.size());
+    for (std::size_t i = 0; i < last.size(); ++i) {
+      for (int a = 0; a < 3; ++a)
+        EXPECT_NEAR(end["poses"][i][a].get<double>(), last[i][a].get<double>(), 1e-3)
+            << "box " << i << " axis " << a;
+      double dot = 0;  // the same rotation: |q . q'| = 1
+      for (int a = 3; a < 7; ++a)
+        dot += end["poses"][i][a].get<double>() * last[i][a].get<double>();
+      EXPECT_NEAR(std::abs(dot), 1.0, 1e-3) << "box " << i;
+    }
+    std::vector<int> red = end["red"], collapsed = replay["collapsed"];
+    std::sort(red.begin(), red.end());
+    std::sort(collapsed.begin(), collapsed.end());
+    EXPECT_EQ(red, collapsed);
+    std::printf("replay %s (%s): %zu frames, %zu collapsed\n", longest.c_str(),
+                replay["verdict"].get<std::string>().c_str(), replay["frames"].size(),
+                collapsed.size());
+    // From above and to the right of the camera, as a user turns the view (the screenshot).
+    browser.evaluate(session, "(() => { view3d.lookFrom([0.28, -0.32, 0.42]); return true; })()");
+    const Json clip = browser.evaluate(session, R"JS((() => {
+  const a = document.getElementById("view3d-bar").getBoundingClientRect();
+  const b = document.getElementById("view3d-legend").getBoundingClientRect();
+  return {x: 0, y: a.top + window.scrollY - 50, width: 780, height: b.bottom - a.top + 60, scale: 1};
+})())JS");
+    const Json shot =
+        browser.call("Page.captureScreenshot", {{"format", "png"}, {"clip", clip}}, session);
+    std::ofstream(dir / "view3d.png", std::ios::binary) << unbase64(shot["data"]);
+    // Every request went to the service (three.js too), none elsewhere.
+    int requests = 0, three = 0;
+    for (const Json& e : browser.events()) {
+      if (e.value("method", "") != "Network.requestWillBeSent") continue;
+      const std::string url = e["params"]["request"]["url"];
+      ++requests;
+      if (url.find("/three/") != std::string::npos) ++three;
+      EXPECT_TRUE(url.rfind(origin + "/", 0) == 0 || url.rfind("data:", 0) == 0) << url;
+    }
+    EXPECT_EQ(three, 2);
+    EXPECT_GE(requests, 4);  // the page, two scripts, /history, /plan
+    // The kept command line asks for the replays, and plans them again.
+    std::string command = files.at("command.txt");
+    EXPECT_NE(command.find(" --replay 30"), std::string::npos) << command;
+    const fs::path again = dir / "again";
+    fs::create_directories(again);
+    for (const auto& [name, bytes] : files)
+      if (name.find('/') == std::string::npos)
+        std::ofstream(again / name, std::ios::binary) << bytes;
+    command = "cd " + again.string() + " && " + SHELFPICK_BINARY + command.substr(9);
+    command.erase(command.find_last_not_of("\n") + 1);
+    ASSERT_EQ(std::system((command + " > run.log 2>&1").c_str()), 0) << command;
+    const Json replanned = read_json_file(again / "plan.json");
+    EXPECT_EQ(replanned["candidates"][rank - 1]["replay"][index]["frames"].size(),
+              replay["frames"].size());
     browser.call("Browser.close");
   } catch (const std::exception& ex) {
     FAIL() << ex.what();

@@ -27,6 +27,7 @@ Command add_plan(CLI::App& root) {
     std::string mode = "safest", target_pixel, out, images, device = "cpu", precision = "auto";
     std::string objects, scene_out;
     std::optional<int> verify, hypotheses;
+    std::optional<double> replay;
     std::vector<std::string> excluded;
     int threads = 0;
     bool timing = false, always_support = false, feasible_only = false;
@@ -74,6 +75,9 @@ Command add_plan(CLI::App& root) {
                   "the scene estimated from the depth image and choose by the simulated risk "
                   "(3 by default; 0 = off, the network's ranking alone; docs/planner.md)");
   app->add_option("--hypotheses", a->hypotheses, "verification: hypotheses of the scene (4)");
+  app->add_option("--replay", a->replay,
+                  "verification: each simulated candidate's boxes on each hypothesis, sampled at "
+                  "HZ (serve's ?replay=1: 30), in the plan JSON's candidates (\"replay\")");
   app->add_option("--scene-out", a->scene_out,
                   "write the scene estimated from the depth image (scene JSON; MJCF beside it, "
                   ".xml) for simulate or MuJoCo's viewer");
@@ -121,6 +125,12 @@ Command add_plan(CLI::App& root) {
         if (a->verify) pc.verify.candidates = *a->verify;
         if (a->hypotheses) pc.verify.hypotheses.count = *a->hypotheses;
         if (a->hypotheses && !pc.verify.enabled()) throw Error("--hypotheses needs --verify K");
+        if (a->replay) {
+          if (!(*a->replay > 0 && *a->replay <= 1000))
+            throw Error("--replay: the rate must be in (0, 1000] Hz");
+          if (!pc.verify.enabled()) throw Error("--replay needs verification (--verify K > 0)");
+          pc.verify.extraction.record_hz = *a->replay;
+        }
         if (!a->objects.empty())
           for (const BoxType& b : load_object_set(a->objects).boxes)
             pc.segmenter.box_sizes.push_back(b.size);

@@ -25,6 +25,7 @@ Command add_serve(CLI::App& root) {
     double max_request_mb = 64;
     std::optional<double> suction_mm;
     double max_verify_ms = 2000;
+    std::string three_dir = service::ServiceConfig{}.three_dir;
   };
   auto a = std::make_shared<Args>();
   CLI::App* app = root.add_subcommand(
@@ -44,11 +45,15 @@ Command add_serve(CLI::App& root) {
   app->add_option("--max-verify-ms", a->max_verify_ms,
                   "the longest a plan's verification may take, ms; caps a request's verify "
                   "deadline_ms (2000; 0 = no cap)");
+  app->add_option("--three-dir", a->three_dir,
+                  "Debian's libjs-three, which the page's 3D view draws with "
+                  "(/usr/share/javascript/three)");
   add_network_options(*app, a->device, a->threads, a->precision);
   return {app, [a] {
             service::ServiceConfig c;
             c.host = a->host, c.port = a->port, c.model = a->model, c.device = a->device;
             c.workers = a->workers, c.queue = a->queue, c.history = a->history;
+            c.three_dir = a->three_dir;
             if (!(a->max_request_mb > 0 && a->max_request_mb <= 4096))
               throw Error("--max-request-mb: must be in (0, 4096]");
             c.max_request_bytes = static_cast<std::size_t>(a->max_request_mb * (1 << 20));

@@ -1,6 +1,8 @@
 #include "planner/report.hpp"
 
+#include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <opencv2/imgproc.hpp>
 
@@ -42,17 +44,21 @@ double rounded(double v, double scale) { return std::round(v * scale) / scale; }
 
 /// The replays of one candidate: per hypothesis its index, verdict, the collapsed objects, the
 /// rate, and the frames: per object [x, y, z (m, shelf frame), qw, qx, qy, qz].
+/// A pose as [x, y, z (m), qw, qx, qy, qz], rounded to 1e-4 (a replay's frame entry).
+Json pose7_json(const Pose& p) {
+  return {rounded(p.position.x, 1e4),    rounded(p.position.y, 1e4),
+          rounded(p.position.z, 1e4),    rounded(p.orientation.w, 1e4),
+          rounded(p.orientation.x, 1e4), rounded(p.orientation.y, 1e4),
+          rounded(p.orientation.z, 1e4)};
+}
+
 Json replay_json(const std::vector<SimReplay>& replays) {
   Json out = Json::array();
   for (const SimReplay& r : replays) {
     Json frames = Json::array();
     for (const auto& frame : r.trajectory.frames) {
       Json f = Json::array();
-      for (const Pose& p : frame)
-        f.push_back({rounded(p.position.x, 1e4), rounded(p.position.y, 1e4),
-                     rounded(p.position.z, 1e4), rounded(p.orientation.w, 1e4),
-                     rounded(p.orientation.x, 1e4), rounded(p.orientation.y, 1e4),
-                     rounded(p.orientation.z, 1e4)});
+      for (const Pose& p : frame) f.push_back(pose7_json(p));
       frames.push_back(std::move(f));
     }
     out.push_back({{"hypothesis", r.hypothesis},
@@ -145,6 +151,7 @@ Json picture_json(const ScenePicture& pic) {
     const auto& objs = pic.hypotheses[k].scene.objects;
     for (std::size_t i = 0; i < objs.size(); ++i)
       objects.push_back({{"size_m", vec3_json(objs[i].size)},
+                         {"pose", pose7_json(objs[i].pose)},
                          {"segment", i < est.boxes.size() ? est.boxes[i].segment : -1}});
     hypotheses.push_back({{"completion", pic.completion_of.at(k)},
                           {"usable", pic.hypotheses[k].usable},
@@ -152,7 +159,13 @@ Json picture_json(const ScenePicture& pic) {
                           {"moved_m", pic.hypotheses[k].moved_m},
                           {"objects", std::move(objects)}});
   }
-  return {{"residual_mm", est.residual_mm},
+  const Shelf& shelf = est.scene.shelf;
+  return {{"shelf_m",
+           {{"width", shelf.width},
+            {"depth", shelf.depth},
+            {"height", shelf.height},
+            {"wall", shelf.wall}}},
+          {"residual_mm", est.residual_mm},
           {"residual_before_fit_mm", est.residual_before_mm},
           {"depth_scale", est.depth_scale},
           {"unsupported", pic.unsupported},
@@ -433,6 +446,28 @@ Json PlanPainter::regions() const {
           {"threshold", threshold_},
           {"segments", segs},
           {"candidates", cands}};
+}
+
+Json PlanPainter::cloud(int max_points) const {
+  const cv::Mat& depth = in_.depth;
+  const Intrinsics& k = in_.camera.intrinsics;
+  const CameraPose pose = camera_pose(plan_.frame.camera);
+  cv::Mat label(depth.size(), CV_32SC1, cv::Scalar(-1));
+  for (const auto& s : plan_.segments) label.setTo(s.id, s.mask);
+  const double returns = cv::countNonZero(depth);
+  const int step =
+      std::max(1, static_cast<int>(std::ceil(std::sqrt(returns / std::max(1, max_points)))));
+  Json points = Json::array(), segment = Json::array();
+  for (int v = 0; v < depth.rows; v += step)
+    for (int u = 0; u < depth.cols; u += step) {
+      const std::uint16_t d = depth.at<std::uint16_t>(v, u);
+      if (d == 0) continue;
+      const double z = d * 1e-3;
+      const Vec3 p = pose.to_shelf({(u - k.cx) / k.fx * z, (v - k.cy) / k.fy * z, z});
+      for (const double c : {p.x, p.y, p.z}) points.push_back(std::lround(c * 1000));
+      segment.push_back(label.at<int>(v, u));
+    }
+  return {{"step_px", step}, {"points_mm", std::move(points)}, {"segment", std::move(segment)}};
 }
 
 std::vector<std::pair<std::string, cv::Mat>> plan_pictures(const Plan& plan, const PlanInput& in,

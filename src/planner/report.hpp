@@ -14,6 +14,8 @@
 namespace shelfpick::planner {
 
 constexpr int kPlanFormatVersion = 1;
+/// The rate the front ends record replays at (plan --replay, serve's ?replay=1; Hz).
+constexpr double kReplayHz = 30;
 
 struct ReportInfo {
   std::string model;  ///< scorer name (model file)
@@ -56,6 +58,11 @@ class PlanPainter {
   /// mask and each candidate's (rank order) predicted C region as mask_runs, its tool points'
   /// pixels (null where none). docs/service.md "Regions".
   Json regions() const;
+  /// The observation's point cloud in the shelf frame (the plan's pose), for the page's 3D view:
+  /// every `step_px`-th pixel with a return in each direction (the step that keeps at most
+  /// `max_points`), as "points_mm" [x0, y0, z0, x1, ...] (integer mm) and "segment" (the
+  /// point's segment id, -1 none). docs/service.md "The 3D view".
+  Json cloud(int max_points = 12000) const;
   /// The depth as the pictures show it, 8-bit grey at the depth's size (near bright).
   const cv::Mat& depth_grey() const { return preview_.grey(); }
 

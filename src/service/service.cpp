@@ -10,6 +10,7 @@
 #include <algorithm>
 #include <chrono>
 #include <condition_variable>
+#include <cstdio>
 #include <ctime>
 #include <mutex>
 #include <vector>
@@ -24,9 +25,6 @@
 namespace shelfpick::service {
 
 namespace {
-
-/// The rate of the replays POST /plan?replay=1 sends (Hz).
-constexpr double kReplayHz = 30;
 
 void reply(httplib::Response& res, int status, const Json& body) {
   res.status = status;
@@ -178,7 +176,7 @@ void Service::Impl::handle_plan(const httplib::Request& req, httplib::Response& 
         req.has_param("replay") ? req.get_param_value("replay") : field(req, "replay");
     if (!replay.empty() && replay != "0" && replay != "1" && replay != "false" && replay != "true")
       throw Error("replay: expected 1 or 0, got '" + replay + "'");
-    if (replay == "1" || replay == "true") pc.verify.extraction.record_hz = kReplayHz;
+    if (replay == "1" || replay == "true") pc.verify.extraction.record_hz = planner::kReplayHz;
     // A free worker (the queue is bounded above).
     int w = -1;
     {
@@ -215,6 +213,7 @@ void Service::Impl::handle_plan(const httplib::Request& req, httplib::Response& 
       Json regions = painter.regions();
       regions["depth_grey_png"] = base64(encode_image("depth_grey.png", painter.depth_grey()));
       j["regions"] = std::move(regions);
+      j["cloud"] = painter.cloud();  // the page's 3D view: the points in the shelf frame
     }
     if (cfg.history > 0) {  // kept with its inputs: the page lists it, GET /history/N/plan.zip
       PlanRecord r;
@@ -236,6 +235,11 @@ void Service::Impl::handle_plan(const httplib::Request& req, httplib::Response& 
            {std::pair{"depth_range", "--depth-range"}, std::pair{"mode", "--mode"},
             std::pair{"target", "--target"}, std::pair{"target_pixel", "--target-pixel"}})
         if (!field(req, key).empty()) r.options.emplace_back(option, field(req, key));
+      if (pc.verify.extraction.record_hz > 0) {
+        char hz[32];
+        std::snprintf(hz, sizeof hz, "%g", pc.verify.extraction.record_hz);
+        r.options.emplace_back("--replay", hz);
+      }
       r.model = cfg.model;
       res.set_header("X-Shelfpick-History", std::to_string(history->add(std::move(r))));
     }
@@ -263,6 +267,24 @@ Service::Service(ServiceConfig config) : impl_(std::make_unique<Impl>()) {
   s.server.Get("/", [](const httplib::Request&, httplib::Response& res) {
     res.set_content(page_html(), "text/html; charset=utf-8");
   });
+  // three.js for the page's 3D view, from the Debian package, read once (about 600 kB).
+  for (const auto& [route, file] :
+       {std::pair{"/three/three.min.js", "build/three.min.js"},
+        std::pair{"/three/OrbitControls.js", "examples/js/controls/OrbitControls.js"}}) {
+    const std::string path = c.three_dir + "/" + file;
+    std::string text;
+    try {
+      text = read_file(path);
+    } catch (const Error&) {
+      spdlog::warn("serve: {} is missing (install libjs-three): the page has no 3D view", path);
+    }
+    s.server.Get(route, [text, path](const httplib::Request&, httplib::Response& res) {
+      if (text.empty())
+        reply_error(res, 404, "three.js: " + path + " is missing (install libjs-three)");
+      else
+        res.set_content(text, "text/javascript; charset=utf-8");
+    });
+  }
   s.history = std::make_unique<PlanHistory>(c.history);
   s.server.Get("/history", [&s](const httplib::Request&, httplib::Response& res) {
     reply(res, 200, Json{{"kept", s.cfg.history}, {"plans", s.history->list()}});

@@ -8,7 +8,10 @@
 //                 target (segment id), target_pixel ("U,V"), settings (planner settings JSON,
 //                 as plan --config, applied on top of the service's), pictures ("1": the plan's
 //                 pictures as base64 PNG; also as the query, POST /plan?pictures=1).
-//   GET /         the browser page (page.hpp): upload, plan, see the pictures and candidates.
+//   GET /         the browser page (page.hpp): upload, plan, see the pictures and candidates,
+//                 the estimated pile in 3D and each verified candidate's simulation replayed.
+//   GET /three/three.min.js, /three/OrbitControls.js  three.js from Debian's libjs-three
+//                 (three_dir), what the page's 3D view draws with; nothing comes from elsewhere.
 //   GET /history  the last plans kept (history.hpp), newest first: id, time, summary, the
 //                 `shelfpick plan` command line that plans one again from its zip;
 //   GET /history/N/plan.zip  plan N with its inputs. A plan's reply names its N in the header
@@ -47,6 +50,9 @@ struct ServiceConfig {
   /// verify deadline_ms is capped by it (0 or larger in a request: this), so that no request
   /// keeps a worker busy for long whatever it asks.
   double max_verify_ms = 2000;
+  /// Where Debian's libjs-three is (build/three.min.js, examples/js/controls/OrbitControls.js):
+  /// the page's 3D view. Missing files: the page says so and shows the rest.
+  std::string three_dir = "/usr/share/javascript/three";
   void validate() const;
 };
 
