@@ -42,8 +42,6 @@ Json outcome_json(const std::vector<double>& p) {
 /// quaternion).
 double rounded(double v, double scale) { return std::round(v * scale) / scale; }
 
-/// The replays of one candidate: per hypothesis its index, verdict, the collapsed objects, the
-/// rate, and the frames: per object [x, y, z (m, shelf frame), qw, qx, qy, qz].
 /// A pose as [x, y, z (m), qw, qx, qy, qz], rounded to 1e-4 (a replay's frame entry).
 Json pose7_json(const Pose& p) {
   return {rounded(p.position.x, 1e4),    rounded(p.position.y, 1e4),
@@ -52,6 +50,8 @@ Json pose7_json(const Pose& p) {
           rounded(p.orientation.z, 1e4)};
 }
 
+/// The replays of one candidate: per hypothesis its index, verdict, the collapsed objects, the
+/// rate, and the frames: per object [x, y, z (m, shelf frame), qw, qx, qy, qz].
 Json replay_json(const std::vector<SimReplay>& replays) {
   Json out = Json::array();
   for (const SimReplay& r : replays) {
