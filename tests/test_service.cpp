@@ -292,6 +292,27 @@ TEST(Service, GoodBadAndConcurrentRequests) {
   EXPECT_NE(gone->body.find("history: no plan 1"), std::string::npos) << gone->body;
 }
 
+// Without libjs-three where --three-dir points, the service still serves (the page, plans);
+// the 3D view's files answer 404 with the path that is missing.
+TEST(Service, WithoutThreeJsTheViewsFilesAre404NamingThePath) {
+  service::ServiceConfig c;
+  c.port = 0;
+  c.model = kModel;
+  c.three_dir = "/nonexistent/three";
+  Running r(c);
+  ASSERT_TRUE(r.service.ready());
+  httplib::Client cli("127.0.0.1", r.service.port());
+  auto three = cli.Get("/three/OrbitControls.js");
+  ASSERT_TRUE(three);
+  EXPECT_EQ(three->status, 404);
+  EXPECT_EQ(Json::parse(three->body)["error"],
+            "three.js: /nonexistent/three/examples/js/controls/OrbitControls.js is missing "
+            "(install libjs-three)");
+  auto page = cli.Get("/");
+  ASSERT_TRUE(page);
+  EXPECT_EQ(page->status, 200);
+}
+
 /// Debian's headless Chromium driven over the DevTools protocol on a pipe
 /// (--remote-debugging-pipe: the browser reads commands on fd 3 and answers on fd 4, each
 /// message JSON ended by a NUL), so the test needs no WebSocket client. Killed on destruction.
