@@ -490,6 +490,37 @@ std::map<std::string, std::string> unzip(const std::string& bytes) {
   return out;
 }
 
+/// A new tab of `browser` on `url` (the service's page), loaded; with `watch_network` the
+/// browser reports the tab's requests (Chromium::events, Network.requestWillBeSent). Returns the
+/// tab's DevTools session.
+std::string open_page(Chromium& browser, const std::string& url, bool watch_network = false) {
+  const Json target = browser.call("Target.createTarget", {{"url", "about:blank"}});
+  const std::string session = browser.call(
+      "Target.attachToTarget", {{"targetId", target["targetId"]}, {"flatten", true}})["sessionId"];
+  if (watch_network) browser.call("Network.enable", Json::object(), session);
+  browser.call("Page.navigate", {{"url", url}}, session);
+  browser.evaluate(session,
+                   "(async () => { while (document.readyState !== 'complete' || "
+                   "!document.getElementById('plan-form')) await new Promise(r => "
+                   "setTimeout(r, 50)); return true; })()");
+  return session;
+}
+
+/// Writes a kept plan's zip `files` into `dir` and returns the shell command that runs its
+/// command.txt there with this build's binary (it writes dir/plan.json); "" when command.txt is
+/// not a `shelfpick plan` command line.
+std::string replan_command(const std::map<std::string, std::string>& files, const fs::path& dir) {
+  for (const auto& [name, bytes] : files) {
+    fs::create_directories((dir / name).parent_path());
+    std::ofstream(dir / name, std::ios::binary) << bytes;
+  }
+  const auto it = files.find("command.txt");
+  if (it == files.end() || it->second.rfind("shelfpick plan ", 0) != 0) return "";
+  std::string command = "cd " + dir.string() + " && " + SHELFPICK_BINARY + it->second.substr(9);
+  command.erase(command.find_last_not_of("\n") + 1);
+  return command + " > run.log 2>&1";
+}
+
 // Issue 41: the page in a real browser. `serve` on loopback, Debian's headless Chromium loads
 // its page, a user's upload of the test photo (tests/data/structured_light_8bit.png, 8-bit
 // over 400-1000 mm, with its camera) plans it: the chosen action is named and marked in the
@@ -521,15 +552,7 @@ TEST(ServicePage, TheBrowserPlansATestPhotoAndShowsABadUploadsMessage) {
   const Json plan = Json::parse(direct->body);
   ASSERT_EQ(plan["status"], "action");
   try {
-    const Json target = browser.call("Target.createTarget", {{"url", "about:blank"}});
-    const std::string session =
-        browser.call("Target.attachToTarget",
-                     {{"targetId", target["targetId"]}, {"flatten", true}})["sessionId"];
-    browser.call("Page.navigate", {{"url", url}}, session);
-    browser.evaluate(session,
-                     "(async () => { while (document.readyState !== 'complete' || "
-                     "!document.getElementById('plan-form')) await new Promise(r => "
-                     "setTimeout(r, 50)); return true; })()");
+    const std::string session = open_page(browser, url);
     browser.evaluate(session, submit_script(depth, camera, "400,1000"));
     const Json shown = browser.evaluate(session, kPageState);
     EXPECT_FALSE(shown["busy"].get<bool>());
@@ -598,13 +621,9 @@ TEST(ServicePage, TheBrowserPlansATestPhotoAndShowsABadUploadsMessage) {
                              "command.txt", "pictures/chosen.png"})
       EXPECT_EQ(files.count(name), 1u) << name;
     const fs::path again = dir / "again";
-    fs::create_directories(again / "pictures");
-    for (const auto& [name, bytes] : files) std::ofstream(again / name, std::ios::binary) << bytes;
-    std::string command = files.at("command.txt");
-    ASSERT_EQ(command.rfind("shelfpick plan ", 0), 0u) << command;
-    command = "cd " + again.string() + " && " + SHELFPICK_BINARY + command.substr(9);
-    command.erase(command.find_last_not_of("\n") + 1);
-    ASSERT_EQ(std::system((command + " > run.log 2>&1").c_str()), 0) << command;
+    const std::string command = replan_command(files, again);
+    ASSERT_FALSE(command.empty()) << files.at("command.txt");
+    ASSERT_EQ(std::system(command.c_str()), 0) << command;
     const Json replanned = read_json_file(again / "plan.json");
     EXPECT_EQ(replanned["action"]["extract"], plan["action"]["extract"]);
     EXPECT_EQ(replanned["action"]["support"], plan["action"]["support"]);
@@ -653,16 +672,7 @@ TEST(ServicePage, TheEstimateIn3DAndAReplayPlayedToItsEnd) {
   httplib::Client cli("127.0.0.1", r.service.port());
   cli.set_read_timeout(120, 0);
   try {
-    const Json target = browser.call("Target.createTarget", {{"url", "about:blank"}});
-    const std::string session =
-        browser.call("Target.attachToTarget",
-                     {{"targetId", target["targetId"]}, {"flatten", true}})["sessionId"];
-    browser.call("Network.enable", Json::object(), session);
-    browser.call("Page.navigate", {{"url", origin + "/"}}, session);
-    browser.evaluate(session,
-                     "(async () => { while (document.readyState !== 'complete' || "
-                     "!document.getElementById('plan-form')) await new Promise(r => "
-                     "setTimeout(r, 50)); return true; })()");
+    const std::string session = open_page(browser, origin + "/", true);
     browser.evaluate(session, submit_script(depth, camera, ""));
     const Json shown = browser.evaluate(session, kPageState);
     ASSERT_EQ(shown["error"], "") << shown.dump();
@@ -784,16 +794,12 @@ TEST(ServicePage, TheEstimateIn3DAndAReplayPlayedToItsEnd) {
     EXPECT_EQ(three, 2);
     EXPECT_GE(requests, 4);  // the page, two scripts, /history, /plan
     // The kept command line asks for the replays, and plans them again.
-    std::string command = files.at("command.txt");
-    EXPECT_NE(command.find(" --replay 30"), std::string::npos) << command;
+    EXPECT_NE(files.at("command.txt").find(" --replay 30"), std::string::npos)
+        << files.at("command.txt");
     const fs::path again = dir / "again";
-    fs::create_directories(again);
-    for (const auto& [name, bytes] : files)
-      if (name.find('/') == std::string::npos)
-        std::ofstream(again / name, std::ios::binary) << bytes;
-    command = "cd " + again.string() + " && " + SHELFPICK_BINARY + command.substr(9);
-    command.erase(command.find_last_not_of("\n") + 1);
-    ASSERT_EQ(std::system((command + " > run.log 2>&1").c_str()), 0) << command;
+    const std::string command = replan_command(files, again);
+    ASSERT_FALSE(command.empty()) << files.at("command.txt");
+    ASSERT_EQ(std::system(command.c_str()), 0) << command;
     const Json replanned = read_json_file(again / "plan.json");
     EXPECT_EQ(replanned["candidates"][rank - 1]["replay"][index]["frames"].size(),
               replay["frames"].size());
